@@ -1,0 +1,75 @@
+"""Kinematic vehicle: flies a prescribed trajectory behind the same interface as the JSBSim vehicle.
+
+It serves open-loop vision studies (LED paper §6): the camera follows an exact path and attitude, so that every
+error comes from the vision stage alone. Rotor commands are accepted and ignored.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vehicle.frames import euler_to_quat, quat_to_dcm
+from vehicle.state import G0, VehicleState
+
+
+@dataclass(frozen=True, slots=True)
+class Waypoint:
+    """A timed waypoint: time (s), NED position (m), and ZYX Euler attitude (rad) held from here on."""
+
+    t: float
+    p_w: tuple[float, float, float]
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class KinematicVehicle:
+    """Piecewise-linear position through timed waypoints; attitude piecewise constant per segment.
+
+    Args:
+        waypoints: at least one waypoint, times strictly increasing.
+        dt: step (s).
+    """
+
+    def __init__(self, waypoints: list[Waypoint], dt: float) -> None:
+        if not waypoints:
+            raise ValueError("a kinematic trajectory needs at least one waypoint")
+        ts = np.array([w.t for w in waypoints], dtype=float)
+        if np.any(np.diff(ts) <= 0):
+            raise ValueError("waypoint times must be strictly increasing")
+        self.dt = float(dt)
+        self._ts = ts
+        self._ps = np.array([w.p_w for w in waypoints], dtype=float)
+        self._qs = np.array([euler_to_quat(*w.rpy) for w in waypoints])
+        self._t = float(ts[0])
+
+    @property
+    def t(self) -> float:
+        """Current time (s)."""
+        return self._t
+
+    @property
+    def t_end(self) -> float:
+        """Time of the last waypoint (s)."""
+        return float(self._ts[-1])
+
+    def step(self, rotor_cmd: np.ndarray | None = None) -> None:
+        """Advance one step; ``rotor_cmd`` is ignored."""
+        self._t += self.dt
+
+    def state_at(self, t: float) -> VehicleState:
+        """Exact state at time ``t`` (s)."""
+        ts, ps = self._ts, self._ps
+        k = int(np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 1))
+        if k >= len(ts) - 1:
+            p, v = ps[-1].copy(), np.zeros(3)
+        else:
+            v = (ps[k + 1] - ps[k]) / (ts[k + 1] - ts[k])
+            p = ps[k] + v * (max(t, ts[0]) - ts[k])
+        q = self._qs[k]
+        # Velocity is piecewise constant, so the acceleration is zero between waypoints.
+        f_b = quat_to_dcm(q).T @ np.array([0.0, 0.0, -G0])
+        return VehicleState(t, p, v, q, np.zeros(3), f_b, bool(p[2] >= 0.0))
+
+    def state(self) -> VehicleState:
+        """State at the current time."""
+        return self.state_at(self._t)
