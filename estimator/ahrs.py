@@ -1,9 +1,13 @@
 """Onboard attitude estimator (AHRS) running on the simulated IMU."""
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from vehicle.frames import euler_to_quat
 
 
 @dataclass(frozen=True, slots=True)
@@ -23,3 +27,144 @@ class AttitudeEstimate:
     omega_b: np.ndarray
     tilt_sigma: float
     yaw_sigma: float
+
+
+@dataclass(frozen=True, slots=True)
+class AhrsConfig:
+    """Mahony complementary filter gains.
+
+    Attributes:
+        kp_acc: proportional gain of the gravity-direction correction (rad/s per rad of tilt error).
+        ki_acc: integral gain that estimates the gyro bias (rad/s² per rad).
+        kp_heading: proportional gain of the compass heading correction (rad/s per rad).
+        ki_heading: integral gain for the yaw-gyro bias (rad/s² per rad).
+        accel_gate: the gravity correction is skipped while | |f| − g | exceeds this fraction of g (manoeuvres).
+        tilt_floor: unmodelled tilt error added in quadrature to the reported tilt σ (rad): manoeuvre-induced errors.
+    """
+
+    kp_acc: float = 0.5
+    ki_acc: float = 0.06
+    kp_heading: float = 0.3
+    ki_heading: float = 0.02
+    accel_gate: float = 0.15
+    tilt_floor: float = math.radians(0.2)
+
+
+class Ahrs:
+    """Mahony attitude filter (Mahony, Hamel & Pflimlin 2008) on the simulated IMU and compass.
+
+    The quaternion is integrated from bias-corrected gyro rates plus a correction that turns the estimated "up"
+    direction toward the measured specific force (valid when the vehicle is not accelerating) and the estimated
+    heading toward the compass. It runs in scalar Python floats: it is called at the IMU rate inside the loop.
+
+    Args:
+        cfg: gains.
+        imu_noise: (accel density m/s²/√Hz, gyro density rad/s/√Hz), used for the reported σ.
+        compass_noise: compass white noise σ (rad), used for the reported yaw σ.
+        q0: initial attitude guess ``[w, x, y, z]``.
+        gravity: local gravity (m/s²).
+    """
+
+    def __init__(
+        self,
+        cfg: AhrsConfig,
+        imu_noise: tuple[float, float],
+        compass_noise: float,
+        q0: np.ndarray | None = None,
+        gravity: float = 9.80665,
+    ) -> None:
+        self.cfg = cfg
+        self.g = gravity
+        w, x, y, z = (1.0, 0.0, 0.0, 0.0) if q0 is None else (float(v) for v in q0)
+        self._q = [w, x, y, z]
+        self._b = [0.0, 0.0, 0.0]
+        self._omega = [0.0, 0.0, 0.0]
+        self._t = 0.0
+        self._yaw_err = 0.0
+        self._corr = (0.0, 0.0, 0.0)
+        na, ng = imu_noise
+        # Steady-state σ of a first-order complementary filter with gain k: measurement noise passes as k N²/2,
+        # gyro noise integrates as N_g²/(2k).
+        var_tilt = cfg.kp_acc * (na / gravity) ** 2 / 2 + ng**2 / (2 * cfg.kp_acc)
+        self._tilt_sigma = math.sqrt(var_tilt + cfg.tilt_floor**2)
+        self._compass_var = compass_noise**2
+        self._gyro_var = ng**2
+
+    def initialise(self, f_b: Sequence[float], yaw: float) -> None:
+        """Level from one specific-force sample (m/s²) at rest and take the compass heading (rad), as autopilots do
+        before take-off: f_b = −g (−sin θ, sin φ cos θ, cos φ cos θ)."""
+        fx, fy, fz = f_b[0], f_b[1], f_b[2]
+        roll = math.atan2(-fy, -fz)
+        pitch = math.atan2(fx, math.sqrt(fy * fy + fz * fz))
+        self._q = [float(v) for v in euler_to_quat(roll, pitch, yaw)]
+        self._yaw_err = 0.0
+
+    def update_imu(self, t: float, omega_b: Sequence[float], dt: float) -> None:
+        """Propagate over ``dt`` (s) with one gyro sample (rad/s): q̇ = ½ q ⊗ (0, ω − b + ω_corr)."""
+        bx, by, bz = self._b
+        gx, gy, gz = omega_b[0] - bx, omega_b[1] - by, omega_b[2] - bz
+        kx, ky, kz = self._corr
+        cx, cy, cz = gx + kx, gy + ky, gz + kz
+        w, x, y, z = self._q
+        h = 0.5 * dt
+        w, x, y, z = (
+            w - h * (x * cx + y * cy + z * cz),
+            x + h * (w * cx + y * cz - z * cy),
+            y + h * (w * cy - x * cz + z * cx),
+            z + h * (w * cz + x * cy - y * cx),
+        )
+        n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+        self._q = [w * n, x * n, y * n, z * n]
+        self._omega = [gx, gy, gz]
+        self._t = t
+
+    def correct(self, f_b: Sequence[float], dt: float) -> None:
+        """Mahony correction from the mean specific force (m/s², body) over the last ``dt`` (s) and the last compass
+        error. The correction rate it sets is applied by the following gyro updates: the correction's bandwidth
+        (k_p ≈ 0.5 rad/s) is far below this rate, so it need not run on every gyro sample.
+        """
+        cfg = self.cfg
+        w, x, y, z = self._q
+        bx, by, bz = self._b
+        fx, fy, fz = f_b[0], f_b[1], f_b[2]
+        fn = math.sqrt(fx * fx + fy * fy + fz * fz)
+        ex = ey = ez = 0.0
+        if fn > 1e-6 and abs(fn - self.g) < cfg.accel_gate * self.g:
+            # Estimated "up" in body axes: u = R_wbᵀ (0, 0, −1); the measured specific force points up too at rest.
+            ux, uy, uz = -2 * (x * z - w * y), -2 * (y * z + w * x), -(1 - 2 * (x * x + y * y))
+            ax, ay, az = fx / fn, fy / fn, fz / fn
+            # e = a × u: the rotation that brings the estimate toward the measurement.
+            ex, ey, ez = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
+            # ḃ = −k_i e
+            bx -= cfg.ki_acc * ex * dt
+            by -= cfg.ki_acc * ey * dt
+            bz -= cfg.ki_acc * ez * dt
+        # Heading correction about world down, in body axes: d = R_wbᵀ (0, 0, 1).
+        dx, dy, dz = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+        eh = self._yaw_err
+        bi = cfg.ki_heading * eh * dt
+        self._b = [bx - bi * dx, by - bi * dy, bz - bi * dz]
+        kh = cfg.kp_heading * eh
+        # ω_corr = k_p e + k_h e_ψ d
+        self._corr = (cfg.kp_acc * ex + kh * dx, cfg.kp_acc * ey + kh * dy, cfg.kp_acc * ez + kh * dz)
+
+    def update_heading(self, yaw_meas: float) -> None:
+        """Take a compass heading (rad); its error enters the next `correct`."""
+        w, x, y, z = self._q
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        self._yaw_err = (yaw_meas - yaw + math.pi) % (2 * math.pi) - math.pi
+
+    @property
+    def q_wb(self) -> list[float]:
+        """Current attitude estimate ``[w, x, y, z]`` as floats (fast path for the controller)."""
+        return self._q
+
+    @property
+    def omega_b(self) -> list[float]:
+        """Current bias-corrected body rates (rad/s) as floats."""
+        return self._omega
+
+    def estimate(self) -> AttitudeEstimate:
+        """The current estimate as a typed record."""
+        yaw_sigma = math.sqrt(self.cfg.kp_heading * self._compass_var / 2 + self._gyro_var / (2 * self.cfg.kp_heading))
+        return AttitudeEstimate(self._t, np.array(self._q), np.array(self._omega), self._tilt_sigma, yaw_sigma)

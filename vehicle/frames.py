@@ -49,19 +49,22 @@ def dcm_to_quat(R: np.ndarray) -> np.ndarray:
     return q if q[0] >= 0 else -q
 
 
-def euler_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Quaternion ``q_wb`` of ZYX Euler angles (rad)."""
+def euler_to_quat_tuple(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """Quaternion ``q_wb`` of ZYX Euler angles (rad), as a tuple of floats."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return np.array(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ]
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
     )
+
+
+def euler_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Quaternion ``q_wb`` of ZYX Euler angles (rad)."""
+    return np.array(euler_to_quat_tuple(roll, pitch, yaw))
 
 
 def quat_to_euler(q: np.ndarray) -> tuple[float, float, float]:

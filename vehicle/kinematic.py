@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehicle.frames import euler_to_quat, quat_to_dcm
+from vehicle.frames import euler_to_quat, quat_to_dcm, quat_to_euler
 from vehicle.state import G0, VehicleState
 
 
@@ -52,9 +52,41 @@ class KinematicVehicle:
         """Time of the last waypoint (s)."""
         return float(self._ts[-1])
 
-    def step(self, rotor_cmd: np.ndarray | None = None) -> None:
-        """Advance one step; ``rotor_cmd`` is ignored."""
+    #: Gravity the kinematic model uses for its specific force (m/s²).
+    gravity = G0
+
+    def set_rotor_commands(self, u: list[float] | np.ndarray) -> None:
+        """Accepted and ignored: the trajectory is prescribed."""
+
+    def step(self) -> None:
+        """Advance one step."""
         self._t += self.dt
+
+    def imu_truth(self) -> tuple[list[float], list[float]]:
+        """True specific force (m/s², body) and body rates (rad/s)."""
+        s = self.state()
+        return s.f_b.tolist(), s.omega_b.tolist()
+
+    def true_yaw(self) -> float:
+        """True heading (rad)."""
+        return quat_to_euler(self.state().q_wb)[2]
+
+    def on_ground(self) -> bool:
+        """Whether the reference point is at or below the ground plane."""
+        return self.state().on_ground
+
+    def wind_w(self) -> np.ndarray:
+        """No air in a kinematic study."""
+        return np.zeros(3)
+
+    def wind_row(self) -> list[float]:
+        """No air in a kinematic study."""
+        return [0.0, 0.0, 0.0]
+
+    def truth_row(self) -> list[float]:
+        """Position, velocity and attitude quaternion as 10 floats."""
+        s = self.state()
+        return [*s.p_w.tolist(), *s.v_w.tolist(), *s.q_wb.tolist()]
 
     def state_at(self, t: float) -> VehicleState:
         """Exact state at time ``t`` (s)."""

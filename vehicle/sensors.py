@@ -9,26 +9,28 @@ Noise is drawn in blocks from each sensor's own `numpy.random.Generator`, so tha
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
+from scenarios.schema import param
 from vehicle.state import VehicleState
 
 
-@dataclass(frozen=True, slots=True)
-class ImuSample:
-    """One IMU sample.
+class ImuSample(NamedTuple):
+    """One IMU sample (an immutable typed record; a NamedTuple because one is made at the IMU rate).
 
     Attributes:
         t: sample time (s).
-        f_b: measured specific force, body FRD (m/s²), shape (3,).
-        omega_b: measured body rates (rad/s), shape (3,).
+        f_b: measured specific force, body FRD (m/s²), length 3 (`np.asarray` it where an array is needed).
+        omega_b: measured body rates (rad/s), length 3.
     """
 
     t: float
-    f_b: np.ndarray
-    omega_b: np.ndarray
+    f_b: tuple[float, float, float]
+    omega_b: tuple[float, float, float]
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,13 +66,15 @@ class ImuConfig:
         gyro_bias_walk: gyro bias random walk (rad/s²/√Hz).
     """
 
-    rate_hz: float = 200.0
-    accel_noise: float = 0.01  # MPU-6000 datasheet 0.004 (400 µg/√Hz); ×2.5 for frame vibration
-    gyro_noise: float = math.radians(0.01)  # ICM-20689 datasheet 0.004 °/s/√Hz; ×2.5 for vibration
-    accel_bias: float = 0.05
-    gyro_bias: float = math.radians(0.2)
-    accel_bias_walk: float = 1.0e-4
-    gyro_bias_walk: float = math.radians(0.002)
+    rate_hz: float = param(200.0, lo=50.0, hi=2000.0, unit="Hz", doc="sample rate; the attitude and rate loops run on each sample")
+    # MPU-6000 datasheet 0.004 (400 µg/√Hz); ×2.5 for frame vibration
+    accel_noise: float = param(0.01, lo=0.0, hi=1.0, unit="m/s²/√Hz", doc="accelerometer white noise density")
+    # ICM-20689 datasheet 0.004 °/s/√Hz; ×2.5 for vibration
+    gyro_noise: float = param(math.radians(0.01), lo=0.0, hi=0.1, unit="rad/s/√Hz", doc="gyro white noise density")
+    accel_bias: float = param(0.05, lo=0.0, hi=2.0, unit="m/s²", doc="1-σ initial accelerometer bias per axis")
+    gyro_bias: float = param(math.radians(0.2), lo=0.0, hi=0.5, unit="rad/s", doc="1-σ initial gyro bias per axis")
+    accel_bias_walk: float = param(1.0e-4, lo=0.0, hi=0.1, unit="m/s³/√Hz", doc="accelerometer bias random walk")
+    gyro_bias_walk: float = param(math.radians(0.002), lo=0.0, hi=0.01, unit="rad/s²/√Hz", doc="gyro bias random walk")
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,29 +94,30 @@ class GpsConfig:
         vel_noise: velocity white noise 1-σ (m/s).
     """
 
-    rate_hz: float = 5.0
-    noise_h: float = 0.15
-    noise_v: float = 0.3
-    drift_h: float = 0.6
-    drift_v: float = 1.0
-    drift_tau: float = 60.0
-    vel_noise: float = 0.05
+    rate_hz: float = param(5.0, lo=1.0, hi=50.0, unit="Hz", doc="fix rate")
+    noise_h: float = param(0.15, lo=0.0, hi=20.0, unit="m", doc="horizontal white noise 1-σ")
+    noise_v: float = param(0.3, lo=0.0, hi=20.0, unit="m", doc="vertical white noise 1-σ")
+    drift_h: float = param(0.6, lo=0.0, hi=20.0, unit="m", doc="horizontal drift steady-state 1-σ per axis")
+    drift_v: float = param(1.0, lo=0.0, hi=20.0, unit="m", doc="vertical drift steady-state 1-σ")
+    drift_tau: float = param(60.0, lo=1.0, hi=3600.0, unit="s", doc="drift correlation time")
+    vel_noise: float = param(0.05, lo=0.0, hi=5.0, unit="m/s", doc="velocity white noise 1-σ")
 
 
 _BLOCK = 4096
 
 
 class _NormalBlock:
-    """Standard-normal draws of a fixed width, served from a pre-drawn block."""
+    """Standard-normal draws of a fixed width, served row by row (as Python floats) from a pre-drawn block."""
 
-    def __init__(self, rng: np.random.Generator, width: int) -> None:
+    def __init__(self, rng: np.random.Generator, width: int, scale: np.ndarray | None = None) -> None:
         self._rng, self._width = rng, width
-        self._buf = np.empty((0, width))
+        self._scale = np.ones(width) if scale is None else scale
+        self._buf: list[list[float]] = []
         self._i = 0
 
-    def next(self) -> np.ndarray:
+    def next(self) -> list[float]:
         if self._i >= len(self._buf):
-            self._buf = self._rng.standard_normal((_BLOCK, self._width))
+            self._buf = (self._rng.standard_normal((_BLOCK, self._width)) * self._scale).tolist()
             self._i = 0
         row = self._buf[self._i]
         self._i += 1
@@ -128,9 +133,8 @@ class Imu:
     def __init__(self, cfg: ImuConfig, rng: np.random.Generator) -> None:
         self.cfg = cfg
         dt = 1.0 / cfg.rate_hz
-        self._draw = _NormalBlock(rng, 12)
         # Each scale maps one unit normal to the discrete-time standard deviation of its term.
-        self._scale = np.concatenate(
+        scale = np.concatenate(
             [
                 np.full(3, cfg.accel_noise / math.sqrt(dt)),
                 np.full(3, cfg.gyro_noise / math.sqrt(dt)),
@@ -139,17 +143,32 @@ class Imu:
             ]
         )
         b0 = rng.standard_normal(6)
-        self.accel_bias = b0[:3] * cfg.accel_bias
-        self.gyro_bias = b0[3:] * cfg.gyro_bias
+        self._ba = (b0[:3] * cfg.accel_bias).tolist()
+        self._bg = (b0[3:] * cfg.gyro_bias).tolist()
+        self._draw = _NormalBlock(rng, 12, scale)
 
-    def sample(self, truth: VehicleState) -> ImuSample:
-        """Measure the true state; advances the bias random walk by one sample."""
-        w = self._draw.next() * self._scale
-        f = truth.f_b + self.accel_bias + w[0:3]
-        g = truth.omega_b + self.gyro_bias + w[3:6]
-        self.accel_bias = self.accel_bias + w[6:9]
-        self.gyro_bias = self.gyro_bias + w[9:12]
-        return ImuSample(truth.t, f, g)
+    @property
+    def accel_bias(self) -> np.ndarray:
+        """Current accelerometer bias (m/s²), truth."""
+        return np.array(self._ba)
+
+    @property
+    def gyro_bias(self) -> np.ndarray:
+        """Current gyro bias (rad/s), truth."""
+        return np.array(self._bg)
+
+    def sample(self, t: float, f_b: Sequence[float], omega_b: Sequence[float]) -> ImuSample:
+        """Measure the true specific force (m/s²) and body rates (rad/s) at time ``t`` (s).
+
+        ``y = x + b + n``, then ``b ← b + σ_b √Δt w``. Scalar floats: this runs at the IMU rate.
+        """
+        w = self._draw.next()
+        ba, bg = self._ba, self._bg
+        f = (f_b[0] + ba[0] + w[0], f_b[1] + ba[1] + w[1], f_b[2] + ba[2] + w[2])
+        g = (omega_b[0] + bg[0] + w[3], omega_b[1] + bg[1] + w[4], omega_b[2] + bg[2] + w[5])
+        self._ba = [ba[0] + w[6], ba[1] + w[7], ba[2] + w[8]]
+        self._bg = [bg[0] + w[9], bg[1] + w[10], bg[2] + w[11]]
+        return ImuSample(t, f, g)
 
 
 class Gps:
@@ -168,9 +187,49 @@ class Gps:
 
     def sample(self, truth: VehicleState) -> GpsSample:
         """One fix of the true state."""
-        w = self._draw.next()
+        w = np.array(self._draw.next())
         self.drift = self._phi * self.drift + self._drift_scale * w[0:3]
         p = truth.p_w + self.drift + self._noise_scale * w[3:6]
         v = truth.v_w + self.cfg.vel_noise * w[6:9]
         sigma_p = math.hypot(self.cfg.noise_h, self.cfg.drift_h)
         return GpsSample(truth.t, p, v, sigma_p, self.cfg.vel_noise)
+
+
+@dataclass(frozen=True, slots=True)
+class HeadingSample:
+    """One compass heading: time (s) and magnetic heading converted to true north (rad)."""
+
+    t: float
+    yaw: float
+
+
+@dataclass(frozen=True, slots=True)
+class CompassConfig:
+    """Compass (magnetometer heading) error model.
+
+    Attributes:
+        rate_hz: sample rate (Hz).
+        noise: white heading noise 1-σ (rad).
+        bias: 1-σ of the constant heading offset (declination error, hard-iron residue) drawn per trial (rad).
+    """
+
+    rate_hz: float = param(50.0, lo=1.0, hi=200.0, unit="Hz", doc="heading rate")
+    noise: float = param(math.radians(1.0), lo=0.0, hi=0.5, unit="rad", doc="white heading noise 1-σ")
+    bias: float = param(math.radians(2.0), lo=0.0, hi=0.5, unit="rad", doc="1-σ constant heading offset drawn per trial")
+
+
+class Compass:
+    """Heading from the true attitude plus a constant offset and white noise.
+
+    The offset is why the pad-relative yaw is an estimator state: the AHRS heading is not the pad's.
+    """
+
+    def __init__(self, cfg: CompassConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.bias = float(rng.standard_normal()) * cfg.bias
+        self._draw = _NormalBlock(rng, 1)
+
+    def sample(self, t: float, true_yaw: float) -> HeadingSample:
+        """Heading at time ``t`` (s) for the true yaw (rad)."""
+        yaw = true_yaw + self.bias + self.cfg.noise * self._draw.next()[0]
+        return HeadingSample(t, (yaw + math.pi) % (2 * math.pi) - math.pi)

@@ -1,0 +1,708 @@
+"""IMU–vision relative navigation of the vehicle with respect to the target pad (error-state Kalman filter).
+
+The filter estimates the body position and velocity in the pad frame ``l`` (SPEC §1: NED rotated by the pad yaw,
+origin at the pad centre on the pad surface), the accelerometer bias, a small attitude correction of the onboard
+AHRS in the pad frame (its third component is the relative-yaw correction) and the GPS's slow Gauss–Markov drift.
+
+State (15), nominal ``x`` and error ``δx`` share the layout::
+
+    p_l (3)  body position in the pad frame (m)
+    v_l (3)  body velocity in the pad frame (m/s)
+    b_a (3)  accelerometer bias in the body frame (m/s²): f_meas = f_true + b_a + n
+    θ   (3)  AHRS correction in the pad frame (rad): R_l_b = exp([θ]×) R_l_w R_w_b(AHRS); θ_z is the relative yaw error
+    d_w (3)  GPS position drift in world NED (m): p_gps = p_w + d_w + n
+
+Why this design:
+
+- The AHRS supplies the attitude, so the filter is linear in the error state and uses ``filterpy.kalman.KalmanFilter``
+  for the covariance propagation and the Joseph-form update (an error-state filter: the nominal state is propagated
+  nonlinearly, the filterpy error state is injected into it and reset to zero after every update).
+- The AHRS's tilt and yaw errors are modelled as first-order Gauss–Markov processes whose steady-state σ is what the
+  AHRS reports (``tilt_sigma``, ``yaw_sigma``): a tilt error of 1° is a 0.17 m/s² horizontal acceleration error, far
+  above the accelerometer noise, so ignoring it makes the filter overconfident.
+- GPS noise is not white: its drift (σ ≈ 0.6 m per horizontal axis, τ ≈ 60 s) is a state, so once the pad is seen the
+  vision fixes observe the drift and the GPS no longer pulls the pad-relative solution toward its bias.
+- Vision fixes arrive late (latency, default 50 ms in the simulator). Every measurement is fused at the time it was
+  taken: the filter keeps a short history of (state, covariance, input) records, rewinds to the capture time, fuses,
+  and re-propagates through the stored IMU samples and later measurements (``_fuse_at``).
+- Outliers are rejected by NIS gating: NIS = yᵀ S⁻¹ y ~ χ²_m for a consistent filter, gated at ``nis_gate_prob``.
+- Navigation starts on GPS (mode ``"gps"``). The first accepted vision fix is the explicit hand-over to mode
+  ``"vision"`` (time logged in ``NavEstimate.handover_t``); after ``vision_timeout_s`` without an accepted fix the mode
+  falls back to ``"gps"``, and the next accepted fix is a new hand-over.
+
+Approximation: θ is treated as additive (exp([θ+δθ]×) ≈ exp([δθ]×) exp([θ]×)), which holds while the AHRS errors stay
+small (a few degrees), as they do for any working AHRS.
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+from scipy.stats import chi2
+
+from estimator.ahrs import AttitudeEstimate
+from scenarios.errors import ConfigError
+from vehicle.frames import R_BC_DOWN, quat_to_dcm, rot_z, skew, so3_log
+from vehicle.sensors import GpsSample, ImuSample
+from vehicle.state import G0
+
+NavMode = Literal["gps", "vision"]
+
+
+@dataclass(frozen=True, slots=True)
+class RelNavConfig:
+    """Noise model and behaviour of the relative-navigation filter (the filter's beliefs, not the simulator's).
+
+    Attributes:
+        accel_noise: accelerometer white-noise density (m/s²/√Hz).
+        accel_bias_sigma0: initial 1-σ accelerometer bias per axis (m/s²).
+        accel_bias_walk: accelerometer bias random walk (m/s³/√Hz).
+        tilt_tau_s: correlation time of the AHRS roll/pitch error (s). A complementary-filter AHRS leans toward the
+            manoeuvre acceleration (error ≈ a_horizontal / g, low-passed), so the error varies as fast as the flight.
+        yaw_tau_s: correlation time of the AHRS heading error (s).
+        ahrs_tilt_extra_sigma: roll/pitch error the AHRS does not report, added in quadrature to
+            ``AttitudeEstimate.tilt_sigma`` (rad). The project's Mahony AHRS reports 0.2° but leans by a/g in
+            manoeuvres (2–3° at 0.4 m/s²); trusting 0.2° locks the filter out of every vision fix.
+        ahrs_yaw_extra_sigma: heading error the AHRS does not report (rad), added in quadrature to
+            ``AttitudeEstimate.yaw_sigma``: the compass's constant offset (``CompassConfig.bias``, 2°).
+        gps_noise_h: GPS horizontal white noise 1-σ (m).
+        gps_noise_v: GPS vertical white noise 1-σ (m).
+        gps_drift_h: GPS horizontal drift steady-state 1-σ per axis (m).
+        gps_drift_v: GPS vertical drift steady-state 1-σ (m).
+        gps_drift_tau_s: GPS drift correlation time (s).
+        gps_position_in_vision_mode: keep fusing GPS position after the hand-over (it then mostly estimates the
+            drift; False fuses only the GPS velocity once the pad is seen).
+        init_vel_sigma: 1-σ initial velocity per axis when the filter starts from a vision fix (m/s).
+        vision_cov_scale: factor on the pose solver's covariance (1.0 trusts it as is).
+        vision_tilt_update: fuse the vision roll/pitch as well as the yaw. Set False when the pose solver used the
+            AHRS tilt as a prior (its tilt then repeats the AHRS error and is not independent information).
+        nis_gate_prob: χ² probability of the NIS gate (a measurement with NIS above the quantile is rejected).
+        history_s: length of the state history (s); must exceed the largest measurement latency.
+        compensate_latency: fuse vision at its capture time (True) or, as the classic bug does, at arrival (False).
+        vision_timeout_s: time without an accepted vision fix after which the mode falls back to ``"gps"`` (s).
+        reset_after_rejects: after this many consecutive rejected vision fixes the filter resets its position and
+            attitude correction to the next fix (an explicit, counted re-hand-over) instead of staying locked out by
+            a model mismatch; 0 disables it. A single outlier never triggers it.
+    """
+
+    accel_noise: float = 0.01
+    accel_bias_sigma0: float = 0.05
+    accel_bias_walk: float = 1.0e-4
+    tilt_tau_s: float = 5.0
+    yaw_tau_s: float = 120.0
+    ahrs_tilt_extra_sigma: float = math.radians(3.0)
+    ahrs_yaw_extra_sigma: float = math.radians(2.5)
+    gps_noise_h: float = 0.15
+    gps_noise_v: float = 0.3
+    gps_drift_h: float = 0.6
+    gps_drift_v: float = 1.0
+    gps_drift_tau_s: float = 60.0
+    gps_position_in_vision_mode: bool = True
+    init_vel_sigma: float = 2.0
+    vision_cov_scale: float = 1.0
+    vision_tilt_update: bool = True
+    nis_gate_prob: float = 0.999
+    history_s: float = 0.5
+    compensate_latency: bool = True
+    vision_timeout_s: float = 2.0
+    reset_after_rejects: int = 10
+
+    def __post_init__(self) -> None:
+        positive = (
+            "accel_noise", "accel_bias_sigma0", "accel_bias_walk", "tilt_tau_s", "yaw_tau_s", "gps_noise_h",
+            "gps_noise_v", "gps_drift_h", "gps_drift_v", "gps_drift_tau_s", "init_vel_sigma", "vision_cov_scale",
+            "history_s", "vision_timeout_s",
+        )
+        for name in positive:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(
+                    f"relative-navigation setting must be a positive finite number, got {v!r}; "
+                    f"set it to a positive value in SI units (see RelNavConfig's docstring).",
+                    field=name,
+                )
+        for name in ("ahrs_tilt_extra_sigma", "ahrs_yaw_extra_sigma"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError(
+                    f"unreported AHRS error must be a finite angle ≥ 0 rad, got {v!r}; use 0 to trust the AHRS's σ.",
+                    field=name,
+                )
+        if not (isinstance(self.reset_after_rejects, int) and self.reset_after_rejects >= 0):
+            raise ConfigError(
+                f"reset_after_rejects must be an integer ≥ 0, got {self.reset_after_rejects!r}; 0 disables the reset.",
+                field="reset_after_rejects",
+            )
+        if not 0.5 < self.nis_gate_prob < 1.0:
+            raise ConfigError(
+                f"NIS gate probability must lie in (0.5, 1), got {self.nis_gate_prob!r}; "
+                "typical values are 0.99–0.9999 (higher rejects fewer measurements).",
+                field="nis_gate_prob",
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class VisionFix:
+    """One pose-solver fix, converted by the caller from ``vision.pose.PoseSolution``.
+
+    Attributes:
+        t_capture: time the image was exposed (s); earlier than its arrival by the vision latency.
+        R_pad_cam: camera→pad rotation (3, 3).
+        p_pad_cam: camera origin in the pad frame (m), shape (3,).
+        cov: (6, 6) covariance of [δθ (rad), δp (m)] with R_true = exp([δθ]×) R_est and p_true = p_est + δp,
+            both in the pad frame.
+    """
+
+    t_capture: float
+    R_pad_cam: np.ndarray
+    p_pad_cam: np.ndarray
+    cov: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class NavEstimate:
+    """Relative-navigation output.
+
+    Attributes:
+        t: time of the estimate (s).
+        p_l: body position in the pad frame (m), shape (3,); z is down, so the height above the pad is −p_l[2].
+        v_l: body velocity in the pad frame (m/s), shape (3,).
+        P_pos: position covariance (m²), (3, 3).
+        P_vel: velocity covariance (m²/s²), (3, 3).
+        yaw_rel: body heading relative to the pad frame (rad), (−π, π].
+        yaw_sigma: 1-σ of the relative heading (rad).
+        R_l_b: corrected body→pad rotation (3, 3).
+        mode: ``"gps"`` before the hand-over (or after losing vision), ``"vision"`` after it.
+        b_acc: accelerometer bias estimate, body frame (m/s²), shape (3,).
+        gps_drift_w: GPS drift estimate, world NED (m), shape (3,).
+        nis_last: NIS of the last vision fix (nan before any).
+        accepted_last: whether the last vision fix passed the NIS gate.
+        handover_t: time of the last GPS→vision hand-over (s), None before it.
+        t_last_vision: capture time of the last accepted vision fix (s), None before it.
+        resets: number of vision resets so far (see ``RelNavConfig.reset_after_rejects``).
+        p_w_pad: surveyed pad centre in world NED (m), shape (3,).
+        pad_yaw: pad yaw (rad).
+    """
+
+    t: float
+    p_l: np.ndarray
+    v_l: np.ndarray
+    P_pos: np.ndarray
+    P_vel: np.ndarray
+    yaw_rel: float
+    yaw_sigma: float
+    R_l_b: np.ndarray
+    mode: NavMode
+    b_acc: np.ndarray
+    gps_drift_w: np.ndarray
+    nis_last: float
+    accepted_last: bool
+    handover_t: float | None
+    t_last_vision: float | None
+    resets: int
+    p_w_pad: np.ndarray
+    pad_yaw: float
+
+    @property
+    def height_m(self) -> float:
+        """Estimated height above the pad surface (m, up positive)."""
+        return -float(self.p_l[2])
+
+    @property
+    def sigma_pos_m(self) -> float:
+        """1-σ position uncertainty along the worst direction, √λ_max(P_pos) (m); nan for a non-finite P_pos."""
+        if not np.all(np.isfinite(self.P_pos)):
+            return math.nan
+        return math.sqrt(max(float(np.linalg.eigvalsh(self.P_pos)[-1]), 0.0))
+
+    @property
+    def p_w(self) -> np.ndarray:
+        """Body position in world NED (m): p_w = p_w_pad + R_w_l p_l."""
+        return self.p_w_pad + rot_z(self.pad_yaw) @ self.p_l
+
+    @property
+    def v_w(self) -> np.ndarray:
+        """Body velocity in world NED (m/s): v_w = R_w_l v_l."""
+        return rot_z(self.pad_yaw) @ self.v_l
+
+
+@dataclass(slots=True)
+class _Record:
+    """State after one event, kept for re-propagation: time (s), nominal x (15,), P (15, 15), AHRS input, event."""
+
+    t: float
+    x: np.ndarray
+    P: np.ndarray
+    att: AttitudeEstimate | None
+    kind: str
+    payload: object = field(default=None)
+
+
+class RelativeNavFilter:
+    """Error-state Kalman filter of the vehicle's pose relative to the target pad (see the module docstring).
+
+    Args:
+        cfg: noise model and behaviour.
+        pad_p_w: surveyed pad centre in world NED (m), shape (3,).
+        pad_yaw: pad yaw (rad): R_w_l = rot_z(pad_yaw).
+        R_bc: camera→body rotation (3, 3), default the LED paper's down-looking mount.
+        lever_b: camera optical centre in the body frame (m), shape (3,).
+    """
+
+    # State layout (slices into the 15-vector).
+    P_ = slice(0, 3)
+    V_ = slice(3, 6)
+    B_ = slice(6, 9)
+    TH_ = slice(9, 12)
+    D_ = slice(12, 15)
+    N = 15
+
+    def __init__(
+        self,
+        cfg: RelNavConfig,
+        pad_p_w: np.ndarray,
+        pad_yaw: float,
+        R_bc: np.ndarray = R_BC_DOWN,
+        lever_b: np.ndarray | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.pad_p_w = np.asarray(pad_p_w, dtype=float).reshape(3)
+        self.pad_yaw = float(pad_yaw)
+        self.R_bc = np.asarray(R_bc, dtype=float).reshape(3, 3)
+        self.lever_b = np.zeros(3) if lever_b is None else np.asarray(lever_b, dtype=float).reshape(3)
+        self._R_lw = rot_z(self.pad_yaw).T
+        self._g_l = self._R_lw @ np.array([0.0, 0.0, G0])
+        self._kf = KalmanFilter(dim_x=self.N, dim_z=6)
+        self._x = np.zeros(self.N)
+        self._t: float | None = None
+        self._att: AttitudeEstimate | None = None
+        self._hist: list[_Record] = []
+        self._hist_t: list[float] = []
+        self._gate6 = float(chi2.ppf(cfg.nis_gate_prob, 6))
+        self._gate3 = float(chi2.ppf(cfg.nis_gate_prob, 3))
+        self._gate4 = float(chi2.ppf(cfg.nis_gate_prob, 4))
+        self._mode: NavMode = "gps"
+        self._initialized = False
+        self._nis_last = math.nan
+        self._accepted_last = False
+        self._t_last_vision: float | None = None
+        self._handover_t: float | None = None
+        self._replaying = False
+        self._reject_streak = 0
+        self._resets = 0
+        self._last_vision_result = (math.nan, False)
+        self._trans_key: tuple[float, float, float] | None = None
+        self._trans: tuple[np.ndarray, np.ndarray] = (np.eye(self.N), np.zeros((self.N, self.N)))
+
+    # ------------------------------------------------------------------ public API
+
+    @property
+    def initialized(self) -> bool:
+        """True once a GPS or vision measurement has started the filter."""
+        return self._initialized
+
+    @property
+    def mode(self) -> NavMode:
+        """Current navigation mode (see the module docstring)."""
+        return self._mode
+
+    def predict_imu(self, imu: ImuSample, att: AttitudeEstimate) -> None:
+        """Propagate to ``imu.t`` with the specific force ``imu.f_b`` held over (t_prev, imu.t] and the AHRS attitude."""
+        if not self._initialized:
+            self._att, self._t = att, float(imu.t)
+            return
+        self._predict(imu, att)
+        self._record("imu", imu)
+        self._check_timeout()
+
+    def update_gps(self, gps: GpsSample) -> bool:
+        """Fuse one GPS fix at its time ``gps.t``; returns whether it passed the NIS gate (True when it started the filter)."""
+        if not self._initialized:
+            self._init_from_gps(gps)
+            return True
+        return self._fuse_at(float(gps.t), "gps", gps)
+
+    def update_vision(self, fix: VisionFix) -> bool:
+        """Fuse one vision fix at ``fix.t_capture`` (earlier than now by the latency); returns whether it was accepted.
+
+        A fix older than the history (``cfg.history_s``) cannot be placed and is rejected.
+        """
+        cov = np.asarray(fix.cov, dtype=float)
+        if cov.shape != (6, 6) or not np.all(np.isfinite(cov)):
+            raise ValueError(f"VisionFix.cov must be a finite (6, 6) matrix, got shape {cov.shape}")
+        if not self._initialized:
+            self._init_from_vision(fix)
+            self._resets = 0
+            self._nis_last, self._accepted_last = 0.0, True
+            self._set_vision_accepted(float(fix.t_capture))
+            return True
+        if self._att is None:
+            raise RuntimeError("RelativeNavFilter.update_vision() after a GPS start needs predict_imu() first")
+        t_meas = float(fix.t_capture) if self.cfg.compensate_latency else float(self._t)
+        self._last_vision_result = (math.nan, False)
+        ok = self._fuse_at(t_meas, "vision", fix)
+        nis, _ = self._last_vision_result
+        self._nis_last, self._accepted_last = nis, ok
+        if ok:
+            self._reject_streak = 0
+            self._set_vision_accepted(t_meas)
+        elif math.isfinite(nis):  # gated out (a stale fix has no NIS and does not count)
+            self._reject_streak += 1
+        return ok
+
+    def estimate(self) -> NavEstimate:
+        """Current estimate (after :meth:`predict_imu` and the updates of this step)."""
+        if not self._initialized or self._att is None:
+            raise RuntimeError(
+                "RelativeNavFilter.estimate() needs one AHRS sample (predict_imu) and one GPS or vision fix first"
+            )
+        x, P = self._x, self._kf.P
+        R_l_b = self._R_l_b(self._att)
+        return NavEstimate(
+            t=float(self._t),
+            p_l=x[self.P_].copy(),
+            v_l=x[self.V_].copy(),
+            P_pos=P[self.P_, self.P_].copy(),
+            P_vel=P[self.V_, self.V_].copy(),
+            yaw_rel=math.atan2(R_l_b[1, 0], R_l_b[0, 0]),
+            yaw_sigma=math.sqrt(P[11, 11]),
+            R_l_b=R_l_b,
+            mode=self._mode,
+            b_acc=x[self.B_].copy(),
+            gps_drift_w=x[self.D_].copy(),
+            nis_last=self._nis_last,
+            accepted_last=self._accepted_last,
+            handover_t=self._handover_t,
+            t_last_vision=self._t_last_vision,
+            resets=self._resets,
+            p_w_pad=self.pad_p_w.copy(),
+            pad_yaw=self.pad_yaw,
+        )
+
+    @property
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the full nominal state (15,) and covariance (15, 15), layout as in the module docstring."""
+        return self._x.copy(), self._kf.P.copy()
+
+    # ------------------------------------------------------------------ initialisation
+
+    def _start(self, x: np.ndarray, P: np.ndarray, t: float) -> None:
+        self._x = x
+        self._kf.x = np.zeros((self.N, 1))
+        self._kf.P = P
+        self._t = t
+        self._initialized = True
+        self._record("init", None)
+
+    def _prior_common(self, P: np.ndarray) -> None:
+        """Bias, AHRS-correction and drift priors shared by both start-ups."""
+        c = self.cfg
+        P[self.B_, self.B_] = np.eye(3) * c.accel_bias_sigma0**2
+        ts, ys = self._ahrs_sigmas(self._att)
+        P[self.TH_, self.TH_] = np.diag([ts**2, ts**2, ys**2])
+        P[self.D_, self.D_] = np.diag([c.gps_drift_h**2, c.gps_drift_h**2, c.gps_drift_v**2])
+
+    def _init_from_gps(self, gps: GpsSample) -> None:
+        c = self.cfg
+        x = np.zeros(self.N)
+        # p̂ = R_lw (p_gps − p_pad), d̂ = 0: then δp = R_lw(d + n), δd = −d, so P_pd = −R_lw Σ_d.
+        x[self.P_] = self._R_lw @ (np.asarray(gps.p_w) - self.pad_p_w)
+        x[self.V_] = self._R_lw @ np.asarray(gps.v_w)
+        P = np.zeros((self.N, self.N))
+        self._prior_common(P)
+        Sd = P[self.D_, self.D_]
+        Rn = np.diag([c.gps_noise_h**2, c.gps_noise_h**2, c.gps_noise_v**2])
+        P[self.P_, self.P_] = self._R_lw @ Sd @ self._R_lw.T + Rn  # P_pp = R Σ_d Rᵀ + Σ_n
+        P[self.P_, self.D_] = -self._R_lw @ Sd  # P_pd = −R_lw Σ_d
+        P[self.D_, self.P_] = P[self.P_, self.D_].T
+        P[self.V_, self.V_] = np.eye(3) * gps.sigma_v**2
+        t = float(gps.t) if self._t is None else max(float(gps.t), self._t)
+        self._start(x, P, t)
+
+    def _init_from_vision(self, fix: VisionFix) -> None:
+        """Start on a vision fix (no GPS yet): position, and with an AHRS sample the attitude correction, from it."""
+        P = np.zeros((self.N, self.N))
+        self._prior_common(P)
+        self._x, self._kf.P = np.zeros(self.N), P
+        if self._att is not None:
+            self._vision_reset(fix)
+        else:
+            z, Rz = self._vision_measurement(fix)
+            self._x[self.P_] = z
+            P[self.P_, self.P_] = Rz[:3, :3]
+            P[self.V_, self.V_] = np.eye(3) * self.cfg.init_vel_sigma**2
+        t = float(fix.t_capture) if self._t is None else self._t
+        self._start(self._x, self._kf.P, t)
+
+    # ------------------------------------------------------------------ propagation
+
+    def _ahrs_sigmas(self, att: AttitudeEstimate | None) -> tuple[float, float]:
+        """Tilt and heading σ of the AHRS error (rad): reported ⊕ unreported (quadrature)."""
+        c = self.cfg
+        ts, ys = (att.tilt_sigma, att.yaw_sigma) if att is not None else (0.0, 0.0)
+        return math.hypot(ts, c.ahrs_tilt_extra_sigma), math.hypot(ys, c.ahrs_yaw_extra_sigma)
+
+    def _R_l_b(self, att: AttitudeEstimate) -> np.ndarray:
+        """Corrected attitude R_l_b = exp([θ]×) R_l_w R_w_b(AHRS)."""
+        tx, ty, tz = self._x[9:12].tolist()
+        th2 = tx * tx + ty * ty + tz * tz
+        if th2 < 1e-12:
+            a, b = 1.0, 0.5
+        else:
+            th = math.sqrt(th2)
+            a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+        # Rodrigues in scalars (this runs at the IMU rate): exp([θ]×) = I + a [θ]× + b [θ]×²
+        E = np.array(
+            [
+                [1.0 - b * (ty * ty + tz * tz), -a * tz + b * tx * ty, a * ty + b * tx * tz],
+                [a * tz + b * tx * ty, 1.0 - b * (tx * tx + tz * tz), -a * tx + b * ty * tz],
+                [-a * ty + b * tx * tz, a * tx + b * ty * tz, 1.0 - b * (tx * tx + ty * ty)],
+            ]
+        )
+        return E @ (self._R_lw @ quat_to_dcm(att.q_wb))
+
+    def _transition(self, dt: float, tilt_sigma: float, yaw_sigma: float) -> tuple[np.ndarray, np.ndarray]:
+        """Constant part of F (15, 15) and the process noise Q (15, 15) of one step; cached (dt and σ rarely change)."""
+        key = (round(dt, 9), tilt_sigma, yaw_sigma)  # sample times jitter in the last bits
+        if self._trans_key == key:
+            return self._trans
+        c = self.cfg
+        phi_t, phi_y = math.exp(-dt / c.tilt_tau_s), math.exp(-dt / c.yaw_tau_s)
+        phi_d = math.exp(-dt / c.gps_drift_tau_s)
+        F = np.eye(self.N)
+        F[self.P_, self.V_] = np.eye(3) * dt
+        F[9, 9] = F[10, 10] = phi_t
+        F[11, 11] = phi_y
+        F[12, 12] = F[13, 13] = F[14, 14] = phi_d
+        Q = np.zeros((self.N, self.N))
+        qa = c.accel_noise**2  # white specific-force noise: Q_vv = σ_a² dt, Q_pv = σ_a² dt²/2, Q_pp = σ_a² dt³/3
+        Q[self.P_, self.P_] = np.eye(3) * qa * dt**3 / 3.0
+        Q[self.P_, self.V_] = Q[self.V_, self.P_] = np.eye(3) * qa * dt**2 / 2.0
+        Q[self.V_, self.V_] = np.eye(3) * qa * dt
+        Q[self.B_, self.B_] = np.eye(3) * c.accel_bias_walk**2 * dt  # Q_bb = σ_bw² dt
+        # Gauss–Markov with steady-state σ: Q = σ² (1 − φ²)
+        Q[9, 9] = Q[10, 10] = tilt_sigma**2 * (1.0 - phi_t**2)
+        Q[11, 11] = yaw_sigma**2 * (1.0 - phi_y**2)
+        Q[12, 12] = Q[13, 13] = c.gps_drift_h**2 * (1.0 - phi_d**2)
+        Q[14, 14] = c.gps_drift_v**2 * (1.0 - phi_d**2)
+        self._trans_key, self._trans = key, (F, Q)
+        return F, Q
+
+    def _predict(self, imu: ImuSample, att: AttitudeEstimate) -> None:
+        """One IMU step of the nominal state and of the error covariance (filterpy predict)."""
+        dt = float(imu.t) - self._t
+        self._att = att
+        if dt <= 0.0:
+            return
+        x = self._x
+        R_lb = self._R_l_b(att)
+        a_f = R_lb @ (imu.f_b - x[self.B_])  # specific force in l: a_f = R_lb (f_m − b_a)
+        a = a_f + self._g_l  # a = a_f + g_l
+        x[self.P_] += x[self.V_] * dt + 0.5 * a * dt * dt  # p ← p + v dt + ½ a dt²
+        x[self.V_] += a * dt  # v ← v + a dt
+        F0, Q = self._transition(dt, *self._ahrs_sigmas(att))
+        x[9:12] *= F0.diagonal()[9:12]  # θ ← φ θ (Gauss–Markov mean decay)
+        x[self.D_] *= F0[12, 12]  # d ← φ_d d
+
+        # Error dynamics, first order in dt: δv' = −R_lb δb − [a_f]× δθ, δp' = δv.
+        F = F0.copy()
+        Aft = skew(a_f)
+        F[self.P_, self.B_] = (-0.5 * dt * dt) * R_lb
+        F[self.P_, self.TH_] = (-0.5 * dt * dt) * Aft
+        F[self.V_, self.B_] = -dt * R_lb
+        F[self.V_, self.TH_] = -dt * Aft
+        self._kf.predict(F=F, Q=Q)  # P = F P Fᵀ + Q (the error state stays zero)
+        self._t = float(imu.t)
+
+    # ------------------------------------------------------------------ measurement updates
+
+    def _kalman_update(self, y: np.ndarray, R: np.ndarray, H: np.ndarray, gate: float) -> tuple[float, bool]:
+        """Gate by NIS, then filterpy's update on the error state and injection into the nominal state."""
+        P = self._kf.P
+        S = H @ P @ H.T + R  # S = H P Hᵀ + R
+        nis = float(y @ np.linalg.solve(S, y))  # NIS = yᵀ S⁻¹ y ~ χ²_m
+        if not math.isfinite(nis) or nis > gate:
+            return nis, False
+        self._kf.x = np.zeros((self.N, 1))
+        self._kf.update(y.reshape(-1, 1), R=R, H=H)  # K = P Hᵀ S⁻¹, δx = K y, P = (I−KH) P (I−KH)ᵀ + K R Kᵀ
+        self._x += self._kf.x.ravel()  # inject: x ← x ⊕ δx (θ additive, see module docstring)
+        self._kf.x = np.zeros((self.N, 1))  # reset the error state
+        return nis, True
+
+    def _gps_update_now(self, gps: GpsSample) -> bool:
+        c, x = self.cfg, self._x
+        z_p = self._R_lw @ (np.asarray(gps.p_w) - self.pad_p_w)  # z_p = R_lw (p_gps − p_pad) = p_l + R_lw d_w + n
+        z_v = self._R_lw @ np.asarray(gps.v_w)  # z_v = R_lw v_gps = v_l + n
+        use_pos = self._mode == "gps" or c.gps_position_in_vision_mode
+        Rn = np.diag([c.gps_noise_h**2, c.gps_noise_h**2, c.gps_noise_v**2])  # rotation about z keeps it diagonal
+        if use_pos:
+            H = np.zeros((6, self.N))
+            H[0:3, self.P_] = np.eye(3)
+            H[0:3, self.D_] = self._R_lw
+            H[3:6, self.V_] = np.eye(3)
+            y = np.concatenate([z_p - (x[self.P_] + self._R_lw @ x[self.D_]), z_v - x[self.V_]])
+            R = np.zeros((6, 6))
+            R[0:3, 0:3] = Rn
+            R[3:6, 3:6] = np.eye(3) * gps.sigma_v**2
+            _, ok = self._kalman_update(y, R, H, self._gate6)
+        else:
+            H = np.zeros((3, self.N))
+            H[:, self.V_] = np.eye(3)
+            _, ok = self._kalman_update(z_v - x[self.V_], np.eye(3) * gps.sigma_v**2, H, self._gate3)
+        return ok
+
+    def _vision_measurement(self, fix: VisionFix) -> tuple[np.ndarray, np.ndarray]:
+        """Body position in the pad frame and [θ-residual-free] covariance: z_p (3,) and R (6, 6) of [p_body, θ].
+
+        p_body = p_pad_cam − R_pad_b lever_b with R_pad_b = R_pad_cam R_bcᵀ. With the solver's errors δ = [δθ, δp]
+        the measurement noise is ν = −J δ, J = [[[R_pad_b lever_b]×, I], [I, 0]], so R = J C Jᵀ.
+        """
+        R_lb = np.asarray(fix.R_pad_cam) @ self.R_bc.T
+        lever_l = R_lb @ self.lever_b
+        z_p = np.asarray(fix.p_pad_cam, dtype=float) - lever_l
+        J = np.zeros((6, 6))
+        J[0:3, 0:3] = skew(lever_l)
+        J[0:3, 3:6] = np.eye(3)
+        J[3:6, 0:3] = np.eye(3)
+        R = self.cfg.vision_cov_scale * (J @ np.asarray(fix.cov) @ J.T)  # R = J C Jᵀ
+        return z_p, 0.5 * (R + R.T)
+
+    def _vision_update_now(self, fix: VisionFix) -> bool:
+        x = self._x
+        z_p, R = self._vision_measurement(fix)
+        R_lb_vis = np.asarray(fix.R_pad_cam) @ self.R_bc.T
+        # Attitude residual y_θ = log(R_vis R̂_lbᵀ) ≈ θ_true − θ̂ (multiplicative, in the pad frame).
+        y = np.concatenate([z_p - x[self.P_], so3_log(R_lb_vis @ self._R_l_b(self._att).T)])
+        H = np.zeros((6, self.N))
+        H[0:3, self.P_] = np.eye(3)
+        H[3:6, self.TH_] = np.eye(3)
+        if self.cfg.vision_tilt_update:
+            nis, ok = self._kalman_update(y, R, H, self._gate6)
+        else:  # keep p and the yaw row only: R of the kept components is the sub-block of R
+            keep = [0, 1, 2, 5]
+            nis, ok = self._kalman_update(y[keep], R[np.ix_(keep, keep)], H[keep], self._gate4)
+        if not self._replaying:
+            self._last_vision_result = (nis, ok)
+        return ok
+
+    # ------------------------------------------------------------------ history and delayed fusion
+
+    def _record(self, kind: str, payload: object) -> None:
+        self._hist.append(_Record(self._t, self._x.copy(), self._kf.P.copy(), self._att, kind, payload))
+        self._hist_t.append(self._t)
+        horizon = self._t - self.cfg.history_s
+        if self._hist_t[0] < horizon - 0.25 * self.cfg.history_s:  # trim in chunks, not every step
+            k = bisect.bisect_left(self._hist_t, horizon)
+            del self._hist[:k]
+            del self._hist_t[:k]
+
+    def _apply(self, kind: str, payload: object) -> bool:
+        if kind == "gps":
+            return self._gps_update_now(payload)  # type: ignore[arg-type]
+        if kind == "vision":
+            return self._vision_update_now(payload)  # type: ignore[arg-type]
+        if kind == "vision_reset":
+            self._vision_reset(payload)  # type: ignore[arg-type]
+            return True
+        raise AssertionError(kind)
+
+    def _apply_new(self, kind: str, payload: object) -> tuple[bool, str]:
+        """Apply a new measurement; a vision fix that would extend a long rejection streak resets the filter.
+
+        Returns whether it was used and the event kind to record (a reset replays as a reset).
+        """
+        ok = self._apply(kind, payload)
+        n = self.cfg.reset_after_rejects
+        if kind == "vision" and not ok and n > 0 and self._reject_streak + 1 >= n:
+            self._vision_reset(payload)  # type: ignore[arg-type]
+            self._resets += 1
+            self._reject_streak = 0
+            self._mode = "gps"  # the accepted reset is a new hand-over (set by _set_vision_accepted)
+            return True, "vision_reset"
+        return ok, kind
+
+    def _vision_reset(self, fix: VisionFix) -> None:
+        """Take position and attitude correction from the fix, with its covariance, decorrelated from the rest;
+        the velocity keeps its value but gets the start-up uncertainty (it may be as wrong as the position was)."""
+        z_p, R = self._vision_measurement(fix)
+        R_lb_vis = np.asarray(fix.R_pad_cam) @ self.R_bc.T
+        x, P = self._x, self._kf.P.copy()
+        theta = so3_log(R_lb_vis @ (self._R_lw @ quat_to_dcm(self._att.q_wb)).T)  # exp([θ]×) R̂ = R_vis
+        # Without the vision tilt (see vision_tilt_update) only the yaw of θ comes from the fix.
+        meas = [0, 1, 2, 3, 4, 5] if self.cfg.vision_tilt_update else [0, 1, 2, 5]
+        states = np.array([0, 1, 2, 9, 10, 11])[meas]
+        x[self.P_] = z_p
+        x[states[3:]] = theta[np.array(meas[3:]) - 3]
+        reset = np.r_[states, 3:6]
+        P[reset, :] = 0.0
+        P[:, reset] = 0.0
+        P[np.ix_(states, states)] = R[np.ix_(meas, meas)]  # R is ordered [p, θ] like the measurement
+        P[self.V_, self.V_] = np.eye(3) * self.cfg.init_vel_sigma**2
+        self._kf.P = P
+
+    def _fuse_at(self, t_meas: float, kind: str, payload: object) -> bool:
+        """Fuse a measurement taken at ``t_meas``: rewind, update, re-propagate.
+
+        The measurement is applied to the record nearest in time (the last one among equal times), which places it
+        within half an IMU period of its true time. Later records are then recomputed by replaying their events
+        (IMU prediction, GPS and vision updates) on top of the corrected state, so the result equals that of a filter
+        that had the measurement on time.
+        """
+        ts = self._hist_t
+        if t_meas >= ts[-1]:
+            k = len(ts) - 1
+        else:
+            j = bisect.bisect_right(ts, t_meas)  # ts[j−1] ≤ t_meas < ts[j]
+            if j == 0:
+                if kind == "vision":
+                    self._last_vision_result = (math.nan, False)
+                return False  # older than the history: cannot be placed
+            k = j - 1 if (t_meas - ts[j - 1]) <= (ts[j] - t_meas) else bisect.bisect_right(ts, ts[j]) - 1
+        if k == len(ts) - 1:
+            ok, kind = self._apply_new(kind, payload)
+            self._record(kind, payload)
+            return ok
+        # Rewind to record k.
+        rec = self._hist[k]
+        t_now = self._t
+        self._x, self._kf.P, self._att, self._t = rec.x.copy(), rec.P.copy(), rec.att, rec.t
+        ok, kind = self._apply_new(kind, payload)
+        later = self._hist[k + 1 :]
+        del self._hist[k + 1 :]
+        del self._hist_t[k + 1 :]
+        self._hist.append(_Record(self._t, self._x.copy(), self._kf.P.copy(), self._att, kind, payload))
+        self._hist_t.append(self._t)
+        # Re-propagate: replay every later event on the corrected state.
+        self._replaying = True
+        try:
+            for r in later:
+                if r.kind == "imu":
+                    self._predict(r.payload, r.att)  # type: ignore[arg-type]
+                else:
+                    self._apply(r.kind, r.payload)
+                self._hist.append(_Record(self._t, self._x.copy(), self._kf.P.copy(), self._att, r.kind, r.payload))
+                self._hist_t.append(self._t)
+        finally:
+            self._replaying = False
+        assert abs(self._t - t_now) < 1e-12
+        return ok
+
+    # ------------------------------------------------------------------ mode bookkeeping
+
+    def _set_vision_accepted(self, t: float) -> None:
+        if self._mode != "vision":
+            self._mode = "vision"
+            self._handover_t = float(self._t)
+        self._t_last_vision = t if self._t_last_vision is None else max(self._t_last_vision, t)
+
+    def _check_timeout(self) -> None:
+        if (
+            self._mode == "vision"
+            and self._t_last_vision is not None
+            and self._t - self._t_last_vision > self.cfg.vision_timeout_s
+        ):
+            self._mode = "gps"

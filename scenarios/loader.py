@@ -1,0 +1,130 @@
+"""Load a scenario from a TOML path or a built-in name, with cross-field checks."""
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+
+from scenarios.errors import ConfigError
+from scenarios.model import Scenario
+from scenarios.schema import build
+from vehicle.airframe import airframe_names
+
+BUILTIN_DIR = Path(__file__).resolve().parent / "builtin"
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in scenarios."""
+    return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
+
+
+def builtin_descriptions() -> list[tuple[str, str]]:
+    """(name, description) of each built-in scenario."""
+    return [(n, load_scenario(n).scenario.description) for n in builtin_names()]
+
+
+def resolve(name_or_path: str) -> Path:
+    """The file of a built-in name or a path; `ConfigError` if neither exists."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise ConfigError(
+                f"no such scenario file. Give a TOML path that exists, or one of the built-ins: {', '.join(builtin_names())}.",
+                path=str(p),
+            )
+        return p
+    builtin = BUILTIN_DIR / f"{name_or_path}.toml"
+    if builtin.is_file():
+        return builtin
+    raise ConfigError(
+        f"'{name_or_path}' is neither a scenario file nor a built-in scenario. Built-ins: {', '.join(builtin_names())} "
+        "(list them with `landsim scenarios`)."
+    )
+
+
+def load_scenario(name_or_path: str, seed: int | None = None) -> Scenario:
+    """Parse, validate and return a scenario; ``seed`` overrides the file's seed."""
+    path = resolve(name_or_path)
+    src = str(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"is not valid TOML: {e}. Fix the syntax at that line.", path=src) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"cannot be read: {e}.", path=src) from None
+    if "source" in doc:
+        raise ConfigError("unknown key 'source' (it is set by landsim).", path=src, field="source")
+    if "scenario" not in doc:
+        raise ConfigError("is required but missing. Add a [scenario] table with at least `name = ...`.", path=src, field="scenario")
+    sc: Scenario = build(Scenario, doc, src, "")
+    if seed is not None:
+        sc = dataclasses.replace(sc, scenario=dataclasses.replace(sc.scenario, seed=seed))
+    sc = dataclasses.replace(sc, source=src)
+    check(sc)
+    return sc
+
+
+def check(sc: Scenario) -> None:
+    """Cross-field checks the per-field schema cannot make."""
+    src = sc.source
+    if sc.scenario.airframe not in airframe_names():
+        raise ConfigError(
+            f"unknown airframe '{sc.scenario.airframe}'. Known airframes: {', '.join(airframe_names())}.",
+            path=src,
+            field="scenario.airframe",
+        )
+    phys, imu = sc.rates.physics_hz, sc.imu.rate_hz
+    for fld, rate, base, base_name in (
+        ("imu.rate_hz", imu, phys, "rates.physics_hz"),
+        ("gps.rate_hz", sc.gps.rate_hz, imu, "imu.rate_hz"),
+        ("compass.rate_hz", sc.compass.rate_hz, imu, "imu.rate_hz"),
+        ("rates.outer_hz", sc.rates.outer_hz, imu, "imu.rate_hz"),
+        ("rates.guidance_hz", sc.rates.guidance_hz, imu, "imu.rate_hz"),
+        ("rates.log_hz", sc.rates.log_hz, imu, "imu.rate_hz"),
+    ):
+        ratio = base / rate
+        if rate > base or abs(ratio - round(ratio)) > 1e-9:
+            raise ConfigError(
+                f"{rate} Hz does not divide {base_name} = {base} Hz. The fixed-step scheduler runs every component on "
+                f"a whole number of ticks of the rate below it: pick a rate such that {base}/rate is an integer.",
+                path=src,
+                field=fld,
+            )
+    names = [p.name for p in sc.pads]
+    if len(set(names)) != len(names):
+        raise ConfigError("pad names must be unique.", path=src, field="pads.name")
+    targets = [p for p in sc.pads if p.target]
+    if sc.guidance.mode == "gps-landing" and len(targets) != 1:
+        raise ConfigError(
+            f"a landing needs exactly one pad with `target = true`; found {len(targets)}.", path=src, field="pads.target"
+        )
+    if sc.scenario.vehicle == "kinematic":
+        wps = sc.kinematic.waypoints
+        if not wps:
+            raise ConfigError("a kinematic vehicle needs at least one waypoint.", path=src, field="kinematic.waypoints")
+        ts = [w.t_s for w in wps]
+        if any(b <= a for a, b in zip(ts, ts[1:])):
+            raise ConfigError("waypoint times must increase strictly.", path=src, field="kinematic.waypoints.t_s")
+    for i, p in enumerate(sc.pads):
+        pad_file(sc, i)  # raises if missing
+
+
+def pad_file(sc: Scenario, i: int) -> Path:
+    """The pad TOML of pad ``i``: a built-in name or a path relative to the scenario file."""
+    from vision.pad import default_pad_path
+
+    pad = sc.pads[i]
+    builtin = default_pad_path().parent / f"{pad.file}.toml"
+    if builtin.is_file():
+        return builtin
+    p = Path(pad.file)
+    if not p.is_absolute():
+        p = Path(sc.source).parent / p
+    if not p.is_file():
+        raise ConfigError(
+            f"pad file '{pad.file}' not found (looked for the built-in pads and {p}). Give a built-in pad name "
+            f"(led_default, led_decoy) or a path relative to the scenario.",
+            path=sc.source,
+            field=f"pads[{i}].file",
+        )
+    return p

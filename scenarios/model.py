@@ -1,0 +1,110 @@
+"""The scenario: every setting of a trial, as typed frozen dataclasses (one per TOML section).
+
+Units are in the key names where the file is written by people (`position_m`, `yaw_deg`); the loader converts to SI
+radians where a component wants them. See docs/scenarios.md for the reference, generated from these classes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from estimator.ahrs import AhrsConfig
+from scenarios.schema import param
+from vehicle.jsbsim_vehicle import WindConfig
+from vehicle.sensors import CompassConfig, GpsConfig, ImuConfig
+
+
+@dataclass(frozen=True)
+class ScenarioMeta:
+    """[scenario]: what is flown, for how long, with which seed."""
+
+    name: str = param(doc="scenario name")
+    description: str = param("", doc="one line shown by `landsim scenarios`")
+    duration_s: float = param(120.0, lo=0.1, hi=3600.0, unit="s", doc="simulated time limit; a landing not finished by then is a timeout")
+    seed: int = param(0, lo=0, hi=2**63 - 1, doc="master seed; every component's generator derives from it")
+    airframe: str = param("quad_x", doc="airframe in vehicle/aircraft/ (`quad_x`, `hexa_x`)")
+    vehicle: Literal["jsbsim", "kinematic"] = param("jsbsim", doc="JSBSim flight dynamics, or a prescribed trajectory")
+    home_lat_deg: float = param(47.3977, lo=-85.0, hi=85.0, unit="deg", doc="geodetic latitude of the NED origin")
+    home_lon_deg: float = param(8.5456, lo=-180.0, hi=180.0, unit="deg", doc="geodetic longitude of the NED origin")
+
+
+@dataclass(frozen=True)
+class StartConfig:
+    """[start]: initial state (world NED, origin at home on the ground)."""
+
+    position_m: tuple[float, float, float] = param((0.0, 0.0, 0.0), lo=-5000.0, hi=5000.0, unit="m", doc="NED position; z = −height")
+    velocity_mps: tuple[float, float, float] = param((0.0, 0.0, 0.0), lo=-30.0, hi=30.0, unit="m/s", doc="NED velocity")
+    yaw_deg: float = param(0.0, lo=-360.0, hi=360.0, unit="deg", doc="heading")
+
+
+@dataclass(frozen=True)
+class PadConfig:
+    """[[pads]]: one landing pad placed in the world."""
+
+    name: str = param(doc="unique pad name")
+    file: str = param("led_default", doc="built-in pad (`led_default`, `led_decoy`) or a pad TOML path relative to the scenario")
+    position_m: tuple[float, float] = param((0.0, 0.0), lo=-5000.0, hi=5000.0, unit="m", doc="surveyed centre, north and east")
+    yaw_deg: float = param(0.0, lo=-360.0, hi=360.0, unit="deg", doc="pad heading (its x axis from north)")
+    target: bool = param(False, doc="the pad to land on; exactly one pad is the target")
+
+
+@dataclass(frozen=True)
+class RatesConfig:
+    """[rates]: the fixed-step scheduler. The IMU rate divides the physics rate; every other rate divides the IMU rate."""
+
+    physics_hz: float = param(400.0, lo=50.0, hi=2000.0, unit="Hz", doc="JSBSim integration rate")
+    outer_hz: float = param(50.0, lo=5.0, hi=500.0, unit="Hz", doc="position and velocity loops and navigation")
+    guidance_hz: float = param(10.0, lo=1.0, hi=200.0, unit="Hz", doc="guidance state machine")
+    log_hz: float = param(25.0, lo=1.0, hi=500.0, unit="Hz", doc="truth and estimate traces (scoring, plots, recording)")
+
+
+@dataclass(frozen=True)
+class GuidanceConfig:
+    """[guidance]: the mission and its thresholds."""
+
+    mode: Literal["gps-landing", "hold"] = param("gps-landing", doc="GPS-only landing (ArUco paper baseline) or hold position")
+    cruise_height_m: float = param(20.0, lo=1.0, hi=500.0, unit="m", doc="approach height above ground")
+    cruise_speed_mps: float = param(4.0, lo=0.1, hi=15.0, unit="m/s", doc="approach speed")
+    arrive_radius_m: float = param(0.5, lo=0.05, hi=20.0, unit="m", doc="horizontal distance that counts as over the pad")
+    settle_s: float = param(2.0, lo=0.0, hi=60.0, unit="s", doc="hover over the pad before descending")
+    descent_rate_mps: float = param(1.0, lo=0.1, hi=3.0, unit="m/s", doc="descent speed to touchdown")
+    land_detect_s: float = param(1.0, lo=0.1, hi=10.0, unit="s", doc="time the land detector must hold before disarming")
+
+
+@dataclass(frozen=True)
+class WaypointConfig:
+    """[[kinematic.waypoints]]: a timed pose of the prescribed trajectory."""
+
+    t_s: float = param(lo=0.0, hi=3600.0, unit="s", doc="time")
+    position_m: tuple[float, float, float] = param(lo=-5000.0, hi=5000.0, unit="m", doc="NED position")
+    rpy_deg: tuple[float, float, float] = param((0.0, 0.0, 0.0), lo=-360.0, hi=360.0, unit="deg", doc="roll, pitch, yaw held from here")
+
+
+@dataclass(frozen=True)
+class KinematicConfig:
+    """[kinematic]: the prescribed trajectory of `vehicle = "kinematic"`."""
+
+    waypoints: list[WaypointConfig] = param([], doc="timed waypoints, times increasing")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole trial. `source` is the file it came from (for messages)."""
+
+    scenario: ScenarioMeta
+    start: StartConfig = field(default_factory=StartConfig)
+    pads: list[PadConfig] = field(default_factory=list)
+    rates: RatesConfig = field(default_factory=RatesConfig)
+    imu: ImuConfig = field(default_factory=ImuConfig)
+    gps: GpsConfig = field(default_factory=GpsConfig)
+    compass: CompassConfig = field(default_factory=CompassConfig)
+    ahrs: AhrsConfig = field(default_factory=AhrsConfig)
+    wind: WindConfig = field(default_factory=WindConfig)
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    kinematic: KinematicConfig = field(default_factory=KinematicConfig)
+    source: str = "<memory>"
+
+    @property
+    def target_pad(self) -> PadConfig | None:
+        """The pad to land on, if any."""
+        return next((p for p in self.pads if p.target), None)

@@ -1,0 +1,142 @@
+"""Typed TOML → frozen-dataclass conversion with strict validation.
+
+Every config section is a frozen dataclass whose fields carry their range and unit (`param`). `build` turns a TOML
+table into that dataclass and raises `ConfigError` naming the file, the dotted field, the problem and the fix for:
+unknown keys, missing required keys, wrong types, wrong array lengths, values out of range and unknown choices.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import types
+import typing
+from typing import Any, Literal, get_args, get_origin, get_type_hints
+
+from scenarios.errors import ConfigError
+
+
+def param(default: Any = dataclasses.MISSING, *, lo: float | None = None, hi: float | None = None, unit: str = "", doc: str = "") -> Any:
+    """A dataclass field with a validated range [lo, hi], a unit and a one-line description."""
+    meta = {"lo": lo, "hi": hi, "unit": unit, "doc": doc}
+    if isinstance(default, (list, dict)):
+        return dataclasses.field(default_factory=lambda: default, metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def build(cls: type, table: Any, path: str, prefix: str) -> Any:
+    """Instantiate dataclass ``cls`` from TOML ``table``; ``prefix`` is the dotted name of the table in the file."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"must be a table ([{prefix}]), got {_tname(table)}.", path=path, field=prefix)
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in table:
+        if key not in fields:
+            close = difflib.get_close_matches(key, fields, n=1)
+            hint = f" Did you mean '{close[0]}'?" if close else ""
+            raise ConfigError(
+                f"unknown key.{hint} Known keys here: {', '.join(fields)}.", path=path, field=_join(prefix, key)
+            )
+    kwargs = {}
+    for name, f in fields.items():
+        dotted = _join(prefix, name)
+        if name not in table:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:  # type: ignore[misc]
+                raise ConfigError(f"is required but missing. Add `{name} = ...` to [{prefix}].", path=path, field=dotted)
+            continue
+        kwargs[name] = _convert(hints[name], table[name], path, dotted, f.metadata)
+    return cls(**kwargs)
+
+
+def describe(cls: type, prefix: str) -> list[tuple[str, str, str, str]]:
+    """(dotted key, type, default, doc with unit and range) for each field: the reference in docs/scenarios.md."""
+    rows = []
+    hints = get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        default = "required" if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING else (
+            repr(f.default) if f.default is not dataclasses.MISSING else repr(f.default_factory())  # type: ignore[misc]
+        )
+        m = f.metadata
+        rng = ""
+        if m.get("lo") is not None or m.get("hi") is not None:
+            rng = f" [{m.get('lo', '')} … {m.get('hi', '')}]"
+        unit = f" ({m['unit']})" if m.get("unit") else ""
+        rows.append((_join(prefix, f.name), _type_text(hints[f.name]), default, f"{m.get('doc', '')}{unit}{rng}"))
+    return rows
+
+
+def _convert(tp: Any, value: Any, path: str, dotted: str, meta: Any) -> Any:
+    origin = get_origin(tp)
+    if origin is Literal:
+        choices = get_args(tp)
+        if value not in choices:
+            raise ConfigError(
+                f"must be one of {', '.join(repr(c) for c in choices)}, got {value!r}.", path=path, field=dotted
+            )
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in get_args(tp) if a is not type(None)]
+        return _convert(args[0], value, path, dotted, meta)
+    if origin is tuple:
+        args = get_args(tp)
+        n = len(args)
+        if not isinstance(value, list) or len(value) != n:
+            raise ConfigError(f"must be an array of {n} numbers, got {value!r}.", path=path, field=dotted)
+        return tuple(_convert(args[i], v, path, f"{dotted}[{i}]", meta) for i, v in enumerate(value))
+    if origin is list:
+        (item,) = get_args(tp)
+        if not isinstance(value, list):
+            raise ConfigError(f"must be an array, got {_tname(value)}.", path=path, field=dotted)
+        return [_convert(item, v, path, f"{dotted}[{i}]", meta) for i, v in enumerate(value)]
+    if dataclasses.is_dataclass(tp):
+        return build(tp, value, path, dotted)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"must be true or false, got {value!r}.", path=path, field=dotted)
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"must be an integer, got {value!r}.", path=path, field=dotted)
+        _check_range(value, path, dotted, meta)
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigError(f"must be a finite number, got {value!r}.", path=path, field=dotted)
+        _check_range(float(value), path, dotted, meta)
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"must be a string, got {value!r}.", path=path, field=dotted)
+        return value
+    raise TypeError(f"schema has an unsupported type {tp!r} at {dotted}")  # a bug in landsim, not in the input
+
+
+def _check_range(value: float, path: str, dotted: str, meta: Any) -> None:
+    lo, hi, unit = meta.get("lo"), meta.get("hi"), meta.get("unit", "")
+    u = f" {unit}" if unit else ""
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        bounds = f"from {lo} to {hi}" if lo is not None and hi is not None else (f"at least {lo}" if lo is not None else f"at most {hi}")
+        raise ConfigError(f"is out of range: {value}{u}; it must be {bounds}{u}.", path=path, field=dotted)
+
+
+def _join(prefix: str, key: str) -> str:
+    return f"{prefix}.{key}" if prefix else key
+
+
+def _tname(v: Any) -> str:
+    return {dict: "a table", list: "an array", str: "a string", bool: "a boolean", int: "an integer", float: "a number"}.get(
+        type(v), type(v).__name__
+    )
+
+
+def _type_text(tp: Any) -> str:
+    origin = get_origin(tp)
+    if origin is Literal:
+        return " | ".join(repr(a) for a in get_args(tp))
+    if origin is tuple:
+        return f"[{', '.join(_type_text(a) for a in get_args(tp))}]"
+    if origin is list:
+        return f"array of {_type_text(get_args(tp)[0])}"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_text(a) for a in get_args(tp))
+    return getattr(tp, "__name__", str(tp))

@@ -1,0 +1,114 @@
+"""`landsim bench`: speed and accuracy targets, measured side by side in one process.
+
+Every figure that is compared with another is measured in the same run, interleaved where it matters, because the
+machine is shared and noisy: the ratios are what to read.
+"""
+from __future__ import annotations
+
+import cProfile
+import pstats
+import time
+from dataclasses import asdict, dataclass
+
+from scenarios.loader import load_scenario
+from sim.loop import Trial
+from vehicle.airframe import hover_command
+from vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
+
+
+@dataclass(frozen=True)
+class BenchRow:
+    """One measured figure, with its target when it has one."""
+
+    section: str
+    name: str
+    value: float
+    unit: str
+    target: str | None = None
+    ok: bool | None = None
+
+
+def bare_jsbsim_rtf(airframe: str, physics_hz: float, sim_seconds: float, wind=None) -> float:  # noqa: ANN001
+    """Real-time factor of JSBSim alone stepping the airframe at the physics rate with hover commands."""
+    kw = {"wind": wind} if wind is not None else {}
+    v = JsbsimVehicle(airframe, 1.0 / physics_hz, InitialState((0.0, 0.0, -20.0)), **kw)
+    v.set_rotor_commands([hover_command(v.airframe, v.gravity)] * v.airframe.n_rotors)
+    n = int(sim_seconds * physics_hz)
+    step = v.step
+    t0 = time.perf_counter()
+    for _ in range(n):
+        step()
+    return sim_seconds / (time.perf_counter() - t0)
+
+
+def trial_rtf(scenario: str) -> tuple[float, float]:
+    """(real-time factor, simulated seconds) of a whole trial, construction excluded."""
+    tr = Trial(load_scenario(scenario))
+    t0 = time.perf_counter()
+    res = tr.run()
+    wall = time.perf_counter() - t0
+    return res.summary.sim_time_s / wall, res.summary.sim_time_s
+
+
+def bench_core(repeats: int = 3) -> list[BenchRow]:
+    """Bare JSBSim against the whole `gps-landing` trial, interleaved `repeats` times; best of each."""
+    sc = load_scenario("gps-landing")
+    bare, full = [], []
+    for _ in range(repeats):
+        bare.append(bare_jsbsim_rtf(sc.scenario.airframe, sc.rates.physics_hz, 20.0, sc.wind))
+        full.append(trial_rtf("gps-landing")[0])
+    b, f = max(bare), max(full)
+    return [
+        BenchRow("core", "bare JSBSim stepping (gps-landing airframe and wind)", b, "× real time"),
+        BenchRow("core", "whole gps-landing trial", f, "× real time", "≥ 100", f >= 100.0),
+        BenchRow("core", "trial / bare JSBSim", f / b, "ratio", "≥ 0.40", f / b >= 0.40),
+    ]
+
+
+def profile_core(top: int = 12) -> str:
+    """A cProfile breakdown of one gps-landing trial (for the closing note), as text."""
+    tr = Trial(load_scenario("gps-landing"))
+    prof = cProfile.Profile()
+    prof.runcall(tr.run)
+    import io
+
+    out = io.StringIO()
+    pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(top)
+    return out.getvalue()
+
+
+def rows_to_json(rows: list[BenchRow]) -> list[dict]:
+    """JSON-ready rows."""
+    return [asdict(r) for r in rows]
+
+
+def run_all(quick: bool = False) -> list[BenchRow]:
+    """Every benchmark section, in one process."""
+    rows = bench_core(repeats=1 if quick else 3)
+    try:
+        from vision.bench import bench_frontend
+    except ImportError:  # vision front-end not installed in this checkout
+        bench_frontend = None
+    if bench_frontend is not None:
+        rows += [BenchRow(**asdict(r)) for r in bench_frontend(quick=quick)]
+    try:
+        from vision.bench_pose import bench_pose
+    except ImportError:
+        bench_pose = None
+    if bench_pose is not None:
+        rows += [BenchRow(**asdict(r)) for r in bench_pose(quick=quick)]
+    return rows
+
+
+def print_rows(rows: list[BenchRow]) -> None:
+    """A table of the rows, grouped by section."""
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title="landsim bench (figures measured side by side in this run)")
+    for col in ("section", "figure", "value", "unit", "target", "ok"):
+        t.add_column(col, justify="right" if col == "value" else "left")
+    for r in rows:
+        ok = "" if r.ok is None else ("[green]yes[/]" if r.ok else "[red]no[/]")
+        t.add_row(r.section, r.name, f"{r.value:.4g}", r.unit, r.target or "", ok)
+    Console().print(t)

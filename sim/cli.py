@@ -1,0 +1,253 @@
+"""`landsim`: the command line.
+
+Exit status: 0 when the command ran (whatever a trial's outcome), 2 for bad input (a clear message, never a
+traceback), 1 for an internal fault (the traceback goes to stderr and, for `run`, to DIR/error.log), 130 on Ctrl-C.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import traceback
+from pathlib import Path
+
+from scenarios.errors import ConfigError
+
+EXIT_OK, EXIT_FAULT, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the house message format; it already exits 2 on bad arguments."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_BAD_INPUT, f"landsim: error: {message}. See `{self.prog} --help`.\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="landsim",
+        description="Closed-loop simulator for precision landing of multirotors on marked landing pads.",
+        epilog="Run `landsim COMMAND --help` for a command's options. Docs: README.md and docs/.",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+
+    r = sub.add_parser("run", help="fly one trial and write DIR/summary.json (and DIR/trial.rrd)",
+                       description="Fly one trial of a scenario and write its summary, recording and plots.")
+    r.add_argument("scenario", metavar="SCENARIO", help="a scenario TOML path or a built-in name (see `landsim scenarios`)")
+    r.add_argument("--seed", type=_nonneg_int, help="override the scenario's seed")
+    r.add_argument("--out", type=Path, metavar="DIR", help="output directory (default: runs/<scenario>-seed<N>)")
+    r.add_argument("--no-rrd", action="store_true", help="do not write DIR/trial.rrd")
+    r.add_argument("--viewer", action="store_true", help="stream the trial live to a spawned Rerun viewer")
+    r.add_argument("--plots", action="store_true", help="write PNG plots to DIR")
+    r.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
+
+    sub.add_parser("scenarios", help="list the built-in scenarios, one line each",
+                   description="List the built-in scenarios.")
+
+    t = sub.add_parser("tune", help="design and print each control loop's gains, margins and step metrics",
+                       description="Design the cascaded controller's gains on the linearised hover model (python-control) "
+                       "and print each loop's gains, gain and phase margins and closed-loop step metrics.")
+    t.add_argument("airframe", metavar="AIRFRAME", help="airframe name (quad_x, hexa_x)")
+    t.add_argument("--rate", type=float, default=200.0, help="inner-loop (IMU) rate in Hz (default 200)")
+
+    b = sub.add_parser("bench", help="speed and accuracy benchmarks, measured side by side",
+                       description="Run the benchmarks: bare JSBSim against the whole gps-landing trial, and the "
+                       "sections of the other subsystems. Prints each figure with its target.")
+    b.add_argument("--json", type=Path, metavar="PATH", help="also write the rows as JSON to PATH")
+    b.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run; figures are noisier)")
+    b.add_argument("--profile", action="store_true", help="print a cProfile breakdown of one gps-landing trial")
+
+    rp = sub.add_parser("reproduce", help="reproduce a paper's study (led-paper)",
+                        description="Reproduce the LED paper's simulation study in kinematic mode and write a report.")
+    rp.add_argument("study", choices=["led-paper"], help="the study")
+    rp.add_argument("--out", type=Path, default=Path("runs/led-paper"), metavar="DIR", help="output directory")
+    rp.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the noise (default 0)")
+    rp.add_argument("--frames", type=_pos_int, default=500, help="noisy frames per slant range (default 500)")
+
+    rv = sub.add_parser("replay", help="open a recording (.rrd) in the Rerun viewer",
+                        description="Open a trial recording in the Rerun viewer.")
+    rv.add_argument("file", type=Path, metavar="FILE", help="an .rrd file written by `landsim run`")
+    return p
+
+
+def _nonneg_int(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got '{s}'") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {v}")
+    return v
+
+
+def _pos_int(s: str) -> int:
+    v = _nonneg_int(s)
+    if v == 0:
+        raise argparse.ArgumentTypeError("must be at least 1")
+    return v
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `landsim` command."""
+    args = _parser().parse_args(argv)
+    try:
+        return {
+            "run": _cmd_run,
+            "scenarios": _cmd_scenarios,
+            "tune": _cmd_tune,
+            "bench": _cmd_bench,
+            "reproduce": _cmd_reproduce,
+            "replay": _cmd_replay,
+        }[args.command](args)
+    except ConfigError as e:
+        print(f"landsim: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("landsim: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+# -- run ---------------------------------------------------------------------------------------------------------------
+def _cmd_run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from scenarios.loader import load_scenario
+
+    sc = load_scenario(args.scenario, seed=args.seed)  # ConfigError → status 2, before anything is written
+    out: Path = args.out or Path("runs") / f"{sc.scenario.name}-seed{sc.scenario.seed}"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"cannot create the output directory: {e.strerror}. Pass a writable --out DIR.", path=str(out)) from None
+    console = Console(stderr=True)
+    show = not args.quiet and console.is_terminal
+    try:
+        result = _fly(sc, out, args, console, show)
+    except KeyboardInterrupt:
+        console.print(f"[yellow]interrupted[/]; the recording so far is in {out}")
+        return EXIT_INTERRUPTED
+    except ConfigError:
+        raise
+    except Exception:
+        tb = traceback.format_exc()
+        (out / "error.log").write_text(tb)
+        print(tb, file=sys.stderr)
+        print(f"landsim: internal fault while flying '{sc.scenario.name}'; traceback in {out / 'error.log'}", file=sys.stderr)
+        return EXIT_FAULT
+    summary = result.summary.to_dict()
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if args.plots:
+        from sim.outputs import write_trial_plots
+
+        write_trial_plots(out, sc, result)
+    if not args.quiet:
+        _print_summary(summary, out)
+    return EXIT_OK
+
+
+def _fly(sc, out: Path, args: argparse.Namespace, console, show: bool):  # noqa: ANN001, ANN202
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from sim.loop import Trial
+    from sim.outputs import open_recorder
+
+    with open_recorder(sc, out, rrd=not args.no_rrd, viewer=args.viewer) as rec:
+        trial = Trial(sc, rec)
+        if not show:
+            return trial.run()
+        with Progress(TextColumn(f"[bold]{sc.scenario.name}[/] seed {sc.scenario.seed}"), BarColumn(),
+                      TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"), TimeElapsedColumn(),
+                      console=console, transient=True) as prog:
+            task = prog.add_task("fly", total=sc.scenario.duration_s)
+            return trial.run(lambda t, _total: prog.update(task, completed=t))
+
+
+def _print_summary(s: dict, out: Path) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    def f(v, unit="", nd=3):  # noqa: ANN001, ANN202
+        return "—" if v is None else (f"{v:.{nd}f}{unit}" if isinstance(v, float) else str(v))
+
+    t = Table(title=f"{s['scenario']} (seed {s['seed']}, {s['airframe']})", show_header=False)
+    t.add_row("outcome", f"[bold]{s['outcome']}[/]")
+    t.add_row("touchdown error", f(s["touchdown_error_m"], " m"))
+    t.add_row("touchdown speed", f(s["touchdown_speed_mps"], " m/s"))
+    t.add_row("landed pad / target", f"{f(s['landed_pad'])} / {f(s['target_pad'])}")
+    t.add_row("landing time", f(s["landing_time_s"], " s", 1))
+    if s.get("hold_error_max_m") is not None:
+        t.add_row("hold error max", f(s["hold_error_max_m"], " m"))
+    t.add_row("sim time", f(s["sim_time_s"], " s", 1))
+    t.add_row("wall time", f(s["wall_time_s"], " s", 2))
+    t.add_row("real-time factor", f(s["realtime_factor"], "×", 0))
+    for tr in s["transitions"][1:]:
+        t.add_row(f"t = {tr['t']:.1f} s", f"{tr['from']} → {tr['to']}: {tr['reason']}")
+    t.add_row("written", str(out))
+    Console().print(t)
+
+
+# -- other commands ------------------------------------------------------------------------------------------------------
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from scenarios.loader import builtin_descriptions
+
+    rows = builtin_descriptions()
+    w = max(len(n) for n, _ in rows)
+    for name, desc in rows:
+        print(f"{name:<{w}}  {desc}")
+    return EXIT_OK
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from vehicle.airframe import load_airframe
+    from vehicle.tuning import design_gains
+
+    load_airframe(args.airframe)  # ConfigError for an unknown name
+    if not 50.0 <= args.rate <= 2000.0:
+        raise ConfigError(f"--rate must be from 50 to 2000 Hz, got {args.rate}.", field="--rate")
+    d = design_gains(args.airframe, args.rate)
+    t = Table(title=f"{args.airframe}: loop-shaping design at {args.rate:g} Hz (targets GM ≥ 6 dB, PM ≥ 45°)")
+    for col in ("loop", "Kp", "Ki", "ω_c rad/s", "GM dB", "PM °", "rise s", "overshoot %", "settle s"):
+        t.add_column(col, justify="right" if col != "loop" else "left")
+    for lp in d.loops:
+        ok = lp.gain_margin_db >= 6 and lp.phase_margin_deg >= 45
+        t.add_row(lp.name, f"{lp.kp:.3f}", f"{lp.ki:.3f}", f"{lp.crossover:.2f}", f"{lp.gain_margin_db:.1f}",
+                  f"{'' if ok else '[red]'}{lp.phase_margin_deg:.1f}", f"{lp.rise_time_s:.2f}", f"{lp.overshoot_pct:.1f}",
+                  f"{lp.settling_time_s:.2f}")
+    Console().print(t)
+    return EXIT_OK
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from sim.bench import print_rows, profile_core, run_all, rows_to_json
+
+    rows = run_all(quick=args.quick)
+    print_rows(rows)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(rows_to_json(rows), indent=2) + "\n")
+    if args.profile:
+        print(profile_core())
+    return EXIT_OK
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from vision.reproduce import run_led_paper
+
+    report = run_led_paper(args.out, seed=args.seed, frames_per_range=args.frames,
+                           progress=lambda msg, frac: print(f"[{frac:4.0%}] {msg}", file=sys.stderr))
+    print(f"wrote {args.out / 'report.md'} and {args.out / 'report.json'}")
+    return EXIT_OK if report is not None else EXIT_FAULT
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from sim.recording import replay
+
+    return replay(args.file)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

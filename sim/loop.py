@@ -1,0 +1,229 @@
+"""The multi-rate closed loop: the one place where the stages are wired together.
+
+A fixed-step scheduler with an explicit integer clock: IMU tick j is time j/imu_rate; the physics runs a whole number
+of steps per IMU tick and every other component runs every `imu_rate / rate` ticks. Data flows one way each tick:
+
+    scenario → vehicle (truth) → sensors → estimators → guidance → control → vehicle
+
+THE TRUTH BOUNDARY. `truth_*` values come from the vehicle and go only to the sensors (which add their errors),
+to scoring and to logging. The estimators, guidance and control see only `ImuSample`, `GpsSample`, `HeadingSample`
+and the estimates built from them.
+"""
+from __future__ import annotations
+
+import math
+import time
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimator.ahrs import Ahrs
+from estimator.gps_nav import GpsNav, GpsNavConfig
+from guidance.state_machine import GpsLandingGuidance, GuidanceInput, HoldGuidance, Phase, StateMachine
+from scenarios.model import Scenario
+from sim.scoring import Scorer, Summary
+from vehicle.flight_control import FlightController, Limits
+from vehicle.frames import quat_to_euler
+from vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
+from vehicle.kinematic import KinematicVehicle, Waypoint
+from vehicle.sensors import Compass, Gps, Imu
+from vehicle.tuning import design_gains
+
+
+def component_rng(seed: int, name: str) -> np.random.Generator:
+    """The generator of one component: seeded from the scenario seed and the component's name, so adding a
+    component never changes another's stream."""
+    return np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(name.encode())]))
+
+
+class Trace:
+    """Columns sampled at the log rate (SI units), stored as one preallocated row-major array so that a log row is a
+    single numpy assignment. Column views: t, p_true, v_true, q_true, p_est, v_est, q_est, rotor_cmd, wind."""
+
+    def __init__(self, rows: int, n_rotors: int) -> None:
+        widths = {"t": 1, "p_true": 3, "v_true": 3, "q_true": 4, "p_est": 3, "v_est": 3, "q_est": 4, "rotor_cmd": n_rotors, "wind": 3}
+        self._slices: dict[str, slice | int] = {}
+        c = 0
+        for name, w in widths.items():
+            self._slices[name] = c if w == 1 else slice(c, c + w)
+            c += w
+        self.data = np.full((rows, c), np.nan)
+        self.phase: list[str] = []
+        self.n = 0
+
+    def append(self, row: list[float], phase: str) -> None:
+        """Add one row (in column order) unless the buffer is full."""
+        if self.n < len(self.data):
+            self.data[self.n] = row
+            self.phase.append(phase)
+            self.n += 1
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        sl = self.__dict__["_slices"].get(name)
+        if sl is None:
+            raise AttributeError(name)
+        return self.__dict__["data"][: self.__dict__["n"], sl]
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """What a trial returns: the summary, the trace and the guidance transitions."""
+
+    summary: Summary
+    trace: Trace
+    guidance: StateMachine
+
+
+ProgressFn = Callable[[float, float], None]
+
+
+class Trial:
+    """One closed-loop trial of a scenario, built from its settings.
+
+    Args:
+        sc: the validated scenario.
+        recorder: optional `sim.recording.TrialRecorder`-like sink, fed at the log rate.
+    """
+
+    def __init__(self, sc: Scenario, recorder=None) -> None:  # noqa: ANN001 (recorder is duck-typed)
+        self.sc = sc
+        self.recorder = recorder
+        seed = sc.scenario.seed
+        r = sc.rates
+        self.dt = 1.0 / r.physics_hz
+        start = sc.start
+        yaw0 = math.radians(start.yaw_deg)
+        if sc.scenario.vehicle == "kinematic":
+            wps = [Waypoint(w.t_s, w.position_m, tuple(math.radians(a) for a in w.rpy_deg)) for w in sc.kinematic.waypoints]
+            self.vehicle = KinematicVehicle(wps, self.dt)
+        else:
+            self.vehicle = JsbsimVehicle(
+                sc.scenario.airframe, self.dt, InitialState(start.position_m, start.velocity_mps, yaw0), sc.wind,
+                seed=int(component_rng(seed, "turbulence").integers(1, 2**31 - 1)),
+                home_lat_deg=sc.scenario.home_lat_deg, home_lon_deg=sc.scenario.home_lon_deg,
+            )
+        g = self.vehicle.gravity
+        # Sensors: the truth boundary. Each has its own generator.
+        self.imu = Imu(sc.imu, component_rng(seed, "imu"))
+        self.gps = Gps(sc.gps, component_rng(seed, "gps"))
+        self.compass = Compass(sc.compass, component_rng(seed, "compass"))
+        # Onboard estimators, initialised from the first sensor samples as an autopilot does before take-off.
+        truth0 = self.vehicle.state()
+        f0, w0 = self.vehicle.imu_truth()
+        imu0 = self.imu.sample(0.0, f0, w0)
+        fix0 = self.gps.sample(truth0)
+        head0 = self.compass.sample(0.0, quat_to_euler(truth0.q_wb)[2])
+        self.ahrs = Ahrs(sc.ahrs, (sc.imu.accel_noise, sc.imu.gyro_noise), sc.compass.noise, gravity=g)
+        self.ahrs.initialise(imu0.f_b, head0.yaw)
+        self.nav = GpsNav(GpsNavConfig(gps_pos_sigma=math.hypot(sc.gps.noise_h, 0.1), gps_alt_sigma=sc.gps.noise_v,
+                                       gps_vel_sigma=max(sc.gps.vel_noise, 0.02)), g, fix0.p_w, fix0.v_w)
+        # Control and guidance.
+        af = self.vehicle.airframe if isinstance(self.vehicle, JsbsimVehicle) else None
+        from vehicle.airframe import load_airframe
+
+        af = af or load_airframe(sc.scenario.airframe)
+        design = design_gains(sc.scenario.airframe, sc.imu.rate_hz)
+        self.controller = FlightController(af, design.gains, Limits(), g)
+        pad = sc.target_pad
+        p_est0 = tuple(fix0.p_w.tolist())
+        if sc.guidance.mode == "hold":
+            self.guidance: StateMachine = HoldGuidance(tuple(start.position_m), yaw0)
+        else:
+            assert pad is not None
+            self.guidance = GpsLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0, p_est0)
+        self.scorer = Scorer(sc, af)
+        self.n_rotors = af.n_rotors
+
+    def run(self, progress: ProgressFn | None = None) -> TrialResult:
+        """Fly until guidance is done (plus one second) or the duration runs out.
+
+        The clock is the IMU tick j (time j/imu_rate): every other rate divides the IMU rate, and the physics runs
+        `physics_hz / imu_rate` steps per IMU tick.
+        """
+        sc, r = self.sc, self.sc.rates
+        imu_hz = sc.imu.rate_hz
+        n_sub = round(r.physics_hz / imu_hz)
+        m_gps = round(imu_hz / sc.gps.rate_hz)
+        m_compass = round(imu_hz / sc.compass.rate_hz)
+        m_outer = round(imu_hz / r.outer_hz)
+        m_guid = round(imu_hz / r.guidance_hz)
+        m_log = round(imu_hz / r.log_hz)
+        j_end = round(sc.scenario.duration_s * imu_hz)
+        dt_imu, dt_outer = 1.0 / imu_hz, m_outer / imu_hz
+        trace = Trace(j_end // m_log + 2, self.n_rotors)
+        vehicle, imu, gps, compass, ahrs, nav = self.vehicle, self.imu, self.gps, self.compass, self.ahrs, self.nav
+        ctrl, guid, scorer = self.controller, self.guidance, self.scorer
+        step, imu_truth, set_rotors = vehicle.step, vehicle.imu_truth, vehicle.set_rotor_commands
+        fx = fy = fz = 0.0
+        sp = guid.step(GuidanceInput(0.0, tuple(nav.p), tuple(nav.v), 1.0))
+        rotor = [0.0] * self.n_rotors
+        n_trans = len(guid.transitions)
+        wall0 = time.perf_counter()
+        j = 0
+        try:
+            while j < j_end:
+                t = j * dt_imu
+                # --- truth → sensors: the boundary ---
+                f_true, w_true = imu_truth()
+                s = imu.sample(t, f_true, w_true)
+                if j % m_compass == 0:
+                    ahrs.update_heading(compass.sample(t, vehicle.true_yaw()).yaw)
+                # --- estimators: onboard signals only from here on ---
+                fb = s.f_b
+                ahrs.update_imu(t, s.omega_b, dt_imu)
+                fx, fy, fz = fx + fb[0], fy + fb[1], fz + fb[2]
+                if j % m_gps == 0 and j > 0:
+                    nav.update_gps(gps.sample(vehicle.state()))
+                if j % m_outer == 0:
+                    f_mean = (fx / m_outer, fy / m_outer, fz / m_outer)
+                    fx = fy = fz = 0.0
+                    ahrs.correct(f_mean, dt_outer)
+                    nav.predict(t, f_mean, ahrs.q_wb, dt_outer)
+                    # --- guidance ---
+                    if j % m_guid == 0:
+                        sp = guid.step(GuidanceInput(t, tuple(nav.p), tuple(nav.v), ctrl.thrust_ratio))
+                        if len(guid.transitions) > n_trans:
+                            self._log_transitions(guid, n_trans)
+                            n_trans = len(guid.transitions)
+                            if guid.done:
+                                j_end = min(j_end, j + round(imu_hz))
+                    # --- control: outer loops ---
+                    ctrl.update_outer(nav.p, nav.v, ahrs.q_wb, sp, dt_outer)
+                # --- control: inner loops → vehicle ---
+                rotor = ctrl.update_inner(ahrs.q_wb, ahrs.omega_b, dt_imu)
+                set_rotors(rotor)
+                # --- scoring and logging: truth ---
+                scorer.check_contact(t, vehicle)
+                if j % m_log == 0:
+                    self._log(trace, t, rotor)
+                    if progress is not None:
+                        progress(t, sc.scenario.duration_s)
+                for _ in range(n_sub):
+                    step()
+                j += 1
+        finally:
+            wall = time.perf_counter() - wall0
+            self._log(trace, j * dt_imu, rotor)
+        summary = scorer.summary(guid, j * dt_imu, wall, trace)
+        return TrialResult(summary, trace, guid)
+
+    def _log(self, trace: Trace, t: float, rotor: list[float]) -> None:
+        """One row of truth and estimates (truth for scoring and logging only)."""
+        v = self.vehicle
+        trace.append([t, *v.truth_row(), *self.nav.p, *self.nav.v, *self.ahrs.q_wb, *rotor, *v.wind_row()], self.guidance.phase)
+
+    def _log_transitions(self, guid: StateMachine, start: int) -> None:
+        if self.recorder is None:
+            return
+        for tr in guid.transitions[start:]:
+            self.recorder.log_event(tr.t, f"{tr.src} → {tr.dst}: {tr.reason}")
+
+
+def run_trial(sc: Scenario, progress: ProgressFn | None = None, recorder=None) -> TrialResult:  # noqa: ANN001
+    """Build and fly one trial."""
+    return Trial(sc, recorder).run(progress)
+
+
+__all__ = ["Trial", "TrialResult", "Trace", "run_trial", "component_rng", "Phase"]

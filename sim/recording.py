@@ -1,0 +1,1162 @@
+"""Rerun recording of one trial (issue 5): 3-D world, camera view, time series and a text log in one ``.rrd``.
+
+The closed loop calls a :class:`TrialRecorder` at the control rate (``log_vehicle``, ``log_scalars``,
+``log_rotors``), at the camera rate (``log_camera_frame``) and on state transitions (``log_event``).
+High-rate signals are buffered in preallocated numpy arrays and sent with ``rr.send_columns`` every
+``flush_every`` rows and in :meth:`TrialRecorder.close`, because one ``rr.log`` costs about 80 µs.
+Camera frames and events are rare (≤ 10 Hz) and logged directly.
+
+Every entity path, archetype, timeline and rate is listed in ``docs/rerun.md``. Timelines: ``sim_time``
+(duration, s) on everything temporal, and ``camera_frame`` (sequence) on the camera view.
+
+Run ``python -m sim.recording --seconds 60`` to measure the logging overhead and the .rrd size.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+import pyarrow as pa
+import rerun as rr
+import rerun.blueprint as rrb
+
+from scenarios.errors import ConfigError
+
+#: Timeline of simulation time (Rerun duration timeline, seconds).
+SIM_TIME = "sim_time"
+#: Timeline of the camera frame index (Rerun sequence timeline).
+CAMERA_FRAME = "camera_frame"
+
+#: Entity paths (documented in docs/rerun.md).
+WORLD = "world"
+VEHICLE_TRUE = "world/vehicle/true"
+VEHICLE_EST = "world/vehicle/est"
+COVARIANCE = "world/vehicle/est_cov"
+CAMERA = "world/vehicle/true/camera"
+CAMERA_IMAGE = "world/vehicle/true/camera/image"
+CAMERA_DETECTIONS = "world/vehicle/true/camera/detections"
+TRAJ_TRUE = "world/trajectory/true"
+TRAJ_EST = "world/trajectory/est"
+PADS = "world/pads"
+PLOTS = "plots"
+EVENTS = "events"
+IDENT = "status/identification"
+
+#: Time-series groups (first path component under ``plots/``) that the default blueprint shows, in order.
+STANDARD_GROUPS = ("position", "attitude", "pos_error", "att_error", "filter", "flags", "guidance", "rotors", "wind")
+
+_GREEN = (40, 200, 90)
+_GREY = (150, 150, 150)
+_BLUE = (60, 120, 255)
+_ORANGE = (255, 150, 30)
+_RED = (230, 50, 50)
+_FINDER_ON = (235, 235, 235)
+_ACTIVE_ON = (255, 220, 0)
+_ACTIVE_OFF = (70, 60, 20)
+_ROTOR_COLORS = ((230, 60, 60), (60, 180, 60), (60, 110, 230), (200, 120, 0), (150, 60, 200), (0, 160, 160))
+_AXIS_COLORS = {"x": (230, 60, 60), "y": (60, 180, 60), "z": (60, 110, 230), "norm": (20, 20, 20)}
+
+# Vehicle buffer row layout: t | p_true (3) | q_true (4, wxyz) | p_est (3) | q_est (4) | P_pos (9).
+_C_T, _C_PT, _C_QT, _C_PE, _C_QE, _C_P = 0, slice(1, 4), slice(4, 8), slice(8, 11), slice(11, 15), slice(15, 24)
+_VEH_COLS = 24
+
+
+class ViewerUnavailableError(RuntimeError):
+    """No Rerun viewer can be started (no display, or no ``rerun`` executable); the message says what to do."""
+
+
+@dataclass(frozen=True)
+class PadScene:
+    """One landing pad as the recorder draws it (world frame, NED, metres).
+
+    Attributes:
+        name: pad name, used in the entity path ``world/pads/<name>``.
+        is_target: the pad the vehicle is meant to land on (drawn green, others grey).
+        p_w: pad centre (marker D) in world NED (m), shape (3,).
+        yaw_rad: pad yaw about +z (rad): the pad frame ``l`` is NED rotated by this angle.
+        size_m: side of the square pad (m), 4a = 6 m for the default LED pad.
+        marker_names: marker names, length N (e.g. ``("A", ..., "Z")``).
+        roles: ``"finder"`` or ``"active"`` per marker, length N.
+        markers_w: marker positions in world NED (m), shape (N, 3).
+        lit_fn: optional blink model, t (s) → lit flags (N,) bool; evaluated at each camera frame when
+            ``log_camera_frame`` gets no explicit ``marker_states`` for this pad.
+    """
+
+    name: str
+    is_target: bool
+    p_w: np.ndarray
+    yaw_rad: float
+    size_m: float
+    marker_names: tuple[str, ...]
+    roles: tuple[str, ...]
+    markers_w: np.ndarray
+    lit_fn: Callable[[float], np.ndarray] | None = None
+
+    def __post_init__(self) -> None:
+        """Check shapes and roles so a bad conversion fails here, not inside Rerun."""
+        n = len(self.marker_names)
+        m = np.asarray(self.markers_w, dtype=float)
+        if m.shape != (n, 3):
+            raise ConfigError(
+                f"pad '{self.name}': markers_w has shape {m.shape} but {n} marker names were given; "
+                "pass one world NED position (m) per marker as an (N, 3) array.",
+                field="markers_w",
+            )
+        if len(self.roles) != n or any(r not in ("finder", "active") for r in self.roles):
+            raise ConfigError(
+                f"pad '{self.name}': roles must give 'finder' or 'active' for each of the {n} markers, "
+                f"got {self.roles!r}.",
+                field="roles",
+            )
+        if not self.size_m > 0:
+            raise ConfigError(f"pad '{self.name}': size_m must be > 0 m, got {self.size_m}.", field="size_m")
+
+
+@dataclass(frozen=True)
+class CameraScene:
+    """Camera intrinsics and mount, drawn as the frustum under the true vehicle.
+
+    Attributes:
+        width, height: image size (px).
+        fx, fy: focal lengths (px).
+        cx, cy: principal point (px).
+        R_bc: camera→body rotation (3×3), e.g. ``vehicle.frames.R_BC_DOWN``.
+        p_b_c: camera optical centre in the body frame (m), shape (3,) (lever arm).
+        frustum_m: drawn depth of the image plane in the 3-D view (m); display only.
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    R_bc: np.ndarray
+    p_b_c: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    frustum_m: float = 3.0
+
+
+#: Arrow field metadata of a Scalars column, as rr.send_columns writes it.
+_SCALARS_META = {
+    b"rerun:kind": b"data",
+    b"rerun:archetype": b"rerun.archetypes.Scalars",
+    b"rerun:component": b"Scalars:scalars",
+    b"rerun:component_type": b"rerun.components.Scalar",
+}
+
+
+def _nanos(t_s: np.ndarray) -> np.ndarray:
+    """Times in s → int64 ns, rounded like ``rr.set_time`` (``rr.TimeColumn`` would truncate 0.015 s to 14999999 ns)."""
+    return np.round(np.asarray(t_s, dtype=float) * 1e9).astype(np.int64)
+
+
+def _time_col(t_s: np.ndarray) -> rr.TimeColumn:
+    """The ``sim_time`` column of times t_s (s)."""
+    return rr.TimeColumn(SIM_TIME, duration=_nanos(t_s).astype("timedelta64[ns]"))
+
+
+def _xyzw(q_wxyz: np.ndarray) -> np.ndarray:
+    """Rerun quaternions are [x, y, z, w]; ours are scalar first. Shape (..., 4)."""
+    return q_wxyz[..., [1, 2, 3, 0]]
+
+
+def quat_to_euler_deg(q_wxyz: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles (roll, pitch, yaw) in degrees of quaternions (N, 4) [w, x, y, z] → (N, 3)."""
+    w, x, y, z = q_wxyz[:, 0], q_wxyz[:, 1], q_wxyz[:, 2], q_wxyz[:, 3]
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.degrees(np.stack([roll, pitch, yaw], axis=1))
+
+
+def quat_mul_batch(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Hamilton products p ⊗ q of scalar-first quaternions, (N, 4) × (N, 4) → (N, 4)."""
+    pw, px, py, pz = p.T
+    qw, qx, qy, qz = q.T
+    return np.stack(
+        [
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ],
+        axis=1,
+    )
+
+
+def attitude_error_deg(q_true: np.ndarray, q_est: np.ndarray) -> np.ndarray:
+    """SPEC §1 attitude error, vectorised: rotation vector of R_trueᵀ R_est in degrees, (N, 4) ×2 → (N, 3)."""
+    q_err = quat_mul_batch(q_true * np.array([1.0, -1.0, -1.0, -1.0]), q_est)  # q_err = q_true* ⊗ q_est
+    q_err *= np.where(q_err[:, :1] < 0, -1.0, 1.0)  # same rotation, angle in [0, π]
+    v = q_err[:, 1:]
+    s = np.linalg.norm(v, axis=1)
+    angle = 2.0 * np.arctan2(s, q_err[:, 0])  # θ = 2 atan2(|v|, w)
+    # φ = θ v/|v|; for tiny angles θ/|v| → 2 (avoid 0/0).
+    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)
+    return np.degrees(v * scale[:, None])
+
+
+def dcm_to_quat_xyzw_batch(R: np.ndarray) -> np.ndarray:
+    """Quaternions [x, y, z, w] (N, 4) of rotation matrices (N, 3, 3), vectorised Shepperd's method."""
+    m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    # Pick, per row, the largest of 4w², 4x², 4y², 4z² (∝ 1+tr, 1+2m00−tr, …) to divide by, for stability.
+    tr = m00 + m11 + m22
+    cand = np.stack([tr, 2 * m00 - tr, 2 * m11 - tr, 2 * m22 - tr], axis=1)
+    case = np.argmax(cand, axis=1)
+    q = np.empty((len(R), 4))  # wxyz
+    for c in range(4):
+        sel = case == c
+        if not sel.any():
+            continue
+        r = R[sel]
+        if c == 0:
+            s = 2.0 * np.sqrt(1.0 + r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2])
+            q[sel] = np.column_stack([0.25 * s, (r[:, 2, 1] - r[:, 1, 2]) / s, (r[:, 0, 2] - r[:, 2, 0]) / s,
+                                      (r[:, 1, 0] - r[:, 0, 1]) / s])
+        elif c == 1:
+            s = 2.0 * np.sqrt(1.0 + r[:, 0, 0] - r[:, 1, 1] - r[:, 2, 2])
+            q[sel] = np.column_stack([(r[:, 2, 1] - r[:, 1, 2]) / s, 0.25 * s, (r[:, 0, 1] + r[:, 1, 0]) / s,
+                                      (r[:, 0, 2] + r[:, 2, 0]) / s])
+        elif c == 2:
+            s = 2.0 * np.sqrt(1.0 + r[:, 1, 1] - r[:, 0, 0] - r[:, 2, 2])
+            q[sel] = np.column_stack([(r[:, 0, 2] - r[:, 2, 0]) / s, (r[:, 0, 1] + r[:, 1, 0]) / s, 0.25 * s,
+                                      (r[:, 1, 2] + r[:, 2, 1]) / s])
+        else:
+            s = 2.0 * np.sqrt(1.0 + r[:, 2, 2] - r[:, 0, 0] - r[:, 1, 1])
+            q[sel] = np.column_stack([(r[:, 1, 0] - r[:, 0, 1]) / s, (r[:, 0, 2] + r[:, 2, 0]) / s,
+                                      (r[:, 1, 2] + r[:, 2, 1]) / s, 0.25 * s])
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q[:, [1, 2, 3, 0]]
+
+
+def covariance_ellipsoids(P: np.ndarray, n_sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Half sizes (N, 3) in m and orientations (N, 4) [x, y, z, w] of n-σ ellipsoids of covariances (N, 3, 3)."""
+    P_sym = 0.5 * (P + np.swapaxes(P, 1, 2))
+    eigval, eigvec = np.linalg.eigh(P_sym)  # P = V diag(λ) Vᵀ, columns of V are the principal axes
+    # A reflection is not a rotation: flip the last axis where det(V) = -1 (the ellipsoid is symmetric).
+    eigvec[:, :, 2] *= np.sign(np.linalg.det(eigvec))[:, None]
+    half = n_sigma * np.sqrt(np.clip(eigval, 0.0, None))
+    return half, dcm_to_quat_xyzw_batch(eigvec)
+
+
+def pad_outline_w(p_w: np.ndarray, yaw_rad: float, size_m: float) -> np.ndarray:
+    """Closed square outline (5, 3) of a pad in world NED (m): corners NW, NE, SE, SW, NW of the pad frame."""
+    h = 0.5 * size_m
+    corners_l = np.array([[h, -h], [h, h], [-h, h], [-h, -h], [h, -h]])
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    R_wl = np.array([[c, -s], [s, c]])
+    xy = corners_l @ R_wl.T + np.asarray(p_w, dtype=float)[:2]
+    return np.column_stack([xy, np.full(5, float(p_w[2]))])
+
+
+def viewer_executable() -> str | None:
+    """Path of the ``rerun`` viewer executable: next to this Python first (the venv), then on PATH."""
+    local = Path(sys.executable).parent / "rerun"
+    if local.exists():
+        return str(local)
+    return shutil.which("rerun")
+
+
+def check_viewer_available() -> str:
+    """Return the viewer executable, or raise :class:`ViewerUnavailableError` saying why none can start."""
+    exe = viewer_executable()
+    if exe is None:
+        raise ViewerUnavailableError(
+            "cannot start the Rerun viewer: no 'rerun' executable next to the Python interpreter or on PATH. "
+            "Install rerun-sdk 0.41 in this environment (it ships the viewer), or copy the .rrd to a machine "
+            "with a viewer and open it there with 'rerun FILE'."
+        )
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise ViewerUnavailableError(
+            "cannot start the Rerun viewer: this machine has no display (neither DISPLAY nor WAYLAND_DISPLAY "
+            "is set). Run without --viewer (the trial is still written to DIR/trial.rrd), then open the file "
+            "on a machine with a display with 'landsim replay FILE' or 'rerun FILE'."
+        )
+    return exe
+
+
+def default_blueprint(extra_groups: Sequence[str] = ()) -> rrb.Blueprint:
+    """The default layout: 3-D world and event log | camera view and identification | one plot per group."""
+    groups = list(STANDARD_GROUPS) + [g for g in extra_groups if g not in STANDARD_GROUPS]
+    plots = [rrb.TimeSeriesView(origin=f"{PLOTS}/{g}", name=g) for g in groups]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial3DView(origin=WORLD, name="World (NED)"),
+                rrb.TextLogView(origin=EVENTS, name="Events"),
+                row_shares=[4, 1],
+            ),
+            rrb.Vertical(
+                rrb.Spatial2DView(origin=CAMERA, name="Camera"),
+                rrb.TextDocumentView(origin=IDENT, name="Identification"),
+                row_shares=[3, 1],
+            ),
+            rrb.Grid(*plots, name="Plots"),
+            column_shares=[3, 2, 3],
+        ),
+        collapse_panels=False,  # the time panel is needed to scrub a replay
+    )
+
+
+#: File name of the recording in a run's output directory.
+TRIAL_RRD = "trial.rrd"
+
+
+def recorder_for_run(out_dir: Path, *, rrd: bool = True, viewer: bool = False, recording_name: str = "trial"
+                     ) -> TrialRecorder:
+    """The recorder of ``landsim run``: ``out_dir/trial.rrd`` unless ``rrd`` is False (``--no-rrd``), and a
+    live viewer with ``viewer`` (``--viewer``; raises ViewerUnavailableError when none can start)."""
+    return TrialRecorder(Path(out_dir) / TRIAL_RRD if rrd else None, spawn_viewer=viewer,
+                         recording_name=recording_name)
+
+
+class TrialRecorder:
+    """Writes one trial to an .rrd file (and optionally a live viewer).
+
+    ``TrialRecorder(None)`` without a viewer is disabled: every method returns at once, so the loop can
+    call it unconditionally under ``--no-rrd``. Use it as a context manager (or call :meth:`close` in the
+    loop's ``finally``) so buffered rows reach the file on a normal end, an abort, an exception and Ctrl-C.
+    """
+
+    def __init__(
+        self,
+        path: Path | None,
+        *,
+        application_id: str = "landsim",
+        recording_name: str = "trial",
+        spawn_viewer: bool = False,
+        flush_every: int | None = None,
+        n_sigma: float = 3.0,
+        jpeg_quality: int | None = 80,
+        trail_step_s: float = 0.2,
+        trail_period_s: float = 1.0,
+    ) -> None:
+        """Open the sinks and log the static vehicle shapes and the default blueprint.
+
+        Args:
+            path: .rrd file to write (overwritten), or None for no file.
+            application_id: Rerun application id (blueprints are per application).
+            recording_name: shown in the viewer's recording list (e.g. the scenario name and seed).
+            spawn_viewer: also stream live to a spawned viewer; raises ViewerUnavailableError if none can start.
+            flush_every: buffered rows per signal before they are sent as columns (≥ 1); default 2000
+                (10 s at 200 Hz) for a file, 200 with a live viewer so that it lags by about 1 s only.
+            n_sigma: scale of the covariance ellipsoid and of the ±σ bands on the error plots.
+            jpeg_quality: JPEG quality (1–100) of camera frames, or None to store raw pixels.
+            trail_step_s: spacing in time of the trajectory trail points (s).
+            trail_period_s: period of the growing trajectory rows (s); each row holds the whole trail so far.
+        """
+        if flush_every is None:
+            flush_every = 200 if spawn_viewer else 2000
+        if flush_every < 1:
+            raise ConfigError(f"flush_every must be ≥ 1 row, got {flush_every}.", field="flush_every")
+        self.path = Path(path) if path is not None else None
+        self.enabled = self.path is not None or spawn_viewer
+        self.flush_every = int(flush_every)
+        self.n_sigma = float(n_sigma)
+        self.jpeg_quality = jpeg_quality
+        self.trail_step_s = float(trail_step_s)
+        self.trail_period_s = float(trail_period_s)
+        self._closed = not self.enabled
+        #: Wall time spent in flush() so far (s): the bulk of the logging cost, for the trial's timing report.
+        self.flush_seconds = 0.0
+        self._veh = np.full((self.flush_every, _VEH_COLS), np.nan)
+        self._n_veh = 0
+        self._srows: dict[tuple[str, ...], list[tuple[float, ...]]] = {}
+        self._n_scalar_calls = 0
+        self._rot: np.ndarray | None = None
+        self._n_rot = 0
+        self._cam: list[tuple[float, int, np.ndarray, list[str]]] = []
+        self._lit: dict[str, list[tuple[float, int, np.ndarray]]] = {}
+        self._n_cam = 0
+        self._ident_last: str | None = None
+        # Scalar series queued during one flush, grouped by their time column (bytes of t → (t, [(path, v)])).
+        self._pending: dict[bytes, tuple[np.ndarray, list[tuple[str, np.ndarray]]]] = {}
+        self._styled: set[str] = set()
+        self._groups: set[str] = set()
+        self._pads: list[PadScene] = []
+        # Trajectory trail state: decimated points so far and the time of the last trail row.
+        self._trail: dict[str, list[np.ndarray]] = {TRAJ_TRUE: [], TRAJ_EST: []}
+        self._trail_last_k: dict[str, float] = {TRAJ_TRUE: -math.inf, TRAJ_EST: -math.inf}
+        self._trail_row_t = -math.inf
+        self._t_last = -math.inf
+        if not self.enabled:
+            return
+        self.rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
+        self.rec.set_log_time_enabled(False)  # wall-clock log_time would make recordings non-deterministic
+        self.rec.set_log_tick_enabled(False)
+        bp = default_blueprint()
+        sinks: list[object] = []
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(self.path)))
+        if spawn_viewer:
+            exe = check_viewer_available()
+            try:
+                rr.spawn(connect=False, executable_path=exe, recording=self.rec)
+            except Exception as e:  # the bindings raise RuntimeError subclasses we cannot name
+                raise ViewerUnavailableError(
+                    f"cannot start the Rerun viewer '{exe}': {e}. Run without --viewer and open the .rrd "
+                    "later with 'landsim replay FILE'."
+                ) from e
+            sinks.append(rr.GrpcSink())
+        self.rec.set_sinks(*sinks, default_blueprint=bp)
+        self.rec.send_recording_name(recording_name)
+        self._log_static_vehicle()
+
+    # ------------------------------------------------------------------ static content
+    def _log_static_vehicle(self) -> None:
+        """World axes convention and the drawn bodies of the true and estimated vehicle (static)."""
+        rec = self.rec
+        rec.log(WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)  # NED: z down, so "up" is −z
+        for path, color, fill in ((VEHICLE_TRUE, _BLUE, "solid"), (VEHICLE_EST, _ORANGE, "majorwireframe")):
+            rec.log(
+                f"{path}/body",
+                rr.Boxes3D(half_sizes=[[0.35, 0.35, 0.08]], colors=[color], fill_mode=fill),
+                static=True,
+            )
+            rec.log(f"{path}/forward", rr.Arrows3D(vectors=[[0.8, 0.0, 0.0]], colors=[color]), static=True)
+
+    def log_scene(self, pads: Sequence[PadScene], camera: CameraScene | None) -> None:
+        """Static scene: pad outlines, markers by role (labelled), and the camera mount + pinhole frustum."""
+        if self._closed:
+            return
+        rec = self.rec
+        self._pads = list(pads)
+        for pad in pads:
+            base = f"{PADS}/{pad.name}"
+            color = _GREEN if pad.is_target else _GREY
+            rec.log(
+                f"{base}/outline",
+                rr.LineStrips3D(
+                    [pad_outline_w(pad.p_w, pad.yaw_rad, pad.size_m)],
+                    colors=[color],
+                    radii=[0.04],
+                    labels=[pad.name + (" (target)" if pad.is_target else "")],
+                ),
+                static=True,
+            )
+            rec.log(
+                f"{base}/markers",
+                rr.Points3D(np.asarray(pad.markers_w, dtype=float), labels=list(pad.marker_names), radii=[0.12]),
+                static=True,
+            )
+            # Colours are temporal (blink state per camera frame); a static colour would hide them all.
+            self._at(0.0)
+            rec.log(
+                f"{base}/markers",
+                rr.Points3D.from_fields(colors=self._marker_colors(pad, np.ones(len(pad.roles), dtype=bool))),
+            )
+        if camera is not None:
+            rec.log(
+                CAMERA,
+                rr.Transform3D(translation=np.asarray(camera.p_b_c, float), mat3x3=np.asarray(camera.R_bc, float)),
+                static=True,
+            )
+            rec.log(
+                CAMERA,
+                rr.Pinhole(
+                    focal_length=[camera.fx, camera.fy],
+                    principal_point=[camera.cx, camera.cy],
+                    width=camera.width,
+                    height=camera.height,
+                    camera_xyz=rr.ViewCoordinates.RDF,  # camera x right, y down, z optical axis (SPEC §1)
+                    image_plane_distance=camera.frustum_m,
+                ),
+                static=True,
+            )
+
+    @staticmethod
+    def _marker_colors(pad: PadScene, lit: np.ndarray) -> np.ndarray:
+        """Colours (N, 3) uint8: finder markers white, active markers yellow when lit, dark when off."""
+        active = np.array([r == "active" for r in pad.roles])
+        cols = np.empty((len(pad.roles), 3), dtype=np.uint8)
+        cols[~active] = _FINDER_ON
+        cols[active & lit] = _ACTIVE_ON
+        cols[active & ~lit] = _ACTIVE_OFF
+        return cols
+
+    # ------------------------------------------------------------------ buffered, control rate
+    def log_vehicle(
+        self,
+        t: float,
+        p_w_true: np.ndarray,
+        q_wb_true: np.ndarray,
+        p_w_est: np.ndarray | None = None,
+        q_wb_est: np.ndarray | None = None,
+        P_pos: np.ndarray | None = None,
+    ) -> None:
+        """Buffer one pose sample: t (s), positions NED (3,) m, quaternions [w,x,y,z] (4,), P_pos (3,3) m²."""
+        if self._closed:
+            return
+        row = self._veh[self._n_veh]
+        row[_C_T] = t
+        row[_C_PT] = p_w_true
+        row[_C_QT] = q_wb_true
+        # Missing estimates stay NaN (the buffer is refilled with NaN after every flush).
+        if p_w_est is not None:
+            row[_C_PE] = p_w_est
+        if q_wb_est is not None:
+            row[_C_QE] = q_wb_est
+        if P_pos is not None:
+            row[_C_P] = np.ravel(P_pos)
+        self._n_veh += 1
+        if self._n_veh >= self.flush_every:
+            self.flush()
+
+    def log_scalars(self, t: float, values: Mapping[str, float]) -> None:
+        """Buffer scalar samples at t (s); key ``"group/name"`` becomes the series ``plots/group/name``."""
+        if self._closed:
+            return
+        # One row per call, grouped by key set: ~1 µs instead of one list append per key.
+        keys = tuple(values)
+        rows = self._srows.get(keys)
+        if rows is None:
+            rows = self._srows[keys] = []
+        rows.append((t, *values.values()))
+        self._n_scalar_calls += 1
+        if self._n_scalar_calls >= self.flush_every:
+            self.flush()
+
+    def log_rotors(self, t: float, cmd: np.ndarray) -> None:
+        """Buffer rotor commands (n_rotors,) (normalised 0–1) at t (s): one line per rotor in ``plots/rotors/cmd``."""
+        if self._closed:
+            return
+        if self._rot is None:
+            self._rot = np.full((self.flush_every, 1 + len(cmd)), np.nan)
+        row = self._rot[self._n_rot]
+        row[0] = t
+        row[1:] = cmd
+        self._n_rot += 1
+        if self._n_rot >= self.flush_every:
+            self.flush()
+
+    def log_vehicle_batch(
+        self,
+        t: np.ndarray,
+        p_w_true: np.ndarray,
+        q_wb_true: np.ndarray,
+        p_w_est: np.ndarray | None = None,
+        q_wb_est: np.ndarray | None = None,
+        P_pos: np.ndarray | None = None,
+    ) -> None:
+        """Send n pose samples at once (no buffering): t (n,) s, positions (n, 3) m, quaternions (n, 4)
+        [w,x,y,z], P_pos (n, 3, 3) m²; NaN rows in the estimates mean "no estimate". For a loop that keeps
+        its own trace arrays and hands slices over; rows must come after everything already logged."""
+        if self._closed:
+            return
+        self.flush()  # keep time order with rows buffered by log_vehicle
+        t = np.asarray(t, dtype=float)
+        n = len(t)
+        if n == 0:
+            return
+        b = np.full((n, _VEH_COLS), np.nan)
+        b[:, _C_T] = t
+        b[:, _C_PT] = p_w_true
+        b[:, _C_QT] = q_wb_true
+        if p_w_est is not None:
+            b[:, _C_PE] = p_w_est
+        if q_wb_est is not None:
+            b[:, _C_QE] = q_wb_est
+        if P_pos is not None:
+            b[:, _C_P] = np.reshape(P_pos, (n, 9))
+        t0 = time.perf_counter()
+        self._flush_vehicle(b)
+        self._send_pending()
+        self.flush_seconds += time.perf_counter() - t0
+
+    def log_scalars_batch(self, t: np.ndarray, values: Mapping[str, np.ndarray]) -> None:
+        """Send whole series at once (no buffering): t (n,) s and, per key ``"group/name"``, values (n,)."""
+        if self._closed:
+            return
+        self.flush()
+        t = np.asarray(t, dtype=float)
+        t0 = time.perf_counter()
+        for key, v in values.items():
+            v = np.asarray(v, dtype=float)
+            if v.shape != t.shape:
+                raise ValueError(f"log_scalars_batch: '{key}' has shape {v.shape} but t has shape {t.shape}.")
+            self._send_series(key, t, v)
+        self._send_pending()
+        self.flush_seconds += time.perf_counter() - t0
+
+    def log_rotors_batch(self, t: np.ndarray, cmd: np.ndarray) -> None:
+        """Send rotor commands at once (no buffering): t (n,) s, cmd (n, n_rotors) normalised 0–1."""
+        if self._closed:
+            return
+        self.flush()
+        t = np.asarray(t, dtype=float)
+        cmd = np.asarray(cmd, dtype=float).reshape(len(t), -1)
+        t0 = time.perf_counter()
+        self._send_rotors(t, cmd)
+        self._send_pending()
+        self.flush_seconds += time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ direct, camera rate and events
+    def _at(self, t: float, frame: int | None = None) -> None:
+        """Set the recording's time cursor: sim_time, and camera_frame only for camera data."""
+        self.rec.reset_time()
+        self.rec.set_time(SIM_TIME, duration=float(t))
+        if frame is not None:
+            self.rec.set_time(CAMERA_FRAME, sequence=int(frame))
+
+    def log_camera_frame(
+        self,
+        t: float,
+        index: int,
+        *,
+        image: np.ndarray | None = None,
+        points_px: np.ndarray | None = None,
+        labels: Sequence[str | None] | None = None,
+        marker_states: Mapping[str, np.ndarray] | None = None,
+        ident_text: str | None = None,
+    ) -> None:
+        """Log one camera frame at t (s), frame ``index``.
+
+        Args:
+            image: raster frame (H, W) or (H, W, 3) uint8; JPEG-compressed unless ``jpeg_quality`` is None.
+            points_px: detected (or, in geometric mode, simulated) marker image points (M, 2) px.
+            labels: marker name per point, or None/"" while it is not identified; length M.
+            marker_states: pad name → lit flags (N,) bool of its markers at this frame; pads with a
+                ``lit_fn`` and no entry here are evaluated with it.
+            ident_text: identification state as Markdown (e.g. which active markers are identified).
+        """
+        if self._closed:
+            return
+        if image is not None or (ident_text is not None and ident_text != self._ident_last):
+            self._at(t, index)
+            if image is not None:  # big and 10 Hz at most: one log call is cheap next to the encoding
+                self.rec.log(CAMERA_IMAGE, self._image(image))
+            if ident_text is not None and ident_text != self._ident_last:  # only changes are logged
+                self.rec.log(IDENT, rr.TextDocument(ident_text, media_type=rr.MediaType.MARKDOWN))
+                self._ident_last = ident_text
+        if points_px is not None:
+            pts = np.array(points_px, dtype=float).reshape(-1, 2)
+            names = [(s or "") for s in labels] if labels is not None else [""] * len(pts)
+            if len(names) != len(pts):
+                raise ValueError(f"log_camera_frame: {len(pts)} points but {len(names)} labels; give one per point.")
+            self._cam.append((float(t), int(index), pts, names))
+        states = marker_states or {}
+        for pad in self._pads:
+            lit = states.get(pad.name)
+            if lit is None and pad.lit_fn is not None:
+                lit = pad.lit_fn(float(t))
+            if lit is not None:
+                lit = np.array(lit, dtype=bool)
+                if lit.shape != (len(pad.roles),):
+                    raise ValueError(
+                        f"log_camera_frame: lit states of pad '{pad.name}' have shape {lit.shape}; "
+                        f"give one bool per marker, shape ({len(pad.roles)},)."
+                    )
+                self._lit.setdefault(pad.name, []).append((float(t), int(index), lit))
+        self._n_cam += 1
+        if self._n_cam >= self.flush_every:
+            self.flush()
+
+    def _flush_camera(self) -> None:
+        """Detections (one row per frame, M points each) and marker blink colours as partitioned columns."""
+        rec = self.rec
+        if self._cam:
+            t = np.array([c[0] for c in self._cam])
+            idx = np.array([c[1] for c in self._cam], dtype=np.int64)
+            lengths = np.array([len(c[2]) for c in self._cam])
+            pts = np.concatenate([c[2] for c in self._cam]) if lengths.sum() else np.zeros((0, 2))
+            names = [n for c in self._cam for n in c[3]]
+            cols = np.array([_GREEN if n else _ORANGE for n in names], dtype=np.uint8).reshape(-1, 3)
+            rec.send_columns(
+                CAMERA_DETECTIONS,
+                indexes=[_time_col(t), rr.TimeColumn(CAMERA_FRAME, sequence=idx)],
+                columns=rr.Points2D.columns(
+                    positions=pts, labels=[n or "?" for n in names], colors=cols, radii=np.full(len(pts), 4.0)
+                ).partition(lengths),
+            )
+            self._cam.clear()
+        by_name = {pad.name: pad for pad in self._pads}
+        for name, rows in self._lit.items():
+            if not rows:
+                continue
+            pad = by_name[name]
+            t = np.array([r[0] for r in rows])
+            idx = np.array([r[1] for r in rows], dtype=np.int64)
+            colors = np.concatenate([self._marker_colors(pad, r[2]) for r in rows])
+            rec.send_columns(
+                f"{PADS}/{name}/markers",
+                indexes=[_time_col(t), rr.TimeColumn(CAMERA_FRAME, sequence=idx)],
+                columns=rr.Points3D.columns(colors=colors).partition(np.full(len(rows), len(pad.roles))),
+            )
+            rows.clear()
+        self._n_cam = 0
+
+    def _image(self, image: np.ndarray) -> rr.Image | rr.EncodedImage:
+        """Camera frame as a JPEG blob (cv2, fast) or raw pixels."""
+        img = np.asarray(image)
+        if self.jpeg_quality is None:
+            return rr.Image(img)
+        import cv2  # local: only raster mode needs OpenCV here
+
+        bgr = img if img.ndim == 2 else img[..., ::-1]
+        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(self.jpeg_quality)])
+        if not ok:
+            raise ValueError(f"log_camera_frame: OpenCV could not JPEG-encode an image of shape {img.shape}.")
+        return rr.EncodedImage(contents=buf.tobytes(), media_type="image/jpeg")
+
+    def log_event(self, t: float, text: str, level: str = "INFO") -> None:
+        """Log a state transition or other event at t (s) to the text log ``events`` (level INFO/WARN/ERROR…)."""
+        if self._closed:
+            return
+        self._at(t)
+        self.rec.log(EVENTS, rr.TextLog(text, level=level))
+
+    # ------------------------------------------------------------------ flushing
+    def flush(self) -> None:
+        """Send every buffer as columns (``send_columns`` per entity; scalar series in shared record
+        batches) and start the file write without waiting for it."""
+        if self._closed:
+            return
+        t0 = time.perf_counter()
+        if self._n_veh:
+            self._flush_vehicle(self._veh[: self._n_veh].copy())
+            self._veh.fill(np.nan)
+            self._n_veh = 0
+        if self._n_rot and self._rot is not None:
+            r = self._rot[: self._n_rot]
+            self._send_rotors(r[:, 0], r[:, 1:])
+            self._n_rot = 0
+        if self._n_scalar_calls:
+            series: dict[str, list[np.ndarray]] = {}
+            for keys, rows in self._srows.items():
+                a = np.array(rows, dtype=float)  # (n, 1 + k): t, then one column per key
+                for j, key in enumerate(keys):
+                    series.setdefault(key, []).append(a[:, [0, 1 + j]])
+            for key, parts in series.items():
+                tv = np.concatenate(parts) if len(parts) > 1 else parts[0]
+                if len(parts) > 1:  # a key logged with different key sets: restore time order
+                    tv = tv[np.argsort(tv[:, 0], kind="stable")]
+                self._send_series(key, tv[:, 0], tv[:, 1])
+            self._srows.clear()
+            self._n_scalar_calls = 0
+        if self._n_cam:
+            self._flush_camera()
+        self._send_pending()
+        self.rec.flush(timeout_sec=0.0)  # non-blocking: the batcher thread writes in the background
+        self.flush_seconds += time.perf_counter() - t0
+
+    def _send_rotors(self, t: np.ndarray, cmd: np.ndarray) -> None:
+        """Queue rotor commands (n, m) as the m lines of ``plots/rotors/cmd``."""
+        m = cmd.shape[1]
+        self._send_series("rotors/cmd", t, cmd, names=[f"rotor {i}" for i in range(m)],
+                          colors=[_ROTOR_COLORS[i % len(_ROTOR_COLORS)] for i in range(m)])
+
+    def _send_series(
+        self,
+        key: str,
+        t: np.ndarray,
+        v: np.ndarray,
+        *,
+        names: Sequence[str] | None = None,
+        colors: Sequence[tuple[int, int, int]] | None = None,
+        widths: Sequence[float] | None = None,
+    ) -> None:
+        """Scalar series as one column at ``plots/<key>``: v is (n,) or (n, k) for k lines in one entity.
+
+        Styling (a static SeriesLines with one name/colour/width per line) is logged on first use.
+        """
+        if len(t) == 0:
+            return
+        v = np.asarray(v, dtype=float)
+        k = 1 if v.ndim == 1 else v.shape[1]
+        path = f"{PLOTS}/{key}"
+        if key not in self._styled:
+            leaf = key.rsplit("/", 1)[-1]
+            self.rec.log(
+                path,
+                rr.SeriesLines(
+                    names=list(names) if names is not None else [leaf],
+                    colors=list(colors) if colors is not None else [_AXIS_COLORS.get(leaf, (90, 90, 90))],
+                    widths=list(widths) if widths is not None else [1.5] * k,
+                ),
+                static=True,
+            )
+            self._styled.add(key)
+        self._groups.add(key.split("/", 1)[0])
+        t = np.asarray(t, dtype=float)
+        group = self._pending.setdefault(t.tobytes(), (t, []))
+        group[1].append((path, v))
+
+    def _send_pending(self) -> None:
+        """Send the queued scalar series: one Arrow record batch per distinct time column.
+
+        ``rr.Scalars.columns`` + ``send_columns`` cost ~0.4 ms per series in Python; one batch holding every
+        series that shares a time column costs about as much as one series. The column metadata is the
+        same that ``send_columns`` writes (checked in tests/test_recording.py), so the viewer sees Scalars.
+        """
+        for t, items in self._pending.values():
+            n = len(t)
+            fields = [pa.field(SIM_TIME, pa.duration("ns"), nullable=False)]
+            arrays = [pa.array(_nanos(t), type=pa.duration("ns"))]
+            for path, v in items:
+                k = 1 if v.ndim == 1 else v.shape[1]
+                offsets = pa.array(np.arange(0, n * k + 1, k, dtype=np.int32))
+                col = pa.ListArray.from_arrays(offsets, pa.array(v.ravel(), type=pa.float64()))
+                ep = "/" + path
+                fields.append(pa.field(f"{ep}:Scalars:scalars", col.type, metadata={**_SCALARS_META,
+                                                                                   b"rerun:entity_path": ep.encode()}))
+                arrays.append(col)
+            self.rec.send_record_batch(pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields)), index=SIM_TIME)
+        self._pending.clear()
+
+    def _flush_vehicle(self, b: np.ndarray) -> None:
+        """Poses, covariance ellipsoids, trails and the derived plots of n buffered rows (n, 24)."""
+        rec = self.rec
+        t = b[:, _C_T]
+        p_t, q_t, p_e, q_e = b[:, _C_PT], b[:, _C_QT], b[:, _C_PE], b[:, _C_QE]
+        P = b[:, _C_P].reshape(-1, 3, 3)
+        tc = [_time_col(t)]
+        rec.send_columns(VEHICLE_TRUE, indexes=tc, columns=rr.Transform3D.columns(translation=p_t, quaternion=_xyzw(q_t)))
+        has_pe = ~np.isnan(p_e[:, 0])
+        has_qe = ~np.isnan(q_e[:, 0])
+        has_pose = has_pe & has_qe
+        if has_pose.any():
+            rec.send_columns(
+                VEHICLE_EST,
+                indexes=[_time_col(t[has_pose])],
+                columns=rr.Transform3D.columns(translation=p_e[has_pose], quaternion=_xyzw(q_e[has_pose])),
+            )
+        has_P = has_pe & ~np.isnan(P[:, 0, 0])
+        if has_P.any():
+            half, quat = covariance_ellipsoids(P[has_P], self.n_sigma)
+            rec.send_columns(
+                COVARIANCE,
+                indexes=[_time_col(t[has_P])],
+                columns=rr.Ellipsoids3D.columns(
+                    centers=p_e[has_P], half_sizes=half, quaternions=quat, colors=np.tile(_ORANGE, (int(has_P.sum()), 1))
+                ),
+            )
+        self._trail_points(TRAJ_TRUE, t, p_t)
+        self._trail_points(TRAJ_EST, t[has_pe], p_e[has_pe])
+        self._trail_rows(t[-1])
+
+        # Derived time series, computed once per flush, vectorised; one entity per vector, one line per axis.
+        xyz = [_AXIS_COLORS[a] for a in "xyz"]
+        rpy = ("roll", "pitch", "yaw")
+        self._send_series("position/true", t, p_t, names=[f"{a} true (m)" for a in "xyz"], colors=xyz)
+        self._send_series("attitude/true", t, quat_to_euler_deg(q_t), names=[f"{a} true (°)" for a in rpy], colors=xyz)
+        if has_pe.any():
+            err = p_e[has_pe] - p_t[has_pe]
+            self._send_series("position/est", t[has_pe], p_e[has_pe], names=[f"{a} est (m)" for a in "xyz"],
+                              colors=xyz, widths=[0.8] * 3)
+            self._send_series(
+                "pos_error/error", t[has_pe], np.column_stack([err, np.linalg.norm(err, axis=1)]),
+                names=["x error (m)", "y error (m)", "z error (m)", "|error| (m)"], colors=[*xyz, (0, 0, 0)],
+            )
+        if has_qe.any():
+            phi = attitude_error_deg(q_t[has_qe], q_e[has_qe])
+            self._send_series("attitude/est", t[has_qe], quat_to_euler_deg(q_e[has_qe]),
+                              names=[f"{a} est (°)" for a in rpy], colors=xyz, widths=[0.8] * 3)
+            self._send_series(
+                "att_error/error", t[has_qe], np.column_stack([phi, np.linalg.norm(phi, axis=1)]),
+                names=["φx (°)", "φy (°)", "φz (°)", "angle (°)"], colors=[*xyz, (0, 0, 0)],
+            )
+        if has_P.any():
+            k = self.n_sigma
+            sig = k * np.sqrt(np.clip(np.diagonal(P[has_P], axis1=1, axis2=2), 0.0, None))
+            self._send_series(
+                "pos_error/sigma", t[has_P], np.column_stack([sig, -sig]),
+                names=[f"+{k:g}σ{a} (m)" for a in "xyz"] + [f"−{k:g}σ{a} (m)" for a in "xyz"],
+                colors=xyz * 2, widths=[0.7] * 6,
+            )
+        self._t_last = float(t[-1])
+
+    def _trail_points(self, path: str, t: np.ndarray, p: np.ndarray) -> None:
+        """Keep the first sample of every ``trail_step_s`` interval for the trajectory trail."""
+        if len(t) == 0:
+            return
+        k = np.floor(t / self.trail_step_s)
+        _, first = np.unique(k, return_index=True)
+        first = first[k[first] > self._trail_last_k[path]]
+        if len(first):
+            self._trail[path].append(np.column_stack([t[first], p[first]]))
+            self._trail_last_k[path] = float(k[first[-1]])
+
+    def _trail_rows(self, t_end: float, *, final: bool = False) -> None:
+        """Growing trajectory rows: at every ``trail_period_s`` up to t_end, the whole trail up to that time."""
+        row_times: list[float] = []
+        k0 = math.floor(self._trail_row_t / self.trail_period_s) + 1 if math.isfinite(self._trail_row_t) else 0
+        k1 = math.floor(t_end / self.trail_period_s)
+        row_times = [k * self.trail_period_s for k in range(k0, k1 + 1)]
+        if final and (not row_times or row_times[-1] < t_end):
+            row_times.append(t_end)
+        if not row_times:
+            return
+        for path, color in ((TRAJ_TRUE, _BLUE), (TRAJ_EST, _ORANGE)):
+            if not self._trail[path]:
+                continue
+            pts = np.concatenate(self._trail[path])
+            self._trail[path] = [pts]
+            strips, times = [], []
+            for rt in row_times:
+                sel = pts[pts[:, 0] <= rt + 1e-9, 1:]
+                if len(sel) >= 2:
+                    strips.append(sel)
+                    times.append(rt)
+            if strips:
+                self.rec.send_columns(
+                    path,
+                    indexes=[_time_col(np.asarray(times))],
+                    columns=rr.LineStrips3D.columns(
+                        strips=strips, colors=np.tile(color, (len(strips), 1)), radii=np.full(len(strips), 0.05)
+                    ),
+                )
+        self._trail_row_t = row_times[-1]
+
+    def close(self) -> None:
+        """Flush every buffer as columns, the final trail row and the layout, then finalise the file; idempotent."""
+        if self._closed:
+            return
+        try:
+            self.flush()
+            if math.isfinite(self._t_last):
+                self._trail_rows(self._t_last, final=True)
+            extra = sorted(self._groups - set(STANDARD_GROUPS))
+            if extra:  # a group the default layout does not know: resend the layout with a plot for it
+                self.rec.send_blueprint(default_blueprint(extra), make_active=True, make_default=True)
+            self.rec.flush(timeout_sec=30.0)
+        finally:
+            self._closed = True
+            self.rec.disconnect()  # closes the file sink, which writes the footer
+
+    def __enter__(self) -> TrialRecorder:
+        """Use as ``with TrialRecorder(...) as rec:``."""
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        """Close on any exit, including exceptions and KeyboardInterrupt; never swallows them."""
+        self.close()
+
+
+# ---------------------------------------------------------------------- reading back and replay
+@dataclass(frozen=True)
+class RecordingSummary:
+    """What an .rrd holds, for tests and checks.
+
+    Attributes:
+        application_id: the recording's application id.
+        entity_paths: every entity path with data (without the leading '/'; Rerun's ``__properties`` excluded).
+        rows: (entity path, timeline) → number of rows; static rows count under the timeline ``"static"``.
+        has_blueprint: the file also holds a blueprint store.
+    """
+
+    application_id: str
+    entity_paths: frozenset[str]
+    rows: Mapping[tuple[str, str], int]
+    has_blueprint: bool
+
+
+def _open_reader(path: Path):  # -> rerun.chunk.RrdReader
+    """RrdReader on ``path``, or ConfigError naming the file if it is missing or not an .rrd."""
+    from rerun.chunk import RrdReader
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"no such recording file; give the path of a trial.rrd written by 'landsim run'.", path=str(p))
+    try:
+        import warnings
+
+        with warnings.catch_warnings():  # an .rrd cut off by a hard kill has no footer; stream() still reads it
+            warnings.simplefilter("ignore")
+            reader = RrdReader(p)
+            if not reader.recordings():
+                raise ValueError("no recording store in the file")
+    except Exception as e:
+        if isinstance(e, ConfigError):
+            raise
+        raise ConfigError(
+            f"not a readable Rerun recording ({e}); give a .rrd written by 'landsim run' with rerun-sdk 0.41.",
+            path=str(p),
+        ) from e
+    return reader
+
+
+def read_back(path: Path) -> RecordingSummary:
+    """Entity paths and rows per (entity, timeline) of an .rrd (works on files without a footer too)."""
+    reader = _open_reader(path)
+    rows: dict[tuple[str, str], int] = {}
+    paths: set[str] = set()
+    for ch in reader.stream().to_chunks():
+        ep = ch.entity_path.lstrip("/")
+        if ep.startswith("__"):
+            continue
+        paths.add(ep)
+        for tl in ch.timeline_names if not ch.is_static else ["static"]:
+            rows[(ep, tl)] = rows.get((ep, tl), 0) + ch.num_rows
+    return RecordingSummary(
+        application_id=reader.recordings()[0].application_id,
+        entity_paths=frozenset(paths),
+        rows=rows,
+        has_blueprint=bool(reader.blueprints()),
+    )
+
+
+def read_column(path: Path, entity: str, component: str, timeline: str = SIM_TIME) -> tuple[np.ndarray, list]:
+    """Times (s, or frame index for sequence timelines) and values of one component, sorted by time.
+
+    ``component`` is Rerun's column name, e.g. ``"Scalars:scalars"`` or ``"Transform3D:translation"``;
+    values come back as Python lists per row (one list per row, as Rerun stores batches).
+    """
+    reader = _open_reader(path)
+    target = "/" + entity.lstrip("/")
+    ts: list[np.ndarray] = []
+    vals: list = []
+    for ch in reader.stream().to_chunks():
+        if ch.entity_path != target or ch.is_static:
+            continue
+        rb = ch.to_record_batch()
+        if component not in rb.schema.names or timeline not in rb.schema.names:
+            continue
+        tcol = rb.column(timeline)
+        tv = tcol.cast("int64").to_numpy(zero_copy_only=False)
+        ts.append(tv * 1e-9 if str(tcol.type).startswith("duration") else tv.astype(float))
+        vals.extend(rb.column(component).to_pylist())
+    if not ts:
+        return np.zeros(0), []
+    t = np.concatenate(ts)
+    order = np.argsort(t, kind="stable")
+    return t[order], [vals[i] for i in order]
+
+
+def read_scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    """Times (s), shape (n,), and values, shape (n, k), of a scalar entity such as ``plots/pos_error/error``."""
+    t, v = read_column(path, entity, "Scalars:scalars")
+    return t, np.array(v, dtype=float).reshape(len(t), -1)
+
+
+def blueprint_views(path: Path) -> list[tuple[str, str]]:
+    """(view class, origin) of every view in the .rrd's blueprint stores, e.g. ``("3D", "world")``."""
+    reader = _open_reader(path)
+    views: list[tuple[str, str]] = []
+    for store in reader.blueprints():
+        for ch in reader.stream(store=store).to_chunks():
+            rb = ch.to_record_batch()
+            names = rb.schema.names
+            if "ViewBlueprint:class_identifier" not in names or "ViewBlueprint:space_origin" not in names:
+                continue
+            for cls, origin in zip(rb.column("ViewBlueprint:class_identifier").to_pylist(),
+                                   rb.column("ViewBlueprint:space_origin").to_pylist()):
+                views.append((cls[0], origin[0]))
+    return views
+
+
+def replay(path: Path) -> int:
+    """Open a recording in the Rerun viewer; exit code 0, or 2 with a clear message on stderr."""
+    try:
+        _open_reader(Path(path))
+        exe = check_viewer_available()
+    except (ConfigError, ViewerUnavailableError) as e:
+        print(f"landsim replay: {e}", file=sys.stderr)
+        return 2
+    try:
+        proc = subprocess.Popen([exe, str(path)], env={**os.environ, "RERUN_APP_ONLY": "true"})
+    except OSError as e:
+        print(f"landsim replay: cannot start the Rerun viewer '{exe}': {e}", file=sys.stderr)
+        return 2
+    try:  # a viewer that cannot open a window dies at once: report it instead of returning 0
+        rc = proc.wait(timeout=3.0)
+    except subprocess.TimeoutExpired:
+        return 0
+    if rc != 0:
+        print(f"landsim replay: the Rerun viewer exited with status {rc}; open {path} with 'rerun {path}' "
+              "on a machine with a display.", file=sys.stderr)
+        return 2
+    return 0
+
+
+# ---------------------------------------------------------------------- benchmark
+def benchmark(seconds: float = 60.0, rate_hz: float = 200.0, camera_hz: float = 10.0, out: Path | None = None) -> dict[str, float]:
+    """Logging cost of a synthetic geometric-mode trial against the same loop without logging.
+
+    Per control step: one ``log_vehicle`` (true + estimated pose + P_pos) and one ``log_scalars`` with 8 keys
+    (case "vehicle+scalars"); the "full" case adds ``log_rotors`` (4) and, per camera frame, 10 labelled points
+    and the blink states of one pad. Times are µs per control step including the amortised flushes.
+    """
+    import tempfile
+
+    rng = np.random.default_rng(0)
+    n = int(seconds * rate_hz)
+    t = np.arange(n) / rate_hz
+    p = np.column_stack([50 - 5 * np.minimum(t, 10), np.zeros(n), -30 + 2 * np.clip(t - 10, 0, 15)])
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    p_est = p + rng.normal(0, 0.1, (n, 3))
+    P = np.diag([0.04, 0.04, 0.09])
+    cmd = np.full(4, 0.5)
+    cam_every = int(rate_hz / camera_hz)
+    pts = rng.uniform(0, 1000, (10, 2))
+    names = list("ABCDEFGXYZ")
+    pad = PadScene("pad0", True, np.zeros(3), 0.0, 6.0, tuple(names), ("finder",) * 7 + ("active",) * 3,
+                   rng.normal(0, 2, (10, 3)))
+    lit = np.ones(10, bool)
+    tmp = Path(tempfile.mkdtemp()) if out is None else out
+
+    def loop(rec: TrialRecorder | None, full: bool) -> float:
+        """The synthetic loop; returns its wall time (s)."""
+        t0 = time.perf_counter()
+        for i in range(n):
+            ti = float(t[i])
+            vals = {"filter/nis": 1.0, "filter/nees": 3.0, "flags/pose_valid": 1.0, "guidance/state": 2.0,
+                    "wind/n": 0.5, "wind/e": 0.1, "wind/d": 0.0, "flags/identified": 1.0}
+            if rec is not None:
+                rec.log_vehicle(ti, p[i], q[i], p_est[i], q[i], P)
+                rec.log_scalars(ti, vals)
+                if full:
+                    rec.log_rotors(ti, cmd)
+                    if i % cam_every == 0:
+                        rec.log_camera_frame(ti, i // cam_every, points_px=pts, labels=names,
+                                             marker_states={"pad0": lit})
+        return time.perf_counter() - t0
+
+    res: dict[str, float] = {"steps": n}
+    base = loop(None, False)
+    res["us_per_step_no_logging"] = 1e6 * base / n
+    for case, full in (("vehicle+scalars", False), ("full", True)):
+        f = tmp / f"bench_{case.replace('+', '_')}.rrd"
+        t0 = time.perf_counter()
+        rec = TrialRecorder(f, recording_name=f"benchmark {case}")
+        rec.log_scene([pad], None)
+        t_open = time.perf_counter() - t0
+        logged = loop(rec, full)
+        t0 = time.perf_counter()
+        rec.close()
+        t_close = time.perf_counter() - t0
+        res[f"{case}: us_logging_per_step"] = 1e6 * (logged - base) / n
+        res[f"{case}: us_in_flush_per_step"] = 1e6 * rec.flush_seconds / n
+        res[f"{case}: open+close_s"] = t_open + t_close
+        res[f"{case}: logging_total_s"] = (logged - base) + t_open + t_close
+        res[f"{case}: rrd_MB_per_sim_minute"] = f.stat().st_size / 1e6 / (seconds / 60.0)
+    return res
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m sim.recording [--seconds S]``: print the logging benchmark."""
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("--seconds", type=float, default=60.0, help="simulated trial length (s)")
+    ap.add_argument("--rate", type=float, default=200.0, help="control rate (Hz)")
+    args = ap.parse_args(argv)
+    res = benchmark(args.seconds, args.rate)
+    for k, v in res.items():
+        print(f"{k:40s} {v:12.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,142 @@
+"""Scoring from the truth (SPEC §5): touchdown error and speed, outcome, and the trial summary.
+
+Scoring reads the simulator's truth; nothing here feeds back into the loop.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from guidance.state_machine import StateMachine
+from scenarios.loader import pad_file
+from scenarios.model import Scenario
+from vehicle.airframe import Airframe
+from vehicle.frames import quat_to_dcm, rot_z
+
+#: Summary fields that measure the machine, not the trial; determinism compares everything else.
+TIMING_FIELDS = ("wall_time_s", "realtime_factor")
+
+#: A touchdown with more tilt than this is a tip-over, scored as a crash.
+TIP_OVER_DEG = 45.0
+
+
+@dataclass(frozen=True)
+class Touchdown:
+    """First ground contact (JSBSim weight on wheels at any contact point)."""
+
+    t: float
+    p_w: np.ndarray
+    speed_mps: float
+    tilt_deg: float
+
+
+@dataclass(frozen=True)
+class Summary:
+    """The trial summary written to summary.json (SI units; see SPEC §5 for the definitions)."""
+
+    scenario: str
+    seed: int
+    airframe: str
+    outcome: str
+    touchdown_error_m: float | None
+    touchdown_speed_mps: float | None
+    touchdown_position_m: list[float] | None
+    landed_pad: str | None
+    target_pad: str | None
+    landing_time_s: float | None
+    sim_time_s: float
+    wall_time_s: float
+    realtime_factor: float
+    hold_error_max_m: float | None
+    transitions: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict."""
+        return asdict(self)
+
+    def deterministic(self) -> dict[str, Any]:
+        """Every field but the wall-clock ones: identical for the same scenario and seed."""
+        return {k: v for k, v in self.to_dict().items() if k not in TIMING_FIELDS}
+
+
+class Scorer:
+    """Watches the truth for the first contact and scores the trial at its end."""
+
+    def __init__(self, sc: Scenario, airframe: Airframe) -> None:
+        from vision.pad import load_pad
+
+        self.sc = sc
+        self.af = airframe
+        self.touchdown: Touchdown | None = None
+        self._pads = []
+        for i, p in enumerate(sc.pads):
+            model = load_pad(pad_file(sc, i))
+            half = float(np.max(np.abs(model.pts_l[:, :2])))  # the pad square's half side (m): its outermost markers
+            self._pads.append((p, np.array([p.position_m[0], p.position_m[1], 0.0]), rot_z(math.radians(p.yaw_deg)), half))
+
+    def check_contact(self, t: float, vehicle) -> None:  # noqa: ANN001
+        """Record the first weight-on-wheels (truth)."""
+        if self.touchdown is None and vehicle.on_ground():
+            s = vehicle.state()
+            tilt = math.degrees(math.acos(max(-1.0, min(1.0, quat_to_dcm(s.q_wb)[2, 2]))))
+            self.touchdown = Touchdown(t, s.p_w.copy(), float(s.v_w[2]), tilt)
+
+    def _pad_under(self, p_w: np.ndarray) -> str | None:
+        for cfg, c, R, half in self._pads:
+            d = R.T @ (p_w - c)
+            if abs(d[0]) <= half and abs(d[1]) <= half:
+                return cfg.name
+        return None
+
+    def summary(self, guid: StateMachine, sim_time: float, wall: float, trace) -> Summary:  # noqa: ANN001
+        """Score the finished trial."""
+        sc = self.sc
+        target = sc.target_pad
+        td = self.touchdown
+        err = speed = landed = None
+        pos = None
+        landing_time = None
+        hold_err = None
+        if sc.guidance.mode == "hold" and trace.n:
+            sp = np.array(sc.start.position_m)
+            settle = trace.t >= min(5.0, 0.5 * sim_time)
+            hold_err = float(np.max(np.linalg.norm(trace.p_true[settle] - sp, axis=1))) if settle.any() else None
+        if td is not None:
+            pos = td.p_w.tolist()
+            speed = td.speed_mps
+            landed = self._pad_under(td.p_w)
+            if target is not None:
+                err = float(math.hypot(td.p_w[0] - target.position_m[0], td.p_w[1] - target.position_m[1]))
+            landing_time = td.t
+            if td.speed_mps > self.af.crash_speed or td.tilt_deg > TIP_OVER_DEG:
+                outcome = "crashed"
+            elif landed is None:
+                outcome = "landed_off_pad"
+            elif target is not None and landed == target.name:
+                outcome = "landed"
+            else:
+                outcome = "landed_wrong_pad"
+        elif guid.aborted:
+            outcome = "aborted"
+        else:
+            outcome = "timeout"
+        return Summary(
+            scenario=sc.scenario.name,
+            seed=sc.scenario.seed,
+            airframe=sc.scenario.airframe,
+            outcome=outcome,
+            touchdown_error_m=err,
+            touchdown_speed_mps=speed,
+            touchdown_position_m=pos,
+            landed_pad=landed,
+            target_pad=target.name if target else None,
+            landing_time_s=landing_time,
+            sim_time_s=sim_time,
+            wall_time_s=wall,
+            realtime_factor=sim_time / wall if wall > 0 else float("inf"),
+            hold_error_max_m=hold_err,
+            transitions=[{"t": tr.t, "from": str(tr.src), "to": str(tr.dst), "reason": tr.reason} for tr in guid.transitions],
+        )

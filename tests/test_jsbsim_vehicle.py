@@ -1,0 +1,121 @@
+"""The adapter's unit and frame conversions against JSBSim's own properties, and the physics it exposes."""
+import math
+
+import numpy as np
+import pytest
+
+from vehicle.frames import euler_to_quat, quat_to_dcm
+from vehicle.jsbsim_vehicle import FT, InitialState, JsbsimVehicle, WindConfig
+
+DT = 1.0 / 400
+
+
+def fly(v, seconds, u=None):
+    if u is not None:
+        v.set_rotor_commands(u)
+    for _ in range(int(round(seconds / DT))):
+        v.step()
+
+
+def test_state_matches_jsbsim_properties():
+    v = JsbsimVehicle("quad_x", DT, InitialState((3.0, -4.0, -12.0), (1.0, 0.5, 0.0), yaw=0.4))
+    af = v.airframe
+    u = [v.hover_command] * 4
+    u[0] += 0.02  # a small roll/pitch/yaw disturbance so every state is non-trivial
+    fly(v, 1.5, u)
+    s = v.state()
+    # Height: JSBSim's own height above ground.
+    assert -s.p_w[2] == pytest.approx(v.property("position/h-agl-ft") * FT, abs=1e-9)
+    # Horizontal position: JSBSim's own distance travelled since the start, along north and east.
+    dn = v.property("position/distance-from-start-lat-mt")
+    de = v.property("position/distance-from-start-lon-mt")
+    assert abs(s.p_w[0] - 3.0) == pytest.approx(abs(dn), abs=2e-3)
+    assert abs(s.p_w[1] + 4.0) == pytest.approx(abs(de), abs=2e-3)
+    # Velocity NED in m/s.
+    np.testing.assert_allclose(
+        s.v_w, [v.property(f"velocities/v-{a}-fps") * FT for a in ("north", "east", "down")], atol=1e-12
+    )
+    # Attitude: the quaternion of JSBSim's Euler angles, and the body→local DCM applied to the body velocity.
+    phi, theta, psi = (v.property(f"attitude/{a}-rad") for a in ("phi", "theta", "psi"))
+    q = euler_to_quat(phi, theta, psi)
+    assert abs(abs(float(q @ s.q_wb)) - 1.0) < 1e-12
+    uvw = np.array([v.property(f"velocities/{a}-fps") for a in ("u", "v", "w")]) * FT
+    np.testing.assert_allclose(quat_to_dcm(s.q_wb) @ uvw, s.v_w, atol=1e-6)
+    # Body rates and specific force (non-gravitational force over mass).
+    np.testing.assert_allclose(s.omega_b, [v.property(f"velocities/{a}-rad_sec") for a in "pqr"], atol=1e-12)
+    m = v.property("inertia/mass-slugs") * 14.5939029372
+    assert m == pytest.approx(af.mass, rel=1e-6)
+    np.testing.assert_allclose(s.f_b * m, [v.property(f"forces/fb{a}-total-lbs") * 4.4482216152605 for a in "xyz"], rtol=1e-9)
+
+
+def test_hover_specific_force_is_minus_local_gravity():
+    v = JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -10.0)))
+    fly(v, 0.5, [v.hover_command] * 4)
+    s = v.state()
+    # Rotors spun up before the start: the thrust balances JSBSim's WGS84 gravity within 0.5 %.
+    assert s.f_b[2] == pytest.approx(-v.gravity, rel=5e-3)
+    assert abs(s.v_w[2]) < 0.05
+    assert 9.78 < v.gravity < 9.84
+
+
+def test_rotor_thrust_and_torque_follow_the_coefficients():
+    v = JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -50.0)))
+    af = v.airframe
+    u = 0.7
+    fly(v, 1.0, [u] * 4)  # 28 motor time constants: the lag has settled
+    w = u * af.omega_max
+    assert v.property("landsim/rotor0/thrust-lbs") * 4.4482216152605 == pytest.approx(af.kT * w * w, rel=1e-6)
+    # More torque from the CCW rotors (0, 1) than the CW ones yaws the body positive (clockwise seen from above).
+    v2 = JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -50.0)))
+    h = v2.hover_command
+    fly(v2, 0.5, [h + 0.05, h + 0.05, h - 0.05, h - 0.05])
+    assert v2.state().omega_b[2] > 0.05
+    # Front rotors (0 and 2) harder pitches the nose up (positive pitch rate).
+    v3 = JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -50.0)))
+    fly(v3, 0.2, [h + 0.03, h - 0.03, h + 0.03, h - 0.03])
+    assert v3.state().omega_b[1] > 0.05
+
+
+def test_motor_lag_is_first_order_with_the_airframe_time_constant():
+    v = JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -50.0)))
+    w0 = v.rotor_speeds_norm()[0]
+    target = w0 + 0.2
+    fly(v, v.airframe.motor_tau, [target] * 4)
+    frac = (v.rotor_speeds_norm()[0] - w0) / 0.2
+    assert frac == pytest.approx(1 - math.exp(-1), abs=0.02)  # 63 % after one time constant
+
+
+def test_touchdown_is_a_real_contact():
+    v = JsbsimVehicle("hexa_x", DT, InitialState((0.0, 0.0, -1.0)))
+    assert not v.on_ground()
+    fly(v, 2.0, [0.0] * 6)
+    s = v.state()
+    assert v.on_ground() and s.on_ground
+    # Resting on its spring-damper feet: still, level, reference point a gear height above ground.
+    assert abs(s.v_w[2]) < 1e-3
+    assert 0.10 < -s.p_w[2] < 0.16
+    assert s.f_b[2] == pytest.approx(-v.gravity, rel=1e-2)
+
+
+def test_steady_wind_drags_a_hovering_vehicle_downwind():
+    v = JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -30.0)), WindConfig(velocity_ned_mps=(0.0, 5.0, 0.0)))
+    fly(v, 3.0, [v.hover_command] * 4)
+    s = v.state()
+    assert s.v_w[1] > 0.3 and abs(s.v_w[0]) < 0.05
+    np.testing.assert_allclose(v.wind_w(), [0.0, 5.0, 0.0], atol=1e-9)
+
+
+def test_turbulence_is_seeded():
+    def gusts(seed):
+        v = JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -30.0)),
+                          WindConfig(velocity_ned_mps=(3.0, 0.0, 0.0), turbulence="milspec", severity=3), seed=seed)
+        out = []
+        for _ in range(200):
+            fly(v, 0.01, [v.hover_command] * 4)
+            out.append(v.wind_w())
+        return np.array(out)
+
+    a, b, c = gusts(7), gusts(7), gusts(8)
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a - c).max() > 0.05
+    assert a[:, :2].std(axis=0).max() > 0.05  # there is turbulence at all

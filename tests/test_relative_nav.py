@@ -1,0 +1,231 @@
+"""Tests of the IMU–vision relative-navigation filter on synthetic data (tests/relnav_synthetic.py).
+
+Default scenario: 20 s over a pad yawed 30°, height 15 → 9 m, lateral sinusoids, IMU 200 Hz and GPS 5 Hz from the
+project's sensor models, AHRS with 0.3° tilt / 2° heading Gauss–Markov errors, vision 10 Hz from t = 3 s with a
+height-dependent covariance and 50 ms latency. Tolerances are derived from that noise model in each test.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from relnav_synthetic import RunResult, Step, SynthConfig, generate, run_filter, vision_cov
+from scipy.stats import chi2
+
+from estimator.relative_nav import RelativeNavFilter, RelNavConfig, VisionFix
+from scenarios.errors import ConfigError
+from vehicle.frames import R_BC_DOWN, rot_z
+
+SYN = SynthConfig()
+SEED = 7
+#: The filter's model matched to the synthetic AHRS (which reports its true σ and has τ = 20 s): for the consistency
+#: check. The defaults instead add the errors the project's Mahony AHRS does not report (see test_project_ahrs).
+MATCHED = RelNavConfig(tilt_tau_s=SYN.tilt_tau_s, ahrs_tilt_extra_sigma=0.0, ahrs_yaw_extra_sigma=0.0)
+
+
+@pytest.fixture(scope="module")
+def base() -> tuple[list[Step], RunResult]:
+    steps = generate(SYN, SEED)
+    return steps, run_filter(steps, SYN, every=10)
+
+
+def _raw_fix_errors(steps: list[Step], t_min: float) -> np.ndarray:
+    """Body-position error (m, (k, 3)) of each raw vision fix captured at or after t_min."""
+    by_step = {round(s.t * SYN.imu_rate_hz): s for s in steps}
+    out = []
+    for s in steps:
+        for fx in s.fixes:
+            if fx.t_capture >= t_min:
+                p_body = fx.p_pad_cam - fx.R_pad_cam @ R_BC_DOWN.T @ np.array(SYN.lever_b)
+                out.append(p_body - by_step[round(fx.t_capture * SYN.imu_rate_hz)].x_true[:3])
+    return np.array(out)
+
+
+def test_converges_after_explicit_handover(base: tuple[list[Step], RunResult]) -> None:
+    steps, r = base
+    modes = {round(e.t, 3): e for e in r.est}
+    # GPS navigation until the first fix (captured at 3.0 s) arrives at 3.05 s: that is the hand-over.
+    assert all(e.mode == "gps" and e.handover_t is None for e in r.est if e.t < 3.049)
+    assert all(e.mode == "vision" for e in r.est if e.t > 3.051)
+    assert modes[3.1].handover_t == pytest.approx(3.05)
+
+    late = r.t >= 5.0
+    # Filtered horizontal RMS must beat the raw fixes by ≥ 2×: the filter averages ~10 fixes within the memory the
+    # IMU allows (√10 ≈ 3.2), so 2× leaves margin while failing any filter that merely follows the fixes.
+    raw = _raw_fix_errors(steps, 5.0)
+    rms_raw = math.sqrt(np.mean(np.sum(raw[:, :2] ** 2, axis=1)))
+    rms_filt = math.sqrt(np.mean(np.sum(r.err[late, :2] ** 2, axis=1)))
+    assert rms_filt < 0.5 * rms_raw, (rms_filt, rms_raw)
+    # Relative yaw: no worse than a single fix's yaw σ at the highest height of this phase (0.001 + 1e-4·14 rad),
+    # and far below the AHRS's 2° heading error that it corrects.
+    yaw_rms = math.sqrt(np.mean(r.err[late, 11] ** 2))
+    assert yaw_rms < 0.001 + 1e-4 * 14.0, math.degrees(yaw_rms)
+    # Every state component: standardised errors beyond 3σ in < 1 % of the samples (Gaussian: 0.27 %).
+    z = np.abs(r.err[late]) / r.sig[late]
+    assert np.mean(z > 3.0) < 0.01
+    # World-position helper: p_w − p_w,true = R_w_l (p_l − p_l,true).
+    R_wl = rot_z(SYN.pad_yaw)
+    for e, err, t in zip(r.est, r.err, r.t):
+        if t >= 5.0:
+            s = steps[round(t * SYN.imu_rate_hz) - 1]
+            p_w_true = np.array(SYN.pad_p_w) + R_wl @ s.x_true[:3]
+            np.testing.assert_allclose(e.p_w - p_w_true, R_wl @ err[:3], atol=1e-9)
+
+
+def test_gps_drift_is_not_handed_into_the_vision_solution() -> None:
+    # Force a 2σ GPS drift (1.2, −1.0, 0.8) m: before the pad is seen the filter cannot know it, so the horizontal
+    # error is ≈ |d_h| = 1.56 m (minus ≤ 0.3 m of drift change in 3 s: 5 % decay plus a 0.19 m-σ GM increment);
+    # after the hand-over the drift is a state observed by vision, so the error drops to the vision level (σ ≈ 2 cm):
+    # 0.1 m is 5σ, and ten times smaller than the bias it would show if the GPS pulled the solution.
+    syn = replace(SYN, gps_drift0=(1.2, -1.0, 0.8))
+    r = run_filter(generate(syn, SEED), syn, every=10)
+    eh = np.linalg.norm(r.err[:, :2], axis=1)
+    assert eh[r.t < 3.0].min() > 1.0
+    assert eh[r.t >= 5.0].max() < 0.1
+    est_drift = np.array([e.gps_drift_w[:2] for e in r.est])[r.t >= 10.0]
+    assert np.linalg.norm(est_drift.mean(axis=0) - np.array([1.2, -1.0])) < 0.4
+
+
+def test_vision_dropout_falls_back_and_reacquires() -> None:
+    syn = replace(SYN, dropouts=((8.0, 12.0),))
+    r = run_filter(generate(syn, SEED), syn, every=10)
+    at = {round(e.t, 3): (e, err) for e, err in zip(r.est, r.err)}
+    # Last fix captured at 7.9 s: after vision_timeout_s = 2 s the mode falls back to GPS.
+    assert at[9.85][0].mode == "vision" and at[9.95][0].mode == "gps"
+    assert all(at[round(t, 3)][0].mode == "gps" for t in np.arange(10.0, 12.0, 0.05))
+    # Coasting on the IMU and GPS: the uncertainty grows and the error stays inside 4σ per axis.
+    assert at[11.95][0].sigma_pos_m > 1.5 * at[7.95][0].sigma_pos_m
+    for t in np.arange(8.0, 12.0, 0.05):
+        e, err = at[round(t, 3)]
+        assert np.all(np.abs(err[:3]) < 4.0 * np.sqrt(np.diag(e.P_pos))), t
+    # The first fix after the gap (captured 12.0 s, arrives 12.05 s) is a new hand-over; within 1 s the
+    # uncertainty is back to its pre-dropout level (+20 %).
+    assert at[12.05][0].mode == "vision" and at[12.05][0].handover_t == pytest.approx(12.05)
+    assert at[13.05][0].sigma_pos_m < 1.2 * at[7.95][0].sigma_pos_m
+
+
+def test_rejects_a_5m_outlier(base: tuple[list[Step], RunResult]) -> None:
+    _, r0 = base
+    syn = replace(SYN, outliers=((10.0, (5.0, 0.0, 0.0)),))  # same seed: only the 10.0 s fix differs
+    r = run_filter(generate(syn, SEED), syn, every=10)
+    acc = dict((round(t, 3), a) for t, a in r.accepted)
+    assert acc[10.0] is False and acc[9.9] and acc[10.1]
+    e = next(e for e in r.est if e.t > 10.049)
+    assert not e.accepted_last and e.nis_last > chi2.ppf(0.999, 6)
+    # Dropping one of the ~10 fixes the filter effectively averages moves the estimate by ~σ_fix/√10 ≈ 2 cm;
+    # fusing a 5 m outlier would move it by K·5 m ≫ 0.5 m. Bound: 5 cm.
+    dp = np.array([a.p_l - b.p_l for a, b in zip(r.est, r0.est)])
+    assert np.abs(dp).max() < 0.05
+
+
+def test_latency_compensation_beats_none_and_equals_on_time_fusion() -> None:
+    # Faster trajectory: up to 4.8 m/s horizontally, so 50 ms of latency is up to 0.24 m of lag.
+    syn = replace(SYN, amp_xy=(8.0, 6.0), omega_xy=(0.6, 0.5))
+    steps = generate(syn, SEED)
+    comp = run_filter(steps, syn, every=10)
+    naive = run_filter(steps, syn, RelNavConfig(compensate_latency=False), every=10)
+    on_time = run_filter(steps, syn, every=10, deliver_on_time=True)
+    late = comp.t >= 5.0
+
+    def rms(rr: RunResult) -> float:
+        return math.sqrt(np.mean(np.sum(rr.err[late, :2] ** 2, axis=1)))
+
+    assert rms(comp) < 0.5 * rms(naive), (rms(comp), rms(naive))
+    # With a 0.999 gate the filter rejects ~0.2 of ~170 fixes (≤ 5 is certain). Its mean NIS stays at or below the
+    # χ²₆ mean of 6 (+3σ of a mean over ~170 fixes: 3·√(12/170) ≈ 0.8); fusing late fixes as current biases the
+    # innovations by the lag, which shows as a mean NIS above that.
+    acc_c = [a for _, a in comp.accepted]
+    assert len(acc_c) - sum(acc_c) <= 5
+
+    def mean_nis(rr: RunResult) -> float:
+        return float(np.nanmean([e.nis_last for e in rr.est if e.t >= 5.0]))
+
+    assert mean_nis(comp) < 6.8 < mean_nis(naive), (mean_nis(comp), mean_nis(naive))
+    # Cross-check of the rewind / re-propagation: delayed fusion gives exactly the state of a filter that had each
+    # fix at its capture time (same events, same order).
+    f_err, o_err = comp.err[-1], on_time.err[-1]
+    np.testing.assert_allclose(f_err, o_err, atol=1e-9)
+    assert abs(comp.nees[-1] - on_time.nees[-1]) < 1e-6
+
+
+def test_nees_consistency_over_seeded_trials() -> None:
+    # Average NEES of the full 15-state over N trials, each sample at 10 Hz: for a consistent filter N·NEES̄ is
+    # χ² with 15·N dof, so the 95 % band of NEES̄ is χ²_{15N}(0.025, 0.975)/N. It must hold ≥ 90 % of the time
+    # (the issue's criterion, with 20 trials × 20 s instead of 50 to stay fast; measured 95.5 % with 50).
+    n_trials, n = 20, 15
+    syn = SYN
+    nees = np.array([run_filter(generate(syn, 1000 + s), syn, MATCHED, every=20).nees for s in range(n_trials)])
+    lo, hi = chi2.ppf([0.025, 0.975], n * n_trials) / n_trials
+    avg = nees.mean(axis=0)
+    inside = (avg >= lo) & (avg <= hi)
+    assert inside.mean() >= 0.90, (inside.mean(), lo, hi, avg.mean())
+
+
+def _fix(t: float, p_cam: np.ndarray, h: float) -> VisionFix:
+    return VisionFix(t, R_BC_DOWN.copy(), p_cam, vision_cov(h))
+
+
+def test_starts_from_vision_and_refuses_stale_fixes(base: tuple[list[Step], RunResult]) -> None:
+    steps, _ = base
+    f = RelativeNavFilter(RelNavConfig(), np.zeros(3), 0.0, R_BC_DOWN, np.zeros(3))
+    s0 = steps[0]
+    f.predict_imu(s0.imu, s0.att)
+    assert not f.initialized
+    assert f.update_vision(_fix(s0.t, np.array([1.0, 2.0, -10.0]), 10.0))
+    e = f.estimate()
+    assert e.mode == "vision" and e.handover_t == pytest.approx(s0.t)
+    np.testing.assert_allclose(e.p_l, [1.0, 2.0, -10.0])
+    for s in steps[1:200]:  # 1 s of IMU
+        f.predict_imu(s.imu, s.att)
+    x_before, _ = f.state
+    stale = _fix(steps[199].t - 2.0 * f.cfg.history_s, np.array([1.0, 2.0, -10.0]), 10.0)
+    assert f.update_vision(stale) is False
+    assert f.estimate().accepted_last is False
+    np.testing.assert_array_equal(f.state[0], x_before)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [({"accel_noise": -1.0}, "accel_noise"), ({"history_s": 0.0}, "history_s"), ({"nis_gate_prob": 1.5}, "nis_gate_prob")],
+)
+def test_bad_config_is_refused_with_the_field_named(kwargs: dict, field: str) -> None:
+    with pytest.raises(ConfigError, match=field):
+        RelNavConfig(**kwargs)
+
+
+def test_project_ahrs_with_unreported_errors_budgeted() -> None:
+    # The project's Mahony AHRS on the simulated IMU and compass, on the fast trajectory (up to 2.9 m/s²): it leans
+    # toward the acceleration (≈ a/g, up to ~14°) and keeps the compass offset (σ 2°) while reporting 0.2° / 0.4°.
+    syn = replace(SYN, mahony=True, amp_xy=(8.0, 6.0), omega_xy=(0.6, 0.5))
+    steps = generate(syn, SEED)
+    th = np.array([s.x_true[9:11] for s in steps])
+    assert np.abs(th).max() > math.radians(5.0)  # the AHRS really is that wrong here
+    good = run_filter(steps, syn, every=10)  # defaults: 3° tilt, 2.5° heading unreported error, τ_tilt = 5 s
+    acc = [a for _, a in good.accepted]
+    assert len(acc) - sum(acc) <= 3 and good.est[-1].resets == 0
+    late = good.t >= 5.0
+    raw = _raw_fix_errors(steps, 5.0)
+    rms_raw = math.sqrt(np.mean(np.sum(raw[:, :2] ** 2, axis=1)))
+    rms_good = math.sqrt(np.mean(np.sum(good.err[late, :2] ** 2, axis=1)))
+    assert rms_good < 0.5 * rms_raw, (rms_good, rms_raw)  # as in the convergence test
+    # Trusting the reported σ instead makes the tilt look certain, the fixes disagree with it and get gated out:
+    # only the reset after a rejection streak gets the filter back.
+    trusting = run_filter(steps, syn, RelNavConfig(ahrs_tilt_extra_sigma=0.0, ahrs_yaw_extra_sigma=0.0), every=10)
+    assert trusting.est[-1].resets >= 1
+
+
+def test_persistent_disagreement_triggers_one_reset() -> None:
+    # From 10 s on every fix is shifted 3 m north (as a pad whose survey is 3 m off would be): the first
+    # reset_after_rejects − 1 = 9 fixes are gated out, the 10th (captured 10.9 s, arriving 10.95 s) resets the
+    # position to the fixes, which are then accepted again: the estimate follows the fixes, 3 m north of the truth.
+    offsets = tuple((10.0 + 0.1 * i, (3.0, 0.0, 0.0)) for i in range(100))
+    syn = replace(SYN, outliers=offsets)
+    r = run_filter(generate(syn, SEED), syn, every=10)
+    acc = dict((round(t, 3), a) for t, a in r.accepted)
+    assert not any(acc[round(10.0 + 0.1 * i, 3)] for i in range(9))
+    assert acc[10.9] and all(acc[round(11.0 + 0.1 * i, 3)] for i in range(50))
+    e = r.est[-1]
+    assert e.resets == 1 and e.handover_t == pytest.approx(10.95) and e.mode == "vision"
+    assert abs(r.err[-1, 0] - 3.0) < 0.1  # 0.1 m = 5σ of the converged position

@@ -1,0 +1,238 @@
+"""Cascaded multirotor flight controller, like a real autopilot's: position → velocity → attitude → rate → mixer.
+
+The outer loops (position, velocity, thrust vector) run at the outer rate on the navigation estimate; the inner loops
+(attitude, body rate, mixer) run at the IMU rate on the AHRS estimate, in scalar floats because they sit in the
+per-step path. Gains come from `vehicle.tuning.design_gains` (python-control, on the linearised hover model).
+Saturation everywhere it exists on a real vehicle (speeds, tilt, rates, rotor thrust), integrators with anti-windup
+(no integration while the output they feed is saturated), and yaw control.
+
+Inputs are onboard signals only: the navigation estimate, the AHRS estimate and the guidance setpoint.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from vehicle.airframe import Airframe
+
+SetpointMode = Literal["position", "velocity", "land", "disarm"]
+
+
+@dataclass(frozen=True, slots=True)
+class Setpoint:
+    """What guidance asks of the flight controller.
+
+    Attributes:
+        mode: "position" (track p_w with v_w as feed-forward), "velocity" (track v_w; hold is a zero velocity or a
+            position setpoint), "land" (hold the horizontal position p_w, descend at v_w[2] m/s), "disarm" (rotors off).
+        p_w: position setpoint NED (m).
+        v_w: velocity setpoint or feed-forward NED (m/s).
+        yaw: heading setpoint (rad).
+    """
+
+    mode: SetpointMode
+    p_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    v_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Gains:
+    """Controller gains (SI: 1/s for P gains on rates of change, 1/s² for integrators)."""
+
+    pos_xy: float
+    pos_z: float
+    vel_xy: float
+    vel_xy_i: float
+    vel_z: float
+    vel_z_i: float
+    att_rp: float
+    att_yaw: float
+    rate_rp: float
+    rate_rp_i: float
+    rate_yaw: float
+    rate_yaw_i: float
+
+
+@dataclass(frozen=True, slots=True)
+class Limits:
+    """Saturations.
+
+    Attributes:
+        v_xy: horizontal speed (m/s); v_up, v_down: vertical speeds (m/s); tilt: maximum tilt (rad);
+        rate_rp, rate_yaw: body-rate limits (rad/s); a_z: vertical acceleration magnitude limit (m/s²);
+        integ_a: velocity-integrator authority (m/s²); integ_alpha: rate-integrator authority (rad/s²).
+    """
+
+    v_xy: float = 5.0
+    v_up: float = 3.0
+    v_down: float = 2.5
+    tilt: float = math.radians(35.0)
+    rate_rp: float = math.radians(220.0)
+    rate_yaw: float = math.radians(90.0)
+    a_z: float = 6.0
+    integ_a: float = 3.0
+    integ_alpha: float = 20.0
+
+
+class FlightController:
+    """The cascaded controller. Call `update_outer` at the outer rate and `update_inner` at the inner rate.
+
+    Args:
+        airframe: rotor geometry, mass, inertia and rotor limits (mixer and feed-forwards).
+        gains: loop gains.
+        limits: saturations.
+        gravity: local gravity (m/s²) for the hover feed-forward; the integrators take up what is left.
+    """
+
+    def __init__(self, airframe: Airframe, gains: Gains, limits: Limits, gravity: float) -> None:
+        self.af, self.k, self.lim, self.g = airframe, gains, limits, gravity
+        B = airframe.allocation
+        self._mix = [tuple(row) for row in np.linalg.pinv(B).tolist()]  # n×4: rotor thrusts = B⁺ [T, τx, τy, τz]
+        self._off = [0.0] * airframe.n_rotors
+        jx, jy, jz = (float(v) for v in airframe.inertia)
+        k, lim = gains, limits
+        self._inner = (k.att_rp, k.att_yaw, lim.rate_rp, lim.rate_yaw, k.rate_rp, k.rate_rp_i, k.rate_yaw, k.rate_yaw_i,
+                       lim.integ_alpha, jx, jy, jz)
+        self._tmax = airframe.thrust_max
+        self._u_of_t = 1.0 / (math.sqrt(airframe.kT) * airframe.omega_max)  # u = √(t/kT)/ω_max
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear integrators and the held setpoints."""
+        self._vi = [0.0, 0.0, 0.0]  # velocity-loop integrators (m/s²)
+        self._ri = (0.0, 0.0, 0.0)  # rate-loop integrators (rad/s²)
+        self._q_sp = [1.0, 0.0, 0.0, 0.0]
+        self._thrust = self.af.mass * self.g
+        self._armed = True
+        self._saturated = False
+        self.thrust_ratio = 1.0  # commanded collective over hover thrust: an onboard signal the land detector reads
+
+    # -- outer loops ---------------------------------------------------------------------------------------------------
+    def update_outer(self, p_w: Sequence[float], v_w: Sequence[float], q_wb: Sequence[float], sp: Setpoint, dt: float) -> None:
+        """Position and velocity loops and the thrust vector, from the navigation estimate (m, m/s)."""
+        k, lim = self.k, self.lim
+        if sp.mode == "disarm":
+            self._armed = False
+            return
+        self._armed = True
+        # Velocity setpoint: v = Kp (p_sp − p) + v_ff
+        vx, vy, vz = sp.v_w
+        if sp.mode == "position":
+            vx += k.pos_xy * (sp.p_w[0] - p_w[0])
+            vy += k.pos_xy * (sp.p_w[1] - p_w[1])
+            vz += k.pos_z * (sp.p_w[2] - p_w[2])
+        elif sp.mode == "land":
+            vx = k.pos_xy * (sp.p_w[0] - p_w[0])
+            vy = k.pos_xy * (sp.p_w[1] - p_w[1])
+        vh = math.hypot(vx, vy)
+        if vh > lim.v_xy:
+            vx, vy = vx * lim.v_xy / vh, vy * lim.v_xy / vh
+        vz = min(lim.v_down, max(-lim.v_up, vz))
+        # Acceleration setpoint: a = Kv (v_sp − v) + ∫ Ki (v_sp − v)
+        ev = (vx - v_w[0], vy - v_w[1], vz - v_w[2])
+        gains_p = (k.vel_xy, k.vel_xy, k.vel_z)
+        gains_i = (k.vel_xy_i, k.vel_xy_i, k.vel_z_i)
+        a = [gains_p[i] * ev[i] + self._vi[i] for i in range(3)]
+        a[2] = min(lim.a_z, max(-lim.a_z, a[2]))
+        # Tilt limit: |a_xy| ≤ (g − a_z) tan(tilt_max)
+        ah_max = (self.g - a[2]) * math.tan(lim.tilt)
+        ah = math.hypot(a[0], a[1])
+        sat_h = ah > ah_max
+        if sat_h:
+            a[0], a[1] = a[0] * ah_max / ah, a[1] * ah_max / ah
+        # Anti-windup: integrate only while the axis is not saturated, and clamp the authority.
+        for i in range(3):
+            if not (sat_h and i < 2) and not (i == 2 and abs(a[2]) >= lim.a_z):
+                self._vi[i] = min(lim.integ_a, max(-lim.integ_a, self._vi[i] + gains_i[i] * ev[i] * dt))
+        # Thrust vector: f = m (a − g_w); body z points along −f.
+        fx, fy, fz = self.af.mass * a[0], self.af.mass * a[1], self.af.mass * (a[2] - self.g)
+        self._q_sp = _attitude_from_thrust(fx, fy, fz, sp.yaw)
+        # Collective along the current body z (what the rotors can actually produce there).
+        w, x, y, z = q_wb
+        zcur = (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
+        self._thrust = max(0.0, -(fx * zcur[0] + fy * zcur[1] + fz * zcur[2]))
+        self.thrust_ratio = self._thrust / (self.af.mass * self.g)
+
+    # -- inner loops ---------------------------------------------------------------------------------------------------
+    def update_inner(self, q_wb: Sequence[float], omega_b: Sequence[float], dt: float) -> list[float]:
+        """Attitude, body-rate loops and mixer, from the AHRS estimate; returns normalised rotor commands.
+
+        Written out in scalar floats per axis: this runs on every IMU sample.
+        """
+        if not self._armed:
+            return self._off
+        katt, kyaw, rr, ry, kr, kri, kry, kryi, li, jx, jy, jz = self._inner
+        # Attitude error: q_e = q⁻¹ ⊗ q_sp, e = 2 sgn(w_e) v_e (body axes, small-angle rotation vector).
+        w, x, y, z = q_wb
+        sw, sx, sy, sz = self._q_sp
+        if w * sw + x * sx + y * sy + z * sz < 0:
+            sw, sx, sy, sz = -sw, -sx, -sy, -sz
+        # ω_sp = K_att e, saturated
+        px = 2.0 * katt * (w * sx - x * sw - y * sz + z * sy)
+        py = 2.0 * katt * (w * sy + x * sz - y * sw - z * sx)
+        pz = 2.0 * kyaw * (w * sz - x * sy + y * sx - z * sw)
+        px = rr if px > rr else (-rr if px < -rr else px)
+        py = rr if py > rr else (-rr if py < -rr else py)
+        pz = ry if pz > ry else (-ry if pz < -ry else pz)
+        # α = K_r (ω_sp − ω) + ∫ K_ri (ω_sp − ω);  τ = J α
+        ex, ey, ez = px - omega_b[0], py - omega_b[1], pz - omega_b[2]
+        ix, iy, iz = self._ri
+        if not self._saturated:
+            ix += kri * ex * dt
+            iy += kri * ey * dt
+            iz += kryi * ez * dt
+            ix = li if ix > li else (-li if ix < -li else ix)
+            iy = li if iy > li else (-li if iy < -li else iy)
+            iz = li if iz > li else (-li if iz < -li else iz)
+            self._ri = (ix, iy, iz)
+        return self._mixer(self._thrust, jx * (kr * ex + ix), jy * (kr * ey + iy), jz * (kry * ez + iz))
+
+    def _mixer(self, thrust: float, tx: float, ty: float, tz: float) -> list[float]:
+        """Rotor thrusts t = B⁺ [T, τ]; on saturation yaw is given up first, then the collective is shifted, then
+        thrusts are clipped. Returns u = √(t/kT)/ω_max per rotor."""
+        tmax = self._tmax
+        t = [a * thrust + b * tx + c * ty + d * tz for a, b, c, d in self._mix]
+        lo = min(t)
+        hi = max(t)
+        sat = lo < 0.0 or hi > tmax
+        if sat:
+            t = [a * thrust + b * tx + c * ty for a, b, c, _ in self._mix]
+            lo, hi = min(t), max(t)
+            if hi - lo <= tmax:
+                shift = -lo if lo < 0 else (tmax - hi if hi > tmax else 0.0)
+                t = [ti + shift for ti in t]
+            t = [0.0 if ti < 0.0 else (tmax if ti > tmax else ti) for ti in t]
+        self._saturated = sat
+        u = self._u_of_t
+        sqrt = math.sqrt
+        return [sqrt(ti) * u for ti in t]
+
+
+def _attitude_from_thrust(fx: float, fy: float, fz: float, yaw: float) -> list[float]:
+    """Quaternion ``[w, x, y, z]`` whose body z axis is along −f (N, NED) and whose heading is ``yaw`` (rad).
+
+    z_b = −f/|f|; y_b = z_b × x_c / |·| with x_c the heading direction; x_b = y_b × z_b; then R → q.
+    """
+    n = math.sqrt(fx * fx + fy * fy + fz * fz)
+    zx, zy, zz = -fx / n, -fy / n, -fz / n
+    cx, cy = math.cos(yaw), math.sin(yaw)
+    # y = z × (cx, cy, 0)
+    yx, yy, yz = -zz * cy, zz * cx, zx * cy - zy * cx
+    m = math.sqrt(yx * yx + yy * yy + yz * yz)
+    yx, yy, yz = yx / m, yy / m, yz / m
+    # x = y × z
+    xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx
+    # R = [x y z] (columns) → quaternion (Shepperd, trace branch is safe for tilts below 90°)
+    tr = xx + yy + zz
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        return [0.25 * s, (yz - zy) / s, (zx - xz) / s, (xy - yx) / s]
+    from vehicle.frames import dcm_to_quat
+
+    R = np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
+    return dcm_to_quat(R).tolist()

@@ -1,0 +1,238 @@
+"""The JSBSim vehicle adapter: the only place that knows JSBSim's feet, pounds, geodetic frames and property names.
+
+State comes out in SI (NED position about a home point, velocity, attitude quaternion, body rates, specific force);
+normalised rotor commands go in. Wind and turbulence are JSBSim's own atmosphere (steady wind plus seeded
+Milspec/Tustin Dryden turbulence).
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import Literal
+
+import jsbsim
+import numpy as np
+
+from scenarios.schema import param
+from vehicle.airframe import JSBSIM_ROOT, Airframe, hover_command, load_airframe
+from vehicle.frames import euler_to_quat_tuple, wrap_pi
+from vehicle.state import VehicleState
+
+FT = 0.3048  # m per ft
+LBF = 4.4482216152605  # N per lbf
+SLUG = 14.5939029372  # kg per slug
+
+# WGS84, for the local-tangent-plane conversion about the home point.
+_WGS84_A = 6378137.0
+_WGS84_E2 = 6.69437999014e-3
+
+#: Above this height of the reference point no contact point can touch (ft; contacts lie within 0.3 m of it).
+_CONTACT_CHECK_FT = 2.0 / FT
+
+TURBULENCE_TYPES = {"none": 0, "milspec": 3, "tustin": 4}
+
+
+@dataclass(frozen=True, slots=True)
+class WindConfig:
+    """Steady wind and turbulence, from JSBSim's own atmosphere.
+
+    Attributes:
+        velocity_ned_mps: steady wind the air moves with, NED (m/s).
+        turbulence: "none", "milspec" or "tustin" (JSBSim's Dryden-spectrum models, MIL-F-8785C).
+        severity: MIL-F-8785C probability-of-exceedance index 0–7 (3 ≈ moderate).
+        windspeed_20ft_mps: wind speed at 20 ft AGL that scales low-altitude turbulence (m/s); 0 means |steady wind|.
+    """
+
+    velocity_ned_mps: tuple[float, float, float] = param((0.0, 0.0, 0.0), lo=-30.0, hi=30.0, unit="m/s", doc="steady wind, NED")
+    turbulence: Literal["none", "milspec", "tustin"] = param("none", doc="JSBSim turbulence model")
+    severity: int = param(0, lo=0, hi=7, doc="MIL-F-8785C severity index (3 moderate, 5 severe)")
+    windspeed_20ft_mps: float = param(0.0, lo=0.0, hi=40.0, unit="m/s", doc="turbulence scale wind at 20 ft; 0: |steady wind|")
+
+
+@dataclass(frozen=True, slots=True)
+class InitialState:
+    """Start of a flight: NED position (m), NED velocity (m/s), yaw (rad)."""
+
+    p_w: tuple[float, float, float]
+    v_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw: float = 0.0
+
+
+class JsbsimVehicle:
+    """A JSBSim multirotor behind landsim's vehicle interface.
+
+    Args:
+        airframe: airframe name (a model in `vehicle/aircraft/`).
+        dt: physics step (s).
+        init: start state; the rotors start spun up to hover when airborne.
+        wind: atmosphere settings.
+        seed: JSBSim's turbulence seed (`atmosphere/randomseed`).
+        home_lat_deg, home_lon_deg: geodetic home point, the origin of the NED world frame.
+    """
+
+    def __init__(
+        self,
+        airframe: str,
+        dt: float,
+        init: InitialState,
+        wind: WindConfig = WindConfig(),
+        seed: int = 0,
+        home_lat_deg: float = 47.3977,
+        home_lon_deg: float = 8.5456,
+    ) -> None:
+        self.airframe: Airframe = load_airframe(airframe)
+        self.dt = float(dt)
+        fdm = _quiet_load(airframe, self.dt)
+        self._fdm = fdm
+        pm = fdm.get_property_manager()
+        node = pm.get_node
+        n = self.airframe.n_rotors
+        self._cmd = [node(f"fcs/rotor{i}-cmd", True) for i in range(n)]
+        self._cmd_set = [c.set_double_value for c in self._cmd]
+        self._omega_norm = [node(f"landsim/rotor{i}/omega-norm") for i in range(n)]
+        self._fb = [node(f"forces/fb{a}-total-lbs") for a in "xyz"]
+        self._pqr = [node(f"velocities/{a}-rad_sec") for a in "pqr"]
+        self._euler = [node(f"attitude/{a}-rad") for a in ("phi", "theta", "psi")]
+        self._vned = [node(f"velocities/v-{a}-fps") for a in ("north", "east", "down")]
+        self._lat, self._lon = node("position/lat-geod-rad"), node("position/long-gc-rad")
+        self._hagl = node("position/h-agl-ft")
+        self._wind = [node(f"atmosphere/total-wind-{a}-fps") for a in ("north", "east", "down")]
+        self._wow = [node(f"contact/unit[{i}]/WOW") for i in range(_count_contacts(fdm))]
+        self._mass_kg = fdm["inertia/mass-slugs"] * SLUG
+
+        lat0 = math.radians(home_lat_deg)
+        s2 = math.sin(lat0) ** 2
+        self._lat0, self._lon0 = lat0, math.radians(home_lon_deg)
+        self._r_north = _WGS84_A * (1 - _WGS84_E2) / (1 - _WGS84_E2 * s2) ** 1.5  # meridian radius R_M
+        self._r_east = _WGS84_A / math.sqrt(1 - _WGS84_E2 * s2) * math.cos(lat0)  # R_N cos φ
+
+        n0, e0, d0 = init.p_w
+        fdm["ic/lat-geod-rad"] = lat0 + n0 / self._r_north
+        fdm["ic/long-gc-rad"] = self._lon0 + e0 / self._r_east
+        fdm["ic/terrain-elevation-ft"] = 0.0
+        fdm["ic/h-agl-ft"] = max(-d0, 0.0) / FT
+        fdm["ic/psi-true-rad"] = init.yaw
+        fdm["ic/vn-fps"], fdm["ic/ve-fps"], fdm["ic/vd-fps"] = (v / FT for v in init.v_w)
+        self.set_rotor_commands([0.0] * n)
+        if not fdm.run_ic():
+            raise RuntimeError("JSBSim run_ic failed")
+        self._set_atmosphere(wind, seed)  # run_ic resets the wind, so the atmosphere is set after it
+        # Local gravity, as an onboard gravity model would give it (JSBSim applies WGS84 gravity, not g0).
+        self.gravity = fdm["accelerations/gravity-ft_sec2"] * FT
+        self.hover_command = hover_command(self.airframe, self.gravity)
+        # An airborne start has its rotors at hover. Commands set after run_ic would act one frame late, so the
+        # motor lags are spun up with the integration suspended: the vehicle does not move meanwhile.
+        self.set_rotor_commands([self.hover_command if -d0 > 0.05 else 0.0] * n)
+        fdm.suspend_integration()
+        for _ in range(int(round(20 * self.airframe.motor_tau / self.dt))):
+            fdm.run()
+        fdm.resume_integration()
+        self._t0 = fdm.get_sim_time()
+
+    # -- configuration -------------------------------------------------------------------------------------------
+    def _set_atmosphere(self, wind: WindConfig, seed: int) -> None:
+        fdm = self._fdm
+        vn, ve, vd = wind.velocity_ned_mps
+        fdm["atmosphere/wind-north-fps"], fdm["atmosphere/wind-east-fps"], fdm["atmosphere/wind-down-fps"] = (
+            vn / FT,
+            ve / FT,
+            vd / FT,
+        )
+        fdm["atmosphere/randomseed"] = int(seed) % (2**31 - 1)
+        fdm["atmosphere/turb-type"] = TURBULENCE_TYPES[wind.turbulence]
+        if wind.turbulence != "none":
+            w20 = wind.windspeed_20ft_mps or math.hypot(vn, ve)
+            fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = w20 / FT
+            fdm["atmosphere/turbulence/milspec/severity"] = wind.severity
+
+    # -- the vehicle interface -------------------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Simulation time since the start (s)."""
+        return self._fdm.get_sim_time() - self._t0
+
+    def set_rotor_commands(self, u: list[float] | np.ndarray) -> None:
+        """Normalised rotor commands in [0, 1], one per rotor (JSBSim's motor lag clips to that range)."""
+        for setter, ui in zip(self._cmd_set, u):
+            setter(ui)
+
+    def step(self) -> None:
+        """Advance the physics by one step."""
+        self._fdm.run()
+
+    def imu_truth(self) -> tuple[list[float], list[float]]:
+        """True specific force (m/s², body FRD) and body rates (rad/s): the fast path for the IMU.
+
+        Specific force is the sum of all non-gravitational forces (rotors, drag, gear) over mass.
+        """
+        k = LBF / self._mass_kg
+        return [n.get_double_value() * k for n in self._fb], [n.get_double_value() for n in self._pqr]
+
+    def true_yaw(self) -> float:
+        """True heading (rad); the fast path for the compass model."""
+        return wrap_pi(self._euler[2].get_double_value())
+
+    def on_ground(self) -> bool:
+        """Weight on wheels at any contact point (truth; for scoring)."""
+        if self._hagl.get_double_value() > _CONTACT_CHECK_FT:  # no foot can reach the ground from here
+            return False
+        return any(n.get_double_value() > 0.5 for n in self._wow)
+
+    def truth_row(self) -> list[float]:
+        """True position (m), velocity (m/s) NED and attitude quaternion as 10 floats: the fast path for logging."""
+        phi, theta, psi = (n.get_double_value() for n in self._euler)
+        return [
+            (self._lat.get_double_value() - self._lat0) * self._r_north,
+            (self._lon.get_double_value() - self._lon0) * self._r_east,
+            -self._hagl.get_double_value() * FT,
+            *(n.get_double_value() * FT for n in self._vned),
+            *euler_to_quat_tuple(phi, theta, wrap_pi(psi)),
+        ]
+
+    def state(self) -> VehicleState:
+        """The full true state in SI units."""
+        f_b, omega = self.imu_truth()
+        row = self.truth_row()
+        return VehicleState(self.t, np.array(row[0:3]), np.array(row[3:6]), np.array(row[6:10]), np.array(omega),
+                            np.array(f_b), self.on_ground())
+
+    def wind_row(self) -> list[float]:
+        """Total wind (steady plus turbulence), NED (m/s), as floats; truth, for logging."""
+        return [n.get_double_value() * FT for n in self._wind]
+
+    def wind_w(self) -> np.ndarray:
+        """Total wind (steady plus turbulence), NED (m/s); truth, for logging."""
+        return np.array(self.wind_row())
+
+    def rotor_speeds_norm(self) -> np.ndarray:
+        """Rotor speeds ω/ω_max after the motor lag (truth, for logging)."""
+        return np.array([n.get_double_value() for n in self._omega_norm])
+
+    def property(self, name: str) -> float:
+        """Raw JSBSim property (JSBSim units): for tests and cross-checks only."""
+        return self._fdm[name]
+
+
+def _count_contacts(fdm: jsbsim.FGFDMExec) -> int:
+    return int(fdm.get_ground_reactions().get_num_gear_units())
+
+
+def _quiet_load(model: str, dt: float) -> jsbsim.FGFDMExec:
+    """A JSBSim executive with ``model`` loaded at step ``dt`` (s), its start-up banner silenced (JSBSim writes it to
+    the C stdout). The step is set before loading: filters compute their coefficients from it at load time."""
+    fd = os.dup(1)
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        os.close(devnull)
+        fdm = jsbsim.FGFDMExec(str(JSBSIM_ROOT))
+        fdm.set_debug_level(0)
+        fdm.set_dt(dt)
+        ok = fdm.load_model(model)
+    finally:
+        os.dup2(fd, 1)
+        os.close(fd)
+    if not ok:
+        raise RuntimeError(f"JSBSim could not load the airframe '{model}'")
+    return fdm

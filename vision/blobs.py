@@ -1,0 +1,125 @@
+"""Blob detection on raster frames (LED paper §4.1 step 1) with OpenCV.
+
+Threshold the frame, find the 8-connected components as external contours (``cv2.findContours``), and take
+each component's intensity-weighted centroid over its pixels, weights ``w = I − background``. The centroid's
+uncertainty follows from propagating the pixel noise through the weighted mean:
+
+    x̄ = Σ wᵢ xᵢ / W,   var(x̄) = Σ (xᵢ − x̄)² var(wᵢ) / W²,   var(wᵢ) = σ_read² + wᵢ / g
+
+with σ_read the read noise (estimated from the frame) and g the sensor gain (electrons per DN, shot noise).
+Saturated pixels carry no shot-noise information; they are kept with their clipped value, which for the
+symmetric spots rendered here leaves the centroid unbiased.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+#: Floor added in quadrature to every centroid σ (px): what the noise propagation does not model (spot asymmetry,
+#: quantisation of the pixel values).
+SIGMA_FLOOR_PX = 0.03
+
+
+@dataclass(frozen=True, eq=False)
+class Blobs:
+    """Detected blobs.
+
+    Attributes:
+        centroids: intensity-weighted centroids (N, 2) in pixels (OpenCV convention: pixel centres at integers).
+        sigma_px: 1-σ centroid uncertainty per axis (N,) (px).
+        intensity: summed background-subtracted intensity (N,) (DN).
+        area: component area (N,) (px).
+        peak: maximum pixel value (N,) (DN); 255 means saturated.
+        background_dn: background level used (DN).
+        noise_dn: background noise σ used (DN).
+    """
+
+    centroids: np.ndarray
+    sigma_px: np.ndarray
+    intensity: np.ndarray
+    area: np.ndarray
+    peak: np.ndarray
+    background_dn: float
+    noise_dn: float
+
+    def __len__(self) -> int:
+        return len(self.centroids)
+
+
+def estimate_background(image: np.ndarray, step: int = 16) -> tuple[float, float]:
+    """Background level and noise σ (DN) from a sub-sampled median and MAD (robust to the few bright spots)."""
+    sub = image[::step, ::step].astype(np.float32).ravel()
+    med = float(np.median(sub))
+    mad = float(np.median(np.abs(sub - med)))
+    # MAD of a Gaussian is 0.6745 σ; integer DN values make the MAD 0 for a very quiet sensor, so floor σ at 0.5 DN.
+    return med, max(mad / 0.6745, 0.5)
+
+
+def detect_blobs(image: np.ndarray, threshold_dn: float | None = None, k_sigma: float = 6.0, min_area: int = 2,
+                 max_area: int | None = None, gain_e_per_dn: float = 4.0,
+                 background: tuple[float, float] | None = None, grow_px: int = 1) -> Blobs:
+    """Find light blobs in a greyscale frame.
+
+    Args:
+        image: (H, W) uint8 or uint16 frame.
+        threshold_dn: absolute threshold (DN); default ``background + k_sigma · noise``.
+        k_sigma: threshold in background-noise σ when ``threshold_dn`` is None.
+        min_area: smallest component kept (px); rejects single hot pixels.
+        max_area: largest component kept (px), None = no limit.
+        gain_e_per_dn: sensor gain (electrons per DN) for the shot-noise term of the uncertainty.
+        background: (level, σ) in DN if known; else estimated from the frame.
+        grow_px: the centroid window extends this many pixels beyond the thresholded component.
+    Returns:
+        :class:`Blobs`, sorted by decreasing intensity.
+    """
+    if image.ndim != 2:
+        raise ValueError(f"detect_blobs needs a greyscale (H, W) image, got shape {image.shape}")
+    bg, noise = background if background is not None else estimate_background(image)
+    thr = bg + k_sigma * noise if threshold_dn is None else float(threshold_dn)
+    _, mask = cv2.threshold(image, thr, 255, cv2.THRESH_BINARY)
+    if mask.dtype != np.uint8:
+        mask = mask.astype(np.uint8)
+    # External contours are ~20× faster than full connected-component labelling on a sparse 1024×768 frame;
+    # each contour is filled into a patch mask to recover its component's pixels.
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    cents, sig, inten, area, peak = [], [], [], [], []
+    H, Wimg = image.shape
+    kernel = np.ones((2 * grow_px + 1, 2 * grow_px + 1), np.uint8) if grow_px > 0 else None
+    for cnt in contours:
+        bx, by, bw, bh = cv2.boundingRect(cnt)
+        # Grow the window by grow_px so the spot's faint rim below the threshold is weighted too: truncating it at
+        # the threshold biases small spots towards the nearest pixel centre ("pixel locking").
+        x0, y0 = max(bx - grow_px, 0), max(by - grow_px, 0)
+        x1, y1 = min(bx + bw + grow_px, Wimg), min(by + bh + grow_px, H)
+        w, h = x1 - x0, y1 - y0
+        lab8 = np.zeros((h, w), np.uint8)
+        cv2.drawContours(lab8, [cnt], -1, 1, thickness=cv2.FILLED, offset=(-x0, -y0))
+        core = (lab8 > 0) & (mask[y0:y1, x0:x1] > 0)
+        a = int(core.sum())
+        if a < min_area or (max_area is not None and a > max_area):
+            continue
+        lab = cv2.dilate(core.astype(np.uint8), kernel) > 0 if kernel is not None else core
+        val = image[y0:y1, x0:x1].astype(np.float64)
+        wgt = np.where(lab, np.maximum(val - bg, 0.0), 0.0)
+        W = wgt.sum()
+        if W <= 0:
+            continue
+        xs = np.arange(x0, x0 + w, dtype=np.float64)
+        ys = np.arange(y0, y0 + h, dtype=np.float64)
+        cx = float((wgt.sum(axis=0) * xs).sum() / W)  # x̄ = Σ wᵢ xᵢ / W
+        cy = float((wgt.sum(axis=1) * ys).sum() / W)
+        # var(wᵢ) = σ_read² + wᵢ/g on the component's pixels; var(x̄) = Σ (xᵢ − x̄)² var(wᵢ) / W²
+        var_w = np.where(lab, noise**2 + wgt / gain_e_per_dn, 0.0)
+        vx = float((var_w * (xs[None, :] - cx) ** 2).sum()) / W**2
+        vy = float((var_w * (ys[:, None] - cy) ** 2).sum()) / W**2
+        cents.append((cx, cy))
+        sig.append(float(np.sqrt(0.5 * (vx + vy) + SIGMA_FLOOR_PX**2)))
+        inten.append(W)
+        area.append(int(a))
+        peak.append(float(val[core].max()))
+    order = np.argsort(-np.asarray(inten)) if inten else np.zeros(0, int)
+    c = np.asarray(cents, float).reshape(-1, 2)[order]
+    return Blobs(c, np.asarray(sig, float)[order], np.asarray(inten, float)[order], np.asarray(area, int)[order],
+                 np.asarray(peak, float)[order], bg, noise)

@@ -1,0 +1,450 @@
+"""Synthetic camera (SPEC §3, LED paper §2.2, 6.1.2): pinhole model, geometric and raster capture.
+
+Pixel convention (OpenCV): the centre of pixel (row j, column i) is at (u, v) = (i, j); the image spans
+[−0.5, W − 0.5] × [−0.5, H − 0.5]. ``CameraModel.from_fov`` puts the principal point at the exact image centre
+((W − 1)/2, (H − 1)/2) and sets fx = (W/2)/tan(HFOV/2) (1024 px, 90° ⇒ 512 px), square pixels.
+
+Timing: frame ``index`` is exposed over [t − e/2, t + e/2] with t = ``index / rate_hz`` (mid-exposure time) and
+e = ``exposure_s``. :meth:`GeometricCamera.capture` and :meth:`RasterCamera.capture` take the vehicle state at the
+mid-exposure time t; motion blur extrapolates the pose over the exposure from the state's velocity and body rates
+(or interpolates towards an explicit ``state_end``).
+
+Truth boundary: :class:`CameraFrame.truth` says which pad/marker each point came from. It is for scoring and
+logging only; the estimator must read ``points_px`` / ``image`` and nothing else.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from scipy.special import erfc
+
+from vehicle.frames import R_BC_DOWN, so3_exp
+from vehicle.state import VehicleState
+from vision.pad import BlinkCode, PlacedPad, blink_on_fraction
+
+
+@dataclass(frozen=True, eq=False)
+class CameraModel:
+    """Pinhole camera with optional radial-tangential (OpenCV / Brown) distortion and its mount on the vehicle.
+
+    Attributes:
+        width, height: image size (px).
+        fx, fy: focal lengths (px).
+        cx, cy: principal point (px, OpenCV convention: pixel centres at integers).
+        dist: distortion coefficients (k1, k2, p1, p2, k3), shape (5,); zeros = ideal pinhole.
+        R_bc: camera → body rotation (3×3), default the LED paper's downward mount ``R_BC_DOWN``.
+        lever_b: camera optical centre in the body frame (m), shape (3,).
+        rate_hz: frame rate (Hz).
+        exposure_s: exposure time (s).
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    dist: np.ndarray = field(default_factory=lambda: np.zeros(5))
+    R_bc: np.ndarray = field(default_factory=lambda: R_BC_DOWN.copy())
+    lever_b: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    rate_hz: float = 10.0
+    exposure_s: float = 0.01
+
+    @classmethod
+    def from_fov(cls, width: int = 1024, height: int = 768, hfov_deg: float = 90.0, **kw) -> "CameraModel":
+        """Intrinsics from resolution and horizontal field of view (deg): fx = fy = (W/2)/tan(HFOV/2).
+
+        Extra keyword arguments (dist, R_bc, lever_b, rate_hz, exposure_s) go to the constructor.
+        """
+        f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+        return cls(width, height, f, f, (width - 1) / 2.0, (height - 1) / 2.0, **kw)
+
+    @property
+    def K(self) -> np.ndarray:
+        """Intrinsic matrix (3×3), LED paper Eq. 10."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def has_distortion(self) -> bool:
+        """True when any distortion coefficient is non-zero."""
+        return bool(np.any(self.dist != 0))
+
+    def frame_time(self, index: int) -> float:
+        """Mid-exposure time (s) of frame ``index``: index / rate_hz."""
+        return index / self.rate_hz
+
+    def camera_pose(self, state: VehicleState) -> tuple[np.ndarray, np.ndarray]:
+        """Camera pose in the world: ``R_w_c = R_wb R_bc`` and ``p_w_c = p_w + R_wb lever_b`` (paper Eq. 1)."""
+        R_wb = state.R_wb
+        return R_wb @ self.R_bc, np.asarray(state.p_w, float) + R_wb @ self.lever_b
+
+    @staticmethod
+    def world_to_camera(R_w_c: np.ndarray, p_w_c: np.ndarray, p_w: np.ndarray) -> np.ndarray:
+        """World points (N, 3) → camera frame (N, 3): ``p_c = R_w_cᵀ (p_w − p_w_c)``."""
+        return (np.asarray(p_w, float) - p_w_c) @ R_w_c
+
+    def project(self, p_c: np.ndarray) -> np.ndarray:
+        """Project camera-frame points (N, 3) (m) to pixels (N, 2), distortion included (paper Eq. 8).
+
+        Points with z ≤ 0 (behind the camera) give NaN.
+        """
+        p_c = np.atleast_2d(np.asarray(p_c, float))
+        z = p_c[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = np.where(z > 0, p_c[:, 0] / z, np.nan)
+            y = np.where(z > 0, p_c[:, 1] / z, np.nan)
+        if self.has_distortion:
+            x, y = self._distort(x, y)
+        return np.column_stack([self.fx * x + self.cx, self.fy * y + self.cy])
+
+    def _distort(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        k1, k2, p1, p2, k3 = self.dist
+        r2 = x * x + y * y
+        radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+        return xd, yd
+
+    def undistort_px(self, px: np.ndarray) -> np.ndarray:
+        """Distorted pixels (N, 2) → ideal pinhole pixels (N, 2) with the same K (identity without distortion).
+
+        Detection and pose solvers work on these, because distortion bends the lines the invariants rely on.
+        """
+        px = np.atleast_2d(np.asarray(px, float))
+        if not self.has_distortion or len(px) == 0:
+            return px.copy()
+        import cv2
+
+        out = cv2.undistortPoints(px.reshape(-1, 1, 2), self.K, self.dist, P=self.K)
+        return out.reshape(-1, 2)
+
+    def disc_radius_px(self, diameter_m: np.ndarray, z_c: np.ndarray) -> np.ndarray:
+        """Image radius (px) of a light of ``diameter_m`` at depth ``z_c`` (m): fx·(d/2)/z."""
+        return self.fx * 0.5 * np.asarray(diameter_m, float) / np.asarray(z_c, float)
+
+    def disc_inside(self, px: np.ndarray, r_px: np.ndarray) -> np.ndarray:
+        """True where the whole image disc of radius ``r_px`` around ``px`` (N, 2) lies inside the frame."""
+        u, v = px[:, 0], px[:, 1]
+        with np.errstate(invalid="ignore"):
+            return ((u - r_px >= -0.5) & (u + r_px <= self.width - 0.5)
+                    & (v - r_px >= -0.5) & (v + r_px <= self.height - 0.5))
+
+
+@dataclass(frozen=True, eq=False)
+class FrameTruth:
+    """Where each light in a frame came from. **For scoring and logging only** — never for the estimator.
+
+    Attributes:
+        pad: index into the ``pads`` passed to ``capture`` per row, −1 for a spurious point or an extra light.
+        marker: marker index within that pad, or the extra-light index when ``pad == −1`` and ``extra``; −1 for a
+            spurious point.
+        px: true (noise-free, distorted) mid-exposure pixel position per row, shape (M, 2); NaN for spurious.
+        lit_fraction: fraction of the exposure the light was on, shape (M,).
+        visible: whole disc inside the frame, shape (M,).
+        extra: row is an extra light (street lamp, reflection), shape (M,).
+    """
+
+    pad: np.ndarray
+    marker: np.ndarray
+    px: np.ndarray
+    lit_fraction: np.ndarray
+    visible: np.ndarray
+    extra: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class CameraFrame:
+    """One captured frame.
+
+    Attributes:
+        t: mid-exposure time (s).
+        index: frame number.
+        exposure_s: exposure time (s).
+        points_px: geometric mode: the noisy marker centres (N, 2) in distorted pixels, shuffled; raster mode: None
+            (run ``vision.blobs.detect_blobs`` on ``image``).
+        image: raster mode: greyscale frame (H, W) uint8; geometric mode: None.
+        truth: for scoring and logging only. Geometric mode: one row per row of ``points_px``. Raster mode: one row
+            per rendered light.
+    """
+
+    t: float
+    index: int
+    exposure_s: float
+    points_px: np.ndarray | None
+    image: np.ndarray | None
+    truth: FrameTruth
+
+
+@dataclass(frozen=True, eq=False)
+class ExtraLight:
+    """A light that is not a pad marker (street lamp, reflection, another vehicle).
+
+    Attributes:
+        p_w: position in world NED (m), shape (3,).
+        diameter_m: physical diameter (m).
+        intensity: relative radiant intensity (1.0 = a nominal pad LED).
+        blink: optional blink code (None = steady).
+    """
+
+    p_w: np.ndarray
+    diameter_m: float = 0.3
+    intensity: float = 1.0
+    blink: BlinkCode | None = None
+
+
+def _exposure(model: CameraModel, state: VehicleState) -> tuple[float, float]:
+    e = model.exposure_s
+    return state.t - e / 2.0, state.t + e / 2.0
+
+
+def _pad_lights(pads: Sequence[PlacedPad], t0: float, t1: float) -> tuple[np.ndarray, ...]:
+    """Stack every pad marker: world points (M, 3), pad idx, marker idx, lit fraction, diameter, intensity."""
+    pw, pi, mi, lit, dia, inten = [], [], [], [], [], []
+    for k, pad in enumerate(pads):
+        m = pad.model
+        pw.append(pad.markers_w())
+        pi.append(np.full(m.n_markers, k))
+        mi.append(np.arange(m.n_markers))
+        lit.append(pad.on_fraction(t0, t1))
+        dia.append(m.led_diameter_m)
+        inten.append(m.intensity)
+    if not pw:
+        z = np.zeros(0)
+        return np.zeros((0, 3)), z.astype(int), z.astype(int), z, z, z
+    return (np.concatenate(pw), np.concatenate(pi), np.concatenate(mi), np.concatenate(lit), np.concatenate(dia),
+            np.concatenate(inten))
+
+
+class GeometricCamera:
+    """Geometric capture: visible marker centres plus Gaussian pixel noise (LED paper §6.3).
+
+    A marker is reported when it is lit for at least ``lit_threshold`` of the exposure, in front of the camera, and
+    its whole image disc (``led_diameter_m`` of the pad model, or the override here) lies inside the frame.
+
+    Args:
+        model: camera model.
+        rng: this camera's own generator.
+        sigma_px: blob-detector noise σ (px) per axis, default 0.5 (SPEC §3).
+        dropout: probability that a visible marker is missed in a frame.
+        spurious_rate: mean number (Poisson) of spurious points per frame, uniform over the image.
+        led_diameter_m: overrides the pad's LED diameter (m) when given.
+        lit_threshold: an active marker shows when lit for more than this fraction of the exposure.
+    """
+
+    def __init__(self, model: CameraModel, rng: np.random.Generator, sigma_px: float = 0.5, dropout: float = 0.0,
+                 spurious_rate: float = 0.0, led_diameter_m: float | None = None, lit_threshold: float = 0.5) -> None:
+        self.model = model
+        self.rng = rng
+        self.sigma_px = float(sigma_px)
+        self.dropout = float(dropout)
+        self.spurious_rate = float(spurious_rate)
+        self.led_diameter_m = led_diameter_m
+        self.lit_threshold = float(lit_threshold)
+
+    def _shows(self, lit: np.ndarray, pads: Sequence[PlacedPad], pi: np.ndarray, mi: np.ndarray,
+               t_mid: float) -> np.ndarray:
+        """Lit for more than ``lit_threshold`` of the exposure; exactly at the threshold (an edge at mid-exposure,
+        as with phase-0 codes and commensurate frame rates) the instantaneous state at mid-exposure decides, so
+        that on-intervals are sampled half-open and the duty cycle is not biased by one frame."""
+        show = lit > self.lit_threshold + 1e-9
+        tie = np.flatnonzero(np.abs(lit - self.lit_threshold) <= 1e-9)
+        for k in tie.tolist():
+            show[k] = pads[pi[k]].is_lit(int(mi[k]), t_mid) > 0.5
+        return show
+
+    def capture(self, state: VehicleState, pads: Sequence[PlacedPad], index: int) -> CameraFrame:
+        """Capture frame ``index`` with the vehicle at ``state`` (mid-exposure)."""
+        m = self.model
+        t0, t1 = _exposure(m, state)
+        R_w_c, p_w_c = m.camera_pose(state)
+        pw, pi, mi, lit, dia, _ = _pad_lights(pads, t0, t1)
+        if self.led_diameter_m is not None:
+            dia = np.full_like(dia, self.led_diameter_m)
+        p_c = m.world_to_camera(R_w_c, p_w_c, pw)
+        px = m.project(p_c)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = m.disc_radius_px(dia, p_c[:, 2])
+        vis = (p_c[:, 2] > 0) & m.disc_inside(px, r)
+        keep = vis & self._shows(lit, pads, pi, mi, state.t)
+        if self.dropout > 0:
+            keep &= self.rng.random(len(keep)) >= self.dropout
+        idx = np.flatnonzero(keep)
+        pts = px[idx] + self.rng.normal(0.0, self.sigma_px, (len(idx), 2))
+        n_sp = int(self.rng.poisson(self.spurious_rate)) if self.spurious_rate > 0 else 0
+        if n_sp:
+            sp = self.rng.uniform([-0.5, -0.5], [m.width - 0.5, m.height - 0.5], (n_sp, 2))
+            pts = np.vstack([pts, sp])
+        tp = np.concatenate([pi[idx], np.full(n_sp, -1)])
+        tm = np.concatenate([mi[idx], np.full(n_sp, -1)])
+        tpx = np.vstack([px[idx], np.full((n_sp, 2), np.nan)])
+        tl = np.concatenate([lit[idx], np.zeros(n_sp)])
+        # Shuffle so that the order of the points carries no truth.
+        perm = self.rng.permutation(len(pts))
+        truth = FrameTruth(tp[perm], tm[perm], tpx[perm], tl[perm], np.ones(len(pts), bool),
+                           np.zeros(len(pts), bool))
+        return CameraFrame(state.t, index, m.exposure_s, pts[perm], None, truth)
+
+
+class RasterCamera:
+    """Raster capture: a greyscale night frame with LED spots (uint8, H×W).
+
+    Photometry: a light of relative intensity I lit for a fraction φ of the exposure at range ρ collects
+    ``flux_dn_at_30m · I · φ · (e / 10 ms) · (30 m / ρ)²`` DN in total (point-source inverse-square law; the
+    default gives a peak near 200 DN at 30 m, and saturated discs at a few metres). The spot is the LED's image disc
+    (radius fx·d/2/z) with a soft edge from a Gaussian PSF of ``psf_sigma_px``. Noise: dark level plus Gaussian
+    read noise everywhere, and shot noise (``gain_e_per_dn`` electrons per DN) in the spots; values clip at 255.
+
+    Only the spot patches are rendered: the background comes from a bank of pre-drawn noise frames, taken at a
+    random offset each frame, so that a 1024×768 frame costs about a millisecond.
+
+    Args:
+        model: camera model.
+        rng: this camera's own generator.
+        flux_dn_at_30m: total DN of a nominal lit LED at 30 m range with a 10 ms exposure.
+        psf_sigma_px: optics blur σ (px).
+        dark_dn: mean dark level (DN).
+        read_noise_dn: read-noise σ (DN).
+        gain_e_per_dn: electrons per DN, for shot noise.
+        motion_blur: smear each spot along its image path during the exposure.
+        extra_lights: lights that are not pad markers (street lamps, reflections).
+        noise_bank: number of pre-drawn background frames.
+    """
+
+    _MARGIN = 32
+
+    def __init__(self, model: CameraModel, rng: np.random.Generator, *, flux_dn_at_30m: float = 1500.0,
+                 psf_sigma_px: float = 0.7, dark_dn: float = 6.0, read_noise_dn: float = 1.5,
+                 gain_e_per_dn: float = 4.0, motion_blur: bool = False,
+                 extra_lights: Sequence[ExtraLight] = (), noise_bank: int = 4) -> None:
+        self.model = model
+        self.rng = rng
+        self.flux_dn_at_30m = float(flux_dn_at_30m)
+        self.psf_sigma_px = float(psf_sigma_px)
+        self.dark_dn = float(dark_dn)
+        self.read_noise_dn = float(read_noise_dn)
+        self.gain_e_per_dn = float(gain_e_per_dn)
+        self.motion_blur = bool(motion_blur)
+        self.extra_lights = tuple(extra_lights)
+        H, W, M = model.height, model.width, self._MARGIN
+        bank = rng.normal(self.dark_dn, self.read_noise_dn, (noise_bank, H + M, W + M))
+        self._bank = np.clip(np.rint(bank), 0, 255).astype(np.uint8)
+
+    @property
+    def noise_threshold_dn(self) -> float:
+        """A detection threshold 6 read-noise σ above the dark level (DN): about one false pixel per 10⁹."""
+        return self.dark_dn + 6.0 * self.read_noise_dn
+
+    def _background(self) -> np.ndarray:
+        M = self._MARGIN
+        k = int(self.rng.integers(len(self._bank)))
+        dy, dx = (int(v) for v in self.rng.integers(0, M, 2))
+        return self._bank[k, dy:dy + self.model.height, dx:dx + self.model.width].copy()
+
+    def _poses(self, state: VehicleState, state_end: VehicleState | None, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Camera poses at n instants spread over the exposure (mid-exposure pose when n == 1)."""
+        m = self.model
+        if n == 1:
+            return [m.camera_pose(state)]
+        e = m.exposure_s
+        R_wb, p = state.R_wb, np.asarray(state.p_w, float)
+        out = []
+        for s in np.linspace(-0.5, 0.5, n):
+            if state_end is not None:
+                # Interpolate from mid-exposure towards the end state (and mirror before the middle).
+                dp = (np.asarray(state_end.p_w) - p) * 2 * s
+                R = R_wb @ so3_exp(np.asarray(state.omega_b) * e * s)
+            else:
+                # Constant velocity and body rates over a few milliseconds: R(t) = R_wb exp(ω t), p(t) = p + v t.
+                dp = np.asarray(state.v_w) * e * s
+                R = R_wb @ so3_exp(np.asarray(state.omega_b) * e * s)
+            out.append((R @ m.R_bc, p + dp + R @ m.lever_b))
+        return out
+
+    def capture(self, state: VehicleState, pads: Sequence[PlacedPad], index: int,
+                state_end: VehicleState | None = None) -> CameraFrame:
+        """Render frame ``index`` with the vehicle at ``state`` (mid-exposure).
+
+        ``state_end`` (optional, end of exposure) refines the motion blur; otherwise the blur extrapolates the pose
+        from ``state.v_w`` and ``state.omega_b``.
+        """
+        m = self.model
+        t0, t1 = _exposure(m, state)
+        R_w_c, p_w_c = m.camera_pose(state)
+        pw, pi, mi, lit, dia, inten = _pad_lights(pads, t0, t1)
+        extra = np.zeros(len(pw), bool)
+        if self.extra_lights:
+            ex = self.extra_lights
+            pw = np.vstack([pw, np.array([e.p_w for e in ex], float)])
+            pi = np.concatenate([pi, np.full(len(ex), -1)])
+            mi = np.concatenate([mi, np.arange(len(ex))])
+            lit = np.concatenate([lit, [1.0 if e.blink is None else blink_on_fraction(e.blink, t0, t1) for e in ex]])
+            dia = np.concatenate([dia, [e.diameter_m for e in ex]])
+            inten = np.concatenate([inten, [e.intensity for e in ex]])
+            extra = np.concatenate([extra, np.ones(len(ex), bool)])
+        p_c = m.world_to_camera(R_w_c, p_w_c, pw)
+        px = m.project(p_c)
+        front = p_c[:, 2] > 1e-3
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = np.where(front, m.disc_radius_px(dia, p_c[:, 2]), 0.0)
+        vis = front & m.disc_inside(px, r)
+        rng_m = np.linalg.norm(p_c, axis=1)
+        flux = np.where(front, self.flux_dn_at_30m * inten * lit * (m.exposure_s / 0.01)
+                        * (30.0 / np.maximum(rng_m, 1e-3)) ** 2, 0.0)
+
+        img = self._background()
+        draw = np.flatnonzero(front & (flux > 0))
+        if len(draw):
+            n_sub = 1
+            poses = None
+            if self.motion_blur:
+                # Sub-sample the exposure finely enough that successive spot positions are ≤ 0.5 px apart.
+                (Ra, pa), (Rb, pb) = self._poses(state, state_end, 2)
+                ua = m.project(m.world_to_camera(Ra, pa, pw[draw]))
+                ub = m.project(m.world_to_camera(Rb, pb, pw[draw]))
+                blur = float(np.nanmax(np.linalg.norm(ub - ua, axis=1))) if len(draw) else 0.0
+                n_sub = int(np.clip(math.ceil(blur / 0.5) + 1, 1, 32))
+                if n_sub > 1:
+                    poses = self._poses(state, state_end, n_sub)
+            if poses is None:
+                centres = px[draw][None]
+            else:
+                centres = np.stack([m.project(m.world_to_camera(R, p, pw[draw])) for R, p in poses])
+            for j, k in enumerate(draw):
+                self._draw_spot(img, centres[:, j, :], float(r[k]), float(flux[k]))
+        truth = FrameTruth(pi, mi, px, lit, vis, extra)
+        return CameraFrame(state.t, index, m.exposure_s, None, img, truth)
+
+    def _draw_spot(self, img: np.ndarray, centres: np.ndarray, r_px: float, flux_dn: float) -> None:
+        """Add one light's spot (centres (n_sub, 2) along its exposure path) to ``img`` in place."""
+        H, W = img.shape
+        c = centres if len(centres) == 1 else centres[np.isfinite(centres).all(axis=1)]
+        if len(c) == 0 or not math.isfinite(c[0, 0]):
+            return
+        s = self.psf_sigma_px
+        half = r_px + 4.0 * s + 1.0
+        cu, cv = c[:, 0], c[:, 1]
+        u0, u1 = int(math.floor(cu.min() - half)), int(math.ceil(cu.max() + half)) + 1
+        v0, v1 = int(math.floor(cv.min() - half)), int(math.ceil(cv.max() + half)) + 1
+        if u1 <= 0 or v1 <= 0 or u0 >= W or v0 >= H:
+            return
+        if (u1 - u0) * (v1 - v0) > 512 * 512:  # a light too close to render sensibly: skip it
+            return
+        du = np.arange(u0, u1, dtype=float)[None, :] - cu[:, None]  # (n_sub, w)
+        dv = np.arange(v0, v1, dtype=float)[None, :] - cv[:, None]  # (n_sub, h)
+        rho = np.sqrt(dv[:, :, None] ** 2 + du[:, None, :] ** 2)  # (n_sub, h, w)
+        # Disc of radius r blurred by the PSF ≈ 0.5·erfc((ρ − r)/(√2 s)); normalised over the unclipped patch so
+        # that light falling outside the sensor is lost, as on a real sensor.
+        prof = erfc((rho - r_px) * (1.0 / (math.sqrt(2.0) * s))).sum(axis=0)
+        prof *= flux_dn / prof.sum()
+        a0, a1 = max(u0, 0), min(u1, W)
+        b0, b1 = max(v0, 0), min(v1, H)
+        sig = prof[b0 - v0:b1 - v0, a0 - u0:a1 - u0]
+        # Shot noise: Poisson electrons, Gaussian approximation σ_DN = sqrt(S / g).
+        sig += np.sqrt(sig * (1.0 / self.gain_e_per_dn)) * self.rng.standard_normal(sig.shape)
+        sig += img[b0:b1, a0:a1]
+        np.rint(sig, out=sig)
+        np.clip(sig, 0, 255, out=sig)
+        img[b0:b1, a0:a1] = sig

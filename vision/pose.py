@@ -1,0 +1,770 @@
+"""Camera pose relative to the LED pad from identified marker projections (LED paper §5, SPEC §1, §5).
+
+Every solver has the signature ``solver(pts_px, pts_l, K, sigma_px, *, names=None, tilt=None, with_cov=True)``:
+
+- ``pts_px`` (N, 2): undistorted pixel coordinates of the identified markers (px).
+- ``pts_l`` (N, 3): the same markers in the pad frame ``l`` (m), all with z = 0 (pad surface).
+- ``K`` (3, 3): camera intrinsic matrix (px).
+- ``sigma_px``: 1-σ pixel noise of the blob centres (px), used for the covariance.
+- ``names``: marker names, one per row (only `modified_four_point` needs them, to pick A, C, E, G).
+- ``tilt``: a `TiltPrior` (only `gravity_aided` needs it).
+- ``with_cov``: compute the covariance (True) or leave it NaN (benchmarks of the bare solve).
+
+and returns a `PoseSolution` or ``None`` when the solve fails on valid input (e.g. the points are behind the
+camera). Malformed input (wrong shapes, too few points, missing names) raises `PoseInputError`.
+
+Pose convention (SPEC §1): ``R_pad_cam`` turns camera vectors into pad vectors, ``p_pad_cam`` is the camera origin
+in the pad frame; a pad point X projects to ``π(K R_pad_camᵀ (X − p_pad_cam))``. Covariances are 6×6 over
+``[δθ (rad), δp (m)]`` with ``R_true = exp([δθ]×) R_est`` (perturbation in the pad frame) and ``p_true = p_est + δp``.
+
+Covariance of each solver: the first-order propagation of white pixel noise through *that* solver at its solution,
+``C = σ² G Gᵀ`` with ``G = ∂(δθ, δp)/∂(pixels)``. For the least-squares solvers (`refine_lm`, `gravity_aided`)
+``G`` is analytic and ``C`` is ``σ² (JᵀJ)⁻¹`` (plus the prior's information); for the closed-form and OpenCV
+solvers ``G`` is taken by central differences of the solver itself (batched for the four-point solvers), so a
+suboptimal solver reports its own larger covariance, not the Cramér–Rao bound.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Protocol, Sequence
+
+import cv2
+import numpy as np
+
+from vehicle.frames import R_BC_DOWN, so3_exp, so3_log
+
+#: Plane normal of the pad surface in the pad frame (and in the auxiliary frame l'): z down (paper Eq. 2).
+_N = np.array([0.0, 0.0, 1.0])
+#: The four corner markers the paper's four-point algorithm uses (§5.1): no three are collinear.
+FOUR_POINT_NAMES = ("A", "C", "E", "G")
+#: Central-difference step on the pixels (px) for numerical covariance propagation: truncation error O(h²) and
+#: round-off ~1e-16/h are both far below the 1e-3 relative accuracy a covariance needs.
+_FD_STEP_PX = 1e-3
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (..., 3) arrays (``np.cross`` costs ~50 µs of overhead per call)."""
+    return np.stack(
+        [a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+         a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]],
+        axis=-1,
+    )
+
+
+def _k_inv(K: np.ndarray) -> np.ndarray:
+    """Closed-form inverse of an upper-triangular intrinsic matrix (avoids ``np.linalg.inv``'s overhead)."""
+    fx, s, cx, fy, cy = K[0, 0], K[0, 1], K[0, 2], K[1, 1], K[1, 2]
+    return np.array([[1.0 / fx, -s / (fx * fy), (s * cy - cx * fy) / (fx * fy)], [0.0, 1.0 / fy, -cy / fy], [0.0, 0.0, 1.0]])
+
+
+class PoseInputError(ValueError):
+    """Malformed input to a pose solver (shapes, too few points, missing marker names or prior)."""
+
+
+@dataclass(frozen=True)
+class PoseSolution:
+    """A camera pose relative to the pad.
+
+    Attributes:
+        R_pad_cam: (3, 3) rotation camera → pad.
+        p_pad_cam: (3,) camera origin in the pad frame (m).
+        cov: (6, 6) covariance of ``[δθ (rad), δp (m)]``, ``R_true = exp([δθ]×) R_est`` in the pad frame,
+            ``p_true = p_est + δp``. NaN when the solver was called with ``with_cov=False``.
+        reproj_rms_px: RMS reprojection error over the points the solver was given (px).
+        solver: name of the solver (a key of `SOLVERS`).
+    """
+
+    R_pad_cam: np.ndarray
+    p_pad_cam: np.ndarray
+    cov: np.ndarray
+    reproj_rms_px: float
+    solver: str
+
+
+@dataclass(frozen=True)
+class TiltPrior:
+    """AHRS tilt: the direction of gravity (the pad's +z, world down) seen in the camera frame.
+
+    Attributes:
+        down_cam: (3,) unit vector of the pad +z axis expressed in the camera frame.
+        cov: (2, 2) covariance (rad²) of the horizontal tilt-error angles (ε_x, ε_y) about the pad x and y
+            axes, where the measured ``down_cam = R_pad_camᵀ exp(−[ε]×) e_z``; or (3, 3) covariance of
+            ``down_cam`` itself (rank 2, tangent to the sphere), converted at the solution.
+    """
+
+    down_cam: np.ndarray
+    cov: np.ndarray
+
+    @staticmethod
+    def from_ahrs(R_w_b: np.ndarray, tilt_sigma_rad: float, R_b_c: np.ndarray = R_BC_DOWN) -> TiltPrior:
+        """Prior from an AHRS attitude estimate ``R_w_b`` (body→world) and its 1-σ roll/pitch error (rad).
+
+        The pad frame's z is world down (SPEC §1), so ``down_cam = R_bcᵀ R_wbᵀ e_z`` does not depend on the pad yaw;
+        the AHRS tilt error is isotropic, so its covariance is ``σ² I₂`` in any horizontal basis.
+        """
+        d = R_b_c.T @ (R_w_b.T @ _N)
+        return TiltPrior(down_cam=d / np.linalg.norm(d), cov=tilt_sigma_rad**2 * np.eye(2))
+
+
+class PoseSolver(Protocol):
+    def __call__(
+        self,
+        pts_px: np.ndarray,
+        pts_l: np.ndarray,
+        K: np.ndarray,
+        sigma_px: float,
+        *,
+        names: Sequence[str] | None = None,
+        tilt: TiltPrior | None = None,
+        with_cov: bool = True,
+    ) -> PoseSolution | None: ...
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Projection, Jacobian, errors
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def project(R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Pixel projections (N, 2) of pad points ``pts_l`` (N, 3) for a camera pose (paper Eq. 7–8, 10)."""
+    xc = (pts_l - p_pad_cam) @ R_pad_cam  # rows: r_s^c = R_cl (r_s^l − r_oc^l)
+    uvw = xc @ K.T
+    return uvw[:, :2] / uvw[:, 2:3]
+
+
+def projection_jacobian(
+    R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, pts_l: np.ndarray, K: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Projections (N, 2) and their Jacobian (2N, 6) with respect to ``[δθ, δp]`` (module convention).
+
+    With ``R = exp([δθ]×) R₀`` and ``p = p₀ + δp``: ``x_c = R₀ᵀ(X − p₀) + R₀ᵀ[X − p₀]× δθ − R₀ᵀ δp``.
+    Rows are ordered ``u₀, v₀, u₁, v₁, …``.
+    """
+    d = pts_l - p_pad_cam  # (N,3) pad-frame vectors camera → marker
+    xc = d @ R_pad_cam  # (N,3) camera frame
+    x, y, z = xc[:, 0], xc[:, 1], xc[:, 2]
+    fx, s, cx = K[0, 0], K[0, 1], K[0, 2]
+    fy, cy = K[1, 1], K[1, 2]
+    iz = 1.0 / z
+    uv = np.stack([(fx * x + s * y) * iz + cx, fy * y * iz + cy], axis=1)
+    n = len(pts_l)
+    Jp = np.zeros((n, 2, 3))  # ∂(u,v)/∂x_c, paper Eq. 8 differentiated
+    Jp[:, 0, 0] = fx * iz
+    Jp[:, 0, 1] = s * iz
+    Jp[:, 0, 2] = -(fx * x + s * y) * iz * iz
+    Jp[:, 1, 1] = fy * iz
+    Jp[:, 1, 2] = -fy * y * iz * iz
+    # ∂x_c/∂δθ = R₀ᵀ [d]×, ∂x_c/∂δp = −R₀ᵀ
+    dx = np.zeros((n, 3, 3))
+    dx[:, 0, 1], dx[:, 0, 2] = -d[:, 2], d[:, 1]
+    dx[:, 1, 0], dx[:, 1, 2] = d[:, 2], -d[:, 0]
+    dx[:, 2, 0], dx[:, 2, 1] = -d[:, 1], d[:, 0]
+    Rt = R_pad_cam.T
+    JpR = Jp @ Rt  # (N,2,3)
+    J = np.concatenate([JpR @ dx, -JpR], axis=2)  # (N,2,6)
+    return uv, J.reshape(2 * n, 6)
+
+
+def pose_error(R_true: np.ndarray, p_true: np.ndarray, R_est: np.ndarray, p_est: np.ndarray) -> np.ndarray:
+    """Error (6,) in the covariance convention: ``δθ = log(R_true R_estᵀ)`` (rad), ``δp = p_true − p_est`` (m)."""
+    return np.concatenate([so3_log(R_true @ R_est.T), p_true - p_est])
+
+
+def nees(sol: PoseSolution, R_true: np.ndarray, p_true: np.ndarray) -> float:
+    """Normalised estimation error squared ``eᵀ C⁻¹ e`` of a solution against the truth (χ² with 6 dof if consistent)."""
+    e = pose_error(R_true, p_true, sol.R_pad_cam, sol.p_pad_cam)
+    return float(e @ np.linalg.solve(sol.cov, e))
+
+
+def crlb(R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sigma_px: float) -> np.ndarray:
+    """Cramér–Rao bound (6, 6) on ``[δθ, δp]`` of a pose seen through markers ``pts_l`` (SPEC §5).
+
+    ``σ² (JᵀJ)⁻¹`` with J the Jacobian of all given marker projections at the pose. Raises `PoseInputError` if the
+    pose is unobservable from these points (J rank-deficient, e.g. fewer than 3 points).
+    """
+    pts_l = np.asarray(pts_l, dtype=float)
+    if pts_l.ndim != 2 or pts_l.shape[1] != 3 or len(pts_l) < 3:
+        raise PoseInputError(f"crlb needs pts_l of shape (N≥3, 3); got {pts_l.shape}")
+    _, J = projection_jacobian(R_pad_cam, p_pad_cam, pts_l, K)
+    info = J.T @ J  # Fisher information / σ²
+    if np.linalg.cond(info) > 1e14:
+        raise PoseInputError("crlb: the pose is not observable from these points (JᵀJ is singular)")
+    return sigma_px**2 * np.linalg.inv(info)  # CRLB = σ² (JᵀJ)⁻¹
+
+
+def _rms(R: np.ndarray, p: np.ndarray, pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> float:
+    """RMS reprojection error (px) over the points."""
+    uvw = ((pts_l - p) @ R) @ K.T
+    d = uvw[:, :2] / uvw[:, 2:3] - pts_px
+    return math.sqrt(float((d * d).sum()) / len(d))
+
+
+def _nan_cov() -> np.ndarray:
+    return np.full((6, 6), np.nan)
+
+
+def _check(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, n_min: int, who: str) -> tuple[np.ndarray, np.ndarray]:
+    """Validate solver input; cheap on the good path (it runs on every frame)."""
+    pts_px = np.asarray(pts_px, dtype=float)
+    pts_l = np.asarray(pts_l, dtype=float)
+    if pts_px.ndim != 2 or pts_px.shape[1] != 2:
+        raise PoseInputError(f"{who}: pts_px must have shape (N, 2) (undistorted pixels); got {pts_px.shape}")
+    if pts_l.shape != (len(pts_px), 3):
+        raise PoseInputError(
+            f"{who}: pts_l must have shape (N, 3) with one pad-frame point per pixel row; got {pts_l.shape} "
+            f"for {len(pts_px)} pixels"
+        )
+    if len(pts_px) < n_min:
+        raise PoseInputError(f"{who}: needs at least {n_min} markers, got {len(pts_px)}")
+    if K.shape != (3, 3):
+        raise PoseInputError(f"{who}: K must be a 3×3 intrinsic matrix; got shape {K.shape}")
+    zmax = float(np.abs(pts_l[:, 2]).max())
+    if not zmax <= 1e-9:  # also catches NaN
+        raise PoseInputError(f"{who}: pad markers must lie on the pad surface (z = 0 in the pad frame); max |z| = {zmax}")
+    if not math.isfinite(float(pts_px.sum())):
+        raise PoseInputError(f"{who}: non-finite pixel coordinates in the input")
+    return pts_px, pts_l
+
+
+def _fd_cov(
+    solve: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray] | None],
+    R0: np.ndarray,
+    p0: np.ndarray,
+    pts_px: np.ndarray,
+    sigma_px: float,
+) -> np.ndarray:
+    """``σ² G Gᵀ`` with G = ∂(δθ, δp)/∂pixels of a scalar solver by central differences (2·2N solves)."""
+    n = pts_px.size
+    G = np.empty((6, n))
+    flat = pts_px.ravel()
+    for k in range(n):
+        out = []
+        for h in (_FD_STEP_PX, -_FD_STEP_PX):
+            q = flat.copy()
+            q[k] += h
+            res = solve(q.reshape(pts_px.shape))
+            if res is None:
+                return _nan_cov()
+            out.append(pose_error(res[0], res[1], R0, p0))
+        G[:, k] = (out[0] - out[1]) / (2 * _FD_STEP_PX)
+    return sigma_px**2 * (G @ G.T)  # C = σ² G Gᵀ
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# The modified four-point algorithm (LED paper §5), batched over frames
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def _four_point_core(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The paper's §5 algorithm on a batch of frames of the same markers.
+
+    Args:
+        pts_px: (B, N, 2) pixels, N ≥ 4, no three pad points collinear.
+        pts_l: (N, 3) pad-frame points (z = 0).
+        K: (3, 3).
+
+    Returns:
+        R_pad_cam (B, 3, 3), p_pad_cam (B, 3), ok (B,) bool (positive depth of every point).
+    """
+    B, N, _ = pts_px.shape
+    # Eq. 17: normalised homogeneous image coordinates r̄ᵐ = K⁻¹ p̄
+    Kinv = _k_inv(K)
+    m = pts_px @ Kinv[:2, :2].T + Kinv[:2, 2]  # (B,N,2), K⁻¹ is upper triangular so its last row is [0 0 1]
+    m = np.concatenate([m, np.ones((B, N, 1))], axis=2)  # (B,N,3)
+    # Eq. 3: markers in the auxiliary frame l' (1 m above the pad): r^l' = [x, y, 1]
+    r = pts_l.copy()
+    r[:, 2] = 1.0
+    # Eq. 21: a_i = r_iᵀ ⊗ [m_i]× (3×9), acting on H̄ˢ (columns of H̄ stacked)
+    S = np.zeros((B, N, 3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -m[..., 2], m[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = m[..., 2], -m[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -m[..., 1], m[..., 0]
+    A = (r[None, :, None, :, None] * S[:, :, :, None, :]).reshape(B, 3 * N, 9)  # Kronecker product per point
+    # Eq. 22–23: H̄_L = ninth right singular vector of A, unstacked column-wise
+    _, _, Vt = np.linalg.svd(A, full_matrices=False)
+    HL = Vt[:, 8, :].reshape(B, 3, 3).transpose(0, 2, 1)
+    # Eq. 28–30: |λ| = second singular value of H̄_L (= √ of the 2nd eigenvalue of H̄_Lᵀ H̄_L); v₂ its right vector
+    _, sv, Vh = np.linalg.svd(HL)
+    H = HL / sv[:, 1, None, None]
+    v2 = Vh[:, 1, :]
+    # Eq. 32: sign by positive depth, r̄ᵐᵀ H̄ r' > 0 for the points
+    depth = np.einsum("bni,bij,nj->bn", m, H, r)
+    sign = np.where(depth.sum(axis=1) >= 0.0, 1.0, -1.0)
+    H = H * sign[:, None, None]
+    ok = np.all(depth * sign[:, None] > 0.0, axis=1)
+    # Eq. 33: b₁ = n × v₂ × n (the part of v₂ in the pad plane), b₂ = n × v₂; both unit length
+    b1 = v2 - np.outer(v2 @ _N, _N)
+    b1 /= np.linalg.norm(b1, axis=1, keepdims=True)
+    b2 = _cross(np.broadcast_to(_N, b1.shape), b1)
+    # Eq. 35: H̄b₁ = R_cl' b₁, H̄b₂ = R_cl' b₂; with noisy pixels they are only nearly orthonormal, and Eq. 39
+    # needs a rotation, so take the nearest orthonormal pair C (CᵀC)^(−1/2) (the same formula as `_four_point_one`).
+    c1 = np.einsum("bij,bj->bi", H, b1)
+    c2 = np.einsum("bij,bj->bi", H, b2)
+    a_, b_, d_ = (c1 * c1).sum(1), (c1 * c2).sum(1), (c2 * c2).sum(1)
+    s_ = np.sqrt(a_ * d_ - b_ * b_)
+    t_ = np.sqrt(a_ + d_ + 2.0 * s_)
+    p_, q_, r_ = (a_ + s_) / t_, b_ / t_, (d_ + s_) / t_
+    det_ = p_ * r_ - q_ * q_
+    c1, c2 = (c1 * r_[:, None] - c2 * q_[:, None]) / det_[:, None], (c2 * p_[:, None] - c1 * q_[:, None]) / det_[:, None]
+    # Eq. 36–38a: R_cl' U = W with U = [b₁ b₂ n], W = [H̄b₁, H̄b₂, H̄b₁ × H̄b₂]; U is orthonormal so U⁻¹ = Uᵀ
+    W = np.stack([c1, c2, _cross(c1, c2)], axis=2)
+    U = np.stack([b1, b2, np.broadcast_to(_N, b1.shape)], axis=2)
+    R_cl = W @ U.transpose(0, 2, 1)
+    # Eq. 38b: r^c_ol' = (H̄ − R_cl') n
+    t = np.einsum("bij,j->bi", H - R_cl, _N)
+    # Eq. 39: R_lc = R_cl'ᵀ, camera in l' = −R_lc r^c_ol'; l' origin is 1 m above the pad (z = −1 in l)
+    R_lc = R_cl.transpose(0, 2, 1)
+    p_lp = -np.einsum("bij,bj->bi", R_lc, t)
+    p_l = p_lp - _N
+    return R_lc, p_l, ok
+
+
+#: (3, 9) map from a vector m to the entries of [m]×, row-major: [m]×[j, l] = Σ_q _SKEW_MAP[q, 3j + l] m_q.
+_SKEW_MAP = np.array(
+    [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]], dtype=float
+)
+
+
+def _dlt(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Paper Eq. 17–23 for one frame: normalised image points m (N, 3), l' points r (N, 3), and H̄_L (3, 3) up to scale."""
+    n = len(pts_px)
+    # Eq. 17: r̄ᵐ = K⁻¹ p̄ (OpenCV's undistortPoints without distortion is exactly K⁻¹)
+    m = cv2.convertPointsToHomogeneous(cv2.undistortPoints(pts_px.reshape(n, 1, 2), K, None)).reshape(n, 3)
+    r = pts_l.copy()
+    r[:, 2] = 1.0  # Eq. 3
+    S = (m @ _SKEW_MAP).reshape(n, 3, 3)  # [m_i]×
+    A = (S[:, :, None, :] * r[:, None, :, None]).reshape(3 * n, 9)  # Eq. 21–22: a_i = r_iᵀ ⊗ [m_i]×
+    _, _, vt = cv2.SVDecomp(A)
+    return m, r, vt[8].reshape(3, 3).T  # Eq. 23: ninth right singular vector, unstacked column-wise
+
+
+def _four_point_one(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """`_four_point_core` for one frame, step for step, with OpenCV for the SVDs and plain floats for the 3×3
+    algebra: numpy costs ~2 µs per call on small arrays and its LAPACK wrappers 20–40 µs, as much as IPPE's whole
+    solve, so the per-frame path keeps numpy calls to a handful.
+
+    Returns (R_pad_cam, p_pad_cam) or None when the positive-depth test fails.
+    """
+    m, r, HL = _dlt(pts_px, pts_l, K)
+    w, _, vh = cv2.SVDecomp(HL)
+    depth = (m * (r @ HL.T)).sum(axis=1).tolist()  # Eq. 32 (up to the positive factor 1/|λ|): r̄ᵐᵀ H̄ r' > 0
+    sg = 1.0 if sum(depth) >= 0 else -1.0
+    if min(depth) * sg <= 0 or max(depth) * sg <= 0:
+        return None
+    sg /= float(w[1, 0])  # Eq. 30–31: H̄ = ± H̄_L / σ₂(H̄_L)
+    (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = HL.tolist()
+    v2x, v2y, _ = vh[1].tolist()
+    nb = math.hypot(v2x, v2y)
+    bx, by = v2x / nb, v2y / nb  # Eq. 33 with n = e_z: b₁ = n × v₂ × n is v₂ without its z part; b₂ = (−b₁y, b₁x, 0)
+    # Eq. 35: H̄b₁ and H̄b₂ are R_cl' b₁ and R_cl' b₂
+    a0, a1, a2 = (h00 * bx + h01 * by) * sg, (h10 * bx + h11 * by) * sg, (h20 * bx + h21 * by) * sg
+    c0, c1, c2 = (h01 * bx - h00 * by) * sg, (h11 * bx - h10 * by) * sg, (h21 * bx - h20 * by) * sg
+    # Nearest orthonormal pair to (H̄b₁, H̄b₂): C (CᵀC)^(−1/2), see `_orthonormal_pair_batch`.
+    pa, pb, pd = a0 * a0 + a1 * a1 + a2 * a2, a0 * c0 + a1 * c1 + a2 * c2, c0 * c0 + c1 * c1 + c2 * c2
+    s = math.sqrt(pa * pd - pb * pb)
+    t = math.sqrt(pa + pd + 2.0 * s)
+    p, q, rr = (pa + s) / t, pb / t, (pd + s) / t
+    det = p * rr - q * q
+    i00, i01, i11 = rr / det, -q / det, p / det
+    a0, a1, a2, c0, c1, c2 = (
+        a0 * i00 + c0 * i01, a1 * i00 + c1 * i01, a2 * i00 + c2 * i01,
+        a0 * i01 + c0 * i11, a1 * i01 + c1 * i11, a2 * i01 + c2 * i11,
+    )
+    e0, e1, e2 = a1 * c2 - a2 * c1, a2 * c0 - a0 * c2, a0 * c1 - a1 * c0  # Eq. 36: third column H̄b₁ × H̄b₂
+    # Eq. 37–39a: R_cl' = W Uᵀ with W = [a c e], U = [b₁ b₂ n]; R_lc = R_cl'ᵀ, whose row k is column k of W Uᵀ
+    R_lc = np.array(
+        [
+            [a0 * bx - c0 * by, a1 * bx - c1 * by, a2 * bx - c2 * by],
+            [a0 * by + c0 * bx, a1 * by + c1 * bx, a2 * by + c2 * bx],
+            [e0, e1, e2],
+        ]
+    )
+    # Eq. 38b r^c_ol' = (H̄ − R_cl') n; Eq. 39b: camera in l' = −R_lc r^c_ol' = e_z − R_lc H̄ n, and l' is 1 m above
+    # the pad, so the camera in l is −R_lc H̄ n.
+    return R_lc, R_lc @ (-h02 * sg, -h12 * sg, -h22 * sg)
+
+
+def _four_point_solution(
+    pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sigma_px: float, with_cov: bool, solver: str
+) -> PoseSolution | None:
+    if with_cov:
+        # Nominal frame plus ±h on every pixel coordinate, in one batched call.
+        n = pts_px.size
+        steps = np.zeros((2 * n + 1, n))
+        idx = np.arange(n)
+        steps[1 + idx, idx] = _FD_STEP_PX
+        steps[1 + n + idx, idx] = -_FD_STEP_PX
+        batch = pts_px.ravel()[None, :] + steps
+        R, p, ok = _four_point_core(batch.reshape(-1, *pts_px.shape), pts_l, K)
+        if not ok[0]:
+            return None
+        # δθ = log(R_k R₀ᵀ) ≈ vee of the antisymmetric part (the steps are 1e-3 px, so angles are ~1e-8 rad)
+        dR = R[1:] @ R[0].T
+        dth = 0.5 * np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], axis=1)
+        e = np.concatenate([dth, p[1:] - p[0]], axis=1)  # (2n, 6)
+        G = (e[:n] - e[n:]).T / (2 * _FD_STEP_PX)  # (6, n) central differences
+        cov = sigma_px**2 * (G @ G.T)  # C = σ² G Gᵀ
+        R0, p0 = R[0], p[0]
+    else:
+        res = _four_point_one(pts_px, pts_l, K)
+        if res is None:
+            return None
+        (R0, p0), cov = res, _nan_cov()
+    return PoseSolution(R0, p0, cov, _rms(R0, p0, pts_px, pts_l, K), solver)
+
+
+def modified_four_point(
+    pts_px: np.ndarray,
+    pts_l: np.ndarray,
+    K: np.ndarray,
+    sigma_px: float,
+    *,
+    names: Sequence[str] | None = None,
+    tilt: TiltPrior | None = None,
+    with_cov: bool = True,
+) -> PoseSolution | None:
+    """The LED paper's modified four-point algorithm (§5) on markers A, C, E, G only.
+
+    DLT by SVD (Eq. 21–23), |λ| from the second singular value (Eq. 30), sign by positive depth (Eq. 32), and the
+    decomposition with the known pad normal n (Eq. 33–39), which needs no ambiguity resolution. ``names`` (one per
+    row) selects A, C, E, G; without names the input must be exactly those four points. The only addition to the
+    paper is the projection of W U⁻¹ onto the nearest rotation, which changes nothing at zero noise.
+    ``tilt`` is ignored. Returns None when the positive-depth test fails.
+    """
+    pts_px, pts_l = _check(pts_px, pts_l, K, 4, "modified_four_point")
+    if names is None:
+        if len(pts_px) != 4:
+            raise PoseInputError(
+                f"modified_four_point: got {len(pts_px)} markers without names; pass names=[...] so that A, C, E, G "
+                "can be picked, or pass exactly those four"
+            )
+        sel = np.arange(4)
+    else:
+        names = list(names)
+        if len(names) != len(pts_px):
+            raise PoseInputError(f"modified_four_point: {len(names)} names for {len(pts_px)} markers")
+        missing = [c for c in FOUR_POINT_NAMES if c not in names]
+        if missing:
+            raise PoseInputError(
+                f"modified_four_point: markers {missing} are not among the identified ones {names}; the paper's "
+                "algorithm needs all four corners A, C, E, G (use modified_four_point_all otherwise)"
+            )
+        sel = np.array([names.index(c) for c in FOUR_POINT_NAMES])
+    return _four_point_solution(pts_px[sel], pts_l[sel], K, sigma_px, with_cov, "modified_four_point")
+
+
+def modified_four_point_all(
+    pts_px: np.ndarray,
+    pts_l: np.ndarray,
+    K: np.ndarray,
+    sigma_px: float,
+    *,
+    names: Sequence[str] | None = None,
+    tilt: TiltPrior | None = None,
+    with_cov: bool = True,
+) -> PoseSolution | None:
+    """The modified four-point algorithm (§5) with the DLT over every given marker (7–10 on the LED pad).
+
+    Identical steps to `modified_four_point`; the homography is the least-squares null vector of the stacked 3N×9
+    DLT matrix. ``names`` and ``tilt`` are ignored.
+    """
+    pts_px, pts_l = _check(pts_px, pts_l, K, 4, "modified_four_point_all")
+    return _four_point_solution(pts_px, pts_l, K, sigma_px, with_cov, "modified_four_point_all")
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# OpenCV solvers
+# ----------------------------------------------------------------------------------------------------------------
+
+
+#: A fixed rotation of the plane's reference frame for `homography_cv`: OpenCV's analytic (Malis–Vargas)
+#: decomposition takes square roots of minors of HᵀH − I that are exactly zero when the normal is an axis (n = e_z),
+#: so round-off makes it return NaN; expressed in this rotated frame the normal is generic.
+_Q_HOMOG = so3_exp(np.array([0.5, -0.3, 0.2]))
+
+
+def _homography_cv_pose(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    # The Euclidean homography H̄ = R_cl' + t nᵀ (paper Eq. 18, n in l', d' = 1) by the normalised DLT of Eq. 17–23
+    # over all points (cv2.findHomography stops at ~1e-8 relative accuracy, which the decomposition amplifies to
+    # 1e-6 rad at zero noise). With r'' = Q r', G = H̄ Qᵀ = (R_cl' Qᵀ) + t (Q n)ᵀ, and decomposeHomographyMat(G, I)
+    # decomposes G itself.
+    m, r, HL = _dlt(pts_px, pts_l, K)
+    if (m * (r @ HL.T)).sum() < 0:  # the sign by positive depth (Eq. 32), which the decomposition assumes
+        HL = -HL
+    _, Rs, ts, ns = cv2.decomposeHomographyMat(HL @ _Q_HOMOG.T, np.eye(3))
+    qn = _Q_HOMOG @ _N
+    best, best_dot = None, -np.inf
+    for Rg, tc, nc in zip(Rs, ts, ns):
+        Rc, tc = Rg @ _Q_HOMOG, tc.ravel()
+        # Every marker in front of the camera (z of R_cl' r' + t > 0), then the normal closest to the pad's +z.
+        dot = float(nc.ravel() @ qn)
+        if np.all(np.isfinite(Rc)) and np.all((r @ Rc.T + tc)[:, 2] > 0) and dot > best_dot:
+            best, best_dot = (Rc, tc), dot
+    if best is None:
+        return None
+    Rc, tc = best
+    # decomposeHomographyMat scales G by its 2nd singular value, so t is r^c_ol' for d' = 1 m (Eq. 39).
+    R_lc = Rc.T
+    return R_lc, -R_lc @ tc - _N
+
+
+def _pnp_pose(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, flag: int) -> tuple[np.ndarray, np.ndarray] | None:
+    ok, rvec, tvec = cv2.solvePnP(pts_l, pts_px, K, None, flags=flag)
+    if not ok:
+        return None
+    Rc, _ = cv2.Rodrigues(rvec)
+    R_lc = Rc.T
+    return R_lc, -R_lc @ tvec.ravel()
+
+
+def _cv_solution(
+    pose_fn: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray] | None],
+    pts_px: np.ndarray,
+    pts_l: np.ndarray,
+    K: np.ndarray,
+    sigma_px: float,
+    with_cov: bool,
+    solver: str,
+) -> PoseSolution | None:
+    res = pose_fn(pts_px)
+    if res is None:
+        return None
+    R, p = res
+    cov = _fd_cov(pose_fn, R, p, pts_px, sigma_px) if with_cov else _nan_cov()
+    return PoseSolution(R, p, cov, _rms(R, p, pts_px, pts_l, K), solver)
+
+
+def homography_cv(
+    pts_px: np.ndarray,
+    pts_l: np.ndarray,
+    K: np.ndarray,
+    sigma_px: float,
+    *,
+    names: Sequence[str] | None = None,
+    tilt: TiltPrior | None = None,
+    with_cov: bool = True,
+) -> PoseSolution | None:
+    """Normalised DLT homography (all points) + ``cv2.decomposeHomographyMat``, disambiguated by the known normal.
+
+    Of the up-to-four decompositions, keeps those with every marker in front of the camera and, among them, the one
+    whose plane normal is closest to the pad's +z. ``names`` and ``tilt`` are ignored.
+    """
+    pts_px, pts_l = _check(pts_px, pts_l, K, 4, "homography_cv")
+    return _cv_solution(lambda q: _homography_cv_pose(q, pts_l, K), pts_px, pts_l, K, sigma_px, with_cov, "homography_cv")
+
+
+def pnp_ippe(
+    pts_px: np.ndarray,
+    pts_l: np.ndarray,
+    K: np.ndarray,
+    sigma_px: float,
+    *,
+    names: Sequence[str] | None = None,
+    tilt: TiltPrior | None = None,
+    with_cov: bool = True,
+) -> PoseSolution | None:
+    """``cv2.solvePnP`` with ``SOLVEPNP_IPPE`` (planar, ≥ 4 points). ``names`` and ``tilt`` are ignored."""
+    pts_px, pts_l = _check(pts_px, pts_l, K, 4, "pnp_ippe")
+    fn = lambda q: _pnp_pose(q, pts_l, K, cv2.SOLVEPNP_IPPE)  # noqa: E731
+    return _cv_solution(fn, pts_px, pts_l, K, sigma_px, with_cov, "pnp_ippe")
+
+
+def pnp_sqpnp(
+    pts_px: np.ndarray,
+    pts_l: np.ndarray,
+    K: np.ndarray,
+    sigma_px: float,
+    *,
+    names: Sequence[str] | None = None,
+    tilt: TiltPrior | None = None,
+    with_cov: bool = True,
+) -> PoseSolution | None:
+    """``cv2.solvePnP`` with ``SOLVEPNP_SQPNP`` (global minimiser of the object-space error). Extras ignored."""
+    pts_px, pts_l = _check(pts_px, pts_l, K, 4, "pnp_sqpnp")
+    fn = lambda q: _pnp_pose(q, pts_l, K, cv2.SOLVEPNP_SQPNP)  # noqa: E731
+    return _cv_solution(fn, pts_px, pts_l, K, sigma_px, with_cov, "pnp_sqpnp")
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Least-squares refinement and the gravity-aided solve
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def _gauss_newton(
+    R: np.ndarray,
+    p: np.ndarray,
+    pts_px: np.ndarray,
+    pts_l: np.ndarray,
+    K: np.ndarray,
+    sigma_px: float,
+    prior: tuple[np.ndarray, np.ndarray] | None = None,
+    max_iter: int = 20,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Levenberg–Marquardt on ``Σ|z − π(x)|²/σ² (+ r_gᵀ C_g⁻¹ r_g)`` from (R, p).
+
+    ``prior`` is ``(d_cam (3,), C_g⁻¹ (2,2))``: tilt residual ``r_g = (m_y, −m_x)`` of ``m = R d_cam`` (= ε to first
+    order, see `TiltPrior`), with ``∂r_g/∂δθ = [[−1, 0, 0], [0, −1, 0]]``.
+
+    Returns R, p, the information matrix at the solution (6, 6) and the final cost.
+    """
+    Jg = np.array([[-1.0, 0, 0, 0, 0, 0], [0, -1.0, 0, 0, 0, 0]])
+    w = 1.0 / sigma_px**2
+
+    def cost_terms(R: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        uv, J = projection_jacobian(R, p, pts_l, K)
+        r = (pts_px - uv).ravel()  # r = z − h(x)
+        cost = w * float(r @ r)
+        info = w * (J.T @ J)  # Gauss–Newton information JᵀWJ
+        grad = w * (J.T @ r)
+        if prior is not None:
+            d, Ci = prior
+            mm = R @ d
+            rg = np.array([mm[1], -mm[0]])
+            cost += float(rg @ Ci @ rg)
+            info = info + Jg.T @ Ci @ Jg
+            grad = grad - Jg.T @ Ci @ rg  # residual of the prior enters with −∂r_g/∂x
+        return cost, info, grad, r
+
+    cost, info, grad, _ = cost_terms(R, p)
+    mu = 1e-6 * float(np.trace(info)) / 6.0
+    for _ in range(max_iter):
+        # (JᵀWJ + μ diag) δ = JᵀW r
+        dx = np.linalg.solve(info + mu * np.diag(np.diag(info)), grad)
+        Rn, pn = so3_exp(dx[:3]) @ R, p + dx[3:]
+        if np.any(((pts_l - pn) @ Rn)[:, 2] <= 0):
+            mu *= 10.0
+            continue
+        cost_n, info_n, grad_n, _ = cost_terms(Rn, pn)
+        if cost_n <= cost:
+            R, p, cost, info, grad = Rn, pn, cost_n, info_n, grad_n
+            mu = max(mu / 10.0, 1e-12)
+            if np.linalg.norm(dx[:3]) < 1e-12 and np.linalg.norm(dx[3:]) < 1e-10:
+                break
+        else:
+            mu *= 10.0
+            if mu > 1e12:
+                break
+    return R, p, info, cost
+
+
+def refine_lm(
+    pts_px: np.ndarray,
+    pts_l: np.ndarray,
+    K: np.ndarray,
+    sigma_px: float,
+    *,
+    names: Sequence[str] | None = None,
+    tilt: TiltPrior | None = None,
+    with_cov: bool = True,
+    init: PoseSolution | None = None,
+) -> PoseSolution | None:
+    """Maximum-likelihood pose: Levenberg–Marquardt on the reprojection error over all given markers.
+
+    Starts from ``init`` or, by default, from `modified_four_point_all` and from both IPPE solutions
+    (``cv2.solvePnPGeneric``), and keeps the lowest cost: at long range the planar pose has two local minima.
+    Covariance ``σ² (JᵀJ)⁻¹`` at the solution. ``names`` and ``tilt`` are ignored.
+    """
+    pts_px, pts_l = _check(pts_px, pts_l, K, 4, "refine_lm")
+    starts: list[tuple[np.ndarray, np.ndarray]] = []
+    if init is not None:
+        starts.append((init.R_pad_cam, init.p_pad_cam))
+    else:
+        fp = modified_four_point_all(pts_px, pts_l, K, sigma_px, with_cov=False)
+        if fp is not None:
+            starts.append((fp.R_pad_cam, fp.p_pad_cam))
+        n_sol, rvecs, tvecs, _ = cv2.solvePnPGeneric(pts_l, pts_px, K, None, flags=cv2.SOLVEPNP_IPPE)
+        for rv, tv in zip(rvecs, tvecs):
+            Rc, _ = cv2.Rodrigues(rv)
+            starts.append((Rc.T, -Rc.T @ tv.ravel()))
+    best = None
+    for R0, p0 in starts:
+        if np.any(((pts_l - p0) @ R0)[:, 2] <= 0):
+            continue
+        R, p, info, cost = _gauss_newton(R0, p0, pts_px, pts_l, K, sigma_px)
+        if best is None or cost < best[3] - 1e-12:
+            best = (R, p, info, cost)
+    if best is None:
+        return None
+    R, p, info, _ = best
+    cov = np.linalg.inv(info) if with_cov else _nan_cov()  # C = σ² (JᵀJ)⁻¹
+    return PoseSolution(R, p, cov, _rms(R, p, pts_px, pts_l, K), "refine_lm")
+
+
+def _level_rotation(d: np.ndarray) -> np.ndarray:
+    """A rotation ``R`` with ``R d = e_z`` (camera → a gravity-levelled frame with arbitrary yaw)."""
+    d = d / np.linalg.norm(d)
+    axis = np.cross(d, _N)
+    s, c = float(np.linalg.norm(axis)), float(d @ _N)
+    if s < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    return so3_exp(axis / s * math.atan2(s, c))
+
+
+def gravity_aided(
+    pts_px: np.ndarray,
+    pts_l: np.ndarray,
+    K: np.ndarray,
+    sigma_px: float,
+    *,
+    names: Sequence[str] | None = None,
+    tilt: TiltPrior | None = None,
+    with_cov: bool = True,
+) -> PoseSolution | None:
+    """Pose from the markers and the AHRS tilt: yaw and position in closed form, then a joint MAP refinement.
+
+    With the tilt known, ``R_pad_cam = R_z(ψ) R_lev`` where ``R_lev down_cam = e_z``. A marker's levelled ray
+    ``ρ = R_lev K⁻¹ p̄`` meets the pad at ``X_xy = p_xy + h R₂(ψ) (ρ_x, ρ_y)/ρ_z`` (h = height), which is linear in
+    ``(h cos ψ, h sin ψ, p_x, p_y)``: a 2-D similarity solved by linear least squares from ≥ 2 markers. Then
+    Levenberg–Marquardt on all six parameters minimises the reprojection error plus the tilt prior's term, so the
+    camera can still correct the tilt where it sees it better than the AHRS. Covariance: the inverse of the
+    posterior information ``JᵀJ/σ² + J_gᵀ C_g⁻¹ J_g`` (full 6×6).
+
+    ``tilt`` is required; ``names`` is ignored.
+    """
+    pts_px, pts_l = _check(pts_px, pts_l, K, 2, "gravity_aided")
+    if tilt is None:
+        raise PoseInputError("gravity_aided: needs tilt=TiltPrior(down_cam, cov) from the AHRS (TiltPrior.from_ahrs)")
+    d = np.asarray(tilt.down_cam, dtype=float)
+    C = np.asarray(tilt.cov, dtype=float)
+    if d.shape != (3,) or C.shape not in ((2, 2), (3, 3)):
+        raise PoseInputError("gravity_aided: TiltPrior.down_cam must be (3,) and cov (2,2) or (3,3)")
+    d = d / np.linalg.norm(d)
+    R_lev = _level_rotation(d)
+    m = np.column_stack([pts_px, np.ones(len(pts_px))]) @ _k_inv(K).T
+    rho = m @ R_lev.T
+    if np.any(rho[:, 2] <= 0):
+        return None  # a marker ray points above the horizon: it cannot hit the pad
+    q = rho[:, :2] / rho[:, 2:3]
+    n = len(q)
+    # x_i = t_x + a q_ix − b q_iy ;  y_i = t_y + b q_ix + a q_iy
+    A = np.zeros((2 * n, 4))
+    A[0::2] = np.column_stack([q[:, 0], -q[:, 1], np.ones(n), np.zeros(n)])
+    A[1::2] = np.column_stack([q[:, 1], q[:, 0], np.zeros(n), np.ones(n)])
+    (a, b, tx, ty), *_ = np.linalg.lstsq(A, pts_l[:, :2].ravel(), rcond=None)
+    h, psi = math.hypot(a, b), math.atan2(b, a)
+    if h <= 0:
+        return None
+    c, s = math.cos(psi), math.sin(psi)
+    R0 = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_lev
+    p0 = np.array([tx, ty, -h])
+    if C.shape == (3, 3):
+        # r_g = P R₀ d: C_g = P R₀ C_d R₀ᵀ Pᵀ, with P = [[0,1,0],[−1,0,0]]
+        P = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+        C = P @ R0 @ C @ R0.T @ P.T
+    Ci = np.linalg.inv(C)
+    R, p, info, _ = _gauss_newton(R0, p0, pts_px, pts_l, K, sigma_px, prior=(d, Ci))
+    cov = np.linalg.inv(info) if with_cov else _nan_cov()  # posterior C = (JᵀJ/σ² + J_gᵀ C_g⁻¹ J_g)⁻¹
+    return PoseSolution(R, p, cov, _rms(R, p, pts_px, pts_l, K), "gravity_aided")
+
+
+#: Every solver by name, for the reproduction and the benchmark to iterate over.
+SOLVERS: dict[str, PoseSolver] = {
+    "modified_four_point": modified_four_point,
+    "modified_four_point_all": modified_four_point_all,
+    "homography_cv": homography_cv,
+    "pnp_ippe": pnp_ippe,
+    "pnp_sqpnp": pnp_sqpnp,
+    "refine_lm": refine_lm,
+    "gravity_aided": gravity_aided,
+}
