@@ -7,7 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scenarios.schema import param
 from vehicle.frames import euler_to_quat
+from vehicle.sensors import ImuConfig
 
 
 @dataclass(frozen=True, slots=True)
@@ -42,12 +44,12 @@ class AhrsConfig:
         tilt_floor: unmodelled tilt error added in quadrature to the reported tilt σ (rad): manoeuvre-induced errors.
     """
 
-    kp_acc: float = 0.5
-    ki_acc: float = 0.06
-    kp_heading: float = 0.3
-    ki_heading: float = 0.02
-    accel_gate: float = 0.15
-    tilt_floor: float = math.radians(0.2)
+    kp_acc: float = param(0.5, lo=0.0, hi=10.0, unit="rad/s per rad", doc="gravity-direction correction gain")
+    ki_acc: float = param(0.06, lo=0.0, hi=10.0, unit="rad/s² per rad", doc="gyro-bias integral gain (k_p²/4: critically damped)")
+    kp_heading: float = param(0.3, lo=0.0, hi=10.0, unit="rad/s per rad", doc="compass heading correction gain")
+    ki_heading: float = param(0.02, lo=0.0, hi=10.0, unit="rad/s² per rad", doc="yaw-gyro bias integral gain")
+    accel_gate: float = param(0.05, lo=0.0, hi=1.0, doc="skip the gravity correction while | |f| − g | exceeds this fraction of g")
+    tilt_floor: float = param(math.radians(0.2), lo=0.0, hi=0.2, unit="rad", doc="unmodelled tilt error in the reported σ")
 
 
 class Ahrs:
@@ -59,7 +61,7 @@ class Ahrs:
 
     Args:
         cfg: gains.
-        imu_noise: (accel density m/s²/√Hz, gyro density rad/s/√Hz), used for the reported σ.
+        imu: the IMU's datasheet error model (noise densities, accelerometer bias), used for the reported σ.
         compass_noise: compass white noise σ (rad), used for the reported yaw σ.
         q0: initial attitude guess ``[w, x, y, z]``.
         gravity: local gravity (m/s²).
@@ -68,7 +70,7 @@ class Ahrs:
     def __init__(
         self,
         cfg: AhrsConfig,
-        imu_noise: tuple[float, float],
+        imu: ImuConfig,
         compass_noise: float,
         q0: np.ndarray | None = None,
         gravity: float = 9.80665,
@@ -82,10 +84,10 @@ class Ahrs:
         self._t = 0.0
         self._yaw_err = 0.0
         self._corr = (0.0, 0.0, 0.0)
-        na, ng = imu_noise
+        na, ng = imu.accel_noise, imu.gyro_noise
         # Steady-state σ of a first-order complementary filter with gain k: measurement noise passes as k N²/2,
-        # gyro noise integrates as N_g²/(2k).
-        var_tilt = cfg.kp_acc * (na / gravity) ** 2 / 2 + ng**2 / (2 * cfg.kp_acc)
+        # gyro noise integrates as N_g²/(2k); an accelerometer bias b tilts the estimate by b/g, unobservably.
+        var_tilt = cfg.kp_acc * (na / gravity) ** 2 / 2 + ng**2 / (2 * cfg.kp_acc) + (imu.accel_bias / gravity) ** 2
         self._tilt_sigma = math.sqrt(var_tilt + cfg.tilt_floor**2)
         self._compass_var = compass_noise**2
         self._gyro_var = ng**2
@@ -118,19 +120,26 @@ class Ahrs:
         self._omega = [gx, gy, gz]
         self._t = t
 
-    def correct(self, f_b: Sequence[float], dt: float) -> None:
+    def correct(self, f_b: Sequence[float], dt: float, a_w: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
         """Mahony correction from the mean specific force (m/s², body) over the last ``dt`` (s) and the last compass
         error. The correction rate it sets is applied by the following gyro updates: the correction's bandwidth
         (k_p ≈ 0.5 rad/s) is far below this rate, so it need not run on every gyro sample.
+
+        ``a_w`` is the vehicle's acceleration (m/s², NED) from the navigation filter: subtracting it leaves gravity
+        alone in the measurement, f_b − R_bw a_w = −R_bw g_w, so manoeuvres do not pull the tilt toward the thrust.
         """
         cfg = self.cfg
         w, x, y, z = self._q
         bx, by, bz = self._b
-        fx, fy, fz = f_b[0], f_b[1], f_b[2]
+        # R_bw a_w, with R_bw = R(q)ᵀ
+        awx, awy, awz = a_w
+        fx = f_b[0] - ((1 - 2 * (y * y + z * z)) * awx + 2 * (x * y + w * z) * awy + 2 * (x * z - w * y) * awz)
+        fy = f_b[1] - (2 * (x * y - w * z) * awx + (1 - 2 * (x * x + z * z)) * awy + 2 * (y * z + w * x) * awz)
+        fz = f_b[2] - (2 * (x * z + w * y) * awx + 2 * (y * z - w * x) * awy + (1 - 2 * (x * x + y * y)) * awz)
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
         ex = ey = ez = 0.0
         if fn > 1e-6 and abs(fn - self.g) < cfg.accel_gate * self.g:
-            # Estimated "up" in body axes: u = R_wbᵀ (0, 0, −1); the measured specific force points up too at rest.
+            # Estimated "up" in body axes: u = R_wbᵀ (0, 0, −1); the compensated specific force points up too.
             ux, uy, uz = -2 * (x * z - w * y), -2 * (y * z + w * x), -(1 - 2 * (x * x + y * y))
             ax, ay, az = fx / fn, fy / fn, fz / fn
             # e = a × u: the rotation that brings the estimate toward the measurement.

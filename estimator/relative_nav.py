@@ -18,8 +18,11 @@ Why this design:
   for the covariance propagation and the Joseph-form update (an error-state filter: the nominal state is propagated
   nonlinearly, the filterpy error state is injected into it and reset to zero after every update).
 - The AHRS's tilt and yaw errors are modelled as first-order Gauss–Markov processes whose steady-state σ is what the
-  AHRS reports (``tilt_sigma``, ``yaw_sigma``): a tilt error of 1° is a 0.17 m/s² horizontal acceleration error, far
-  above the accelerometer noise, so ignoring it makes the filter overconfident.
+  AHRS reports (``tilt_sigma``, ``yaw_sigma``) plus, in quadrature, what it does not report (config): a tilt error of
+  1° is a 0.17 m/s² horizontal acceleration error, far above the accelerometer noise, so ignoring it makes the
+  filter overconfident, and the project's Mahony AHRS leans by a/g in manoeuvres while reporting 0.2°.
+- Vision measures the body position p_pad_cam − R_pad_b lever_b and, through R_pad_b = R_pad_cam R_bcᵀ, the attitude
+  correction θ (its z component is the relative yaw); the solver's [δθ, δp] covariance is mapped onto both.
 - GPS noise is not white: its drift (σ ≈ 0.6 m per horizontal axis, τ ≈ 60 s) is a state, so once the pad is seen the
   vision fixes observe the drift and the GPS no longer pulls the pad-relative solution toward its bias.
 - Vision fixes arrive late (latency, default 50 ms in the simulator). Every measurement is fused at the time it was
@@ -28,10 +31,13 @@ Why this design:
 - Outliers are rejected by NIS gating: NIS = yᵀ S⁻¹ y ~ χ²_m for a consistent filter, gated at ``nis_gate_prob``.
 - Navigation starts on GPS (mode ``"gps"``). The first accepted vision fix is the explicit hand-over to mode
   ``"vision"`` (time logged in ``NavEstimate.handover_t``); after ``vision_timeout_s`` without an accepted fix the mode
-  falls back to ``"gps"``, and the next accepted fix is a new hand-over.
+  falls back to ``"gps"``, and the next accepted fix is a new hand-over. After ``reset_after_rejects`` consecutive
+  gated-out fixes the filter resets position and attitude correction to the fix (counted in ``NavEstimate.resets``)
+  rather than stay locked out by a model mismatch.
 
-Approximation: θ is treated as additive (exp([θ+δθ]×) ≈ exp([δθ]×) exp([θ]×)), which holds while the AHRS errors stay
-small (a few degrees), as they do for any working AHRS.
+Approximation: θ is treated as additive (exp([θ+δθ]×) ≈ exp([δθ]×) exp([θ]×)); the error of that is second order in
+|θ|, negligible for AHRS errors of a few degrees and still workable at the Mahony AHRS's 14° lean in hard manoeuvres
+(tests/test_relative_nav.py::test_project_ahrs_with_unreported_errors_budgeted).
 """
 from __future__ import annotations
 
@@ -81,6 +87,8 @@ class RelNavConfig:
         vision_tilt_update: fuse the vision roll/pitch as well as the yaw. Set False when the pose solver used the
             AHRS tilt as a prior (its tilt then repeats the AHRS error and is not independent information).
         nis_gate_prob: χ² probability of the NIS gate (a measurement with NIS above the quantile is rejected).
+        vision_latency_s: expected vision latency, capture to arrival (s); used by `VisionFix.from_arrival` when the
+            caller knows only the arrival time. The history must hold at least twice it.
         history_s: length of the state history (s); must exceed the largest measurement latency.
         compensate_latency: fuse vision at its capture time (True) or, as the classic bug does, at arrival (False).
         vision_timeout_s: time without an accepted vision fix after which the mode falls back to ``"gps"`` (s).
@@ -106,6 +114,7 @@ class RelNavConfig:
     vision_cov_scale: float = 1.0
     vision_tilt_update: bool = True
     nis_gate_prob: float = 0.999
+    vision_latency_s: float = 0.05
     history_s: float = 0.5
     compensate_latency: bool = True
     vision_timeout_s: float = 2.0
@@ -137,6 +146,12 @@ class RelNavConfig:
                 f"reset_after_rejects must be an integer ≥ 0, got {self.reset_after_rejects!r}; 0 disables the reset.",
                 field="reset_after_rejects",
             )
+        if not (isinstance(self.vision_latency_s, (int, float)) and 0 <= self.vision_latency_s <= self.history_s / 2):
+            raise ConfigError(
+                f"vision latency {self.vision_latency_s!r} s must be ≥ 0 and at most half the state history "
+                f"({self.history_s} s), or late fixes cannot be placed; raise history_s or fix the latency.",
+                field="vision_latency_s",
+            )
         if not 0.5 < self.nis_gate_prob < 1.0:
             raise ConfigError(
                 f"NIS gate probability must lie in (0.5, 1), got {self.nis_gate_prob!r}; "
@@ -161,6 +176,13 @@ class VisionFix:
     R_pad_cam: np.ndarray
     p_pad_cam: np.ndarray
     cov: np.ndarray
+
+    @classmethod
+    def from_arrival(
+        cls, t_arrival: float, latency_s: float, R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, cov: np.ndarray
+    ) -> VisionFix:
+        """A fix whose capture time is known only as arrival time (s) minus latency (s, ``cfg.vision_latency_s``)."""
+        return cls(float(t_arrival) - float(latency_s), R_pad_cam, p_pad_cam, cov)
 
 
 @dataclass(frozen=True, slots=True)
@@ -295,8 +317,10 @@ class RelativeNavFilter:
         self._reject_streak = 0
         self._resets = 0
         self._last_vision_result = (math.nan, False)
-        self._trans_key: tuple[float, float, float] | None = None
-        self._trans: tuple[np.ndarray, np.ndarray] = (np.eye(self.N), np.zeros((self.N, self.N)))
+        self._trans_key: float | None = None
+        self._trans = (np.eye(self.N), np.zeros((self.N, self.N)), 1.0, 1.0)  # F0, Q0, φ_tilt, φ_yaw
+        self._q_key: tuple[tuple[float, float], float | None] | None = None
+        self._Q = self._trans[1]
 
     # ------------------------------------------------------------------ public API
 
@@ -311,7 +335,7 @@ class RelativeNavFilter:
         return self._mode
 
     def predict_imu(self, imu: ImuSample, att: AttitudeEstimate) -> None:
-        """Propagate to ``imu.t`` with the specific force ``imu.f_b`` held over (t_prev, imu.t] and the AHRS attitude."""
+        """Propagate to ``imu.t``: specific force ``imu.f_b`` held over (t_prev, imu.t], attitude from the AHRS."""
         if not self._initialized:
             self._att, self._t = att, float(imu.t)
             return
@@ -320,7 +344,11 @@ class RelativeNavFilter:
         self._check_timeout()
 
     def update_gps(self, gps: GpsSample) -> bool:
-        """Fuse one GPS fix at its time ``gps.t``; returns whether it passed the NIS gate (True when it started the filter)."""
+        """Fuse one GPS fix at its time ``gps.t``; returns whether it passed the NIS gate.
+
+        The first fix starts the filter. ``gps.sigma_p`` is not used: it lumps the white noise and the drift, which the
+        filter models separately (``gps_noise_*`` white, ``gps_drift_*`` as a state); ``gps.sigma_v`` is used.
+        """
         if not self._initialized:
             self._init_from_gps(gps)
             return True
@@ -465,9 +493,10 @@ class RelativeNavFilter:
         )
         return E @ (self._R_lw @ quat_to_dcm(att.q_wb))
 
-    def _transition(self, dt: float, tilt_sigma: float, yaw_sigma: float) -> tuple[np.ndarray, np.ndarray]:
-        """Constant part of F (15, 15) and the process noise Q (15, 15) of one step; cached (dt and σ rarely change)."""
-        key = (round(dt, 9), tilt_sigma, yaw_sigma)  # sample times jitter in the last bits
+    def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Constant part of F (15, 15), the process noise Q (15, 15) without the AHRS terms, and the AHRS error's
+        Gauss–Markov factors φ_tilt, φ_yaw of one step; cached, dt rarely changes."""
+        key = round(dt, 9)  # sample times jitter in the last bits
         if self._trans_key == key:
             return self._trans
         c = self.cfg
@@ -484,13 +513,11 @@ class RelativeNavFilter:
         Q[self.P_, self.V_] = Q[self.V_, self.P_] = np.eye(3) * qa * dt**2 / 2.0
         Q[self.V_, self.V_] = np.eye(3) * qa * dt
         Q[self.B_, self.B_] = np.eye(3) * c.accel_bias_walk**2 * dt  # Q_bb = σ_bw² dt
-        # Gauss–Markov with steady-state σ: Q = σ² (1 − φ²)
-        Q[9, 9] = Q[10, 10] = tilt_sigma**2 * (1.0 - phi_t**2)
-        Q[11, 11] = yaw_sigma**2 * (1.0 - phi_y**2)
+        # Gauss–Markov drift with steady-state σ: Q = σ² (1 − φ²)
         Q[12, 12] = Q[13, 13] = c.gps_drift_h**2 * (1.0 - phi_d**2)
         Q[14, 14] = c.gps_drift_v**2 * (1.0 - phi_d**2)
-        self._trans_key, self._trans = key, (F, Q)
-        return F, Q
+        self._trans_key, self._trans = key, (F, Q, phi_t, phi_y)
+        return self._trans
 
     def _predict(self, imu: ImuSample, att: AttitudeEstimate) -> None:
         """One IMU step of the nominal state and of the error covariance (filterpy predict)."""
@@ -504,17 +531,22 @@ class RelativeNavFilter:
         a = a_f + self._g_l  # a = a_f + g_l
         x[self.P_] += x[self.V_] * dt + 0.5 * a * dt * dt  # p ← p + v dt + ½ a dt²
         x[self.V_] += a * dt  # v ← v + a dt
-        F0, Q = self._transition(dt, *self._ahrs_sigmas(att))
-        x[9:12] *= F0.diagonal()[9:12]  # θ ← φ θ (Gauss–Markov mean decay)
-        x[self.D_] *= F0[12, 12]  # d ← φ_d d
+        F0, Q0, phi_t, phi_y = self._transition(dt)
+        x[9:15] *= F0.diagonal()[9:15]  # θ ← φ θ, d ← φ_d d (Gauss–Markov mean decay)
+        sig = self._ahrs_sigmas(att)
+        if self._q_key != (sig, self._trans_key):  # neither dt nor the AHRS σ change often: reuse Q then
+            ts, ys = sig
+            Q = Q0.copy()
+            Q[9, 9] = Q[10, 10] = ts * ts * (1.0 - phi_t * phi_t)  # Gauss–Markov, steady-state σ: Q = σ² (1 − φ²)
+            Q[11, 11] = ys * ys * (1.0 - phi_y * phi_y)
+            self._q_key, self._Q = (sig, self._trans_key), Q
+        Q = self._Q
 
         # Error dynamics, first order in dt: δv' = −R_lb δb − [a_f]× δθ, δp' = δv.
         F = F0.copy()
-        Aft = skew(a_f)
-        F[self.P_, self.B_] = (-0.5 * dt * dt) * R_lb
-        F[self.P_, self.TH_] = (-0.5 * dt * dt) * Aft
-        F[self.V_, self.B_] = -dt * R_lb
-        F[self.V_, self.TH_] = -dt * Aft
+        M = np.concatenate((R_lb, skew(a_f)), axis=1)  # [R_lb | [a_f]×], the columns of δb and δθ
+        F[0:3, 6:12] = (-0.5 * dt * dt) * M
+        F[3:6, 6:12] = -dt * M
         self._kf.predict(F=F, Q=Q)  # P = F P Fᵀ + Q (the error state stays zero)
         self._t = float(imu.t)
 
@@ -556,7 +588,7 @@ class RelativeNavFilter:
         return ok
 
     def _vision_measurement(self, fix: VisionFix) -> tuple[np.ndarray, np.ndarray]:
-        """Body position in the pad frame and [θ-residual-free] covariance: z_p (3,) and R (6, 6) of [p_body, θ].
+        """Body position in the pad frame, z_p (3,), and the noise covariance R (6, 6) of the measurement [p_body, θ].
 
         p_body = p_pad_cam − R_pad_b lever_b with R_pad_b = R_pad_cam R_bcᵀ. With the solver's errors δ = [δθ, δp]
         the measurement noise is ν = −J δ, J = [[[R_pad_b lever_b]×, I], [I, 0]], so R = J C Jᵀ.

@@ -2,13 +2,20 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from scenarios.errors import ConfigError
 from scenarios.model import Scenario
 from scenarios.schema import build
 from vehicle.airframe import airframe_names
+
+if TYPE_CHECKING:
+    from vision.pad import PlacedPad
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "builtin"
 
@@ -128,3 +135,16 @@ def pad_file(sc: Scenario, i: int) -> Path:
             field=f"pads[{i}].file",
         )
     return p
+
+
+def load_pads(sc: Scenario, camera_rate_hz: float | None = None) -> list[tuple[PlacedPad, bool]]:
+    """Every pad of the scenario loaded and placed in the world, with its target flag. ``camera_rate_hz`` adds the
+    pad files' Nyquist check against the camera."""
+    from vision.pad import PlacedPad, load_pad
+
+    out = []
+    for i, p in enumerate(sc.pads):
+        model = load_pad(pad_file(sc, i), camera_rate_hz)
+        p_w = np.array([p.position_m[0], p.position_m[1], 0.0])
+        out.append((PlacedPad(p.name, model, p_w, math.radians(p.yaw_deg)), p.target))
+    return out

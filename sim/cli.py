@@ -184,7 +184,7 @@ def _print_summary(s: dict, out: Path) -> None:
     for tr in s["transitions"][1:]:
         t.add_row(f"t = {tr['t']:.1f} s", f"{tr['from']} → {tr['to']}: {tr['reason']}")
     t.add_row("written", str(out))
-    Console().print(t)
+    Console(width=max(100, Console().width)).print(t)
 
 
 # -- other commands ------------------------------------------------------------------------------------------------------
@@ -217,7 +217,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         t.add_row(lp.name, f"{lp.kp:.3f}", f"{lp.ki:.3f}", f"{lp.crossover:.2f}", f"{lp.gain_margin_db:.1f}",
                   f"{'' if ok else '[red]'}{lp.phase_margin_deg:.1f}", f"{lp.rise_time_s:.2f}", f"{lp.overshoot_pct:.1f}",
                   f"{lp.settling_time_s:.2f}")
-    Console().print(t)
+    Console(width=max(140, Console().width)).print(t)
     return EXIT_OK
 
 

@@ -78,6 +78,15 @@ class TrialResult:
 
 ProgressFn = Callable[[float, float], None]
 
+#: Time constant of the low-pass on the navigation filter's acceleration that the AHRS subtracts (s).
+ACCEL_LP_TAU_S = 0.3
+
+#: Trace rows handed to the recorder at once (10 s at the default 25 Hz log rate).
+RECORD_CHUNK_ROWS = 250
+
+#: Guidance phases as numbers for the recorded phase plot.
+PHASE_INDEX = {p: float(i) for i, p in enumerate(Phase)}
+
 
 class Trial:
     """One closed-loop trial of a scenario, built from its settings.
@@ -115,7 +124,7 @@ class Trial:
         imu0 = self.imu.sample(0.0, f0, w0)
         fix0 = self.gps.sample(truth0)
         head0 = self.compass.sample(0.0, quat_to_euler(truth0.q_wb)[2])
-        self.ahrs = Ahrs(sc.ahrs, (sc.imu.accel_noise, sc.imu.gyro_noise), sc.compass.noise, gravity=g)
+        self.ahrs = Ahrs(sc.ahrs, sc.imu, sc.compass.noise, gravity=g)
         self.ahrs.initialise(imu0.f_b, head0.yaw)
         self.nav = GpsNav(GpsNavConfig(gps_pos_sigma=math.hypot(sc.gps.noise_h, 0.1), gps_alt_sigma=sc.gps.noise_v,
                                        gps_vel_sigma=max(sc.gps.vel_noise, 0.02)), g, fix0.p_w, fix0.v_w)
@@ -154,9 +163,12 @@ class Trial:
         dt_imu, dt_outer = 1.0 / imu_hz, m_outer / imu_hz
         trace = Trace(j_end // m_log + 2, self.n_rotors)
         vehicle, imu, gps, compass, ahrs, nav = self.vehicle, self.imu, self.gps, self.compass, self.ahrs, self.nav
-        ctrl, guid, scorer = self.controller, self.guidance, self.scorer
+        ctrl, guid, scorer, rec = self.controller, self.guidance, self.scorer, self.recorder
+        self._sent = 0
         step, imu_truth, set_rotors = vehicle.step, vehicle.imu_truth, vehicle.set_rotor_commands
         fx = fy = fz = 0.0
+        v_prev, a_lp = list(nav.v), [0.0, 0.0, 0.0]
+        k_lp = dt_outer / (ACCEL_LP_TAU_S + dt_outer)
         sp = guid.step(GuidanceInput(0.0, tuple(nav.p), tuple(nav.v), 1.0))
         rotor = [0.0] * self.n_rotors
         n_trans = len(guid.transitions)
@@ -179,7 +191,11 @@ class Trial:
                 if j % m_outer == 0:
                     f_mean = (fx / m_outer, fy / m_outer, fz / m_outer)
                     fx = fy = fz = 0.0
-                    ahrs.correct(f_mean, dt_outer)
+                    # Acceleration from the navigation filter's velocity, low-passed: the AHRS's manoeuvre compensation.
+                    vn = nav.v
+                    a_lp = [a_lp[i] + k_lp * ((vn[i] - v_prev[i]) / dt_outer - a_lp[i]) for i in range(3)]
+                    v_prev = list(vn)
+                    ahrs.correct(f_mean, dt_outer, a_lp)
                     nav.predict(t, f_mean, ahrs.q_wb, dt_outer)
                     # --- guidance ---
                     if j % m_guid == 0:
@@ -200,12 +216,16 @@ class Trial:
                     self._log(trace, t, rotor)
                     if progress is not None:
                         progress(t, sc.scenario.duration_s)
+                    if rec is not None and trace.n - self._sent >= RECORD_CHUNK_ROWS:
+                        self._send(trace)
                 for _ in range(n_sub):
                     step()
                 j += 1
         finally:
             wall = time.perf_counter() - wall0
             self._log(trace, j * dt_imu, rotor)
+            if rec is not None:
+                self._send(trace)  # whatever ended the loop (done, crash, Ctrl-C), the rows so far reach the file
         summary = scorer.summary(guid, j * dt_imu, wall, trace)
         return TrialResult(summary, trace, guid)
 
@@ -213,6 +233,20 @@ class Trial:
         """One row of truth and estimates (truth for scoring and logging only)."""
         v = self.vehicle
         trace.append([t, *v.truth_row(), *self.nav.p, *self.nav.v, *self.ahrs.q_wb, *rotor, *v.wind_row()], self.guidance.phase)
+
+    def _send(self, trace: Trace) -> None:
+        """Hand the trace rows not yet recorded to the recorder as columns (one call per signal group)."""
+        a, b = self._sent, trace.n
+        if b <= a:
+            return
+        rec = self.recorder
+        t = trace.t[a:b]
+        rec.log_vehicle_batch(t, trace.p_true[a:b], trace.q_true[a:b], trace.p_est[a:b], trace.q_est[a:b])
+        w = trace.wind[a:b]
+        rec.log_scalars_batch(t, {"wind/north": w[:, 0], "wind/east": w[:, 1], "wind/down": w[:, 2],
+                                  "guidance/phase": np.array([PHASE_INDEX[p] for p in trace.phase[a:b]], float)})
+        rec.log_rotors_batch(t, trace.rotor_cmd[a:b])
+        self._sent = b
 
     def _log_transitions(self, guid: StateMachine, start: int) -> None:
         if self.recorder is None:

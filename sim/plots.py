@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,8 @@ from scenarios.errors import ConfigError
 _TRUE = "#1f5fd6"
 _EST = "#f08c00"
 _PAD = "#2a9d3c"
+#: Plot kinds of write_plots, in the order they are written.
+PLOT_KINDS = ("top", "side", "error", "touchdown")
 _DPI = 120
 
 
@@ -212,6 +215,7 @@ def write_plots(
     *,
     pad_yaw_rad: float = 0.0,
     markers_w: np.ndarray | None = None,
+    kinds: Sequence[str] = PLOT_KINDS,
 ) -> list[Path]:
     """Write the trial's PNG plots into out_dir and return their paths.
 
@@ -223,23 +227,28 @@ def write_plots(
         pad_size_m: side of the square pad (m).
         pad_yaw_rad: pad yaw about +z (rad).
         markers_w: optional marker positions (N, 3) in world NED (m), drawn on the pad.
+        kinds: which plots to write, a subset of ``PLOT_KINDS`` (top, side, error, touchdown).
 
     Returns:
         ``trajectory_top.png``, ``trajectory_side.png``, then ``error.png`` if the trace has an estimate and
         ``touchdown.png`` if there was a touchdown.
     """
+    unknown = set(kinds) - set(PLOT_KINDS)
+    if unknown:
+        raise ConfigError(f"unknown plot kinds {sorted(unknown)}; choose from {list(PLOT_KINDS)}.", field="kinds")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pad_p_w = np.asarray(pad_p_w, dtype=float)
     td = None if touchdown_w is None else np.asarray(touchdown_w, dtype=float)
     mk = None if markers_w is None else np.asarray(markers_w, dtype=float).reshape(-1, 3)
     outline = _pad_outline_en(pad_p_w, pad_size_m, pad_yaw_rad)
-    paths = [
-        _plot_top(out / "trajectory_top.png", trace, td, outline, pad_p_w, mk),
-        _plot_side(out / "trajectory_side.png", trace, td, outline),
-    ]
-    if trace.p_w_est is not None:
+    paths = []
+    if "top" in kinds:
+        paths.append(_plot_top(out / "trajectory_top.png", trace, td, outline, pad_p_w, mk))
+    if "side" in kinds:
+        paths.append(_plot_side(out / "trajectory_side.png", trace, td, outline))
+    if "error" in kinds and trace.p_w_est is not None:
         paths.append(_plot_error(out / "error.png", trace))
-    if td is not None:
+    if "touchdown" in kinds and td is not None:
         paths.append(_plot_touchdown(out / "touchdown.png", trace, td, outline, pad_p_w, pad_size_m, mk))
     return paths

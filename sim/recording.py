@@ -157,7 +157,7 @@ _SCALARS_META = {
 
 
 def _nanos(t_s: np.ndarray) -> np.ndarray:
-    """Times in s → int64 ns, rounded like ``rr.set_time`` (``rr.TimeColumn`` would truncate 0.015 s to 14999999 ns)."""
+    """Times in s → int64 ns, rounded like ``rr.set_time`` (``rr.TimeColumn`` truncates: 0.015 s → 14999999 ns)."""
     return np.round(np.asarray(t_s, dtype=float) * 1e9).astype(np.int64)
 
 
@@ -822,7 +822,9 @@ class TrialRecorder:
         p_t, q_t, p_e, q_e = b[:, _C_PT], b[:, _C_QT], b[:, _C_PE], b[:, _C_QE]
         P = b[:, _C_P].reshape(-1, 3, 3)
         tc = [_time_col(t)]
-        rec.send_columns(VEHICLE_TRUE, indexes=tc, columns=rr.Transform3D.columns(translation=p_t, quaternion=_xyzw(q_t)))
+        rec.send_columns(
+            VEHICLE_TRUE, indexes=tc, columns=rr.Transform3D.columns(translation=p_t, quaternion=_xyzw(q_t))
+        )
         has_pe = ~np.isnan(p_e[:, 0])
         has_qe = ~np.isnan(q_e[:, 0])
         has_pose = has_pe & has_qe
@@ -839,7 +841,10 @@ class TrialRecorder:
                 COVARIANCE,
                 indexes=[_time_col(t[has_P])],
                 columns=rr.Ellipsoids3D.columns(
-                    centers=p_e[has_P], half_sizes=half, quaternions=quat, colors=np.tile(_ORANGE, (int(has_P.sum()), 1))
+                    centers=p_e[has_P],
+                    half_sizes=half,
+                    quaternions=quat,
+                    colors=np.tile(_ORANGE, (int(has_P.sum()), 1)),
                 ),
             )
         self._trail_points(TRAJ_TRUE, t, p_t)
@@ -890,7 +895,6 @@ class TrialRecorder:
 
     def _trail_rows(self, t_end: float, *, final: bool = False) -> None:
         """Growing trajectory rows: at every ``trail_period_s`` up to t_end, the whole trail up to that time."""
-        row_times: list[float] = []
         k0 = math.floor(self._trail_row_t / self.trail_period_s) + 1 if math.isfinite(self._trail_row_t) else 0
         k1 = math.floor(t_end / self.trail_period_s)
         row_times = [k * self.trail_period_s for k in range(k0, k1 + 1)]
@@ -970,7 +974,7 @@ def _open_reader(path: Path):  # -> rerun.chunk.RrdReader
 
     p = Path(path)
     if not p.is_file():
-        raise ConfigError(f"no such recording file; give the path of a trial.rrd written by 'landsim run'.", path=str(p))
+        raise ConfigError("no such recording file; give the path of a trial.rrd written by 'landsim run'.", path=str(p))
     try:
         import warnings
 
@@ -1083,7 +1087,9 @@ def replay(path: Path) -> int:
 
 
 # ---------------------------------------------------------------------- benchmark
-def benchmark(seconds: float = 60.0, rate_hz: float = 200.0, camera_hz: float = 10.0, out: Path | None = None) -> dict[str, float]:
+def benchmark(
+    seconds: float = 60.0, rate_hz: float = 200.0, camera_hz: float = 10.0, out: Path | None = None
+) -> dict[str, float]:
     """Logging cost of a synthetic geometric-mode trial against the same loop without logging.
 
     Per control step: one ``log_vehicle`` (true + estimated pose + P_pos) and one ``log_scalars`` with 8 keys
@@ -1106,7 +1112,8 @@ def benchmark(seconds: float = 60.0, rate_hz: float = 200.0, camera_hz: float = 
     pad = PadScene("pad0", True, np.zeros(3), 0.0, 6.0, tuple(names), ("finder",) * 7 + ("active",) * 3,
                    rng.normal(0, 2, (10, 3)))
     lit = np.ones(10, bool)
-    tmp = Path(tempfile.mkdtemp()) if out is None else out
+    tmp_dir = tempfile.TemporaryDirectory() if out is None else None
+    tmp = Path(tmp_dir.name) if tmp_dir is not None else Path(out)  # type: ignore[arg-type]
 
     def loop(rec: TrialRecorder | None, full: bool) -> float:
         """The synthetic loop; returns its wall time (s)."""
@@ -1143,6 +1150,8 @@ def benchmark(seconds: float = 60.0, rate_hz: float = 200.0, camera_hz: float = 
         res[f"{case}: open+close_s"] = t_open + t_close
         res[f"{case}: logging_total_s"] = (logged - base) + t_open + t_close
         res[f"{case}: rrd_MB_per_sim_minute"] = f.stat().st_size / 1e6 / (seconds / 60.0)
+    if tmp_dir is not None:
+        tmp_dir.cleanup()
     return res
 
 

@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 
 from guidance.state_machine import StateMachine
-from scenarios.loader import pad_file
+from scenarios.loader import load_pads
 from scenarios.model import Scenario
 from vehicle.airframe import Airframe
-from vehicle.frames import quat_to_dcm, rot_z
+from vehicle.frames import quat_to_dcm
 
 #: Summary fields that measure the machine, not the trial; determinism compares everything else.
 TIMING_FIELDS = ("wall_time_s", "realtime_factor")
@@ -66,29 +66,30 @@ class Scorer:
     """Watches the truth for the first contact and scores the trial at its end."""
 
     def __init__(self, sc: Scenario, airframe: Airframe) -> None:
-        from vision.pad import load_pad
-
         self.sc = sc
         self.af = airframe
         self.touchdown: Touchdown | None = None
-        self._pads = []
-        for i, p in enumerate(sc.pads):
-            model = load_pad(pad_file(sc, i))
-            half = float(np.max(np.abs(model.pts_l[:, :2])))  # the pad square's half side (m): its outermost markers
-            self._pads.append((p, np.array([p.position_m[0], p.position_m[1], 0.0]), rot_z(math.radians(p.yaw_deg)), half))
+        self._v_down_prev: float | None = None
+        self._pads = [pad for pad, _ in load_pads(sc)]
 
     def check_contact(self, t: float, vehicle) -> None:  # noqa: ANN001
-        """Record the first weight-on-wheels (truth)."""
-        if self.touchdown is None and vehicle.on_ground():
+        """Record the first weight-on-wheels (truth), with the vertical speed of the check before it: the gear's
+        damper brakes the vehicle within one check, so the speed at the contact sample is already lower."""
+        if self.touchdown is not None or not vehicle.near_ground():
+            return
+        if vehicle.on_ground():
             s = vehicle.state()
             tilt = math.degrees(math.acos(max(-1.0, min(1.0, quat_to_dcm(s.q_wb)[2, 2]))))
-            self.touchdown = Touchdown(t, s.p_w.copy(), float(s.v_w[2]), tilt)
+            speed = self._v_down_prev if self._v_down_prev is not None else float(s.v_w[2])
+            self.touchdown = Touchdown(t, s.p_w.copy(), speed, tilt)
+        else:
+            self._v_down_prev = vehicle.v_down()
 
     def _pad_under(self, p_w: np.ndarray) -> str | None:
-        for cfg, c, R, half in self._pads:
-            d = R.T @ (p_w - c)
-            if abs(d[0]) <= half and abs(d[1]) <= half:
-                return cfg.name
+        """The pad whose square is under a world point (m), if any."""
+        for pad in self._pads:
+            if pad.model.contains(pad.R_w_l.T @ (p_w - pad.p_w)):
+                return pad.name
         return None
 
     def summary(self, guid: StateMachine, sim_time: float, wall: float, trace) -> Summary:  # noqa: ANN001

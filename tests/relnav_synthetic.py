@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.stats import chi2
 
 from estimator.ahrs import Ahrs, AhrsConfig, AttitudeEstimate
 from estimator.relative_nav import NavEstimate, RelativeNavFilter, RelNavConfig, VisionFix
@@ -190,7 +191,7 @@ def generate(cfg: SynthConfig, seed: int) -> list[Step]:
     if cfg.mahony:
         ccfg = CompassConfig()
         compass = Compass(ccfg, np.random.default_rng(ss.spawn(1)[0]))
-        mahony = Ahrs(AhrsConfig(), (cfg.imu.accel_noise, cfg.imu.gyro_noise), ccfg.noise, gravity=G0)
+        mahony = Ahrs(AhrsConfig(), cfg.imu, ccfg.noise, gravity=G0)
         yaws = np.arctan2(2 * (q_wb[:, 0] * q_wb[:, 3] + q_wb[:, 1] * q_wb[:, 2]),
                           1 - 2 * (q_wb[:, 2] ** 2 + q_wb[:, 3] ** 2))
         compass_every = int(round(cfg.imu_rate_hz / ccfg.rate_hz))
@@ -290,3 +291,46 @@ def run_filter(
             nees.append(float(e @ np.linalg.solve(P, e)))  # NEES = eᵀ P⁻¹ e
             ests.append(f.estimate())
     return RunResult(np.array(ts), np.array(errs), np.array(sigs), np.array(nees), ests, acc)
+
+
+def nees_study(
+    n_trials: int, syn: SynthConfig, cfg: RelNavConfig, first_seed: int = 1000
+) -> tuple[float, float, float, float]:
+    """Average full-state NEES over ``n_trials`` seeded runs, sampled at 10 Hz.
+
+    Returns (fraction of samples whose trial-average NEES lies in the 95 % band, band low, band high, mean NEES).
+    For a consistent filter N·NEES̄ ~ χ² with 15·N dof, so the band is χ²_{15N}(0.025, 0.975)/N.
+    """
+    nees = np.array([run_filter(generate(syn, first_seed + s), syn, cfg, every=20).nees for s in range(n_trials)])
+    lo, hi = chi2.ppf([0.025, 0.975], RelativeNavFilter.N * n_trials) / n_trials
+    avg = nees.mean(axis=0)
+    return float(np.mean((avg >= lo) & (avg <= hi))), float(lo), float(hi), float(avg.mean())
+
+
+def benchmark_filter_step(syn: SynthConfig | None = None, seed: int = 1) -> float:
+    """Wall time per IMU step of the filter (µs), replays included, on one synthetic run (speed target, not a test)."""
+    import time
+
+    syn = syn or SynthConfig()
+    steps = generate(syn, seed)
+    t0 = time.perf_counter()
+    run_filter(steps, syn, every=10**9)
+    return (time.perf_counter() - t0) / len(steps) * 1e6
+
+
+if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser(description="NEES consistency study and speed of the relative-navigation filter")
+    ap.add_argument("--trials", type=int, default=50)
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--mahony", action="store_true", help="use the project's AHRS and the default filter config")
+    a = ap.parse_args()
+    syn = SynthConfig(duration_s=a.duration, mahony=a.mahony)
+    cfg = RelNavConfig() if a.mahony else RelNavConfig(
+        tilt_tau_s=syn.tilt_tau_s, ahrs_tilt_extra_sigma=0.0, ahrs_yaw_extra_sigma=0.0
+    )
+    frac, lo, hi, mean = nees_study(a.trials, syn, cfg)
+    print(f"{a.trials} trials x {a.duration:g} s: average NEES inside [{lo:.2f}, {hi:.2f}] for {100 * frac:.1f} % of "
+          f"the time (mean {mean:.2f}, 15 dof)")
+    print(f"filter: {benchmark_filter_step(syn):.0f} µs per IMU step")

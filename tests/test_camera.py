@@ -174,6 +174,11 @@ def test_raster_motion_blur_and_extra_lights(cam, pad):
     # A uniform smear of length L adds L²/12 to the variance along it: sqrt(20.5²/12) ≈ 5.9 px.
     assert sx1**2 - sx0**2 == pytest.approx(20.5**2 / 12, rel=0.25)
     assert sy1 == pytest.approx(sy0, abs=0.5)
+    # The same smear from an explicit end-of-exposure state (0.2 m east of the mid-exposure position).
+    end = state([0.0, 0.2, -10.0], v=(0.0, 20.0, 0.0), t=0.12)
+    blur_end = RasterCamera(model, np.random.default_rng(7), motion_blur=True).capture(s, [pad], 1, state_end=end)
+    sx2, _ = spread(blur_end.image)
+    assert sx2 == pytest.approx(sx1, rel=0.05)
     lamp = ExtraLight(np.array([6.0, 6.0, -4.0]), diameter_m=0.4, intensity=3.0)
     f = RasterCamera(cam, np.random.default_rng(8), extra_lights=[lamp]).capture(state([0, 0, -20.0]), [pad], 0)
     k = np.flatnonzero(f.truth.extra)[0]

@@ -42,18 +42,21 @@ def test_write_plots_files_are_pngs_of_the_expected_size(tmp_path: Path) -> None
         assert np.mean(np.any(img[..., :3] < 0.9, axis=2)) > 0.01
 
 
-def test_without_estimate_or_touchdown_only_trajectory_plots(tmp_path: Path) -> None:
+def test_without_estimate_or_touchdown_no_error_or_touchdown_plot(tmp_path: Path) -> None:
     trace, _ = _led_paper_trace()
     bare = TrialTrace(t=trace.t, p_w_true=trace.p_w_true)
-    paths = write_plots(tmp_path, bare, None, np.zeros(3), PAD_SIZE_M)
-    assert [p.name for p in paths] == ["trajectory_top.png", "trajectory_side.png"]
+    paths = write_plots(tmp_path, bare, None, np.zeros(3), PAD_SIZE_M, kinds=("error", "touchdown"))
+    assert paths == []  # no estimate → no error plot; no touchdown → no touchdown plot
     assert bare.pos_err_m is None
+    with pytest.raises(ConfigError, match="unknown plot kinds"):
+        write_plots(tmp_path, bare, None, np.zeros(3), PAD_SIZE_M, kinds=("3d",))
 
 
 def test_touchdown_plot_changes_with_the_touchdown_point(tmp_path: Path) -> None:
     trace, td = _led_paper_trace()
-    a = write_plots(tmp_path / "a", trace, td, np.zeros(3), PAD_SIZE_M)[-1]
-    b = write_plots(tmp_path / "b", trace, td + np.array([2.0, 1.0, 0.0]), np.zeros(3), PAD_SIZE_M)[-1]
+    (a,) = write_plots(tmp_path / "a", trace, td, np.zeros(3), PAD_SIZE_M, kinds=("touchdown",))
+    (b,) = write_plots(tmp_path / "b", trace, td + np.array([2.0, 1.0, 0.0]), np.zeros(3), PAD_SIZE_M,
+                       kinds=("touchdown",))
     ia, ib = mpimg.imread(a), mpimg.imread(b)
     assert ia.shape == ib.shape
     assert np.mean(np.any(np.abs(ia - ib) > 0.1, axis=2)) > 0.001

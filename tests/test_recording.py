@@ -2,7 +2,6 @@
 and checked for entity paths, rows per timeline and values, after a normal end, an exception, Ctrl-C."""
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys

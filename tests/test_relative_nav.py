@@ -11,7 +11,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from relnav_synthetic import RunResult, Step, SynthConfig, generate, run_filter, vision_cov
+from relnav_synthetic import RunResult, Step, SynthConfig, generate, nees_study, run_filter, vision_cov
 from scipy.stats import chi2
 
 from estimator.relative_nav import RelativeNavFilter, RelNavConfig, VisionFix
@@ -22,7 +22,9 @@ SYN = SynthConfig()
 SEED = 7
 #: The filter's model matched to the synthetic AHRS (which reports its true σ and has τ = 20 s): for the consistency
 #: check. The defaults instead add the errors the project's Mahony AHRS does not report (see test_project_ahrs).
-MATCHED = RelNavConfig(tilt_tau_s=SYN.tilt_tau_s, ahrs_tilt_extra_sigma=0.0, ahrs_yaw_extra_sigma=0.0)
+MATCHED = RelNavConfig(
+    tilt_tau_s=SYN.tilt_tau_s, ahrs_tilt_extra_sigma=0.0, ahrs_yaw_extra_sigma=0.0
+)
 
 
 @pytest.fixture(scope="module")
@@ -74,18 +76,35 @@ def test_converges_after_explicit_handover(base: tuple[list[Step], RunResult]) -
             np.testing.assert_allclose(e.p_w - p_w_true, R_wl @ err[:3], atol=1e-9)
 
 
-def test_gps_drift_is_not_handed_into_the_vision_solution() -> None:
+def test_yaw_only_vision_update_still_converges(base: tuple[list[Step], RunResult]) -> None:
+    # With vision_tilt_update=False (for a pose solver that used the AHRS tilt as a prior) the fix's roll/pitch are
+    # not fused; position and relative yaw must still converge as in test_converges_after_explicit_handover.
+    steps, _ = base
+    r = run_filter(steps, SYN, RelNavConfig(vision_tilt_update=False), every=10)
+    late = r.t >= 5.0
+    raw = _raw_fix_errors(steps, 5.0)
+    rms_raw = math.sqrt(np.mean(np.sum(raw[:, :2] ** 2, axis=1)))
+    assert math.sqrt(np.mean(np.sum(r.err[late, :2] ** 2, axis=1))) < 0.5 * rms_raw
+    assert math.sqrt(np.mean(r.err[late, 11] ** 2)) < 0.001 + 1e-4 * 14.0
+    assert all(a for _, a in r.accepted[5:])
+
+
+@pytest.mark.parametrize("gps_pos_after_handover", [True, False])
+def test_gps_drift_is_not_handed_into_the_vision_solution(gps_pos_after_handover: bool) -> None:
     # Force a 2σ GPS drift (1.2, −1.0, 0.8) m: before the pad is seen the filter cannot know it, so the horizontal
     # error is ≈ |d_h| = 1.56 m (minus ≤ 0.3 m of drift change in 3 s: 5 % decay plus a 0.19 m-σ GM increment);
     # after the hand-over the drift is a state observed by vision, so the error drops to the vision level (σ ≈ 2 cm):
     # 0.1 m is 5σ, and ten times smaller than the bias it would show if the GPS pulled the solution.
+    # Either way of using GPS after the hand-over (position through the drift state, or velocity only) must hold.
     syn = replace(SYN, gps_drift0=(1.2, -1.0, 0.8))
-    r = run_filter(generate(syn, SEED), syn, every=10)
+    cfg = RelNavConfig(gps_position_in_vision_mode=gps_pos_after_handover)
+    r = run_filter(generate(syn, SEED), syn, cfg, every=10)
     eh = np.linalg.norm(r.err[:, :2], axis=1)
     assert eh[r.t < 3.0].min() > 1.0
     assert eh[r.t >= 5.0].max() < 0.1
-    est_drift = np.array([e.gps_drift_w[:2] for e in r.est])[r.t >= 10.0]
-    assert np.linalg.norm(est_drift.mean(axis=0) - np.array([1.2, -1.0])) < 0.4
+    if gps_pos_after_handover:  # the drift state is observed: vision − GPS
+        est_drift = np.array([e.gps_drift_w[:2] for e in r.est])[r.t >= 10.0]
+        assert np.linalg.norm(est_drift.mean(axis=0) - np.array([1.2, -1.0])) < 0.4
 
 
 def test_vision_dropout_falls_back_and_reacquires() -> None:
@@ -154,13 +173,8 @@ def test_nees_consistency_over_seeded_trials() -> None:
     # Average NEES of the full 15-state over N trials, each sample at 10 Hz: for a consistent filter N·NEES̄ is
     # χ² with 15·N dof, so the 95 % band of NEES̄ is χ²_{15N}(0.025, 0.975)/N. It must hold ≥ 90 % of the time
     # (the criterion, with 20 trials × 20 s instead of 50 to stay fast; measured 95.5 % with 50).
-    n_trials, n = 20, 15
-    syn = SYN
-    nees = np.array([run_filter(generate(syn, 1000 + s), syn, MATCHED, every=20).nees for s in range(n_trials)])
-    lo, hi = chi2.ppf([0.025, 0.975], n * n_trials) / n_trials
-    avg = nees.mean(axis=0)
-    inside = (avg >= lo) & (avg <= hi)
-    assert inside.mean() >= 0.90, (inside.mean(), lo, hi, avg.mean())
+    frac, lo, hi, mean = nees_study(20, SYN, MATCHED)
+    assert frac >= 0.90, (frac, lo, hi, mean)
 
 
 def _fix(t: float, p_cam: np.ndarray, h: float) -> VisionFix:
@@ -188,7 +202,13 @@ def test_starts_from_vision_and_refuses_stale_fixes(base: tuple[list[Step], RunR
 
 @pytest.mark.parametrize(
     ("kwargs", "field"),
-    [({"accel_noise": -1.0}, "accel_noise"), ({"history_s": 0.0}, "history_s"), ({"nis_gate_prob": 1.5}, "nis_gate_prob")],
+    [
+        ({"accel_noise": -1.0}, "accel_noise"),
+        ({"history_s": 0.0}, "history_s"),
+        ({"nis_gate_prob": 1.5}, "nis_gate_prob"),
+        ({"vision_latency_s": 0.4}, "vision_latency_s"),
+        ({"reset_after_rejects": -1}, "reset_after_rejects"),
+    ],
 )
 def test_bad_config_is_refused_with_the_field_named(kwargs: dict, field: str) -> None:
     with pytest.raises(ConfigError, match=field):

@@ -173,9 +173,17 @@ class JsbsimVehicle:
         """True heading (rad); the fast path for the compass model."""
         return wrap_pi(self._euler[2].get_double_value())
 
+    def near_ground(self) -> bool:
+        """Whether the reference point is low enough for a foot to touch (truth; the scorer's cheap pre-check)."""
+        return self._hagl.get_double_value() <= _CONTACT_CHECK_FT
+
+    def v_down(self) -> float:
+        """True vertical speed, down positive (m/s; for scoring)."""
+        return self._vned[2].get_double_value() * FT
+
     def on_ground(self) -> bool:
         """Weight on wheels at any contact point (truth; for scoring)."""
-        if self._hagl.get_double_value() > _CONTACT_CHECK_FT:  # no foot can reach the ground from here
+        if not self.near_ground():
             return False
         return any(n.get_double_value() > 0.5 for n in self._wow)
 

@@ -71,6 +71,14 @@ class KinematicVehicle:
         """True heading (rad)."""
         return quat_to_euler(self.state().q_wb)[2]
 
+    def near_ground(self) -> bool:
+        """Whether the reference point is within 2 m of the ground."""
+        return self.state().p_w[2] >= -2.0
+
+    def v_down(self) -> float:
+        """Vertical speed, down positive (m/s)."""
+        return float(self.state().v_w[2])
+
     def on_ground(self) -> bool:
         """Whether the reference point is at or below the ground plane."""
         return self.state().on_ground

@@ -72,7 +72,8 @@ class ImuConfig:
     # ICM-20689 datasheet 0.004 °/s/√Hz; ×2.5 for vibration
     gyro_noise: float = param(math.radians(0.01), lo=0.0, hi=0.1, unit="rad/s/√Hz", doc="gyro white noise density")
     accel_bias: float = param(0.05, lo=0.0, hi=2.0, unit="m/s²", doc="1-σ initial accelerometer bias per axis")
-    gyro_bias: float = param(math.radians(0.2), lo=0.0, hi=0.5, unit="rad/s", doc="1-σ initial gyro bias per axis")
+    # Residual after the pre-flight gyro calibration every autopilot runs at rest (turn-on bias is ~0.5 °/s).
+    gyro_bias: float = param(math.radians(0.05), lo=0.0, hi=0.5, unit="rad/s", doc="1-σ initial gyro bias per axis")
     accel_bias_walk: float = param(1.0e-4, lo=0.0, hi=0.1, unit="m/s³/√Hz", doc="accelerometer bias random walk")
     gyro_bias_walk: float = param(math.radians(0.002), lo=0.0, hi=0.01, unit="rad/s²/√Hz", doc="gyro bias random walk")
 

@@ -7,13 +7,13 @@ loop     plant (linearised about hover)                      controller     cros
 ======== =================================================== ============== ============
 rate     e^{−sT} / (s (τ_m s + 1))   (α command → body rate)  PI             ω_rate
 attitude T_rate(s) / s                                        P              ω_rate / 4
-velocity T_att(s) / s   (a command → velocity, via tilt)      PI             ω_att / 3.5
+velocity T_att(s) / s   (a command → velocity, via tilt)      PI             ω_att / 2.5
 position T_vel(s) / s                                         P              ω_vel / 3
 ======== =================================================== ============== ============
 
 T_x is the closed loop of the level below; T is the sample-and-hold and computation delay of the inner loop.
 The vertical axis has no attitude stage: its velocity plant is the motor lag e^{−sT}/(s (τ_m s + 1)).
-A gain is the one that puts |C P(jω_c)| = 1 at the loop's chosen crossover; the margins and step metrics reported are
+PI zeros sit at ω_c/4 (ω_c/5 in the rate loop). A gain is the one that puts |C P(jω_c)| = 1 at the loop's chosen crossover; the margins and step metrics reported are
 python-control's on the resulting loop (`control.margin`, `control.step_info`).
 """
 from __future__ import annotations
@@ -92,21 +92,22 @@ def design_gains(
     integ = control.tf([1.0], [1.0, 0.0])
     loops = []
 
-    def loop(name: str, plant: control.TransferFunction, wc: float, pi: bool) -> tuple[float, float, control.TransferFunction]:
-        wi = wc / 5.0 if pi else 0.0
+    def loop(name: str, plant: control.TransferFunction, wc: float, pi: bool, zero: float = 4.0) -> tuple[float, float, control.TransferFunction]:
+        wi = wc / zero if pi else 0.0
         k, c = _pi_gain(plant, wc, wi)
         rep, closed = _report(name, c * plant, k, k * wi, wc)
         loops.append(rep)
         return k, k * wi, closed
 
     rate_plant = d * motor * integ
-    kr, kri, t_rate = loop("roll/pitch rate", rate_plant, w_rate, True)
+    # The rate loop has the least phase to spare (motor lag and delay), so its PI zero sits lower.
+    kr, kri, t_rate = loop("roll/pitch rate", rate_plant, w_rate, True, zero=5.0)
     kry, kryi, _ = loop("yaw rate", rate_plant, w_yaw, True)
     w_att = w_rate / 4.0
     ka, _, t_att = loop("roll/pitch attitude", t_rate * integ, w_att, False)
     # Yaw attitude: the yaw-rate loop's closed loop is close to first order at w_yaw.
     kay, _, _ = loop("yaw attitude", control.tf([w_yaw], [1.0, w_yaw]) * integ, w_yaw / 4.0, False)
-    w_vel = w_att / 3.5
+    w_vel = w_att / 2.5
     kv, kvi, t_vel = loop("horizontal velocity", t_att * integ, w_vel, True)
     kp, _, _ = loop("horizontal position", t_vel * integ, w_vel / 3.0, False)
     vz_plant = d * motor * integ

@@ -42,16 +42,19 @@ def _state(t: float, p, rpy) -> VehicleState:
 
 
 def _ms_per_call(fn: Callable[[int], object], n: int) -> float:
-    """Best of 5 blocks of the mean wall time (ms) of fn(k), k = 0..n−1 (the best block is the least disturbed by
-    other load on a shared machine, as timeit recommends)."""
+    """CPU time (ms) per call of fn(k), k = 0..n−1: the best of 5 blocks of process CPU time.
+
+    CPU time rather than wall time because the benchmark shares its machine with other work: it is what the step
+    costs, undisturbed by waiting for a core (the whole process's CPU, so OpenCV's worker threads count too).
+    """
     fn(0)  # warm caches
     per = []
     block = max(n // 5, 1)
     for b in range(5):
-        t = time.perf_counter()
+        t = time.process_time()
         for k in range(b * block, (b + 1) * block):
             fn(k)
-        per.append((time.perf_counter() - t) / block * 1e3)
+        per.append((time.process_time() - t) / block * 1e3)
     return float(np.min(per))
 
 
@@ -88,7 +91,7 @@ def bench_frontend(quick: bool = False) -> list[BenchRow]:
             frames.append(pts)
         ident = PadIdentifier(model, fs)
         ms = _ms_per_call(lambda k: ident.update(detect_pad(frames[k], 0.5, model), k), n)
-        rows.append(BenchRow("geometric", f"detect + identify, {label}", ms, "ms/frame"))
+        rows.append(BenchRow("geometric", f"detect + identify, {label}", ms, "ms CPU/frame"))
 
     g = GeometricCamera(cam, np.random.default_rng(3))
     ident = PadIdentifier(model, fs)
@@ -98,7 +101,7 @@ def bench_frontend(quick: bool = False) -> list[BenchRow]:
         ident.update(detect_pad(f.points_px, g.sigma_px, model), k)
 
     ms = _ms_per_call(geo_step, n)
-    rows.append(BenchRow("geometric", "vision step (capture + detect + identify), 10 markers", ms, "ms/frame",
+    rows.append(BenchRow("geometric", "vision step (capture + detect + identify), 10 markers", ms, "ms CPU/frame",
                          "≤ 2", ms <= 2.0))
     g30 = GeometricCamera(cam, np.random.default_rng(4), spurious_rate=20.0)
     ident30 = PadIdentifier(model, fs)
@@ -108,7 +111,7 @@ def bench_frontend(quick: bool = False) -> list[BenchRow]:
         ident30.update(detect_pad(f.points_px, g30.sigma_px, model), k)
 
     ms = _ms_per_call(geo_step30, n)
-    rows.append(BenchRow("geometric", "vision step, 10 markers + Poisson(20) spurious", ms, "ms/frame", "≤ 2",
+    rows.append(BenchRow("geometric", "vision step, 10 markers + Poisson(20) spurious", ms, "ms CPU/frame", "≤ 2",
                          ms <= 2.0))
 
     # Detection rate and wrong namings with 20 spurious blobs over random views.
@@ -136,15 +139,15 @@ def bench_frontend(quick: bool = False) -> list[BenchRow]:
     nr = 20 if quick else 100
     rc = RasterCamera(cam, np.random.default_rng(7))
     ms = _ms_per_call(lambda k: rc.capture(hover[k], [pad], k), nr)
-    rows.append(BenchRow("raster", "render 1024×768 frame, 10 LEDs", ms, "ms/frame", "≈ 1"))
+    rows.append(BenchRow("raster", "render 1024×768 frame, 10 LEDs", ms, "ms CPU/frame", "≈ 1"))
     rcb = RasterCamera(cam, np.random.default_rng(8), motion_blur=True)
     moving = [VehicleState(s.t, s.p_w, np.array([5.0, 0.0, 2.0]), s.q_wb, np.array([0.2, 0.1, 0.0]), s.f_b, False)
               for s in hover]
     ms = _ms_per_call(lambda k: rcb.capture(moving[k], [pad], k), nr)
-    rows.append(BenchRow("raster", "render with motion blur (5 m/s, 0.2 rad/s)", ms, "ms/frame"))
+    rows.append(BenchRow("raster", "render with motion blur (5 m/s, 0.2 rad/s)", ms, "ms CPU/frame"))
     imgs = [rc.capture(hover[k], [pad], k).image for k in range(nr)]
     ms = _ms_per_call(lambda k: detect_blobs(imgs[k]), nr)
-    rows.append(BenchRow("raster", "blob detection 1024×768", ms, "ms/frame"))
+    rows.append(BenchRow("raster", "blob detection 1024×768", ms, "ms CPU/frame"))
     identr = PadIdentifier(model, fs)
 
     def raster_step(k: int) -> None:
@@ -154,7 +157,7 @@ def bench_frontend(quick: bool = False) -> list[BenchRow]:
         identr.update(detect_pad(b.centroids, sig, model), k)
 
     ms = _ms_per_call(raster_step, nr)
-    rows.append(BenchRow("raster", "vision step (render + blobs + detect + identify)", ms, "ms/frame", "≤ 10",
+    rows.append(BenchRow("raster", "vision step (render + blobs + detect + identify)", ms, "ms CPU/frame", "≤ 10",
                          ms <= 10.0))
 
     # Blob centroid accuracy by height (range ≈ height for a downward camera).
@@ -184,7 +187,9 @@ def format_rows(rows: list[BenchRow]) -> str:
     """Plain-text table of benchmark rows."""
     out = []
     for r in rows:
-        tgt = "" if r.target is None else f"  target {r.target}: {'ok' if r.ok else 'MISSED' if r.ok is not None else ''}"
+        tgt = ""
+        if r.target is not None:
+            tgt = f"  target {r.target}" + ("" if r.ok is None else (": ok" if r.ok else ": MISSED"))
         out.append(f"{r.section:10s} {r.name:58s} {r.value:10.4f} {r.unit}{tgt}")
     return "\n".join(out)
 

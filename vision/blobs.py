@@ -97,28 +97,31 @@ def detect_blobs(image: np.ndarray, threshold_dn: float | None = None, k_sigma: 
         lab8 = np.zeros((h, w), np.uint8)
         cv2.drawContours(lab8, [cnt], -1, 1, thickness=cv2.FILLED, offset=(-x0, -y0))
         core = (lab8 > 0) & (mask[y0:y1, x0:x1] > 0)
-        a = int(core.sum())
+        a = int(np.count_nonzero(core))
         if a < min_area or (max_area is not None and a > max_area):
             continue
-        lab = cv2.dilate(core.astype(np.uint8), kernel) > 0 if kernel is not None else core
-        val = image[y0:y1, x0:x1].astype(np.float64)
-        wgt = np.where(lab, np.maximum(val - bg, 0.0), 0.0)
-        W = wgt.sum()
+        lab8 = cv2.dilate(core.view(np.uint8), kernel) if kernel is not None else core.view(np.uint8)
+        patch = image[y0:y1, x0:x1]
+        wgt = np.maximum(patch.astype(np.float32) - np.float32(bg), 0.0)
+        wgt *= lab8
+        # Raw moments in C: of the weights (centroid, shot-noise term) and of the window mask (read-noise term).
+        mw = cv2.moments(wgt)
+        W = mw["m00"]
         if W <= 0:
             continue
-        xs = np.arange(x0, x0 + w, dtype=np.float64)
-        ys = np.arange(y0, y0 + h, dtype=np.float64)
-        cx = float((wgt.sum(axis=0) * xs).sum() / W)  # x̄ = Σ wᵢ xᵢ / W
-        cy = float((wgt.sum(axis=1) * ys).sum() / W)
-        # var(wᵢ) = σ_read² + wᵢ/g on the component's pixels; var(x̄) = Σ (xᵢ − x̄)² var(wᵢ) / W²
-        var_w = np.where(lab, noise**2 + wgt / gain_e_per_dn, 0.0)
-        vx = float((var_w * (xs[None, :] - cx) ** 2).sum()) / W**2
-        vy = float((var_w * (ys[:, None] - cy) ** 2).sum()) / W**2
-        cents.append((cx, cy))
+        mx, my = mw["m10"] / W, mw["m01"] / W  # x̄ = Σ wᵢ xᵢ / W, in patch coordinates
+        ml = cv2.moments(lab8, binaryImage=True)
+        # var(x̄) = Σ (xᵢ − x̄)² var(wᵢ) / W² with var(wᵢ) = σ_read² + wᵢ/g over the window's pixels:
+        # Σ (xᵢ − x̄)² wᵢ = mu20 of the weights; Σ_window (xᵢ − x̄)² = m20 − 2x̄·m10 + x̄²·m00 of the mask.
+        sx_l = ml["m20"] - 2 * mx * ml["m10"] + mx * mx * ml["m00"]
+        sy_l = ml["m02"] - 2 * my * ml["m01"] + my * my * ml["m00"]
+        vx = (noise**2 * sx_l + mw["mu20"] / gain_e_per_dn) / W**2
+        vy = (noise**2 * sy_l + mw["mu02"] / gain_e_per_dn) / W**2
+        cents.append((x0 + mx, y0 + my))
         sig.append(float(np.sqrt(0.5 * (vx + vy) + SIGMA_FLOOR_PX**2)))
         inten.append(W)
-        area.append(int(a))
-        peak.append(float(val[core].max()))
+        area.append(a)
+        peak.append(float(patch[core].max()))
     order = np.argsort(-np.asarray(inten)) if inten else np.zeros(0, int)
     c = np.asarray(cents, float).reshape(-1, 2)[order]
     return Blobs(c, np.asarray(sig, float)[order], np.asarray(inten, float)[order], np.asarray(area, int)[order],

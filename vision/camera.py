@@ -167,7 +167,7 @@ class CameraFrame:
             (run ``vision.blobs.detect_blobs`` on ``image``).
         image: raster mode: greyscale frame (H, W) uint8; geometric mode: None.
         truth: for scoring and logging only. Geometric mode: one row per row of ``points_px``. Raster mode: one row
-            per rendered light.
+            per light (every marker of every pad, then every extra light), whether or not it is in the frame or lit.
     """
 
     t: float

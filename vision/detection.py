@@ -287,7 +287,8 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
         ob = sb if kb == 1 else sb[::-1]
         va, vb = pts[oa[0]] - pts[d], pts[ob[0]] - pts[d]
         c = float(cross2(va, vb))
-        # σ of the cross product from the noise on the three points (first order): ≈ σ·(|va| + |vb|)·√2.
+        # σ of the cross product from the noise on A, D, E (first order): σ·sqrt(|va|² + |vb|² + |va − vb|²),
+        # bounded by σ·√2·(|va| + |vb|).
         if abs(c) <= k_sigma * sigma * math.sqrt(2.0) * (math.hypot(*va) + math.hypot(*vb)):
             stage = max(stage, "rotation", key=rank.index)
             continue

@@ -80,45 +80,47 @@ def identify_active_markers(det: Detected | Invalid, pad: PadModel, k_sigma: flo
     px = np.full((na, 2), np.nan)
     n_match = np.zeros(na, int)
     n_rej = np.zeros(na, int)
-    reasons = []
+    reasons: list[str] = []
     if len(cand):
         codes = identity_code(cand, P[pad.center], P[list(pad.corners)])  # (M, 4), Eq. 16
-        eq = np.all(codes[:, None, :] == pad.id_codes[None, :, :], axis=2)  # (M, n_active)
-        sig = det.sigma_px
+        eq = np.all(codes[:, None, :] == pad.id_codes[None, :, :], axis=2).T  # (n_active, M)
+        # Collinearity self-check for every (active marker, candidate) at once: the candidate must lie between the
+        # marker's two finders, off their line by at most k·σ·sqrt(1 + (1 − t)² + t²) (σ of a point at parameter t
+        # between two noisy endpoints).
+        lines = np.array(pad.active_lines)
+        p0, p1 = P[lines[:, 0]], P[lines[:, 1]]  # (n_active, 2)
+        u = p1 - p0
+        L2 = (u * u).sum(axis=1)[:, None]
+        qx = cand[None, :, 0] - p0[:, 0:1]
+        qy = cand[None, :, 1] - p0[:, 1:2]
+        t = (qx * u[:, 0:1] + qy * u[:, 1:2]) / L2
+        c = u[:, 0:1] * qy - u[:, 1:2] * qx
+        on = (c * c <= (k_sigma * det.sigma_px) ** 2 * (1 + (1 - t) ** 2 + t * t) * L2) & (t > 0) & (t < 1)
+        n_match = eq.sum(axis=1)
+        n_rej = (eq & ~on).sum(axis=1)
+        good = eq & on
+        n_good = good.sum(axis=1)
+        first = np.argmax(good, axis=1)
         for a in range(na):
-            hits = np.flatnonzero(eq[:, a])
-            n_match[a] = len(hits)
-            if not len(hits):
+            if not n_match[a]:
                 continue
-            i, j = pad.active_lines[a]
-            p0, p1 = P[i], P[j]
-            u = p1 - p0
-            L2 = float(u @ u)
-            q = cand[hits] - p0
-            t = (q @ u) / L2
-            d2 = cross2(u[None], q) ** 2 / L2
-            # Off-line σ of a point at parameter t between two noisy endpoints: σ·sqrt(1 + (1 − t)² + t²).
-            on = (d2 <= (k_sigma * sig) ** 2 * (1 + (1 - t) ** 2 + t * t)) & (t > 0) & (t < 1)
-            n_rej[a] = int(np.sum(~on))
             name = pad.names[pad.active[a]]
             if strict:
-                if len(hits) > 1:
+                if n_match[a] > 1:
                     status[a] = INVALID
-                    reasons.append(f"{name}: {len(hits)} candidates")
-                elif not on[0]:
+                    reasons.append(f"{name}: {n_match[a]} candidates")
+                elif n_rej[a]:
                     status[a] = INVALID
                     reasons.append(f"{name}: candidate off its line")
                 else:
-                    status[a], idx[a] = VISIBLE, det.others[hits[0]]
-            else:
-                good = hits[on]
-                if len(good) > 1:
-                    status[a] = INVALID
-                    reasons.append(f"{name}: {len(good)} collinear candidates")
-                elif len(good) == 1:
-                    status[a], idx[a] = VISIBLE, det.others[good[0]]
-            if status[a] == VISIBLE:
-                px[a] = det.points_px[idx[a]]
+                    status[a], idx[a] = VISIBLE, det.others[first[a]]
+            elif n_good[a] > 1:
+                status[a] = INVALID
+                reasons.append(f"{name}: {n_good[a]} collinear candidates")
+            elif n_good[a] == 1:
+                status[a], idx[a] = VISIBLE, det.others[first[a]]
+        vis = status == VISIBLE
+        px[vis] = det.points_px[idx[vis]]
     if strict and reasons:
         # The paper returns "invalid identification" for the whole frame.
         status[:] = INVALID

@@ -129,6 +129,16 @@ class PadModel:
     active_lines: tuple[tuple[int, int], ...]
     source: str = ""
 
+    @property
+    def side_m(self) -> float:
+        """Side of the square the outermost markers span (m): 4a for the LED pad."""
+        return 2.0 * float(np.max(np.abs(self.pts_l[:, :2])))
+
+    def contains(self, p_l: np.ndarray) -> bool:
+        """Whether a pad-frame point (m) lies over the pad square."""
+        h = 0.5 * self.side_m
+        return abs(float(p_l[0])) <= h and abs(float(p_l[1])) <= h
+
     def __repr__(self) -> str:
         return f"PadModel({self.name!r}, markers={','.join(self.names)}, source={self.source!r})"
 

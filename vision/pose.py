@@ -197,7 +197,7 @@ def _rms(R: np.ndarray, p: np.ndarray, pts_px: np.ndarray, pts_l: np.ndarray, K:
     """RMS reprojection error (px) over the points."""
     uvw = ((pts_l - p) @ R) @ K.T
     d = uvw[:, :2] / uvw[:, 2:3] - pts_px
-    return math.sqrt(float((d * d).sum()) / len(d))
+    return math.sqrt(float(np.vdot(d, d)) / len(d))
 
 
 def _nan_cov() -> np.ndarray:
@@ -429,7 +429,8 @@ def modified_four_point(
     DLT by SVD (Eq. 21–23), |λ| from the second singular value (Eq. 30), sign by positive depth (Eq. 32), and the
     decomposition with the known pad normal n (Eq. 33–39), which needs no ambiguity resolution. ``names`` (one per
     row) selects A, C, E, G; without names the input must be exactly those four points. The only addition to the
-    paper is the projection of W U⁻¹ onto the nearest rotation, which changes nothing at zero noise.
+    paper: with noisy pixels H̄b₁ and H̄b₂ are not exactly orthonormal, so they are replaced by the nearest
+    orthonormal pair before Eq. 36–38 (W U⁻¹ is then a rotation); at zero noise this changes nothing.
     ``tilt`` is ignored. Returns None when the positive-depth test fails.
     """
     pts_px, pts_l = _check(pts_px, pts_l, K, 4, "modified_four_point")
@@ -627,7 +628,7 @@ def _gauss_newton(
         return cost, info, grad, r
 
     cost, info, grad, _ = cost_terms(R, p)
-    mu = 1e-6 * float(np.trace(info)) / 6.0
+    mu = 1e-4  # Marquardt damping, relative to diag(JᵀWJ)
     for _ in range(max_iter):
         # (JᵀWJ + μ diag) δ = JᵀW r
         dx = np.linalg.solve(info + mu * np.diag(np.diag(info)), grad)
@@ -637,9 +638,11 @@ def _gauss_newton(
             continue
         cost_n, info_n, grad_n, _ = cost_terms(Rn, pn)
         if cost_n <= cost:
+            converged = cost - cost_n <= 1e-12 * cost + 1e-20 or (
+                float(dx[:3] @ dx[:3]) < 1e-20 and float(dx[3:] @ dx[3:]) < 1e-20 * (1.0 + float(pn @ pn)))
             R, p, cost, info, grad = Rn, pn, cost_n, info_n, grad_n
             mu = max(mu / 10.0, 1e-12)
-            if np.linalg.norm(dx[:3]) < 1e-12 and np.linalg.norm(dx[3:]) < 1e-10:
+            if converged:
                 break
         else:
             mu *= 10.0
@@ -680,6 +683,10 @@ def refine_lm(
     best = None
     for R0, p0 in starts:
         if np.any(((pts_l - p0) @ R0)[:, 2] <= 0):
+            continue
+        # A start within 3° of a converged solution lies in its basin (the two planar-pose minima are twice the
+        # viewing angle off the normal apart, and merge below that): skip the second descent into it.
+        if best is not None and np.trace(best[0].T @ R0) > 1.0 + 2.0 * math.cos(math.radians(3.0)):
             continue
         R, p, info, cost = _gauss_newton(R0, p0, pts_px, pts_l, K, sigma_px)
         if best is None or cost < best[3] - 1e-12:

@@ -144,10 +144,11 @@ def ahrs_tilt(R_w_b_true: np.ndarray, rng: np.random.Generator, sigma_rad: float
     return TiltPrior.from_ahrs(R_w_b, sigma_rad, R_bc)
 
 
-def _solve_all(px: np.ndarray, pl: np.ndarray, names: list[str], K: np.ndarray, tilt: TiltPrior
-               ) -> dict[str, PoseSolution | None]:
+def _solve_all(px: np.ndarray, pl: np.ndarray, names: list[str], K: np.ndarray, tilt: TiltPrior,
+               solvers: Sequence[str] = tuple(SOLVERS)) -> dict[str, PoseSolution | None]:
     out: dict[str, PoseSolution | None] = {}
-    for name, fn in SOLVERS.items():
+    for name in solvers:
+        fn = SOLVERS[name]
         try:
             out[name] = fn(px, pl, K, SIGMA_PX, names=names, tilt=tilt)
         except PoseInputError:
@@ -258,16 +259,23 @@ def _phase_stats(att: np.ndarray, pos: np.ndarray, nees: np.ndarray, n_failed: i
                       np.abs(pos).max(axis=0).tolist(), float(np.mean(nees)))
 
 
+#: Height (m) below which the descent counts as "just before the track is lost" (paper: centimetre level near 5 m).
+LOW_HEIGHT_M = 6.0
+
+
 def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_rng: np.random.Generator,
-                   stride: int = 1) -> dict:
-    """Paper §6.3–6.4 for one approach variant; returns per-phase stats per solver and the time series."""
+                   stride: int = 1, solvers: Sequence[str] = tuple(SOLVERS)) -> dict:
+    """Paper §6.3–6.4 for one approach variant; returns per-phase stats per solver and the time series.
+
+    Phases: ``approach`` (t < 10 s), ``descent`` (t ≥ 10 s) and ``low`` (the part of the descent below 6 m)."""
     veh = paper_trajectory(vz, PITCH_POSE_DEG)
     m = setup.camera
     K = m.K
     cam = GeometricCamera(m, cam_rng, SIGMA_PX)
     n_frames = int(round(veh.t_end * m.rate_hz)) + 1
-    series: dict[str, dict[str, list]] = {s: {"t": [], "att": [], "pos": [], "p_est": [], "nees": []} for s in SOLVERS}
-    failed = {s: {"approach": 0, "descent": 0} for s in SOLVERS}
+    series: dict[str, dict[str, list]] = {s: {"t": [], "att": [], "pos": [], "p_est": [], "nees": [], "h": []}
+                                          for s in solvers}
+    failed = {s: {"approach": 0, "descent": 0, "low": 0} for s in solvers}
     truth_t, truth_p, det_t = [], [], []
     R_bc = m.R_bc
     for k in range(0, n_frames, stride):
@@ -284,9 +292,11 @@ def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_r
         px, pl, names = correspondences(det, setup.pad)
         tilt = ahrs_tilt(state.R_wb, ahrs_rng, math.radians(AHRS_TILT_SIGMA_DEG), R_bc)
         phase = "approach" if t < CRUISE_TIME_S else "descent"
-        for s, sol in _solve_all(px, pl, names, K, tilt).items():
+        for s, sol in _solve_all(px, pl, names, K, tilt, solvers).items():
             if sol is None:
                 failed[s][phase] += 1
+                if -p_true[2] <= LOW_HEIGHT_M:
+                    failed[s]["low"] += 1
                 continue
             # SPEC §1: attitude error of the body w.r.t. the pad, position error p_est − p_true (lever arm 0).
             _, phi = attitude_error(R_true @ R_bc.T, sol.R_pad_cam @ R_bc.T)
@@ -296,13 +306,16 @@ def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_r
             ser["att"].append(phi.tolist())
             ser["pos"].append((sol.p_pad_cam - p_true).tolist())
             ser["p_est"].append(sol.p_pad_cam.tolist())
+            ser["h"].append(float(-p_true[2]))
             ser["nees"].append(float(e6 @ np.linalg.solve(sol.cov, e6)))
     stats = {}
     for s, ser in series.items():
         t = np.array(ser["t"])
         att, pos, ne = np.array(ser["att"]).reshape(-1, 3), np.array(ser["pos"]).reshape(-1, 3), np.array(ser["nees"])
-        stats[s] = {ph: asdict(_phase_stats(att[sel], pos[sel], ne[sel], failed[s][ph]))
-                    for ph, sel in (("approach", t < CRUISE_TIME_S), ("descent", t >= CRUISE_TIME_S))}
+        h = np.array(ser["h"])
+        phases = (("approach", t < CRUISE_TIME_S), ("descent", t >= CRUISE_TIME_S),
+                  ("low", (t >= CRUISE_TIME_S) & (h <= LOW_HEIGHT_M)))
+        stats[s] = {ph: asdict(_phase_stats(att[sel], pos[sel], ne[sel], failed[s][ph])) for ph, sel in phases}
     return {"vz_approach_ms": vz, "stats": stats, "series": series, "truth_t": truth_t, "truth_p": truth_p,
             "detected_t": det_t}
 
@@ -368,120 +381,155 @@ def _fmt(v: float | None, nd: int = 2) -> str:
     return f"{v:.{nd}f}"
 
 
+def _q(v: list[float]) -> str:
+    """Median and 10–90 % range of a sample, for the seed study."""
+    q = np.percentile(v, [10, 50, 90])
+    return f"{q[1]:.2f} (10–90 %: {q[0]:.2f}–{q[2]:.2f})"
+
+
 def _markdown(rep: dict) -> str:
     tl = rep["recognition"]["raster"]
     tg = rep["recognition"]["geometric"]
+    g = rep["geometry"]
+    pt = PAPER_TIMELINE
     L = ["# LED paper reproduction (landsim, kinematic mode)", "",
          f"Seed {rep['seed']}; σ = {SIGMA_PX} px; camera 1024×768, HFOV 90°, 10 fps; pad a = 1.5 m (SPEC §2–3). "
          f"Wall time {rep['wall_time_s']:.0f} s.", "",
          "Pitch sign: +θ (nose up) tilts the downward camera forward, toward the direction of flight "
-         "(body z = (sin θ, 0, cos θ) in NED). The AHRS tilt for `gravity_aided` is simulated (no IMU in this "
-         f"open-loop study): truth rotated by N(0, {AHRS_TILT_SIGMA_DEG}°) per horizontal axis, seeded.", "",
+         "(body z = (sin θ, 0, cos θ) in NED), as the paper's text implies. The AHRS tilt for `gravity_aided` is "
+         "simulated — this open-loop study has no IMU: truth rotated by N(0, "
+         f"{AHRS_TILT_SIGMA_DEG}°) about each horizontal axis, from its own seeded generator.", "",
          "## 1. Recognition timeline (attitude [0°, 15°, 0°], 0 m/s trajectory)", "",
+         "Raster: frames rendered by `RasterCamera`, blobs found by OpenCV (`detect_blobs`), then `detect_pad` and "
+         "`PadIdentifier`. Geometric: true centres + N(0, 0.5²) px. Images are counted from the first detection, "
+         "both ends included, as in the paper.", "",
          "| event | paper | landsim raster (OpenCV blobs) | landsim geometric |", "|---|---|---|---|"]
-    pt = PAPER_TIMELINE
 
     def row(label: str, p: str, a: str, b: str) -> None:
         L.append(f"| {label} | {p} | {a} | {b} |")
 
-    row("pad partly visible", f"{pt['partly_visible_s']} s", _fmt(tl["partly_visible_s"], 1) + " s",
-        _fmt(tg["partly_visible_s"], 1) + " s")
-    row("first detection", f"{pt['first_detection_s']} s", _fmt(tl["first_detection_s"], 1) + " s",
-        _fmt(tg["first_detection_s"], 1) + " s")
+    def ts(v: float | None) -> str:
+        return "—" if v is None else f"{v:.1f} s (frame {int(round(v * FRAME_RATE_HZ))})"
+
+    row("pad partly visible", f"{pt['partly_visible_s']} s", ts(tl["partly_visible_s"]), ts(tg["partly_visible_s"]))
+    row("first detection", f"{pt['first_detection_s']} s", ts(tl["first_detection_s"]), ts(tg["first_detection_s"]))
     for n in ("X", "Y", "Z"):
         row(f"{n} identified", f"{pt[n + '_identified_s']} s ({pt[n + '_frames']} images)",
-            f"{_fmt(tl['marker_identified_s'][n], 1)} s ({tl['marker_frames'][n]} images)",
-            f"{_fmt(tg['marker_identified_s'][n], 1)} s ({tg['marker_frames'][n]} images)")
-    row("pad recognised", f"{pt['recognised_s']} s", f"{_fmt(tl['recognised_s'], 1)} s ({tl['recognised_frames']})",
-        f"{_fmt(tg['recognised_s'], 1)} s ({tg['recognised_frames']})")
-    row("last recognition", f"{pt['last_recognition_s']} s", _fmt(tl["last_recognition_s"], 1) + " s",
-        _fmt(tg["last_recognition_s"], 1) + " s")
-    row("lost", f"{pt['lost_s']} s", _fmt(tl["lost_s"], 1) + " s", _fmt(tg["lost_s"], 1) + " s")
-    g = rep["geometry"]
-    L += ["", "**Why the times differ.** With the SPEC camera (768 px, i.e. ±36.87°, along the flight direction) and "
-          "θ = +15°, the image spans 51.87° ahead of nadir to 21.87° behind it. At 30 m height the far corners "
-          f"(A, E, 3 m past the centre) enter at t = {g['full_pad_in_view_s']:.2f} s and the near corners at "
-          f"t = {g['near_corners_in_view_s']:.2f} s; in the descent C and G (3 m behind) leave at "
-          f"h = {g['cg_leave_height_m']:.2f} m, t = {g['cg_leave_s']:.2f} s. No single pitch reproduces all of the "
-          "paper's times with this camera: 2.4 s → 2.8 s from first appearance to full view is only 2 m of travel, "
-          "while the pad is 6 m long in the flight direction; and the loss at 22.4 s (h = 5.2 m) needs 30° of view "
-          "behind nadir, i.e. θ = 6.9° with the 768 px axis forward (or θ = 15° with the 1024 px axis forward, "
-          "which would show the whole pad from t = 0.2 s). The paper's X-Plane camera mount and LED spot sizes are "
-          "not fully specified; our identification latencies (frames from first detection to each code) follow "
-          "from the blink codes and the 10 fps sampling and match the paper's 11 / 21 / 40 images when the phase "
-          "of the blink clocks relative to the first detection is the same; otherwise they differ by the phase.", ""]
+            f"{ts(tl['marker_identified_s'][n])}, {tl['marker_frames'][n]} images",
+            f"{ts(tg['marker_identified_s'][n])}, {tg['marker_frames'][n]} images")
+    row("pad recognised", f"{pt['recognised_s']} s", f"{ts(tl['recognised_s'])}, {tl['recognised_frames']} images",
+        f"{ts(tg['recognised_s'])}, {tg['recognised_frames']} images")
+    row("last recognition", f"{pt['last_recognition_s']} s", ts(tl["last_recognition_s"]), ts(tg["last_recognition_s"]))
+    row("lost", f"{pt['lost_s']} s", ts(tl["lost_s"]), ts(tg["lost_s"]))
+    L += ["", "**Why the times differ.**", "",
+          f"- *View geometry.* With the SPEC camera (768 px, ±36.87°, along the flight direction) and θ = +15° the "
+          f"image spans {g['forward_edge_deg']:.2f}° ahead of nadir to {g['backward_edge_deg']:.2f}° behind it. At "
+          f"30 m the near corners C, G enter at t = {g['near_corners_in_view_s']:.2f} s and the far corners A, E at "
+          f"t = {g['full_pad_in_view_s']:.2f} s (first full view, so first detection at the next frame); in the "
+          f"descent C and G leave at h = {g['cg_leave_height_m']:.2f} m, t = {g['cg_leave_s']:.2f} s. Our events "
+          "follow these to the frame. The paper's do not fit one camera: 2.4 s → 2.8 s from first appearance to full "
+          "view is 2 m of travel for a pad 6 m long in the flight direction, and losing C and G at 22.4 s "
+          "(h = 5.2 m) needs 30° of view behind nadir (θ ≈ 6.9° with this camera; θ = 15° would need the 1024 px "
+          "axis along track, which shows the whole pad from t = 0.2 s). The paper's X-Plane camera and pad "
+          "rendering are not fully specified (SPEC §2 reconstructs the layout); we keep the SPEC camera.",
+          "- *Identification latency.* A code is judged after one complete period between two equal edges: at most "
+          "two periods (X 5, Y 10, Z 20 frames per period) after the first detection, depending on the blink "
+          "phase there. The paper's 11 / 21 / 40 images are two periods plus one for each marker, i.e. its first "
+          "detection fell just after an edge of each signal; with our first detection at a different time (and the "
+          "pad clock at phase 0) the phases differ, hence fewer images. The raster and geometric runs differ by a "
+          "frame where a blinking LED's partial exposure is classified differently.", ""]
     L += ["## 2. Pose along the trajectories (attitude [0°, 2°, 0°])", "",
-          "Attitude error: angle of R_trueᵀ R_est of the body w.r.t. the pad (deg); position error: ‖p_est − p_true‖ (m). "
-          "Max / RMS over the frames where the pad is detected.", ""]
+          "Attitude error: angle of R_trueᵀ R_est of the body w.r.t. the pad (deg); position error ‖p_est − p_true‖ "
+          f"(m); max / RMS over the frames where the pad is detected. 'low' = descent below {LOW_HEIGHT_M:g} m (the "
+          "paper: centimetre level just before the track is lost).", ""]
     for tr in rep["trajectories"]:
         vz = tr["vz_approach_ms"]
-        pa, pp = PAPER_APPROACH_MAX[vz]
+        pa, pp = PAPER_APPROACH_MAX.get(vz, (float("nan"), float("nan")))
         L += [f"### Trajectory ({vz:g} m/s) — pad detected {tr['detected_span_s'][0]:.1f}–"
               f"{tr['detected_span_s'][1]:.1f} s (paper: {PAPER_POSE_WINDOW_S[0]:g}–{PAPER_POSE_WINDOW_S[1]:g} s)", "",
               "| solver | approach max att (°) | approach RMS att | approach max pos (m) | approach RMS pos | "
-              "descent max att (°) | descent RMS att | descent max pos (m) | descent RMS pos | fails a/d |",
-              "|---|---|---|---|---|---|---|---|---|---|",
-              f"| paper (modified four-point) | {pa} | | {pp} | | | | | | |"]
-        for s, st in tr["stats"].items():
-            a, d = st["approach"], st["descent"]
-            L.append(f"| {s} | {_fmt(a['max_att_deg'])} | {_fmt(a['rms_att_deg'])} | {_fmt(a['max_pos_m'], 3)} | "
+              "descent max att (°) | descent RMS att | descent max pos (m) | descent RMS pos | low RMS pos (m) | "
+              "mean NEES | fails a/d |", "|---|---|---|---|---|---|---|---|---|---|---|---|",
+              f"| **paper** (modified four-point) | {pa} | | {pp} | | | | | | 'cm level' | | |"]
+        for s_, st in tr["stats"].items():
+            a, d, lo = st["approach"], st["descent"], st["low"]
+            L.append(f"| {s_} | {_fmt(a['max_att_deg'])} | {_fmt(a['rms_att_deg'])} | {_fmt(a['max_pos_m'], 3)} | "
                      f"{_fmt(a['rms_pos_m'], 3)} | {_fmt(d['max_att_deg'])} | {_fmt(d['rms_att_deg'])} | "
-                     f"{_fmt(d['max_pos_m'], 3)} | {_fmt(d['rms_pos_m'], 3)} | {a['n_failed']}/{d['n_failed']} |")
+                     f"{_fmt(d['max_pos_m'], 3)} | {_fmt(d['rms_pos_m'], 3)} | {_fmt(lo['rms_pos_m'], 3)} | "
+                     f"{_fmt(0.5 * (a['mean_nees'] + d['mean_nees']), 1)} | {a['n_failed']}/{d['n_failed']} |")
         L.append("")
+    sd_ = rep.get("seed_study")
+    if sd_:
+        L += [f"**Seed study** (Trajectory 0 m/s, {sd_['n_seeds']} seeds): approach maximum of `modified_four_point` "
+              f"attitude error {_q(sd_['four_point_max_att_deg'])}° (paper 7.5°), position "
+              f"{_q(sd_['four_point_max_pos_m'])} m (paper 4 m); `gravity_aided` position "
+              f"{_q(sd_['gravity_max_pos_m'])} m, ≤ 0.3 m in {100 * sd_['gravity_ok_fraction']:.0f} % of the seeds.",
+              ""]
     L += ["## 3. Range study against the Cramér–Rao bound", "",
-          f"Camera over the pad centre, attitude [0°, 2°, 0°], {rep['frames_per_range']} frames per range, all frames "
-          "through detection and identification (blinking markers make 7–10 points). Efficiency = RMS error / "
-          "√(mean CRLB), per component [θx, θy, θz, px, py, pz]; the table shows the largest component and pz "
-          "separately.", "",
+          f"Camera over the pad centre, attitude [0°, 2°, 0°], {rep['frames_per_range']} frames per range, every frame "
+          "through detection and identification (blinking markers give 7–10 points). Efficiency = RMS error / "
+          "√(mean CRLB of the frames' visible markers), per component. Cells: max efficiency over θx, θy, θz, px, py "
+          "/ efficiency of pz / mean NEES (6 if the reported covariance is right).", "",
           "| range (m) | CRLB σ θx (°) | CRLB σ θz (°) | CRLB σ px (m) | CRLB σ pz (m) | " +
           " | ".join(SOLVERS) + " |", "|---|---|---|---|---|" + "---|" * len(SOLVERS)]
     for rr in rep["ranges"]:
         sd = rr["crlb_sd"]
         cells = []
-        for s in SOLVERS:
-            e = rr["solvers"][s]["efficiency"]
-            cells.append(f"{max(e[:5]):.2f} / {e[5]:.2f}")
+        for s_ in SOLVERS:
+            r_ = rr["solvers"][s_]
+            e = r_["efficiency"]
+            cells.append(f"{max(e[:5]):.2f} / {e[5]:.2f} / {r_['mean_nees']:.1f}" + (
+                f" ({r_['n_failed']} fail)" if r_["n_failed"] else ""))
         L.append(f"| {rr['height_m']:g} | {math.degrees(sd[0]):.3f} | {math.degrees(sd[2]):.3f} | {sd[3]:.3f} | "
                  f"{sd[5]:.3f} | " + " | ".join(cells) + " |")
-    L += ["", "Cells: max efficiency over θx, θy, θz, px, py / efficiency of pz. Below 1 is possible only for "
-          "`gravity_aided`, which uses information (the AHRS tilt) the bound does not include.", ""]
+    L += ["", "`refine_lm` per component [θx, θy, θz, px, py, pz]:", ""]
+    for rr in rep["ranges"]:
+        e = rr["solvers"]["refine_lm"]["efficiency"]
+        L.append(f"- {rr['height_m']:g} m: " + ", ".join(f"{v:.3f}" for v in e))
+    L += ["", "`gravity_aided` may go below 1: it uses information (the AHRS tilt) the bound does not include.", ""]
     tg_ = rep["targets"]
-    L += ["## 4. Targets", "",
-          f"- Refined all-points solver (`refine_lm`) efficiency ≤ 1.1 at every range: max over components "
-          f"{', '.join(f'{h:g} m: {v:.2f}' for h, v in tg_['refine_lm_max_eff'].items())}; "
-          f"{'met' if tg_['refine_lm_eff_ok'] else 'NOT met'} "
-          f"(without pz: {', '.join(f'{h:g} m: {v:.2f}' for h, v in tg_['refine_lm_max_eff_no_pz'].items())}).",
-          f"- Gravity-aided maximum position error in the 30 m approach (0 m/s) ≤ 0.3 m: "
-          f"{tg_['gravity_aided_approach_max_pos_m']:.3f} m "
-          f"({'met' if tg_['gravity_aided_ok'] else 'NOT met'}); paper 4 m; `refine_lm` "
-          f"{tg_['refine_lm_approach_max_pos_m']:.2f} m, `modified_four_point` "
-          f"{tg_['four_point_approach_max_pos_m']:.2f} m.", ""]
+    L += ["## 4. Targets (σ = 0.5 px)", "",
+          f"- `refine_lm` efficiency ≤ 1.1 at every range, max over the six components: "
+          f"{', '.join(f'{h:g} m: {v:.2f}' for h, v in tg_['refine_lm_max_eff'].items())} — "
+          f"**{'met' if tg_['refine_lm_eff_ok'] else 'not met'}**; over the five components other than pz: "
+          f"{', '.join(f'{h:g} m: {v:.2f}' for h, v in tg_['refine_lm_max_eff_no_pz'].items())} — "
+          f"**{'met' if tg_['refine_lm_eff_no_pz_ok'] else 'not met'}**. Why pz cannot meet it at long range: §5.",
+          f"- `gravity_aided` (AHRS tilt σ 0.2°) maximum position error in the 30 m approach (Trajectory 0 m/s): "
+          f"{tg_['gravity_aided_approach_max_pos_m']:.3f} m — **{'met' if tg_['gravity_aided_ok'] else 'not met'}** "
+          f"(paper 4 m; here `refine_lm` {tg_['refine_lm_approach_max_pos_m']:.2f} m, `modified_four_point` "
+          f"{tg_['four_point_approach_max_pos_m']:.2f} m)." + (
+              f" Over {sd_['n_seeds']} seeds the maximum is {_q(sd_['gravity_max_pos_m'])} m." if sd_ else ""), ""]
+    fp = {tr["vz_approach_ms"]: tr["stats"]["modified_four_point"]["approach"] for tr in rep["trajectories"]}
+    cmp_ = "; ".join(f"{vz:g} m/s: {fp[vz]['max_att_deg']:.1f}° / {fp[vz]['max_pos_m']:.1f} m against "
+                     f"{PAPER_APPROACH_MAX[vz][0]:g}° / {PAPER_APPROACH_MAX[vz][1]:g} m" for vz in fp
+                     if vz in PAPER_APPROACH_MAX)
     L += ["## 5. Where and why our numbers differ from the paper's", "",
-          "- **Approach-phase errors are smaller than the paper's 7.5° / 4 m for the same algorithm.** The paper's "
-          "figure is the maximum over ~40 noisy frames of one random realisation; ours is another realisation of the "
-          "same noise model. The spread is set by the geometry: at 30 m the CRLB of the tilt is "
-          f"{tg_['crlb_tilt_deg_30m']:.1f}° (1σ) over the pad centre, and the slant range in the approach is up to "
-          "36 m, so position errors of ≈ range × tilt error follow. The paper also uses exactly the four corners; "
-          "`modified_four_point` does too, `modified_four_point_all` uses every identified marker.",
-          "- **Tilt and position are one error.** At long range the pad's image hardly changes when the camera swings "
-          "on a sphere about the pad (a tilt δθ and a position shift δθ × p together), so the lateral position error "
-          "is ≈ range × tilt error. Fixing the tilt with the AHRS (0.2°) removes that valley: that is why "
-          "`gravity_aided` is one to two orders of magnitude better at 30 m.",
-          "- **pz efficiency above 1 at 30 and 50 m.** The CRLB bounds *unbiased* estimators to first order. The "
-          "height of a camera that swings by the tilt error ε on the sphere of radius r is r·cos|ε| ≈ r(1 − |ε|²/2): "
-          "a bias and a spread of order r·σ_θ² (≈ "
-          f"{tg_['curvature_pz_30m']:.3f} m at 30 m, {tg_['curvature_pz_50m']:.2f} m at 50 m, against CRLB σ_pz of "
-          f"{tg_['crlb_pz_30m']:.3f} m and {tg_['crlb_pz_50m']:.3f} m). No estimator reaches the linear bound there; "
-          "every other component of `refine_lm` stays within 1.1.",
-          "- **`homography_cv`** (OpenCV's analytic decomposition) is ill-conditioned when the camera is over the pad "
-          "(translation parallel to the normal: the two decompositions merge) and returns NaN or loses accuracy "
-          "there; its failures are counted, not hidden. Its homography comes from our normalised DLT because "
-          "`cv2.findHomography` stops at ~1e-8 relative accuracy.",
-          "- **`pnp_ippe`** (OpenCV) is far from the bound at short range because it is not refined; SQPnP and the "
-          "LM refinement are efficient.",
-          "- **Identification**: the paper sees X, Y, Z after 11, 21 and 40 images; our latencies depend on the blink "
-          "clock phase at the first detection (the pad's clock offset is 0 here), and on which frames the geometric "
-          "gate and the blob detector deliver.", ""]
+          f"- **Approach-phase maxima of the paper's solver** ({cmp_}). A maximum over the ~20–80 noisy frames of one "
+          "realisation is a wide statistic (see the seed study above), so agreement within that spread is what a "
+          "reproduction can show. The errors grow with the approach speed variants because those approaches start "
+          "higher (40–60 m) and see the pad earlier, from farther away.",
+          f"- **Tilt and position are one error.** At long range the pad's image hardly changes when the camera swings "
+          "on a sphere about the pad (a tilt δθ together with a shift δθ × p), so the lateral position error is "
+          f"≈ range × tilt error: the CRLB of the tilt over the pad centre is {tg_['crlb_tilt_deg_30m']:.1f}° at 30 m. "
+          "The AHRS tilt (0.2°) removes that valley: `gravity_aided` is an order of magnitude better than vision "
+          "alone there. Its remaining error is range × AHRS tilt error (≈ 36 m × 0.2° × √2 ≈ 0.18 m RMS at the "
+          "start of the detected approach), so the maximum over ~40 frames with independent tilt errors each frame "
+          "sits near 0.3 m: the 0.3 m target is met or missed by the noise draw (seed study).",
+          f"- **pz efficiency above 1 at 30 and 50 m.** The CRLB bounds *unbiased* estimators to first order. A camera "
+          "that swings by the tilt error ε on the sphere of radius r has height r·cos|ε| ≈ r(1 − |ε|²/2): a bias and "
+          f"a spread of order r·σ_θ² (≈ {tg_['curvature_pz_30m']:.3f} m at 30 m, {tg_['curvature_pz_50m']:.2f} m at "
+          f"50 m, against CRLB σ_pz of {tg_['crlb_pz_30m']:.3f} m and {tg_['crlb_pz_50m']:.3f} m). No estimator "
+          "reaches the linear bound there (and the first-order covariance, hence the NEES, is off too); the "
+          "other five components of `refine_lm` stay at ≈ 1.",
+          "- **Detection window.** The paper estimates the pose from 6 s to 23 s; the closed-form view limits with "
+          "θ = +2° are 5.76 s (far corners in view) and h = 4.3 m (22.85 s, C and G leave), and ours match them "
+          "to the frame. With 1–3 m/s approaches the vehicle is higher, so the pad is in view earlier.",
+          "- **`homography_cv` and `pnp_ippe`.** OpenCV's IPPE is not refined and returns ~2 px reprojection RMS "
+          "for 0.5 px noise near nadir at 5–10 m (10× the bound); OpenCV's analytic homography decomposition is "
+          "ill-conditioned when the camera is over the pad (t ∥ n, the two decompositions merge). The homography "
+          "for `homography_cv` comes from our normalised DLT (`cv2.findHomography` stops at ~1e-8 relative "
+          "accuracy) and is decomposed in a rotated plane frame, because OpenCV's formulas take square roots of "
+          "minors that are exactly zero for n = e_z. Their failures, if any, are counted in the tables.", ""]
     return "\n".join(L)
 
 
@@ -607,7 +655,8 @@ def _plots(rep: dict, series: list[dict], out: Path) -> list[str]:
 
 def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
                   progress: Callable[[str, float], None] | None = None, trajectory_stride: int = 1,
-                  approach_vz: Sequence[float] = APPROACH_VZ_MS, ranges_m: Sequence[float] = RANGES_M) -> dict:
+                  approach_vz: Sequence[float] = APPROACH_VZ_MS, ranges_m: Sequence[float] = RANGES_M,
+                  gravity_seeds: int = 20) -> dict:
     """Run the reproduction and write ``out_dir/report.json``, ``out_dir/report.md`` and the PNG plots.
 
     Args:
@@ -618,6 +667,8 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
         trajectory_stride: use every n-th frame in the pose studies (1 = all; >1 only for quick runs).
         approach_vz: approach variants (m/s) to run (the paper: 0, 1, 2, 3).
         ranges_m: ranges of the range study (m).
+        gravity_seeds: extra seeds of Trajectory (0 m/s) with the paper's and the gravity-aided solvers only, for
+            the spread of the approach maxima (0 to skip).
     Returns:
         The report dict (what ``report.json`` holds, without the per-frame series).
     """
@@ -627,7 +678,7 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
     setup = Setup.paper()
     ss = np.random.SeedSequence(seed)
     rngs = [np.random.default_rng(s) for s in ss.spawn(4 + 2 * len(approach_vz) + 2 * len(ranges_m))]
-    n_steps = 2 + len(approach_vz) + len(ranges_m)
+    n_steps = 2 + len(approach_vz) + len(ranges_m) + (1 if gravity_seeds else 0)
     done = 0
 
     def tick(stage: str) -> None:
@@ -654,6 +705,16 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
     for j, h in enumerate(ranges_m):
         ranges.append(run_range(setup, h, frames_per_range, rngs[base + 2 * j], rngs[base + 2 * j + 1]))
         tick(f"range {h:g} m")
+    seed_rngs = [np.random.default_rng(s) for s in ss.spawn(2 * gravity_seeds)]
+    fp_att, fp_pos, ga_pos = [], [], []
+    for j in range(gravity_seeds):
+        st = run_trajectory(setup, 0.0, seed_rngs[2 * j], seed_rngs[2 * j + 1], 1,
+                            solvers=("modified_four_point", "gravity_aided"))["stats"]
+        fp_att.append(st["modified_four_point"]["approach"]["max_att_deg"])
+        fp_pos.append(st["modified_four_point"]["approach"]["max_pos_m"])
+        ga_pos.append(st["gravity_aided"]["approach"]["max_pos_m"])
+    if gravity_seeds:
+        tick("seed study")
     rep = {
         "seed": seed,
         "frames_per_range": frames_per_range,
@@ -668,6 +729,10 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
                          for tr in series],
         "ranges": ranges,
     }
+    if gravity_seeds:
+        rep["seed_study"] = {"n_seeds": gravity_seeds, "four_point_max_att_deg": fp_att, "four_point_max_pos_m": fp_pos,
+                             "gravity_max_pos_m": ga_pos,
+                             "gravity_ok_fraction": float(np.mean(np.array(ga_pos) <= 0.3))}
     # Targets
     by_h = {r["height_m"]: r for r in ranges}
     eff = {h: r["solvers"]["refine_lm"]["max_efficiency"] for h, r in by_h.items()}
@@ -682,6 +747,7 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
         "refine_lm_max_eff": eff,
         "refine_lm_max_eff_no_pz": eff5,
         "refine_lm_eff_ok": bool(all(v <= 1.1 for v in eff.values())),
+        "refine_lm_eff_no_pz_ok": bool(all(v <= 1.1 for v in eff5.values())),
         "gravity_aided_approach_max_pos_m": ga,
         "gravity_aided_ok": bool(ga <= 0.3),
         "refine_lm_approach_max_pos_m": tr0["stats"]["refine_lm"]["approach"]["max_pos_m"],

@@ -1,0 +1,60 @@
+"""The scenario-format reference in docs/scenarios.md, generated from the schema so it cannot drift.
+
+Regenerate with `python -m scenarios.reference > docs/scenarios.md`; a test checks the file is current.
+"""
+from __future__ import annotations
+
+import dataclasses
+import typing
+
+from scenarios.model import KinematicConfig, Scenario, WaypointConfig
+from scenarios.schema import describe
+
+_INTRO = """# Scenario files
+
+A scenario is a TOML file; every table is optional except `[scenario]`. Run one with `landsim run FILE.toml`,
+or a built-in by name (`landsim scenarios` lists them; their files are in `scenarios/builtin/`). Pad files are
+described in `docs/pad_format.md`.
+
+Bad input stops the run before anything is written, with exit status 2 and one paragraph naming the file, the
+field and the problem: unknown keys (with the closest known key), missing required keys, wrong types, arrays of
+the wrong length, values out of range, unknown choices, rates that do not divide the rate below them, a missing
+pad file, and a landing without exactly one target pad.
+
+Frames: world NED (x north, y east, z down) with the origin at home on the ground, so a height of 20 m is
+`z = -20`. Units are SI, except where a key names another unit (`_deg`).
+
+This reference is generated from `scenarios/model.py` (`python -m scenarios.reference`).
+"""
+
+
+def render() -> str:
+    """The whole reference as Markdown."""
+    out = [_INTRO]
+    hints = typing.get_type_hints(Scenario)
+    for f in dataclasses.fields(Scenario):
+        if f.name == "source":
+            continue
+        cls = hints[f.name]
+        if typing.get_origin(cls) is list:
+            cls, title = typing.get_args(cls)[0], f"[[{f.name}]]"
+        else:
+            title = f"[{f.name}]"
+        out.append(_table(title, cls, f.name))
+        if cls is KinematicConfig:
+            out.append(_table("[[kinematic.waypoints]]", WaypointConfig, "kinematic.waypoints"))
+    return "\n".join(out)
+
+
+def _table(title: str, cls: type, prefix: str) -> str:
+    doc = (cls.__doc__ or "").strip().splitlines()[0]
+    lines = [f"## `{title}`", "", doc, "", "| key | type | default | meaning |", "|---|---|---|---|"]
+    for key, tp, default, meaning in describe(cls, ""):
+        if cls is KinematicConfig and key == "waypoints":
+            continue
+        lines.append(f"| `{key}` | {tp.replace('|', '∣')} | `{default}` | {meaning} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    print(render(), end="")

@@ -1,0 +1,72 @@
+"""The `landsim` command: outputs, exit statuses and messages (in-process, through `sim.cli.main`)."""
+import json
+
+import pytest
+
+from sim.cli import main
+
+
+def test_run_writes_summary_recording_and_plots(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "gps-landing", "--seed", "3", "--out", str(out), "--plots", "--quiet"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("scenario", "seed", "outcome", "touchdown_error_m", "touchdown_speed_mps", "landing_time_s", "sim_time_s",
+                "wall_time_s", "realtime_factor"):
+        assert key in s
+    assert s["scenario"] == "gps-landing" and s["seed"] == 3 and s["outcome"] == "landed"
+    assert (out / "trial.rrd").stat().st_size > 10_000
+    assert {p.name for p in out.glob("*.png")} >= {"trajectory_top.png", "trajectory_side.png", "error.png", "touchdown.png"}
+
+
+def test_run_no_rrd(tmp_path):
+    out = tmp_path / "r"
+    assert main(["run", "hover", "--out", str(out), "--no-rrd", "--quiet"]) == 0
+    assert (out / "summary.json").exists() and not (out / "trial.rrd").exists()
+
+
+def test_scenarios_lists_one_line_each(capsys):
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert any(line.startswith("gps-landing ") for line in lines)
+    assert any(line.startswith("hover ") for line in lines)
+
+
+def test_tune_prints_every_loop(capsys):
+    assert main(["tune", "hexa_x"]) == 0
+    out = capsys.readouterr().out
+    for loop in ("rate", "attitude", "velocity", "position"):
+        assert loop in out
+
+
+def _status(argv):
+    """Exit status of `landsim ARGV`, whether main returns it or argparse exits with it."""
+    try:
+        return main(argv)
+    except SystemExit as e:
+        return e.code
+
+
+@pytest.mark.parametrize(
+    "argv,words",
+    [
+        (["run", "no-such-scenario"], "neither a scenario file nor a built-in"),
+        (["run", "missing.toml"], "no such scenario file"),
+        (["tune", "octo_x"], "unknown airframe"),
+        (["run", "hover", "--seed", "-3"], "must be 0 or more"),
+        (["fly"], "invalid choice"),
+    ],
+)
+def test_bad_input_exits_2_with_a_message_and_no_traceback(argv, words, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert _status(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err
+
+
+def test_bad_scenario_file_names_file_and_field(tmp_path, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text('[scenario]\nname = "b"\n[wind]\nseverity = 12\n')
+    assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert str(p) in err and "wind.severity" in err and "out of range" in err
+    assert not (tmp_path / "o").exists()  # nothing written for bad input

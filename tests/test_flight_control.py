@@ -1,0 +1,101 @@
+"""Closed-loop behaviour of the cascaded controller on the real JSBSim airframe."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from guidance.state_machine import HoldGuidance
+from sim.loop import Trial
+from vehicle.airframe import load_airframe
+from vehicle.flight_control import FlightController, Limits, Setpoint, _attitude_from_thrust
+from vehicle.frames import quat_to_dcm
+from vehicle.tuning import design_gains
+
+STILL_AIR_HOVER = """
+[scenario]
+name = "test-hover"
+duration_s = 25.0
+seed = 3
+[start]
+position_m = [0.0, 0.0, -10.0]
+[guidance]
+mode = "hold"
+# An RTK-grade fix (2 cm white, no drift): what is left of the hold error is the controller's.
+[gps]
+noise_h = 0.02
+noise_v = 0.02
+drift_h = 0.0
+drift_v = 0.0
+vel_noise = 0.02
+"""
+
+
+def test_hover_holds_height_and_position_within_10_cm(make_scenario):
+    res = Trial(make_scenario(STILL_AIR_HOVER)).run()
+    tr = res.trace
+    window = (tr.t >= 10.0) & (tr.t <= 20.0)
+    err = tr.p_true[window] - np.array([0.0, 0.0, -10.0])
+    assert np.abs(err[:, :2]).max() < 0.1
+    assert np.abs(err[:, 2]).max() < 0.1
+
+
+def test_2m_position_step_overshoots_less_than_10_percent(make_scenario):
+    sc = make_scenario(STILL_AIR_HOVER)
+    trial = Trial(sc)
+    trial.guidance = HoldGuidance((2.0, 0.0, -10.0), 0.0)  # a step of the position setpoint at t = 0
+    tr = trial.run().trace
+    x = tr.p_true[:, 0]
+    assert (x.max() - 2.0) / 2.0 < 0.10
+    assert abs(x[-1] - 2.0) < 0.1  # settled at the target
+    assert np.abs(tr.p_true[:, 2] + 10.0).max() < 0.3  # height held through the manoeuvre
+
+
+def test_thrust_vector_attitude():
+    q = np.array(_attitude_from_thrust(2.0, -1.0, -14.0, 0.7))
+    R = quat_to_dcm(q)
+    f = np.array([2.0, -1.0, -14.0])
+    np.testing.assert_allclose(R[:, 2], -f / np.linalg.norm(f), atol=1e-12)
+    assert math.atan2(R[1, 0], R[0, 0]) == pytest.approx(0.7, abs=0.02)
+
+
+def _controller():
+    af = load_airframe("quad_x")
+    return FlightController(af, design_gains("quad_x").gains, Limits(), 9.81), af
+
+
+def test_hover_mix_is_equal_rotors_at_hover_command():
+    c, af = _controller()
+    c.update_outer((0, 0, -10), (0, 0, 0), (1, 0, 0, 0), Setpoint("position", (0, 0, -10)), 0.02)
+    u = c.update_inner((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.005)
+    from vehicle.airframe import hover_command
+
+    np.testing.assert_allclose(u, hover_command(af, 9.81), rtol=1e-9)
+
+
+def test_saturation_and_anti_windup():
+    c, af = _controller()
+    # A huge position error: speed and tilt limits hold, and the velocity integrators stop at their authority.
+    for _ in range(500):
+        c.update_outer((0, 0, -10), (0, 0, 0), (1, 0, 0, 0), Setpoint("position", (500, 0, -10)), 0.02)
+    R = quat_to_dcm(np.array(c._q_sp))
+    tilt = math.acos(R[2, 2])
+    assert tilt <= Limits().tilt + 1e-9
+    assert max(abs(v) for v in c._vi) <= Limits().integ_a + 1e-12
+    # A demand beyond what the rotors can give: yaw is given up before roll, commands stay in [0, 1], and the
+    # rate integrators freeze while saturated.
+    u = np.array(c._mixer(25.0, 0.8, 0.0, 0.3))
+    assert c._saturated and ((0.0 <= u) & (u <= 1.0)).all()
+    t = af.kT * (u * af.omega_max) ** 2
+    wrench = af.allocation @ t
+    assert wrench[1] == pytest.approx(0.8, rel=1e-6)  # roll torque kept
+    assert abs(wrench[3]) < 1e-9  # yaw torque dropped
+    ri = c._ri
+    c.update_inner((1.0, 0.0, 0.0, 0.0), (0.5, 0.0, 0.0), 0.005)
+    assert c._ri == ri
+
+
+def test_disarm_stops_the_rotors():
+    c, _ = _controller()
+    c.update_outer((0, 0, 0), (0, 0, 0), (1, 0, 0, 0), Setpoint("disarm"), 0.02)
+    assert c.update_inner((1, 0, 0, 0), (0, 0, 0), 0.005) == [0.0] * 4

@@ -1,0 +1,83 @@
+"""Whole closed-loop trials: GPS landing and determinism."""
+import math
+
+import numpy as np
+import pytest
+
+from scenarios.loader import load_scenario
+from sim.loop import Trial, component_rng, run_trial
+from vehicle.sensors import GpsConfig
+
+
+@pytest.fixture(scope="module")
+def gps_landings():
+    """Four seeds of the built-in GPS landing."""
+    return [run_trial(load_scenario("gps-landing", seed=s)) for s in (11, 12, 13, 14)]
+
+
+def test_gps_landing_lands_with_an_error_bounded_by_the_gps_model(gps_landings):
+    cfg = GpsConfig()
+    # The touchdown error is the GPS error at the end plus a small control error; per axis the GPS error has
+    # σ = √(drift² + noise²), so the horizontal error stays below 4σ (probability of exceeding: e^(−8) per trial).
+    sigma = math.hypot(cfg.drift_h, cfg.noise_h)
+    for r in gps_landings:
+        s = r.summary
+        assert s.outcome == "landed", s
+        assert s.touchdown_error_m < 4 * sigma
+        assert s.touchdown_speed_mps < 1.5  # descending at 1 m/s, far below the 3 m/s crash limit
+        assert [t["to"] for t in s.transitions][-3:] == ["descend", "touchdown", "disarmed"]
+    errs = [r.summary.touchdown_error_m for r in gps_landings]
+    assert max(errs) > 0.1  # GPS-only is not precise: the drift shows
+
+
+def test_the_controller_flew_on_estimates_not_truth(gps_landings):
+    # At touchdown the estimate and the truth differ by the GPS drift: the loop landed where it believed the pad was.
+    r = gps_landings[0]
+    tr = r.trace
+    est_err = np.hypot(*(tr.p_est[-1, :2] - tr.p_true[-1, :2]))
+    assert est_err > 0.05
+    # ... and the estimated touchdown point is much closer to the pad than the true one can be expected to be.
+    assert np.hypot(*tr.p_est[-1, :2]) < 0.5
+
+
+def test_same_seed_same_summary_and_different_seed_different_summary():
+    a = run_trial(load_scenario("gps-landing", seed=5)).summary.deterministic()
+    b = run_trial(load_scenario("gps-landing", seed=5)).summary.deterministic()
+    c = run_trial(load_scenario("gps-landing", seed=6)).summary.deterministic()
+    assert a == b
+    assert a != c and a["touchdown_position_m"] != c["touchdown_position_m"]
+
+
+def test_component_generators_are_independent_of_each_other():
+    a1 = component_rng(1, "imu").standard_normal(3)
+    assert np.array_equal(a1, component_rng(1, "imu").standard_normal(3))
+    assert not np.array_equal(a1, component_rng(1, "gps").standard_normal(3))
+    assert not np.array_equal(a1, component_rng(2, "imu").standard_normal(3))
+
+
+KINEMATIC = """
+[scenario]
+name = "kin"
+vehicle = "kinematic"
+duration_s = 4.0
+[start]
+position_m = [0.0, 0.0, -30.0]
+[guidance]
+mode = "hold"
+[[kinematic.waypoints]]
+t_s = 0.0
+position_m = [0.0, 0.0, -30.0]
+rpy_deg = [0.0, 2.0, 0.0]
+[[kinematic.waypoints]]
+t_s = 4.0
+position_m = [20.0, 0.0, -30.0]
+rpy_deg = [0.0, 2.0, 0.0]
+"""
+
+
+def test_kinematic_vehicle_flies_its_trajectory_behind_the_same_interface(make_scenario):
+    r = Trial(make_scenario(KINEMATIC)).run()
+    tr = r.trace
+    np.testing.assert_allclose(tr.p_true[:, 0], 5.0 * tr.t, atol=1e-9)  # 20 m in 4 s, whatever the controller does
+    np.testing.assert_allclose(tr.q_true[0], [math.cos(math.radians(1)), 0, math.sin(math.radians(1)), 0], atol=1e-12)
+    assert r.summary.outcome == "timeout"

@@ -1,0 +1,98 @@
+"""Smoke test of the LED paper reproduction (vision.reproduce) on a reduced setting, plus its trajectory set-up.
+
+The full run (4 trajectories, 5 ranges × 500 frames) belongs to `landsim reproduce led-paper`; here one trajectory
+at every second frame and 8 frames per range. Expected times come from the closed-form view geometry of the SPEC
+camera (±36.87° along track) on the paper's trajectory, not from a previous run.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from vision.reproduce import (
+    CRUISE_HEIGHT_M,
+    PITCH_POSE_DEG,
+    PITCH_RECOGNITION_DEG,
+    Setup,
+    hover_state,
+    paper_trajectory,
+    run_led_paper,
+)
+
+HALF_V = math.atan(384.0 / 512.0)  # half the along-track field of view (rad)
+
+
+def test_paper_trajectory_and_pitch_sign() -> None:
+    v = paper_trajectory(2.0, 15.0)
+    assert np.allclose(v.state_at(0.0).p_w, [-50.0, 0.0, -50.0])
+    assert np.allclose(v.state_at(10.0).p_w, [0.0, 0.0, -30.0])
+    assert np.allclose(v.state_at(17.5).p_w, [0.0, 0.0, -15.0])
+    assert np.allclose(v.state_at(25.0).p_w, [0.0, 0.0, 0.0])
+    assert np.allclose(v.state_at(5.0).v_w, [5.0, 0.0, 2.0])
+    # +pitch tilts the camera's optical axis toward the direction of flight (north).
+    R_w_c, _ = Setup.paper().camera.camera_pose(v.state_at(3.0))
+    axis = R_w_c[:, 2]
+    assert axis[0] > 0 and math.isclose(math.degrees(math.atan2(axis[0], axis[2])), 15.0, abs_tol=1e-9)
+    s = hover_state(20.0, 1.0)
+    assert np.allclose(s.p_w, [0, 0, -20.0]) and np.allclose(s.v_w, 0.0)
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, object]:
+    out = tmp_path_factory.mktemp("led_paper")
+    stages: list[str] = []
+    rep = run_led_paper(out, seed=3, frames_per_range=8, trajectory_stride=2, approach_vz=(0.0,), ranges_m=(10.0,),
+                        gravity_seeds=2, progress=lambda s, f: stages.append(s))
+    assert stages[-1] == "seed study" and len(stages) == 5
+    return rep, out
+
+
+def test_reproduction_writes_its_report(quick_report) -> None:
+    rep, out = quick_report
+    for name in ["report.json", "report.md", *rep["plots"]]:
+        assert (out / name).is_file() and (out / name).stat().st_size > 200
+    on_disk = json.loads((out / "report.json").read_text())
+    assert set(on_disk) >= {"recognition", "trajectories", "ranges", "targets", "geometry"}
+    md = (out / "report.md").read_text()
+    assert "| event | paper |" in md and "Where and why" in md
+
+
+def test_recognition_timeline_follows_the_view_geometry(quick_report) -> None:
+    rep, _ = quick_report
+    th = math.radians(PITCH_RECOGNITION_DEG)
+    # Far corners (3 m past the centre) enter the image when 30 m · tan(half_v + θ) ahead: first full view.
+    t_full = (3.0 - CRUISE_HEIGHT_M * math.tan(HALF_V + th) + 50.0) / 5.0
+    # C and G (3 m behind) leave in the descent at h = 3 / tan(half_v − θ).
+    t_cg = 10.0 + (CRUISE_HEIGHT_M - 3.0 / math.tan(HALF_V - th)) / 2.0
+    for mode in ("raster", "geometric"):
+        r = rep["recognition"][mode]
+        # Frames are 0.1 s apart; the LED disc (0.15 m) must be inside too, hence up to one more frame.
+        assert t_full <= r["first_detection_s"] <= t_full + 0.2, (mode, r["first_detection_s"])
+        assert t_cg - 0.2 <= r["last_recognition_s"] <= t_cg, (mode, r["last_recognition_s"])
+        # One complete period of each code after the first detection, at most two (edge phase): X 5, Y 10, Z 20
+        # frames per period at 10 fps.
+        for name, per in (("X", 5), ("Y", 10), ("Z", 20)):
+            assert per <= r["marker_frames"][name] <= 2 * per + 1, (mode, name, r["marker_frames"])
+        assert r["recognised_frames"] == max(r["marker_frames"].values())
+
+
+def test_pose_study_geometry_and_gravity_aid(quick_report) -> None:
+    rep, _ = quick_report
+    tr = rep["trajectories"][0]
+    th = math.radians(PITCH_POSE_DEG)
+    t_first = (3.0 - CRUISE_HEIGHT_M * math.tan(HALF_V + th) + 50.0) / 5.0  # 5.76 s: all of the pad in view
+    assert t_first <= tr["detected_span_s"][0] <= t_first + 0.25
+    st = tr["stats"]
+    for s, ph in st.items():
+        assert ph["approach"]["n_frames"] + ph["approach"]["n_failed"] > 0, s
+    # The AHRS tilt (0.2°) removes the tilt/position valley: a third of the paper solver's error at most.
+    assert st["gravity_aided"]["approach"]["max_pos_m"] < st["modified_four_point"]["approach"]["max_pos_m"] / 3
+    rr = rep["ranges"][0]
+    assert rr["n_detected"] == 8 and 7 <= rr["mean_points"] <= 10
+    assert all(np.isfinite(rr["solvers"]["refine_lm"]["efficiency"]))
+    ss = rep["seed_study"]
+    assert ss["n_seeds"] == 2 and len(ss["gravity_max_pos_m"]) == 2
+    assert max(ss["gravity_max_pos_m"]) < min(ss["four_point_max_pos_m"])
