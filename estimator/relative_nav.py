@@ -20,7 +20,7 @@ Why this design:
 - The AHRS's tilt and yaw errors are modelled as first-order Gauss–Markov processes whose steady-state σ is what the
   AHRS reports (``tilt_sigma``, ``yaw_sigma``) plus, in quadrature, what it does not report (config): a tilt error of
   1° is a 0.17 m/s² horizontal acceleration error, far above the accelerometer noise, so ignoring it makes the
-  filter overconfident, and the project's Mahony AHRS leans by a/g in manoeuvres while reporting 0.2°.
+  filter overconfident, and the project's Mahony AHRS leans by ≈ a/g in manoeuvres while reporting ≈ 0.4°.
 - Vision measures the body position p_pad_cam − R_pad_b lever_b and, through R_pad_b = R_pad_cam R_bcᵀ, the attitude
   correction θ (its z component is the relative yaw); the solver's [δθ, δp] covariance is mapped onto both.
 - GPS noise is not white: its drift (σ ≈ 0.6 m per horizontal axis, τ ≈ 60 s) is a state, so once the pad is seen the
@@ -71,8 +71,8 @@ class RelNavConfig:
             manoeuvre acceleration (error ≈ a_horizontal / g, low-passed), so the error varies as fast as the flight.
         yaw_tau_s: correlation time of the AHRS heading error (s).
         ahrs_tilt_extra_sigma: roll/pitch error the AHRS does not report, added in quadrature to
-            ``AttitudeEstimate.tilt_sigma`` (rad). The project's Mahony AHRS reports 0.2° but leans by a/g in
-            manoeuvres (2–3° at 0.4 m/s²); trusting 0.2° locks the filter out of every vision fix.
+            ``AttitudeEstimate.tilt_sigma`` (rad). The project's Mahony AHRS reports ≈ 0.4° but leans by ≈ a/g in
+            manoeuvres (2–3° at 0.4 m/s², ~12° at 3 m/s²); trusting its σ gets most vision fixes gated out.
         ahrs_yaw_extra_sigma: heading error the AHRS does not report (rad), added in quadrature to
             ``AttitudeEstimate.yaw_sigma``: the compass's constant offset (``CompassConfig.bias``, 2°).
         gps_noise_h: GPS horizontal white noise 1-σ (m).

@@ -61,19 +61,25 @@ class GuidanceInput:
 class LandDetector:
     """Declares ground contact when a commanded descent has stalled, like PX4's land detector.
 
-    Contact means the estimated vertical speed stays below a fraction of the commanded descent rate while the
-    commanded collective is below hover (the velocity integrator unloading against the ground) for ``hold_s``.
+    Contact means, for ``hold_s``, either the estimated vertical speed below a fraction of the commanded descent
+    rate with the commanded collective below hover (the velocity loop unloading against the ground), or the
+    collective far below hover with no fast descent estimated: no vehicle keeps descending steadily on half its
+    weight, so the ground is carrying it even if the velocity estimate has not caught up.
     """
 
-    def __init__(self, descent_rate: float, hold_s: float, speed_fraction: float = 0.3, thrust_ratio_max: float = 0.85) -> None:
+    def __init__(self, descent_rate: float, hold_s: float, speed_fraction: float = 0.3, thrust_ratio_max: float = 0.85,
+                 thrust_ratio_unloaded: float = 0.5) -> None:
         self.v_max = speed_fraction * descent_rate
+        self.v_unloaded = 1.5 * descent_rate
         self.thrust_max = thrust_ratio_max
+        self.thrust_unloaded = thrust_ratio_unloaded
         self.hold_s = hold_s
         self._since: float | None = None
 
     def update(self, inp: GuidanceInput) -> bool:
         """True once the contact condition has held for ``hold_s``."""
-        if abs(inp.v_w[2]) < self.v_max and inp.thrust_ratio < self.thrust_max:
+        vz, thr = abs(inp.v_w[2]), inp.thrust_ratio
+        if (vz < self.v_max and thr < self.thrust_max) or (thr < self.thrust_unloaded and vz < self.v_unloaded):
             if self._since is None:
                 self._since = inp.t
             return inp.t - self._since >= self.hold_s
@@ -82,7 +88,8 @@ class LandDetector:
 
     def reason(self) -> str:
         """Words for the transition log."""
-        return f"land detector: |v_z| < {self.v_max:.2f} m/s and thrust < {self.thrust_max:.2f} of hover for {self.hold_s:.1f} s"
+        return (f"land detector: |v_z| < {self.v_max:.2f} m/s and thrust < {self.thrust_max:.2f} of hover, or thrust < "
+                f"{self.thrust_unloaded:.2f} of hover, for {self.hold_s:.1f} s")
 
 
 class StateMachine:
@@ -173,3 +180,202 @@ class GpsLandingGuidance(StateMachine):
         if self.phase == Phase.TOUCHDOWN:
             self._go(inp.t, Phase.DISARMED, "rotors stopped")
         return Setpoint("disarm", yaw=self.yaw)
+
+
+@dataclass(frozen=True, slots=True)
+class VisionGuidanceInput:
+    """What the vision-guided landing sees each guidance step (onboard signals only).
+
+    Attributes:
+        t: time (s).
+        p_w, v_w: the navigation solution the controller flies on, NED (m, m/s): the pad-relative filter placed at the
+            surveyed pad (GPS-aided before the hand-over, vision-aided after it).
+        thrust_ratio: commanded collective over hover thrust.
+        p_l: pad-relative position estimate (m, pad frame), None before the vision hand-over.
+        candidate_seen_t: last time a pad candidate not yet rejected as a decoy was detected (s), or None.
+        target_seen_t: last time the identified target pad was detected (s), or None.
+        identified: a track carries the target's blink codes.
+        valid: the validity flag (Eq. 41 height and covariance) holds.
+    """
+
+    t: float
+    p_w: tuple[float, float, float]
+    v_w: tuple[float, float, float]
+    thrust_ratio: float
+    p_l: tuple[float, float, float] | None
+    candidate_seen_t: float | None
+    target_seen_t: float | None
+    identified: bool
+    valid: bool
+
+    def seen_within(self, t_seen: float | None, window: float) -> bool:
+        """Whether an event time lies within ``window`` seconds before now."""
+        return t_seen is not None and self.t - t_seen <= window
+
+
+class VisionLandingGuidance(StateMachine):
+    """Vision-guided landing: APPROACH → (SEARCH) → IDENTIFY → ALIGN ⇄ DESCEND → FINAL → TOUCHDOWN → DISARMED, with
+    ABORT when the retries run out.
+
+    The virtual border and the speed schedule are the ArUco paper's Algorithm 2 (SPEC §4): descend only while the
+    vehicle is inside the border a = 2 tan(α) h around the pad and the validity flag holds, at
+    min(60 %, 2 %/m · h) of full stick above 6 m and v3 below.
+
+    Args:
+        cfg: thresholds.
+        pad_p_w: surveyed target pad centre NED (m).
+        yaw: heading to hold (rad).
+        p0_w: estimated start position (m).
+    """
+
+    def __init__(self, cfg: GuidanceConfig, pad_p_w: tuple[float, float, float], yaw: float, p0_w: tuple[float, float, float]) -> None:
+        super().__init__(Phase.APPROACH)
+        self.cfg = cfg
+        self.pad = pad_p_w
+        self.yaw = yaw
+        self._carrot = [p0_w[0], p0_w[1]]
+        self._z_cruise = pad_p_w[2] - cfg.cruise_height_m
+        self._hold = (p0_w[0], p0_w[1], self._z_cruise)
+        self._t_enter = 0.0
+        self._t_last: float | None = None
+        self.retries = 0
+        self._detector = LandDetector(cfg.descent_rate_mps, cfg.land_detect_s)
+
+    def _go(self, t: float, dst: Phase, reason: str) -> None:
+        super()._go(t, dst, reason)
+        self._t_enter = t
+
+    def _hold_here(self, inp: VisionGuidanceInput, z: float | None = None) -> None:
+        self._hold = (inp.p_w[0], inp.p_w[1], inp.p_w[2] if z is None else z)
+
+    def _height(self, inp: VisionGuidanceInput) -> float:
+        return -(inp.p_l[2] if inp.p_l is not None else inp.p_w[2] - self.pad[2])
+
+    def descent_speed(self, h: float) -> float:
+        """ArUco Algorithm 2 schedule (m/s): min(max %, %/m · h) of full stick above `slow_below_m`, else v3."""
+        c = self.cfg
+        pct = c.v3_pct if h <= c.slow_below_m else min(c.descent_max_pct, c.descent_pct_per_m * h)
+        return pct / 100.0 * c.full_stick_mps
+
+    def inside_border(self, inp: VisionGuidanceInput) -> bool:
+        """|atan(x/h)| ≤ α and |atan(y/h)| ≤ α with the pad-relative position: inside the virtual border."""
+        if inp.p_l is None:
+            return False
+        h = max(self._height(inp), 1e-3)
+        alpha = math.radians(self.cfg.alpha_high_deg if h > self.cfg.z2_m else self.cfg.alpha_low_deg)
+        return abs(math.atan2(inp.p_l[0], h)) <= alpha and abs(math.atan2(inp.p_l[1], h)) <= alpha
+
+    def _hold_sp(self) -> Setpoint:
+        return Setpoint("position", self._hold, (0.0, 0.0, 0.0), self.yaw)
+
+    def step(self, inp: VisionGuidanceInput) -> Setpoint:  # noqa: C901 (one branch per phase, flat on purpose)
+        """Advance one guidance step and return the setpoint."""
+        c = self.cfg
+        dt = 0.0 if self._t_last is None else inp.t - self._t_last
+        self._t_last = inp.t
+        t = inp.t
+        ph = self.phase
+        candidate = inp.seen_within(inp.candidate_seen_t, 0.5)
+        target_lost = not inp.seen_within(inp.target_seen_t, c.lost_timeout_s)
+        if ph == Phase.APPROACH:
+            if inp.identified and not target_lost:
+                self._hold_here(inp)
+                self._go(t, Phase.ALIGN, "target pad identified during the approach")
+                return self._hold_sp()
+            if candidate:
+                self._hold_here(inp)
+                self._go(t, Phase.IDENTIFY, "pad candidate detected: holding height for its blink codes")
+                return self._hold_sp()
+            dx, dy = self.pad[0] - self._carrot[0], self.pad[1] - self._carrot[1]
+            dist = math.hypot(dx, dy)
+            step = min(dist, c.cruise_speed_mps * dt)
+            vff = (0.0, 0.0)
+            if dist > 1e-9:
+                self._carrot[0] += dx / dist * step
+                self._carrot[1] += dy / dist * step
+                if step < dist:
+                    vff = (dx / dist * c.cruise_speed_mps, dy / dist * c.cruise_speed_mps)
+            if math.hypot(self.pad[0] - inp.p_w[0], self.pad[1] - inp.p_w[1]) < c.arrive_radius_m:
+                self._hold_here(inp)
+                self._go(t, Phase.SEARCH, "over the surveyed pad position and no pad in view")
+            return Setpoint("position", (self._carrot[0], self._carrot[1], self._z_cruise), (vff[0], vff[1], 0.0), self.yaw)
+        if ph == Phase.SEARCH:
+            if inp.identified and not target_lost:
+                self._go(t, Phase.ALIGN, "target pad identified and in view")
+            elif candidate:
+                self._go(t, Phase.IDENTIFY, "pad candidate detected")
+            elif t - self._t_enter >= c.search_hold_s:
+                if self.retries >= c.max_retries:
+                    return self._abort(inp, f"no pad found after {self.retries} retries")
+                self.retries += 1
+                self._hold = (self._hold[0], self._hold[1], self._hold[2] - c.search_climb_m)
+                self._go(t, Phase.SEARCH, f"retry {self.retries}/{c.max_retries}: climbing {c.search_climb_m:.1f} m to widen the view")
+            return self._hold_sp()
+        if ph == Phase.IDENTIFY:
+            # Hold the approach height and creep on toward the surveyed pad at v1: it keeps the candidate in view
+            # (it comes toward the image centre) without committing to it.
+            if inp.identified:
+                self._go(t, Phase.ALIGN, "blink codes match the target pad")
+            elif not inp.seen_within(inp.candidate_seen_t, c.lost_timeout_s):
+                self._carrot = [inp.p_w[0], inp.p_w[1]]
+                self._go(t, Phase.APPROACH, "candidate lost or rejected as a decoy: resuming the approach")
+            elif t - self._t_enter >= c.identify_timeout_s:
+                self._hold_here(inp)
+                self._go(t, Phase.SEARCH, f"not identified within {c.identify_timeout_s:.0f} s")
+            if self.phase == Phase.IDENTIFY:
+                return Setpoint("position", (self.pad[0], self.pad[1], self._hold[2]), (0.0, 0.0, 0.0), self.yaw,
+                                c.v1_pct / 100.0 * c.full_stick_h_mps)
+            return self._hold_sp()
+        if ph in (Phase.ALIGN, Phase.DESCEND):
+            h = self._height(inp)
+            if target_lost:
+                self._hold_here(inp, inp.p_w[2] - c.search_climb_m)
+                self._go(t, Phase.SEARCH, f"target unseen for {c.lost_timeout_s:.1f} s: climbing to search")
+                return self._hold_sp()
+            if h <= c.final_height_m and ph == Phase.DESCEND:
+                self._go(t, Phase.FINAL, f"below {c.final_height_m:.1f} m: the pad leaves the view, landing on the filter's prediction")
+                return self._land_sp(c.v3_pct / 100.0 * c.full_stick_mps, inp)
+            ok = self.inside_border(inp) and inp.valid
+            if ph == Phase.ALIGN and ok:
+                self._go(t, Phase.DESCEND, "inside the virtual border and the validity flag holds")
+            elif ph == Phase.DESCEND and not ok:
+                self._hold_here(inp)
+                why = "outside the virtual border" if inp.valid else "validity flag dropped"
+                self._go(t, Phase.ALIGN, f"{why}: holding height")
+            if self.phase == Phase.DESCEND:
+                return self._land_sp(self.descent_speed(h), inp)
+            return Setpoint("position", (self.pad[0], self.pad[1], self._hold[2]), (0.0, 0.0, 0.0), self.yaw,
+                            self.horizontal_speed(inp))
+        if ph == Phase.FINAL:
+            if self._detector.update(GuidanceInput(t, inp.p_w, inp.v_w, inp.thrust_ratio)):
+                self._go(t, Phase.TOUCHDOWN, self._detector.reason())
+                return Setpoint("disarm", yaw=self.yaw)
+            if t - self._t_enter > c.final_timeout_s:
+                return self._abort(inp, f"no touchdown within {c.final_timeout_s:.0f} s of the final phase")
+            return self._land_sp(c.v3_pct / 100.0 * c.full_stick_mps, inp)
+        if ph == Phase.ABORT:
+            if c.abort_action == "gps-land":
+                if self._detector.update(GuidanceInput(t, inp.p_w, inp.v_w, inp.thrust_ratio)):
+                    self._go(t, Phase.TOUCHDOWN, self._detector.reason())
+                    return Setpoint("disarm", yaw=self.yaw)
+                return self._land_sp(c.descent_rate_mps)
+            return self._hold_sp()
+        if ph == Phase.TOUCHDOWN:
+            self._go(t, Phase.DISARMED, "rotors stopped")
+        return Setpoint("disarm", yaw=self.yaw)
+
+    def horizontal_speed(self, inp: VisionGuidanceInput) -> float:
+        """ArUco Algorithm 2: v1 farther than 1 m from the pad, v2 within it (m/s, from percent of full stick)."""
+        c = self.cfg
+        d = math.hypot(inp.p_l[0], inp.p_l[1]) if inp.p_l is not None else math.inf
+        return (c.v1_pct if d > 1.0 else c.v2_pct) / 100.0 * c.full_stick_h_mps
+
+    def _land_sp(self, speed: float, inp: VisionGuidanceInput | None = None) -> Setpoint:
+        cap = None if inp is None else self.horizontal_speed(inp)
+        return Setpoint("land", self.pad, (0.0, 0.0, speed), self.yaw, cap)
+
+    def _abort(self, inp: VisionGuidanceInput, reason: str) -> Setpoint:
+        c = self.cfg
+        self._hold_here(inp, inp.p_w[2] - c.abort_climb_m)
+        self._go(inp.t, Phase.ABORT, f"{reason}; {'landing on GPS' if c.abort_action == 'gps-land' else 'climbing to hold'}")
+        return self._hold_sp() if c.abort_action == "hold" else self._land_sp(c.descent_rate_mps)

@@ -97,11 +97,20 @@ def check(sc: Scenario) -> None:
                 path=src,
                 field=fld,
             )
+    if sc.camera.enabled:
+        ratio = imu / sc.camera.rate_hz
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ConfigError(
+                f"{sc.camera.rate_hz} Hz does not divide imu.rate_hz = {imu} Hz; pick a camera rate such that "
+                f"{imu}/rate is an integer.", path=src, field="camera.rate_hz")
+    if sc.guidance.mode == "vision-landing" and not sc.camera.enabled:
+        raise ConfigError("a vision-landing needs the camera: add `[camera]` with `enabled = true`.", path=src,
+                          field="camera.enabled")
     names = [p.name for p in sc.pads]
     if len(set(names)) != len(names):
         raise ConfigError("pad names must be unique.", path=src, field="pads.name")
     targets = [p for p in sc.pads if p.target]
-    if sc.guidance.mode == "gps-landing" and len(targets) != 1:
+    if sc.guidance.mode != "hold" and len(targets) != 1:
         raise ConfigError(
             f"a landing needs exactly one pad with `target = true`; found {len(targets)}.", path=src, field="pads.target"
         )
@@ -112,8 +121,8 @@ def check(sc: Scenario) -> None:
         ts = [w.t_s for w in wps]
         if any(b <= a for a, b in zip(ts, ts[1:])):
             raise ConfigError("waypoint times must increase strictly.", path=src, field="kinematic.waypoints.t_s")
-    for i, p in enumerate(sc.pads):
-        pad_file(sc, i)  # raises if missing
+    # Every pad file loads and passes its invariants (and Nyquist against the camera, when there is one).
+    load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
 
 
 def pad_file(sc: Scenario, i: int) -> Path:

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from estimator.ahrs import AhrsConfig
+from estimator.relative_nav import RelNavConfig
 from scenarios.schema import param
 from vehicle.jsbsim_vehicle import WindConfig
 from vehicle.sensors import CompassConfig, GpsConfig, ImuConfig
@@ -60,15 +61,70 @@ class RatesConfig:
 
 @dataclass(frozen=True)
 class GuidanceConfig:
-    """[guidance]: the mission and its thresholds."""
+    """[guidance]: the mission and every threshold of the landing state machine."""
 
-    mode: Literal["gps-landing", "hold"] = param("gps-landing", doc="GPS-only landing (ArUco paper baseline) or hold position")
+    mode: Literal["gps-landing", "vision-landing", "hold"] = param(
+        "gps-landing", doc="GPS-only landing (ArUco paper baseline), vision-guided landing, or hold position")
     cruise_height_m: float = param(20.0, lo=1.0, hi=500.0, unit="m", doc="approach height above ground")
     cruise_speed_mps: float = param(4.0, lo=0.1, hi=15.0, unit="m/s", doc="approach speed")
     arrive_radius_m: float = param(0.5, lo=0.05, hi=20.0, unit="m", doc="horizontal distance that counts as over the pad")
-    settle_s: float = param(2.0, lo=0.0, hi=60.0, unit="s", doc="hover over the pad before descending")
-    descent_rate_mps: float = param(1.0, lo=0.1, hi=3.0, unit="m/s", doc="descent speed to touchdown")
+    settle_s: float = param(2.0, lo=0.0, hi=60.0, unit="s", doc="hover over the pad before descending (GPS landing)")
+    descent_rate_mps: float = param(1.0, lo=0.1, hi=3.0, unit="m/s", doc="GPS landing descent speed; also the final-phase speed")
     land_detect_s: float = param(1.0, lo=0.1, hi=10.0, unit="s", doc="time the land detector must hold before disarming")
+    # Vision-guided landing (LED paper pad, ArUco paper Algorithm 2 strategy).
+    search_hold_s: float = param(8.0, lo=0.5, hi=120.0, unit="s", doc="search: hold this long without a detection, then climb and retry")
+    search_climb_m: float = param(2.0, lo=0.0, hi=50.0, unit="m", doc="search: climb per retry (ArUco Alg. 2 climbs 1 m)")
+    max_retries: int = param(3, lo=0, hi=20, doc="search retries before the abort")
+    identify_timeout_s: float = param(20.0, lo=1.0, hi=300.0, unit="s", doc="identify: longest hold for the blink codes")
+    lost_timeout_s: float = param(3.0, lo=0.1, hi=60.0, unit="s", doc="target unseen this long during align/descend: back to search")
+    alpha_high_deg: float = param(20.0, lo=1.0, hi=60.0, unit="deg", doc="virtual border half-angle above z2 (ArUco Table 1)")
+    alpha_low_deg: float = param(10.0, lo=1.0, hi=60.0, unit="deg", doc="virtual border half-angle below z2")
+    z2_m: float = param(13.0, lo=0.0, hi=500.0, unit="m", doc="height where the border narrows (ArUco Table 1)")
+    full_stick_mps: float = param(6.0, lo=0.5, hi=15.0, unit="m/s", doc="vertical speed of 100 % stick (maps the ArUco percentages)")
+    full_stick_h_mps: float = param(10.0, lo=0.5, hi=30.0, unit="m/s", doc="horizontal speed of 100 % stick")
+    v1_pct: float = param(15.0, lo=0.1, hi=100.0, unit="%", doc="horizontal speed farther than 1 m from the pad (ArUco Table 2)")
+    v2_pct: float = param(5.0, lo=0.1, hi=100.0, unit="%", doc="horizontal speed within 1 m of the pad (ArUco Table 2)")
+    descent_max_pct: float = param(60.0, lo=1.0, hi=100.0, unit="%", doc="descent speed cap (ArUco Alg. 2: 60 %)")
+    descent_pct_per_m: float = param(2.0, lo=0.1, hi=20.0, unit="%/m", doc="descent speed per metre of height (Alg. 2: 2 %)")
+    slow_below_m: float = param(6.0, lo=0.5, hi=50.0, unit="m", doc="below this height descend at v3 (Alg. 2: 6 m)")
+    v3_pct: float = param(15.0, lo=1.0, hi=100.0, unit="%", doc="slow descent speed (ArUco Table 2 has v3 = 10 % of its stick)")
+    final_height_m: float = param(4.5, lo=0.2, hi=50.0, unit="m", doc="below it the pad leaves the field of view: final phase")
+    final_timeout_s: float = param(15.0, lo=1.0, hi=120.0, unit="s", doc="longest final phase on the filter's prediction")
+    abort_action: Literal["hold", "gps-land"] = param("hold", doc="on abort: climb and hold, or land on GPS")
+    abort_climb_m: float = param(5.0, lo=0.0, hi=100.0, unit="m", doc="climb before holding on abort")
+    h_th_m: float = param(35.0, lo=0.5, hi=500.0, unit="m", doc="LED paper Eq. 41 height threshold of the validity flag")
+    sigma_max_m: float = param(0.5, lo=0.001, hi=50.0, unit="m", doc="covariance flag: largest position σ that is valid")
+
+
+@dataclass(frozen=True)
+class StreetLightConfig:
+    """[[camera.street_lights]]: a light that is not a pad marker (raster camera only)."""
+
+    position_m: tuple[float, float, float] = param(lo=-5000.0, hi=5000.0, unit="m", doc="NED position (z = −height of the lamp)")
+    diameter_m: float = param(0.3, lo=0.01, hi=5.0, unit="m", doc="physical size of the light")
+    intensity: float = param(3.0, lo=0.0, hi=1000.0, doc="radiant intensity relative to a pad LED")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """[camera]: the synthetic camera and the onboard vision stage (LED paper §6 defaults)."""
+
+    enabled: bool = param(False, doc="fly with the camera and the vision stage (needed by vision-landing)")
+    mode: Literal["geometric", "raster"] = param("geometric", doc="marker centres plus noise, or rendered frames plus blob detection")
+    width: int = param(1024, lo=16, hi=8192, unit="px", doc="image width")
+    height: int = param(768, lo=16, hi=8192, unit="px", doc="image height")
+    hfov_deg: float = param(90.0, lo=10.0, hi=170.0, unit="deg", doc="horizontal field of view")
+    rate_hz: float = param(10.0, lo=1.0, hi=200.0, unit="Hz", doc="frame rate; divides the IMU rate")
+    exposure_s: float = param(0.01, lo=1e-5, hi=0.1, unit="s", doc="exposure time")
+    distortion: tuple[float, float, float, float, float] = param((0.0, 0.0, 0.0, 0.0, 0.0), lo=-1.0, hi=1.0, doc="k1, k2, p1, p2, k3")
+    lever_arm_m: tuple[float, float, float] = param((0.0, 0.0, 0.05), lo=-2.0, hi=2.0, unit="m", doc="camera centre in the body frame")
+    sigma_px: float = param(0.5, lo=0.0, hi=20.0, unit="px", doc="geometric: blob-centre noise σ; both: σ the vision stage assumes")
+    dropout: float = param(0.0, lo=0.0, hi=0.9, doc="geometric: probability a visible marker is missed")
+    spurious_rate: float = param(0.0, lo=0.0, hi=30.0, doc="geometric: mean spurious points per frame")
+    motion_blur: bool = param(False, doc="raster: smear spots with the motion during the exposure")
+    latency_s: float = param(0.05, lo=0.0, hi=0.25, unit="s", doc="capture-to-estimator latency of a vision fix")
+    solver: Literal["refine_lm", "gravity_aided"] = param("gravity_aided", doc="pose solver of the vision stage")
+    street_lights: list[StreetLightConfig] = param([], doc="extra lights (raster)")
 
 
 @dataclass(frozen=True)
@@ -102,6 +158,8 @@ class Scenario:
     wind: WindConfig = field(default_factory=WindConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     kinematic: KinematicConfig = field(default_factory=KinematicConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    relnav: RelNavConfig = field(default_factory=RelNavConfig)
     source: str = "<memory>"
 
     @property

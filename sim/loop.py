@@ -11,6 +11,7 @@ and the estimates built from them.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import zlib
@@ -21,7 +22,18 @@ import numpy as np
 
 from estimator.ahrs import Ahrs
 from estimator.gps_nav import GpsNav, GpsNavConfig
-from guidance.state_machine import GpsLandingGuidance, GuidanceInput, HoldGuidance, Phase, StateMachine
+from estimator.relative_nav import RelativeNavFilter, VisionFix
+from guidance.state_machine import (
+    GpsLandingGuidance,
+    GuidanceInput,
+    HoldGuidance,
+    Phase,
+    StateMachine,
+    VisionGuidanceInput,
+    VisionLandingGuidance,
+)
+from guidance.validity import ValidityConfig, validity
+from scenarios.loader import load_pads
 from scenarios.model import Scenario
 from sim.scoring import Scorer, Summary
 from vehicle.flight_control import FlightController, Limits
@@ -30,6 +42,9 @@ from vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
 from vehicle.kinematic import KinematicVehicle, Waypoint
 from vehicle.sensors import Compass, Gps, Imu
 from vehicle.tuning import design_gains
+from vision.camera import CameraModel, ExtraLight, GeometricCamera, RasterCamera
+from vision.pad import PlacedPad
+from vision.pipeline import VisionOutput, VisionPipeline
 
 
 def component_rng(seed: int, name: str) -> np.random.Generator:
@@ -40,10 +55,13 @@ def component_rng(seed: int, name: str) -> np.random.Generator:
 
 class Trace:
     """Columns sampled at the log rate (SI units), stored as one preallocated row-major array so that a log row is a
-    single numpy assignment. Column views: t, p_true, v_true, q_true, p_est, v_est, q_est, rotor_cmd, wind."""
+    single numpy assignment. Column views: t, p_true, v_true, q_true, p_est, v_est, q_est (world, GPS/INS),
+    rotor_cmd, wind, and for vision landings p_l_est (pad-relative estimate), sigma_pos, nis, height_ok, cov_ok,
+    vision_mode (NaN where unused)."""
 
     def __init__(self, rows: int, n_rotors: int) -> None:
-        widths = {"t": 1, "p_true": 3, "v_true": 3, "q_true": 4, "p_est": 3, "v_est": 3, "q_est": 4, "rotor_cmd": n_rotors, "wind": 3}
+        widths = {"t": 1, "p_true": 3, "v_true": 3, "q_true": 4, "p_est": 3, "v_est": 3, "q_est": 4, "rotor_cmd": n_rotors,
+                  "wind": 3, "p_l_est": 3, "sigma_pos": 1, "nis": 1, "height_ok": 1, "cov_ok": 1, "vision_mode": 1}
         self._slices: dict[str, slice | int] = {}
         c = 0
         for name, w in widths.items():
@@ -77,6 +95,38 @@ class TrialResult:
 
 
 ProgressFn = Callable[[float, float], None]
+
+_NO_REL = [math.nan] * 8
+
+
+class VisionStats:
+    """Onboard vision events over a trial: first detection, identification, last sighting of the target."""
+
+    def __init__(self) -> None:
+        self.first_detection_s: float | None = None
+        self.identified_s: float | None = None
+        self.latency_frames: int | None = None
+        self.candidate_seen_t: float | None = None
+        self.target_seen_t: float | None = None
+        self.identified = False
+        self.frames = 0
+        self.poses = 0
+
+    def update(self, out: VisionOutput) -> None:
+        """Take one frame's output."""
+        t = out.t_capture
+        self.frames += 1
+        tr = out.tracking
+        if tr.any_detected and self.first_detection_s is None:
+            self.first_detection_s = t
+        if any(s.det is not None and not s.rejected for s in tr.tracks):
+            self.candidate_seen_t = t
+        if tr.target_identified and not self.identified:
+            self.identified, self.identified_s, self.latency_frames = True, t, tr.latency_frames
+        if tr.target is not None:
+            self.target_seen_t = t
+        if out.pose is not None:
+            self.poses += 1
 
 #: Time constant of the low-pass on the navigation filter's acceleration that the AHRS subtracts (s).
 ACCEL_LP_TAU_S = 0.3
@@ -137,13 +187,41 @@ class Trial:
         self.controller = FlightController(af, design.gains, Limits(), g)
         pad = sc.target_pad
         p_est0 = tuple(fix0.p_w.tolist())
+        self.pads = [pp for pp, _ in load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)]
+        self.camera = self.vision = self.relnav = None
+        if sc.camera.enabled:
+            self._build_vision(sc, next(pp for pp, is_t in load_pads(sc) if is_t))
         if sc.guidance.mode == "hold":
             self.guidance: StateMachine = HoldGuidance(tuple(start.position_m), yaw0)
+        elif sc.guidance.mode == "vision-landing":
+            assert pad is not None
+            self.guidance = VisionLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0, p_est0)
         else:
             assert pad is not None
             self.guidance = GpsLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0, p_est0)
+        self.validity_cfg = ValidityConfig(sc.guidance.h_th_m, sc.guidance.sigma_max_m)
         self.scorer = Scorer(sc, af)
         self.n_rotors = af.n_rotors
+
+    def _build_vision(self, sc: Scenario, target: PlacedPad) -> None:
+        """The camera (a sensor: it sees the truth), the vision stage and the pad-relative filter (onboard)."""
+        c = sc.camera
+        model = CameraModel.from_fov(c.width, c.height, c.hfov_deg, dist=np.array(c.distortion),
+                                     lever_b=np.array(c.lever_arm_m), rate_hz=c.rate_hz, exposure_s=c.exposure_s)
+        rng = component_rng(sc.scenario.seed, "camera")
+        if c.mode == "raster":
+            lights = [ExtraLight(np.array(s.position_m), s.diameter_m, s.intensity) for s in c.street_lights]
+            self.camera = RasterCamera(model, rng, motion_blur=c.motion_blur, extra_lights=lights)
+        else:
+            self.camera = GeometricCamera(model, rng, sigma_px=c.sigma_px, dropout=c.dropout, spurious_rate=c.spurious_rate)
+        tilt_extra = sc.relnav.ahrs_tilt_extra_sigma
+        self.vision = VisionPipeline(model, target.model, max(c.sigma_px, 0.05), c.solver, tilt_extra)
+        # A gravity-aided pose repeats the AHRS tilt, so its tilt is not independent information for the filter.
+        rn = dataclasses.replace(sc.relnav, vision_latency_s=c.latency_s,
+                                 vision_tilt_update=sc.relnav.vision_tilt_update and c.solver != "gravity_aided")
+        self.relnav = RelativeNavFilter(rn, target.p_w, target.yaw, model.R_bc, model.lever_b)
+        self.target_pad = target
+        self.cam_model = model
 
     def run(self, progress: ProgressFn | None = None) -> TrialResult:
         """Fly until guidance is done (plus one second) or the duration runs out.
@@ -162,14 +240,21 @@ class Trial:
         j_end = round(sc.scenario.duration_s * imu_hz)
         dt_imu, dt_outer = 1.0 / imu_hz, m_outer / imu_hz
         trace = Trace(j_end // m_log + 2, self.n_rotors)
+        cam, relnav = self.camera, self.relnav
+        m_cam = round(imu_hz / sc.camera.rate_hz) if cam is not None else 0
+        fixes: list[tuple[float, VisionFix]] = []  # (arrival time, fix), in arrival order
+        self.vstats = VisionStats()
         vehicle, imu, gps, compass, ahrs, nav = self.vehicle, self.imu, self.gps, self.compass, self.ahrs, self.nav
         ctrl, guid, scorer, rec = self.controller, self.guidance, self.scorer, self.recorder
         self._sent = 0
-        step, imu_truth, set_rotors = vehicle.step, vehicle.imu_truth, vehicle.set_rotor_commands
+        step, set_rotors = vehicle.step, vehicle.set_rotor_commands
+        specific_force, body_rates = vehicle.specific_force, vehicle.body_rates
+        f_int = list(specific_force())  # sum of the specific force over the physics steps of the last IMU interval
         fx = fy = fz = 0.0
         v_prev, a_lp = list(nav.v), [0.0, 0.0, 0.0]
+        p_nav, v_nav = self._nav_solution()
         k_lp = dt_outer / (ACCEL_LP_TAU_S + dt_outer)
-        sp = guid.step(GuidanceInput(0.0, tuple(nav.p), tuple(nav.v), 1.0))
+        sp = guid.step(self._guidance_input(0.0, 1.0))
         rotor = [0.0] * self.n_rotors
         n_trans = len(guid.transitions)
         wall0 = time.perf_counter()
@@ -178,16 +263,36 @@ class Trial:
             while j < j_end:
                 t = j * dt_imu
                 # --- truth → sensors: the boundary ---
-                f_true, w_true = imu_truth()
-                s = imu.sample(t, f_true, w_true)
+                # An IMU integrates: its accelerometer sample is the mean specific force over the interval (the
+                # delta-velocity), so short contact impulses are not aliased away.
+                n_int = n_sub if j > 0 else 1
+                s = imu.sample(t, (f_int[0] / n_int, f_int[1] / n_int, f_int[2] / n_int), body_rates())
                 if j % m_compass == 0:
                     ahrs.update_heading(compass.sample(t, vehicle.true_yaw()).yaw)
                 # --- estimators: onboard signals only from here on ---
                 fb = s.f_b
                 ahrs.update_imu(t, s.omega_b, dt_imu)
                 fx, fy, fz = fx + fb[0], fy + fb[1], fz + fb[2]
+                if relnav is not None:
+                    att = ahrs.estimate()
+                    relnav.predict_imu(s, att)
+                    while fixes and fixes[0][0] <= t + 1e-9:
+                        relnav.update_vision(fixes.pop(0)[1])
                 if j % m_gps == 0 and j > 0:
-                    nav.update_gps(gps.sample(vehicle.state()))
+                    fix = gps.sample(vehicle.state())
+                    nav.update_gps(fix)
+                    if relnav is not None:
+                        relnav.update_gps(fix)
+                if cam is not None and j % m_cam == 0:
+                    # --- camera (truth → sensor) → vision stage (onboard) ---
+                    frame = cam.capture(vehicle.state(), self.pads, j // m_cam)
+                    out = self.vision.process(frame, att)
+                    self.vstats.update(out)
+                    if out.pose is not None:
+                        p = out.pose
+                        fixes.append((frame.t + sc.camera.latency_s, VisionFix(frame.t, p.R_pad_cam, p.p_pad_cam, p.cov)))
+                    if rec is not None:
+                        self._record_frame(frame, out)
                 if j % m_outer == 0:
                     f_mean = (fx / m_outer, fy / m_outer, fz / m_outer)
                     fx = fy = fz = 0.0
@@ -197,16 +302,17 @@ class Trial:
                     v_prev = list(vn)
                     ahrs.correct(f_mean, dt_outer, a_lp)
                     nav.predict(t, f_mean, ahrs.q_wb, dt_outer)
+                    p_nav, v_nav = self._nav_solution()
                     # --- guidance ---
                     if j % m_guid == 0:
-                        sp = guid.step(GuidanceInput(t, tuple(nav.p), tuple(nav.v), ctrl.thrust_ratio))
+                        sp = guid.step(self._guidance_input(t, ctrl.thrust_ratio))
                         if len(guid.transitions) > n_trans:
                             self._log_transitions(guid, n_trans)
                             n_trans = len(guid.transitions)
                             if guid.done:
                                 j_end = min(j_end, j + round(imu_hz))
                     # --- control: outer loops ---
-                    ctrl.update_outer(nav.p, nav.v, ahrs.q_wb, sp, dt_outer)
+                    ctrl.update_outer(p_nav, v_nav, ahrs.q_wb, sp, dt_outer)
                 # --- control: inner loops → vehicle ---
                 rotor = ctrl.update_inner(ahrs.q_wb, ahrs.omega_b, dt_imu)
                 set_rotors(rotor)
@@ -218,21 +324,77 @@ class Trial:
                         progress(t, sc.scenario.duration_s)
                     if rec is not None and trace.n - self._sent >= RECORD_CHUNK_ROWS:
                         self._send(trace)
+                f_int = [0.0, 0.0, 0.0]
                 for _ in range(n_sub):
                     step()
+                    ax, ay, az = specific_force()
+                    f_int[0] += ax
+                    f_int[1] += ay
+                    f_int[2] += az
                 j += 1
         finally:
             wall = time.perf_counter() - wall0
             self._log(trace, j * dt_imu, rotor)
             if rec is not None:
                 self._send(trace)  # whatever ended the loop (done, crash, Ctrl-C), the rows so far reach the file
-        summary = scorer.summary(guid, j * dt_imu, wall, trace)
+        summary = scorer.summary(guid, j * dt_imu, wall, trace, self.vstats if cam is not None else None)
         return TrialResult(summary, trace, guid)
 
     def _log(self, trace: Trace, t: float, rotor: list[float]) -> None:
         """One row of truth and estimates (truth for scoring and logging only)."""
         v = self.vehicle
-        trace.append([t, *v.truth_row(), *self.nav.p, *self.nav.v, *self.ahrs.q_wb, *rotor, *v.wind_row()], self.guidance.phase)
+        if self.relnav is not None and self.relnav.initialized:
+            est = self.relnav.estimate()
+            f = validity(est, self.validity_cfg)
+            rel = [*est.p_l, f.sigma_pos_m, est.nis_last, float(f.height_ok), float(f.covariance_ok), float(est.mode == "vision")]
+        else:
+            rel = _NO_REL
+        p_nav, v_nav = self._nav_solution()
+        trace.append([t, *v.truth_row(), *p_nav, *v_nav, *self.ahrs.q_wb, *rotor, *v.wind_row(), *rel],
+                     self.guidance.phase)
+
+    def _nav_solution(self) -> tuple[list[float], list[float]]:
+        """Position (m) and velocity (m/s) NED that control and guidance fly on.
+
+        The GPS/INS filter, or in a vision landing the pad-relative filter placed at the surveyed pad: near the pad
+        it is the better solution (after the hand-over it carries the vision fixes and its own GPS-drift estimate).
+        """
+        relnav = self.relnav
+        if relnav is not None and relnav.initialized:
+            est = relnav.estimate()
+            return est.p_w.tolist(), est.v_w.tolist()
+        return self.nav.p, self.nav.v
+
+    def _guidance_input(self, t: float, thrust_ratio: float) -> GuidanceInput | VisionGuidanceInput:
+        """The guidance step's input, from onboard estimates only."""
+        p_nav, v_nav = self._nav_solution()
+        p, v = tuple(p_nav), tuple(v_nav)
+        if not isinstance(self.guidance, VisionLandingGuidance):
+            return GuidanceInput(t, p, v, thrust_ratio)
+        relnav, st = self.relnav, self.vstats
+        p_l = None
+        valid = False
+        if relnav is not None and relnav.initialized:
+            est = relnav.estimate()
+            valid = validity(est, self.validity_cfg).valid
+            if est.mode == "vision":
+                p_l = tuple(est.p_l.tolist())
+        return VisionGuidanceInput(t, p, v, thrust_ratio, p_l, st.candidate_seen_t, st.target_seen_t, st.identified, valid)
+
+    def _record_frame(self, frame, out: VisionOutput) -> None:  # noqa: ANN001
+        """The camera view and what the vision stage made of it."""
+        labels = ["?"] * len(out.points_px)
+        tgt = out.tracking.target
+        if tgt is not None:
+            for k, i in enumerate(tgt.finder_idx):
+                if i >= 0:
+                    labels[int(i)] = tgt.pad.names[k]
+        st = self.vstats
+        text = (f"frame {out.index}: {'target identified' if st.identified else 'not identified'}; "
+                f"{len(out.tracking.tracks)} track(s); pose: {'yes' if out.pose is not None else 'no'}")
+        self.recorder.log_camera_frame(frame.t, out.index, image=frame.image,
+                                       points_px=out.points_px if frame.image is None else None,
+                                       labels=labels if frame.image is None else None, ident_text=text)
 
     def _send(self, trace: Trace) -> None:
         """Hand the trace rows not yet recorded to the recorder as columns (one call per signal group)."""

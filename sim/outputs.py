@@ -5,10 +5,11 @@ from pathlib import Path
 
 import numpy as np
 
+from scenarios.errors import ConfigError
 from scenarios.loader import load_pads
 from scenarios.model import Scenario
 from sim.plots import TrialTrace, write_plots
-from sim.recording import PadScene, TrialRecorder, recorder_for_run
+from sim.recording import PadScene, TrialRecorder, ViewerUnavailableError, recorder_for_run
 from vision.pad import PlacedPad
 
 
@@ -23,9 +24,22 @@ def pad_scene(pad: PlacedPad, is_target: bool) -> PadScene:
 
 
 def open_recorder(sc: Scenario, out: Path, *, rrd: bool, viewer: bool) -> TrialRecorder:
-    """The run's recorder (disabled with neither a file nor a viewer), with the static scene already logged."""
-    rec = recorder_for_run(out, rrd=rrd, viewer=viewer, recording_name=f"{sc.scenario.name} seed {sc.scenario.seed}")
-    rec.log_scene([pad_scene(p, t) for p, t in load_pads(sc)], None)
+    """The run's recorder (disabled with neither a file nor a viewer), with the static scene already logged.
+
+    Raises:
+        ConfigError: ``viewer`` was asked for but no Rerun viewer can start here (no display, or no ``rerun``
+            executable): the CLI prints the message and exits with status 2, as for any unusable option.
+    """
+    try:
+        rec = recorder_for_run(out, rrd=rrd, viewer=viewer,
+                               recording_name=f"{sc.scenario.name} seed {sc.scenario.seed}")
+    except ViewerUnavailableError as e:
+        raise ConfigError(str(e), field="--viewer") from None
+    try:
+        rec.log_scene([pad_scene(p, t) for p, t in load_pads(sc)], None)
+    except BaseException:
+        rec.close()  # a half-written scene still leaves a finalised, readable file
+        raise
     return rec
 
 

@@ -1,15 +1,18 @@
 """Rerun recording of one trial (issue 5): 3-D world, camera view, time series and a text log in one ``.rrd``.
 
-The closed loop calls a :class:`TrialRecorder` at the control rate (``log_vehicle``, ``log_scalars``,
-``log_rotors``), at the camera rate (``log_camera_frame``) and on state transitions (``log_event``).
-High-rate signals are buffered in preallocated numpy arrays and sent with ``rr.send_columns`` every
-``flush_every`` rows and in :meth:`TrialRecorder.close`, because one ``rr.log`` costs about 80 µs.
+The closed loop (``sim.loop.Trial``) hands its trace to a :class:`TrialRecorder` as columns
+(``log_vehicle_batch``, ``log_scalars_batch``, ``log_rotors_batch``) every ``RECORD_CHUNK_ROWS`` rows and in its
+``finally``, and its guidance transitions to ``log_event``; ``sim.outputs.open_recorder`` opens it with the
+scene. Loops without their own trace use the per-sample methods (``log_vehicle``, ``log_scalars``,
+``log_rotors``, ``log_camera_frame``), buffered in preallocated numpy arrays and sent with ``rr.send_columns``
+every ``flush_every`` rows and in :meth:`TrialRecorder.close`, because one ``rr.log`` costs about 80 µs.
 Camera frames and events are rare (≤ 10 Hz) and logged directly.
 
 Every entity path, archetype, timeline and rate is listed in ``docs/rerun.md``. Timelines: ``sim_time``
 (duration, s) on everything temporal, and ``camera_frame`` (sequence) on the camera view.
 
-Run ``python -m sim.recording --seconds 60`` to measure the logging overhead and the .rrd size.
+Run ``python -m sim.recording --seconds 60`` for the per-call costs on synthetic data; the overhead in the real
+loop is measured by ``sim.bench_recording.bench_recording``.
 """
 from __future__ import annotations
 
@@ -360,6 +363,8 @@ class TrialRecorder:
             flush_every = 200 if spawn_viewer else 2000
         if flush_every < 1:
             raise ConfigError(f"flush_every must be ≥ 1 row, got {flush_every}.", field="flush_every")
+        # Before anything is opened: a run asked for a viewer that cannot start leaves no stream and no file behind.
+        exe = check_viewer_available() if spawn_viewer else None
         self.path = Path(path) if path is not None else None
         self.enabled = self.path is not None or spawn_viewer
         self.flush_every = int(flush_every)
@@ -368,6 +373,10 @@ class TrialRecorder:
         self.trail_step_s = float(trail_step_s)
         self.trail_period_s = float(trail_period_s)
         self._closed = not self.enabled
+        #: Streaming to a live viewer: the growing trajectory rows are sent at every flush so the viewer shows them
+        #: as the trial flies; a file alone gets them all in close() (they are derived from the poses, which are
+        #: sent at every flush).
+        self._live = bool(spawn_viewer)
         #: Wall time spent in flush() so far (s): the bulk of the logging cost, for the trial's timing report.
         self.flush_seconds = 0.0
         self._veh = np.full((self.flush_every, _VEH_COLS), np.nan)
@@ -400,8 +409,7 @@ class TrialRecorder:
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             sinks.append(rr.FileSink(str(self.path)))
-        if spawn_viewer:
-            exe = check_viewer_available()
+        if exe is not None:
             try:
                 rr.spawn(connect=False, executable_path=exe, recording=self.rec)
             except Exception as e:  # the bindings raise RuntimeError subclasses we cannot name
@@ -555,7 +563,8 @@ class TrialRecorder:
         its own trace arrays and hands slices over; rows must come after everything already logged."""
         if self._closed:
             return
-        self.flush()  # keep time order with rows buffered by log_vehicle
+        t0 = time.perf_counter()
+        self._send_buffers()  # keep time order with rows buffered by log_vehicle
         t = np.asarray(t, dtype=float)
         n = len(t)
         if n == 0:
@@ -570,7 +579,6 @@ class TrialRecorder:
             b[:, _C_QE] = q_wb_est
         if P_pos is not None:
             b[:, _C_P] = np.reshape(P_pos, (n, 9))
-        t0 = time.perf_counter()
         self._flush_vehicle(b)
         self._send_pending()
         self.flush_seconds += time.perf_counter() - t0
@@ -579,9 +587,9 @@ class TrialRecorder:
         """Send whole series at once (no buffering): t (n,) s and, per key ``"group/name"``, values (n,)."""
         if self._closed:
             return
-        self.flush()
-        t = np.asarray(t, dtype=float)
         t0 = time.perf_counter()
+        self._send_buffers()  # keep time order with rows buffered by log_scalars
+        t = np.asarray(t, dtype=float)
         for key, v in values.items():
             v = np.asarray(v, dtype=float)
             if v.shape != t.shape:
@@ -594,10 +602,10 @@ class TrialRecorder:
         """Send rotor commands at once (no buffering): t (n,) s, cmd (n, n_rotors) normalised 0–1."""
         if self._closed:
             return
-        self.flush()
+        t0 = time.perf_counter()
+        self._send_buffers()  # keep time order with rows buffered by log_rotors
         t = np.asarray(t, dtype=float)
         cmd = np.asarray(cmd, dtype=float).reshape(len(t), -1)
-        t0 = time.perf_counter()
         self._send_rotors(t, cmd)
         self._send_pending()
         self.flush_seconds += time.perf_counter() - t0
@@ -724,6 +732,15 @@ class TrialRecorder:
         if self._closed:
             return
         t0 = time.perf_counter()
+        self._send_buffers()
+        self.rec.flush(timeout_sec=0.0)  # non-blocking: the batcher thread writes in the background
+        self.flush_seconds += time.perf_counter() - t0
+
+    def _send_buffers(self) -> None:
+        """Send what log_vehicle / log_scalars / log_rotors / log_camera_frame have buffered (no-op when empty).
+
+        The batch methods call this (not flush) to keep time order: a ``rec.flush`` costs ~2 ms even with
+        nothing to send, and Rerun's batcher thread writes sent chunks to the file on its own tick."""
         if self._n_veh:
             self._flush_vehicle(self._veh[: self._n_veh].copy())
             self._veh.fill(np.nan)
@@ -748,8 +765,6 @@ class TrialRecorder:
         if self._n_cam:
             self._flush_camera()
         self._send_pending()
-        self.rec.flush(timeout_sec=0.0)  # non-blocking: the batcher thread writes in the background
-        self.flush_seconds += time.perf_counter() - t0
 
     def _send_rotors(self, t: np.ndarray, cmd: np.ndarray) -> None:
         """Queue rotor commands (n, m) as the m lines of ``plots/rotors/cmd``."""
@@ -849,7 +864,8 @@ class TrialRecorder:
             )
         self._trail_points(TRAJ_TRUE, t, p_t)
         self._trail_points(TRAJ_EST, t[has_pe], p_e[has_pe])
-        self._trail_rows(t[-1])
+        if self._live:  # a file gets its trail rows in close(): one send per path instead of one per flush
+            self._trail_rows(t[-1])
 
         # Derived time series, computed once per flush, vectorised; one entity per vector, one line per axis.
         xyz = [_AXIS_COLORS[a] for a in "xyz"]
@@ -1044,6 +1060,38 @@ def read_scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
     """Times (s), shape (n,), and values, shape (n, k), of a scalar entity such as ``plots/pos_error/error``."""
     t, v = read_column(path, entity, "Scalars:scalars")
     return t, np.array(v, dtype=float).reshape(len(t), -1)
+
+
+def read_static(path: Path, entity: str, component: str) -> list:
+    """Values of one static component (one list per row; the last static row is what the viewer shows), e.g.
+    ``read_static(f, "world/pads/pad/markers", "Points3D:positions")[-1]``; [] if the entity has none."""
+    reader = _open_reader(path)
+    target = "/" + entity.lstrip("/")
+    vals: list = []
+    for ch in reader.stream().to_chunks():
+        if ch.entity_path != target or not ch.is_static:
+            continue
+        rb = ch.to_record_batch()
+        if component in rb.schema.names:
+            vals.extend(rb.column(component).to_pylist())
+    return vals
+
+
+def is_finalised(path: Path) -> bool:
+    """True if the .rrd was closed properly: it has its footer (manifest), so ``RrdReader(path).store()`` works.
+
+    A file cut off by a hard kill has no footer; ``read_back`` still reads what it holds."""
+    import warnings
+
+    from rerun.chunk import RrdReader
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # rerun warns "RRD file has no footer/manifest" and falls back
+            reader = RrdReader(Path(path))
+            return bool(reader.recordings()) and reader.store() is not None
+    except Exception:
+        return False
 
 
 def blueprint_views(path: Path) -> list[tuple[str, str]]:

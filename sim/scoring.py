@@ -19,6 +19,9 @@ from vehicle.frames import quat_to_dcm
 #: Summary fields that measure the machine, not the trial; determinism compares everything else.
 TIMING_FIELDS = ("wall_time_s", "realtime_factor")
 
+#: True-height bands (name, lower, upper in m) of the estimator's error report.
+HEIGHT_BANDS = ((">20 m", 20.0, math.inf), ("10-20 m", 10.0, 20.0), ("<10 m", -math.inf, 10.0))
+
 #: A touchdown with more tilt than this is a tip-over, scored as a crash.
 TIP_OVER_DEG = 45.0
 
@@ -51,6 +54,12 @@ class Summary:
     wall_time_s: float
     realtime_factor: float
     hold_error_max_m: float | None
+    first_detection_s: float | None = None
+    identified_s: float | None = None
+    identification_latency_frames: int | None = None
+    landing_time_from_detection_s: float | None = None
+    nav_error_rms_m: dict[str, float | None] | None = None
+    time_valid_s: float | None = None
     transitions: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
@@ -92,8 +101,24 @@ class Scorer:
                 return pad.name
         return None
 
-    def summary(self, guid: StateMachine, sim_time: float, wall: float, trace) -> Summary:  # noqa: ANN001
-        """Score the finished trial."""
+    def nav_errors(self, trace) -> tuple[dict[str, float | None], float]:  # noqa: ANN001
+        """Pad-relative estimator position error RMS (m) by true height band while in vision mode, and the time (s)
+        the validity flag held."""
+        target = next(p for p in self._pads if p.name == self.sc.target_pad.name)
+        p_l_true = (trace.p_true - target.p_w) @ target.R_w_l  # R_l_w (p − p_pad), row-wise
+        err = np.linalg.norm(trace.p_l_est - p_l_true, axis=1)
+        h = -p_l_true[:, 2]
+        vis = trace.vision_mode == 1.0
+        out: dict[str, float | None] = {}
+        for name, lo, hi in HEIGHT_BANDS:
+            m = vis & (h > lo) & (h <= hi)
+            out[name] = float(np.sqrt(np.mean(err[m] ** 2))) if m.any() else None
+        dt = float(np.median(np.diff(trace.t))) if trace.n > 1 else 0.0
+        valid = (trace.height_ok == 1.0) & (trace.cov_ok == 1.0)
+        return out, float(valid.sum()) * dt
+
+    def summary(self, guid: StateMachine, sim_time: float, wall: float, trace, vstats=None) -> Summary:  # noqa: ANN001
+        """Score the finished trial; ``vstats`` (`sim.loop.VisionStats`) adds the vision-landing fields."""
         sc = self.sc
         target = sc.target_pad
         td = self.touchdown
@@ -124,7 +149,17 @@ class Scorer:
             outcome = "aborted"
         else:
             outcome = "timeout"
+        vis: dict[str, Any] = {}
+        if vstats is not None and target is not None:
+            nav_rms, t_valid = self.nav_errors(trace)
+            vis = dict(
+                first_detection_s=vstats.first_detection_s, identified_s=vstats.identified_s,
+                identification_latency_frames=vstats.latency_frames, nav_error_rms_m=nav_rms, time_valid_s=t_valid,
+                landing_time_from_detection_s=(td.t - vstats.first_detection_s)
+                if td is not None and vstats.first_detection_s is not None else None,
+            )
         return Summary(
+            **vis,
             scenario=sc.scenario.name,
             seed=sc.scenario.seed,
             airframe=sc.scenario.airframe,

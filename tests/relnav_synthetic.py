@@ -318,6 +318,38 @@ def benchmark_filter_step(syn: SynthConfig | None = None, seed: int = 1) -> floa
     return (time.perf_counter() - t0) / len(steps) * 1e6
 
 
+def figures() -> None:
+    """Print the headline figures of the filter on the synthetic scenarios (seed 7), as in the tests."""
+    from dataclasses import replace
+
+    def rms_h(r: RunResult) -> float:
+        return math.sqrt(np.mean(np.sum(r.err[r.t >= 5, :2] ** 2, 1)))
+
+    def acc(r: RunResult) -> float:
+        return float(np.mean([a for _, a in r.accepted]))
+
+    syn = SynthConfig()
+    r = run_filter(generate(syn, 7), syn, every=10)
+    late = r.t >= 5
+    rms_v, rms_yaw = math.sqrt(np.mean(r.err[late, 2] ** 2)), math.sqrt(np.mean(r.err[late, 11] ** 2))
+    print(f"default scenario: RMS error horizontal {rms_h(r):.3f} m, vertical {rms_v:.3f} m, "
+          f"relative yaw {math.degrees(rms_yaw):.3f}°")
+    syn = replace(SynthConfig(), amp_xy=(8.0, 6.0), omega_xy=(0.6, 0.5))
+    st = generate(syn, 7)
+    a, b = run_filter(st, syn, every=10), run_filter(st, syn, RelNavConfig(compensate_latency=False), every=10)
+    print(f"50 ms latency, fast trajectory: compensated {rms_h(a):.3f} m, naive {rms_h(b):.3f} m RMS horizontal; "
+          f"fixes accepted {acc(a):.2f} vs {acc(b):.2f}")
+    syn = replace(syn, mahony=True)
+    st = generate(syn, 7)
+    th = np.array([s.x_true[9:11] for s in st])
+    r = run_filter(st, syn, every=10)
+    r2 = run_filter(st, syn, RelNavConfig(ahrs_tilt_extra_sigma=0.0, ahrs_yaw_extra_sigma=0.0), every=10)
+    print(f"Mahony AHRS, fast trajectory: AHRS tilt error up to {math.degrees(np.abs(th).max()):.1f}° (reports "
+          f"{math.degrees(st[-1].att.tilt_sigma):.2f}°); defaults: RMS {rms_h(r):.3f} m, accepted {acc(r):.2f}, resets "
+          f"{r.est[-1].resets}; trusting the AHRS σ: RMS {rms_h(r2):.3f} m, accepted {acc(r2):.2f}, resets "
+          f"{r2.est[-1].resets}")
+
+
 if __name__ == "__main__":
     import argparse
 
@@ -325,7 +357,11 @@ if __name__ == "__main__":
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--mahony", action="store_true", help="use the project's AHRS and the default filter config")
+    ap.add_argument("--figures", action="store_true", help="print the headline figures instead")
     a = ap.parse_args()
+    if a.figures:
+        figures()
+        raise SystemExit(0)
     syn = SynthConfig(duration_s=a.duration, mahony=a.mahony)
     cfg = RelNavConfig() if a.mahony else RelNavConfig(
         tilt_tau_s=syn.tilt_tau_s, ahrs_tilt_extra_sigma=0.0, ahrs_yaw_extra_sigma=0.0

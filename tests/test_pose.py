@@ -144,7 +144,8 @@ def test_covariance_is_calibrated(name: str) -> None:
     """NEES of N noisy solves at 10 m follows χ² with 6 dof: mean in the 99 % band, KS test not rejected at 1 %."""
     n = 250
     R, p = cam_pose(10.0, 2.0, -1.0, 3, 2, 20)
-    _, ne, _ = _trials(SOLVERS[name], R, p, n, seed=10, tilt_sigma=math.radians(0.2) if name == "gravity_aided" else None)
+    tilt_sigma = math.radians(0.2) if name == "gravity_aided" else None
+    _, ne, _ = _trials(SOLVERS[name], R, p, n, seed=10, tilt_sigma=tilt_sigma)
     half_band = 2.576 * math.sqrt(12.0 / n)
     assert abs(ne.mean() - 6.0) < half_band, ne.mean()
     assert stats.kstest(ne, stats.chi2(6).cdf).pvalue > 0.01

@@ -23,9 +23,11 @@ from sim.recording import (
     blueprint_views,
     covariance_ellipsoids,
     dcm_to_quat_xyzw_batch,
+    is_finalised,
     read_back,
     read_column,
     read_scalars,
+    read_static,
     recorder_for_run,
     replay,
 )
@@ -295,6 +297,45 @@ def test_real_sigint_to_a_running_trial(tmp_path: Path) -> None:
             proc.kill()
     assert proc.returncode != 0  # KeyboardInterrupt propagated after close()
     assert read_back(path).rows[("world/vehicle/true", "sim_time")] == 1500
+
+
+def test_hard_kill_leaves_a_readable_file_without_footer(tmp_path: Path) -> None:
+    path = tmp_path / "killed.rrd"
+    script = textwrap.dedent(
+        f"""
+        import time, numpy as np
+        from pathlib import Path
+        from sim.recording import TrialRecorder
+        rec = TrialRecorder(Path({str(path)!r}), recording_name="killed", flush_every=1000)
+        for i in range(1500):
+            rec.log_vehicle(i / 200.0, np.array([i, 0.0, -10.0]), np.array([1.0, 0, 0, 0]))
+        rec.flush()
+        rec.rec.flush(timeout_sec=10.0)  # wait until the rows are in the file
+        print("ready", flush=True)
+        while True:
+            time.sleep(0.05)
+        """
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=REPO, stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+        proc.kill()  # SIGKILL: no close(), no footer
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not is_finalised(path)
+    assert read_back(path).rows[("world/vehicle/true", "sim_time")] == 1500
+
+
+def test_closed_file_is_finalised(trial) -> None:
+    assert is_finalised(trial[0])
+
+
+def test_read_static_returns_the_pad_markers(trial) -> None:
+    pos = read_static(trial[0], "world/pads/led/markers", "Points3D:positions")[-1]
+    np.testing.assert_allclose(pos, MARKERS_W, atol=1e-6)  # stored as float32; metre-scale values
+    assert read_static(trial[0], "world/vehicle/true", "Transform3D:translation") == []  # temporal only
 
 
 def test_periodic_flush_reaches_the_file_before_close(tmp_path: Path) -> None:

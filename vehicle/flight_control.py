@@ -32,12 +32,14 @@ class Setpoint:
         p_w: position setpoint NED (m).
         v_w: velocity setpoint or feed-forward NED (m/s).
         yaw: heading setpoint (rad).
+        max_speed_xy: horizontal speed cap of this setpoint (m/s), below the controller's own limit; None: no cap.
     """
 
     mode: SetpointMode
     p_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
     v_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
     yaw: float = 0.0
+    max_speed_xy: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,6 +67,7 @@ class Limits:
     Attributes:
         v_xy: horizontal speed (m/s); v_up, v_down: vertical speeds (m/s); tilt: maximum tilt (rad);
         rate_rp, rate_yaw: body-rate limits (rad/s); a_z: vertical acceleration magnitude limit (m/s²);
+        a_xy: horizontal acceleration limit (m/s², PX4's MPC_ACC_HOR: smooth manoeuvres keep a pad in view);
         integ_a: velocity-integrator authority (m/s²); integ_alpha: rate-integrator authority (rad/s²).
     """
 
@@ -75,6 +78,7 @@ class Limits:
     rate_rp: float = math.radians(220.0)
     rate_yaw: float = math.radians(90.0)
     a_z: float = 6.0
+    a_xy: float = 3.0
     integ_a: float = 3.0
     integ_alpha: float = 20.0
 
@@ -130,8 +134,9 @@ class FlightController:
             vx = k.pos_xy * (sp.p_w[0] - p_w[0])
             vy = k.pos_xy * (sp.p_w[1] - p_w[1])
         vh = math.hypot(vx, vy)
-        if vh > lim.v_xy:
-            vx, vy = vx * lim.v_xy / vh, vy * lim.v_xy / vh
+        v_cap = lim.v_xy if sp.max_speed_xy is None else min(lim.v_xy, sp.max_speed_xy)
+        if vh > v_cap:
+            vx, vy = vx * v_cap / vh, vy * v_cap / vh
         vz = min(lim.v_down, max(-lim.v_up, vz))
         # Acceleration setpoint: a = Kv (v_sp − v) + ∫ Ki (v_sp − v)
         ev = (vx - v_w[0], vy - v_w[1], vz - v_w[2])
@@ -139,8 +144,8 @@ class FlightController:
         gains_i = (k.vel_xy_i, k.vel_xy_i, k.vel_z_i)
         a = [gains_p[i] * ev[i] + self._vi[i] for i in range(3)]
         a[2] = min(lim.a_z, max(-lim.a_z, a[2]))
-        # Tilt limit: |a_xy| ≤ (g − a_z) tan(tilt_max)
-        ah_max = (self.g - a[2]) * math.tan(lim.tilt)
+        # Tilt limit |a_xy| ≤ (g − a_z) tan(tilt_max), and the horizontal acceleration limit.
+        ah_max = min(lim.a_xy, (self.g - a[2]) * math.tan(lim.tilt))
         ah = math.hypot(a[0], a[1])
         sat_h = ah > ah_max
         if sat_h:

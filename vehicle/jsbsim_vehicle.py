@@ -100,6 +100,8 @@ class JsbsimVehicle:
         self._wind = [node(f"atmosphere/total-wind-{a}-fps") for a in ("north", "east", "down")]
         self._wow = [node(f"contact/unit[{i}]/WOW") for i in range(_count_contacts(fdm))]
         self._mass_kg = fdm["inertia/mass-slugs"] * SLUG
+        self._lbf_per_kg = LBF / self._mass_kg
+        self._imu_getters = [n.get_double_value for n in (*self._fb, *self._pqr)]
 
         lat0 = math.radians(home_lat_deg)
         s2 = math.sin(lat0) ** 2
@@ -166,8 +168,20 @@ class JsbsimVehicle:
 
         Specific force is the sum of all non-gravitational forces (rotors, drag, gear) over mass.
         """
-        k = LBF / self._mass_kg
-        return [n.get_double_value() * k for n in self._fb], [n.get_double_value() for n in self._pqr]
+        k = self._lbf_per_kg
+        fx, fy, fz, p, q, r = self._imu_getters
+        return [fx() * k, fy() * k, fz() * k], [p(), q(), r()]
+
+    def specific_force(self) -> tuple[float, float, float]:
+        """True specific force (m/s², body FRD) now; the IMU model averages it over its sample interval."""
+        k = self._lbf_per_kg
+        fx, fy, fz = self._imu_getters[:3]
+        return fx() * k, fy() * k, fz() * k
+
+    def body_rates(self) -> tuple[float, float, float]:
+        """True body rates p, q, r (rad/s) now."""
+        p, q, r = self._imu_getters[3:]
+        return p(), q(), r()
 
     def true_yaw(self) -> float:
         """True heading (rad); the fast path for the compass model."""

@@ -67,6 +67,14 @@ class KinematicVehicle:
         s = self.state()
         return s.f_b.tolist(), s.omega_b.tolist()
 
+    def specific_force(self) -> tuple[float, float, float]:
+        """Specific force (m/s², body)."""
+        return tuple(self.state().f_b.tolist())
+
+    def body_rates(self) -> tuple[float, float, float]:
+        """Body rates (rad/s)."""
+        return tuple(self.state().omega_b.tolist())
+
     def true_yaw(self) -> float:
         """True heading (rad)."""
         return quat_to_euler(self.state().q_wb)[2]

@@ -79,7 +79,7 @@ def bench_pose(quick: bool = False) -> list[BenchRow]:
                                                                          tilt=tilts[i]))(fn)
                   for s, fn in SOLVERS.items()}
     best = {k: math.inf for k in [*timers, *cov_timers]}
-    ratio = {k: math.inf for k in timers}
+    same_rep: dict[str, list[float]] = {k: [] for k in timers}
     for _ in range(reps):
         t_ippe = _time_per_call(ippe, idx)
         best["cv2.solvePnP IPPE (raw)"] = min(best["cv2.solvePnP IPPE (raw)"], t_ippe)
@@ -88,17 +88,21 @@ def bench_pose(quick: bool = False) -> list[BenchRow]:
                 continue
             t = _time_per_call(fn, idx)
             best[k] = min(best[k], t)
-            ratio[k] = min(ratio[k], t / t_ippe)  # same repeat: the ratio survives the machine's load swings
+            same_rep[k].append(t / t_ippe)
         for k, fn in cov_timers.items():
             best[k] = min(best[k], _time_per_call(fn, cov_frames))
     rows = [BenchRow(SECTION, f"{k} µs/solve", round(v, 1), "µs") for k, v in best.items()]
-    for k, r in ratio.items():
+    t_ref = best["cv2.solvePnP IPPE (raw)"]
+    for k in timers:
         if k.startswith("cv2"):
             continue
+        # Ratio of the best times (each the least-disturbed run), and the median of the same-repeat ratios.
+        r = best[k] / t_ref
         target = ok = None
         if k.startswith("modified_four_point (pose only)"):
             target, ok = "≤ 1.5", bool(r <= 1.5)
-        rows.append(BenchRow(SECTION, f"{k} / IPPE", round(r, 2), "×", target, ok))
+        rows.append(BenchRow(SECTION, f"{k} / IPPE (best / best)", round(r, 2), "×", target, ok))
+        rows.append(BenchRow(SECTION, f"{k} / IPPE (median same-repeat)", round(float(np.median(same_rep[k])), 2), "×"))
     return rows
 
 

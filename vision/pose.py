@@ -55,7 +55,9 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _k_inv(K: np.ndarray) -> np.ndarray:
     """Closed-form inverse of an upper-triangular intrinsic matrix (avoids ``np.linalg.inv``'s overhead)."""
     fx, s, cx, fy, cy = K[0, 0], K[0, 1], K[0, 2], K[1, 1], K[1, 2]
-    return np.array([[1.0 / fx, -s / (fx * fy), (s * cy - cx * fy) / (fx * fy)], [0.0, 1.0 / fy, -cy / fy], [0.0, 0.0, 1.0]])
+    return np.array(
+        [[1.0 / fx, -s / (fx * fy), (s * cy - cx * fy) / (fx * fy)], [0.0, 1.0 / fy, -cy / fy], [0.0, 0.0, 1.0]]
+    )
 
 
 class PoseInputError(ValueError):
@@ -143,26 +145,19 @@ def projection_jacobian(
     """
     d = pts_l - p_pad_cam  # (N,3) pad-frame vectors camera → marker
     xc = d @ R_pad_cam  # (N,3) camera frame
-    x, y, z = xc[:, 0], xc[:, 1], xc[:, 2]
-    fx, s, cx = K[0, 0], K[0, 1], K[0, 2]
-    fy, cy = K[1, 1], K[1, 2]
-    iz = 1.0 / z
-    uv = np.stack([(fx * x + s * y) * iz + cx, fy * y * iz + cy], axis=1)
+    (fx, s, cx), (_, fy, cy), _ = K.tolist()
+    iz = 1.0 / xc[:, 2]
+    xn, yn = xc[:, 0] * iz, xc[:, 1] * iz
+    uv = np.column_stack([fx * xn + s * yn + cx, fy * yn + cy])
     n = len(pts_l)
-    Jp = np.zeros((n, 2, 3))  # ∂(u,v)/∂x_c, paper Eq. 8 differentiated
-    Jp[:, 0, 0] = fx * iz
-    Jp[:, 0, 1] = s * iz
-    Jp[:, 0, 2] = -(fx * x + s * y) * iz * iz
-    Jp[:, 1, 1] = fy * iz
-    Jp[:, 1, 2] = -fy * y * iz * iz
-    # ∂x_c/∂δθ = R₀ᵀ [d]×, ∂x_c/∂δp = −R₀ᵀ
-    dx = np.zeros((n, 3, 3))
-    dx[:, 0, 1], dx[:, 0, 2] = -d[:, 2], d[:, 1]
-    dx[:, 1, 0], dx[:, 1, 2] = d[:, 2], -d[:, 0]
-    dx[:, 2, 0], dx[:, 2, 1] = -d[:, 1], d[:, 0]
-    Rt = R_pad_cam.T
-    JpR = Jp @ Rt  # (N,2,3)
-    J = np.concatenate([JpR @ dx, -JpR], axis=2)  # (N,2,6)
+    # ∂(u,v)/∂x_c (paper Eq. 8 differentiated) = (1/z) [[fx, s, −(fx x/z + s y/z)], [0, fy, −fy y/z]]
+    Jp = np.empty((n, 2, 3))
+    Jp[:, 0, 0], Jp[:, 0, 1], Jp[:, 0, 2] = fx, s, -(fx * xn + s * yn)
+    Jp[:, 1, 0], Jp[:, 1, 1], Jp[:, 1, 2] = 0.0, fy, -fy * yn
+    Jp *= iz[:, None, None]
+    # ∂x_c/∂δθ = R₀ᵀ [d]×, ∂x_c/∂δp = −R₀ᵀ; a row vector a times [d]× is a × d
+    JpR = Jp @ R_pad_cam.T  # (N,2,3)
+    J = np.concatenate([_cross(JpR, d[:, None, :]), -JpR], axis=2)  # (N,2,6)
     return uv, J.reshape(2 * n, 6)
 
 
@@ -172,7 +167,7 @@ def pose_error(R_true: np.ndarray, p_true: np.ndarray, R_est: np.ndarray, p_est:
 
 
 def nees(sol: PoseSolution, R_true: np.ndarray, p_true: np.ndarray) -> float:
-    """Normalised estimation error squared ``eᵀ C⁻¹ e`` of a solution against the truth (χ² with 6 dof if consistent)."""
+    """Normalised estimation error squared ``eᵀ C⁻¹ e`` against the truth (χ² with 6 dof when consistent)."""
     e = pose_error(R_true, p_true, sol.R_pad_cam, sol.p_pad_cam)
     return float(e @ np.linalg.solve(sol.cov, e))
 
@@ -221,7 +216,9 @@ def _check(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, n_min: int, who
         raise PoseInputError(f"{who}: K must be a 3×3 intrinsic matrix; got shape {K.shape}")
     zmax = float(np.abs(pts_l[:, 2]).max())
     if not zmax <= 1e-9:  # also catches NaN
-        raise PoseInputError(f"{who}: pad markers must lie on the pad surface (z = 0 in the pad frame); max |z| = {zmax}")
+        raise PoseInputError(
+            f"{who}: pad markers must lie on the pad surface (z = 0 in the pad frame); max |z| = {zmax}"
+        )
     if not math.isfinite(float(pts_px.sum())):
         raise PoseInputError(f"{who}: non-finite pixel coordinates in the input")
     return pts_px, pts_l
@@ -306,7 +303,10 @@ def _four_point_core(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tu
     t_ = np.sqrt(a_ + d_ + 2.0 * s_)
     p_, q_, r_ = (a_ + s_) / t_, b_ / t_, (d_ + s_) / t_
     det_ = p_ * r_ - q_ * q_
-    c1, c2 = (c1 * r_[:, None] - c2 * q_[:, None]) / det_[:, None], (c2 * p_[:, None] - c1 * q_[:, None]) / det_[:, None]
+    c1, c2 = (
+        (c1 * r_[:, None] - c2 * q_[:, None]) / det_[:, None],
+        (c2 * p_[:, None] - c1 * q_[:, None]) / det_[:, None],
+    )
     # Eq. 36–38a: R_cl' U = W with U = [b₁ b₂ n], W = [H̄b₁, H̄b₂, H̄b₁ × H̄b₂]; U is orthonormal so U⁻¹ = Uᵀ
     W = np.stack([c1, c2, _cross(c1, c2)], axis=2)
     U = np.stack([b1, b2, np.broadcast_to(_N, b1.shape)], axis=2)
@@ -327,7 +327,7 @@ _SKEW_MAP = np.array(
 
 
 def _dlt(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Paper Eq. 17–23 for one frame: normalised image points m (N, 3), l' points r (N, 3), and H̄_L (3, 3) up to scale."""
+    """Paper Eq. 17–23 for one frame: normalised image points m (N, 3), l' points r (N, 3), H̄_L (3, 3) up to scale."""
     n = len(pts_px)
     # Eq. 17: r̄ᵐ = K⁻¹ p̄ (OpenCV's undistortPoints without distortion is exactly K⁻¹)
     m = cv2.convertPointsToHomogeneous(cv2.undistortPoints(pts_px.reshape(n, 1, 2), K, None)).reshape(n, 3)
@@ -552,7 +552,8 @@ def homography_cv(
     whose plane normal is closest to the pad's +z. ``names`` and ``tilt`` are ignored.
     """
     pts_px, pts_l = _check(pts_px, pts_l, K, 4, "homography_cv")
-    return _cv_solution(lambda q: _homography_cv_pose(q, pts_l, K), pts_px, pts_l, K, sigma_px, with_cov, "homography_cv")
+    fn = lambda q: _homography_cv_pose(q, pts_l, K)  # noqa: E731
+    return _cv_solution(fn, pts_px, pts_l, K, sigma_px, with_cov, "homography_cv")
 
 
 def pnp_ippe(
@@ -637,6 +638,8 @@ def _gauss_newton(
             mu *= 10.0
             continue
         cost_n, info_n, grad_n, _ = cost_terms(Rn, pn)
+        if abs(cost_n - cost) <= 1e-12 * cost + 1e-20:
+            break  # converged: the step changes the cost by round-off only (keep the current point)
         if cost_n <= cost:
             converged = cost - cost_n <= 1e-12 * cost + 1e-20 or (
                 float(dx[:3] @ dx[:3]) < 1e-20 and float(dx[3:] @ dx[3:]) < 1e-20 * (1.0 + float(pn @ pn)))

@@ -432,12 +432,13 @@ def _markdown(rep: dict) -> str:
           "(h = 5.2 m) needs 30° of view behind nadir (θ ≈ 6.9° with this camera; θ = 15° would need the 1024 px "
           "axis along track, which shows the whole pad from t = 0.2 s). The paper's X-Plane camera and pad "
           "rendering are not fully specified (SPEC §2 reconstructs the layout); we keep the SPEC camera.",
-          "- *Identification latency.* A code is judged after one complete period between two equal edges: at most "
-          "two periods (X 5, Y 10, Z 20 frames per period) after the first detection, depending on the blink "
-          "phase there. The paper's 11 / 21 / 40 images are two periods plus one for each marker, i.e. its first "
-          "detection fell just after an edge of each signal; with our first detection at a different time (and the "
-          "pad clock at phase 0) the phases differ, hence fewer images. The raster and geometric runs differ by a "
-          "frame where a blinking LED's partial exposure is classified differently.", ""]
+          "- *Identification latency.* A code is judged after one complete period between two equal edges (rising or "
+          "trailing, whichever comes first), so up to two periods (X 5, Y 10, Z 20 frames per period) after the first "
+          "detection, depending on the blink phase there. The paper's 11 / 21 / 40 images are about two periods of "
+          "each code, i.e. its first detection fell just after an edge of each signal (or it used one edge type "
+          "only); with our first detection at another time (and the pad clock at phase 0) the phases differ, hence "
+          "fewer images. The raster and geometric runs can differ by a frame where a blinking LED's partial "
+          "exposure is classified differently.", ""]
     L += ["## 2. Pose along the trajectories (attitude [0°, 2°, 0°])", "",
           "Attitude error: angle of R_trueᵀ R_est of the body w.r.t. the pad (deg); position error ‖p_est − p_true‖ "
           f"(m); max / RMS over the frames where the pad is detected. 'low' = descent below {LOW_HEIGHT_M:g} m (the "
@@ -482,7 +483,17 @@ def _markdown(rep: dict) -> str:
                 f" ({r_['n_failed']} fail)" if r_["n_failed"] else ""))
         L.append(f"| {rr['height_m']:g} | {math.degrees(sd[0]):.3f} | {math.degrees(sd[2]):.3f} | {sd[3]:.3f} | "
                  f"{sd[5]:.3f} | " + " | ".join(cells) + " |")
-    L += ["", "`refine_lm` per component [θx, θy, θz, px, py, pz]:", ""]
+    L += ["", "RMS errors: attitude ‖δθ‖ (°) / position ‖δp‖ (m), and the CRLB's √trace of each block:", "",
+          "| range (m) | CRLB | " + " | ".join(SOLVERS) + " |", "|---|---|" + "---|" * len(SOLVERS)]
+    for rr in rep["ranges"]:
+        sd = np.array(rr["crlb_sd"])
+        cells = []
+        for s_ in SOLVERS:
+            rms = np.array(rr["solvers"][s_]["rms"])
+            cells.append(f"{math.degrees(float(np.linalg.norm(rms[:3]))):.3f} / {float(np.linalg.norm(rms[3:])):.3f}")
+        L.append(f"| {rr['height_m']:g} | {math.degrees(float(np.linalg.norm(sd[:3]))):.3f} / "
+                 f"{float(np.linalg.norm(sd[3:])):.3f} | " + " | ".join(cells) + " |")
+    L += ["", "`refine_lm` efficiency per component [θx, θy, θz, px, py, pz]:", ""]
     for rr in rep["ranges"]:
         e = rr["solvers"]["refine_lm"]["efficiency"]
         L.append(f"- {rr['height_m']:g} m: " + ", ".join(f"{v:.3f}" for v in e))
@@ -503,6 +514,7 @@ def _markdown(rep: dict) -> str:
     cmp_ = "; ".join(f"{vz:g} m/s: {fp[vz]['max_att_deg']:.1f}° / {fp[vz]['max_pos_m']:.1f} m against "
                      f"{PAPER_APPROACH_MAX[vz][0]:g}° / {PAPER_APPROACH_MAX[vz][1]:g} m" for vz in fp
                      if vz in PAPER_APPROACH_MAX)
+    pz_over = ", ".join(f"{h:g} m: {v:.2f}" for h, v in tg_["refine_lm_pz_eff"].items() if v > 1.1)
     L += ["## 5. Where and why our numbers differ from the paper's", "",
           f"- **Approach-phase maxima of the paper's solver** ({cmp_}). A maximum over the ~20–80 noisy frames of one "
           "realisation is a wide statistic (see the seed study above), so agreement within that spread is what a "
@@ -511,16 +523,26 @@ def _markdown(rep: dict) -> str:
           f"- **Tilt and position are one error.** At long range the pad's image hardly changes when the camera swings "
           "on a sphere about the pad (a tilt δθ together with a shift δθ × p), so the lateral position error is "
           f"≈ range × tilt error: the CRLB of the tilt over the pad centre is {tg_['crlb_tilt_deg_30m']:.1f}° at 30 m. "
-          "The AHRS tilt (0.2°) removes that valley: `gravity_aided` is an order of magnitude better than vision "
-          "alone there. Its remaining error is range × AHRS tilt error (≈ 36 m × 0.2° × √2 ≈ 0.18 m RMS at the "
-          "start of the detected approach), so the maximum over ~40 frames with independent tilt errors each frame "
-          "sits near 0.3 m: the 0.3 m target is met or missed by the noise draw (seed study).",
-          f"- **pz efficiency above 1 at 30 and 50 m.** The CRLB bounds *unbiased* estimators to first order. A camera "
-          "that swings by the tilt error ε on the sphere of radius r has height r·cos|ε| ≈ r(1 − |ε|²/2): a bias and "
-          f"a spread of order r·σ_θ² (≈ {tg_['curvature_pz_30m']:.3f} m at 30 m, {tg_['curvature_pz_50m']:.2f} m at "
-          f"50 m, against CRLB σ_pz of {tg_['crlb_pz_30m']:.3f} m and {tg_['crlb_pz_50m']:.3f} m). No estimator "
-          "reaches the linear bound there (and the first-order covariance, hence the NEES, is off too); the "
-          "other five components of `refine_lm` stay at ≈ 1.",
+          "The AHRS tilt removes that valley: `gravity_aided` is an order of magnitude better than vision alone "
+          f"({tg_['gravity_aided_approach_max_pos_m']:.2f} m against {tg_['refine_lm_approach_max_pos_m']:.2f} m for "
+          "`refine_lm`). What remains is the AHRS tilt error times the slant range (0.2° per axis at 30–37 m: "
+          "≈ 0.16 m RMS) plus the vision yaw error times the horizontal distance (≈ 0.06 m at 21 m): ≈ 0.18 m RMS "
+          "per frame, and the maximum over the ~42 approach frames, with a fresh tilt error in each, is ≈ 0.35 m. "
+          + (f"The seed study gives {_q(sd_['gravity_max_pos_m'])} m, ≤ 0.3 m in "
+             f"{100 * sd_['gravity_ok_fraction']:.0f} % of seeds. " if sd_ else "")
+          + "A single-frame solve meets 0.3 m reliably only with roughly ≤ 0.15° per axis, or once the tilt error is "
+          "correlated over frames and filtered (the estimator's job, not this solver's).",
+          f"- **pz efficiency above 1.1 ({pz_over or 'none'}).** "
+          "The CRLB bounds *unbiased* estimators to first order. A camera that swings by the tilt error ε on the "
+          "sphere of radius r has height r·cos|ε| ≈ r(1 − |ε|²/2): a bias and a spread of order r·σ_θ² (≈ "
+          f"{tg_['curvature_pz_30m']:.3f} m at 30 m, {tg_['curvature_pz_50m']:.2f} m at 50 m, against CRLB σ_pz of "
+          f"{tg_['crlb_pz_30m']:.3f} m and {tg_['crlb_pz_50m']:.3f} m). No estimator reaches the linear bound there, "
+          "and the first-order covariance (hence the NEES) is off too; the other five components of `refine_lm` stay "
+          f"at ≈ 1 at every range. At 20 m the term is {tg_['curvature_pz_20m'] / tg_['crlb_pz_20m'] * 100:.0f} % of "
+          "σ_pz, which with the ~3 % sampling error of a 500-frame RMS puts pz at the 1.1 line.",
+          "- **Centimetre level before the track is lost.** Below 6 m the paper's solver has "
+          f"{tg_['four_point_low_rms_pos_m'] * 100:.1f} cm RMS position error (Trajectory 0 m/s), `refine_lm` "
+          f"{tg_['refine_lm_low_rms_pos_m'] * 100:.1f} cm: the paper's 'centimetre level'.",
           "- **Detection window.** The paper estimates the pose from 6 s to 23 s; the closed-form view limits with "
           "θ = +2° are 5.76 s (far corners in view) and h = 4.3 m (22.85 s, C and G leave), and ours match them "
           "to the frame. With 1–3 m/s approaches the vehicle is higher, so the pad is in view earlier.",
@@ -529,7 +551,9 @@ def _markdown(rep: dict) -> str:
           "ill-conditioned when the camera is over the pad (t ∥ n, the two decompositions merge). The homography "
           "for `homography_cv` comes from our normalised DLT (`cv2.findHomography` stops at ~1e-8 relative "
           "accuracy) and is decomposed in a rotated plane frame, because OpenCV's formulas take square roots of "
-          "minors that are exactly zero for n = e_z. Their failures, if any, are counted in the tables.", ""]
+          "minors that are exactly zero for n = e_z. Their mean NEES is far above 6 because near nadir neither "
+          "solver is a smooth function of the pixels (IPPE picks one of two branches, the decomposition sits near a "
+          "singularity), so a first-order covariance does not describe them. Failures, if any, are counted.", ""]
     return "\n".join(L)
 
 
@@ -559,7 +583,8 @@ def _plots(rep: dict, series: list[dict], out: Path) -> list[str]:
     for mode, r in rep["recognition"].items():
         t = np.arange(r["n_frames"]) / FRAME_RATE_HZ
         ax[0].step(t, r["n_points"], where="mid", label=f"{mode}: points")
-        ax[1].step(t, np.array(r["detected"]) + (0.05 if mode == "raster" else 0), where="mid", label=f"{mode}: detected")
+        ax[1].step(t, np.array(r["detected"]) + (0.05 if mode == "raster" else 0), where="mid",
+                   label=f"{mode}: detected")
         ax[1].step(t, np.array(r["identified"]) * 0.9, where="mid", label=f"{mode}: recognised")
     for k, v in PAPER_TIMELINE.items():
         if k.endswith("_s"):
@@ -748,6 +773,9 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
         "refine_lm_max_eff_no_pz": eff5,
         "refine_lm_eff_ok": bool(all(v <= 1.1 for v in eff.values())),
         "refine_lm_eff_no_pz_ok": bool(all(v <= 1.1 for v in eff5.values())),
+        "refine_lm_pz_eff": {h: r["solvers"]["refine_lm"]["efficiency"][5] for h, r in by_h.items()},
+        "four_point_low_rms_pos_m": tr0["stats"]["modified_four_point"]["low"]["rms_pos_m"],
+        "refine_lm_low_rms_pos_m": tr0["stats"]["refine_lm"]["low"]["rms_pos_m"],
         "gravity_aided_approach_max_pos_m": ga,
         "gravity_aided_ok": bool(ga <= 0.3),
         "refine_lm_approach_max_pos_m": tr0["stats"]["refine_lm"]["approach"]["max_pos_m"],
@@ -756,6 +784,8 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
         "crlb_pz_30m": crlb_at(30.0, 5),
         "crlb_pz_50m": crlb_at(50.0, 5),
         # r·σ_θ² with σ_θ² the mean of the two horizontal tilt bounds (the curvature term of §5 in report.md)
+        "crlb_pz_20m": crlb_at(20.0, 5),
+        "curvature_pz_20m": 20.0 * crlb_at(20.0, 0) ** 2,
         "curvature_pz_30m": 30.0 * crlb_at(30.0, 0) ** 2,
         "curvature_pz_50m": 50.0 * crlb_at(50.0, 0) ** 2,
     }

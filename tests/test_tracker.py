@@ -1,0 +1,47 @@
+"""Tracking and identifying the target among look-alike pads, on frames from the real geometric camera."""
+import numpy as np
+
+from vehicle.frames import euler_to_quat
+from vehicle.state import VehicleState
+from vision.camera import CameraModel, GeometricCamera
+from vision.pad import PlacedPad, decoy_pad_path, load_default_pad, load_pad
+from vision.tracker import PadTracker
+
+
+def _state(t, p):
+    q = euler_to_quat(0.0, 0.0, 0.0)
+    return VehicleState(t, np.asarray(p, float), np.zeros(3), q, np.zeros(3), np.array([0, 0, -9.81]), False)
+
+
+def test_target_identified_and_decoy_rejected_with_both_in_view():
+    target, decoy = load_default_pad(10.0), load_pad(decoy_pad_path(), 10.0)
+    pads = [PlacedPad("target", target, np.array([0.0, 0.0, 0.0])), PlacedPad("decoy", decoy, np.array([0.0, 12.0, 0.0]))]
+    cam_model = CameraModel.from_fov(1024, 768, 90.0)
+    cam = GeometricCamera(cam_model, np.random.default_rng(4), sigma_px=0.5)
+    tracker = PadTracker(target, 10.0, 0.5)
+    out = None
+    for k in range(80):  # 8 s hovering 30 m above the point between the pads: both always in view
+        frame = cam.capture(_state(cam_model.frame_time(k), (0.0, 6.0, -30.0)), pads, k)
+        out = tracker.update(cam_model.undistort_px(frame.points_px), k)
+    assert len(out.tracks) == 2
+    assert out.target_identified and out.target is not None
+    # The identified track is the real target: its centre marker projects where the target's D does.
+    R_w_c, p_w_c = cam_model.camera_pose(_state(0.0, (0.0, 6.0, -30.0)))
+    d_px = cam_model.project(cam_model.world_to_camera(R_w_c, p_w_c, np.zeros((1, 3))))[0]
+    assert np.hypot(*(out.target.center_px - d_px)) < 3.0  # within 6 σ of the pixel noise
+    decoy_track = next(s for s in out.tracks if not s.identified)
+    assert decoy_track.rejected
+    assert out.latency_frames is not None and out.latency_frames <= 45  # Z: 2 periods of 0.5 Hz at 10 fps + 1 frame
+
+
+def test_decoy_alone_never_becomes_the_target():
+    target, decoy = load_default_pad(10.0), load_pad(decoy_pad_path(), 10.0)
+    pads = [PlacedPad("decoy", decoy, np.array([0.0, 0.0, 0.0]))]
+    cam_model = CameraModel.from_fov(1024, 768, 90.0)
+    cam = GeometricCamera(cam_model, np.random.default_rng(5), sigma_px=0.5)
+    tracker = PadTracker(target, 10.0, 0.5)
+    for k in range(100):
+        frame = cam.capture(_state(cam_model.frame_time(k), (0.0, 0.0, -25.0)), pads, k)
+        out = tracker.update(cam_model.undistort_px(frame.points_px), k)
+        assert not out.target_identified
+    assert out.any_detected and out.tracks[0].rejected
