@@ -87,7 +87,7 @@ class GuidanceConfig:
     descent_max_pct: float = param(60.0, lo=1.0, hi=100.0, unit="%", doc="descent speed cap (ArUco Alg. 2: 60 %)")
     descent_pct_per_m: float = param(2.0, lo=0.1, hi=20.0, unit="%/m", doc="descent speed per metre of height (Alg. 2: 2 %)")
     slow_below_m: float = param(6.0, lo=0.5, hi=50.0, unit="m", doc="below this height descend at v3 (Alg. 2: 6 m)")
-    v3_pct: float = param(15.0, lo=1.0, hi=100.0, unit="%", doc="slow descent speed (ArUco Table 2 has v3 = 10 % of its stick)")
+    v3_pct: float = param(20.0, lo=1.0, hi=100.0, unit="%", doc="slow descent speed (ArUco Table 2 has v3 = 10 % of its stick)")
     final_height_m: float = param(4.5, lo=0.2, hi=50.0, unit="m", doc="below it the pad leaves the field of view: final phase")
     final_timeout_s: float = param(15.0, lo=1.0, hi=120.0, unit="s", doc="longest final phase on the filter's prediction")
     abort_action: Literal["hold", "gps-land"] = param("hold", doc="on abort: climb and hold, or land on GPS")

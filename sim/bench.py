@@ -97,6 +97,9 @@ def run_all(quick: bool = False) -> list[BenchRow]:
         bench_pose = None
     if bench_pose is not None:
         rows += [BenchRow(**asdict(r)) for r in bench_pose(quick=quick)]
+    from sim.bench_recording import bench_recording
+
+    rows += bench_recording(quick=quick)
     return rows
 
 

@@ -58,6 +58,16 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run; figures are noisier)")
     b.add_argument("--profile", action="store_true", help="print a cProfile breakdown of one gps-landing trial")
 
+    c = sub.add_parser("campaign", help="many seeded trials of several scenarios, with landing statistics",
+                       description="Run N seeded trials of each scenario in worker processes and print success rate, "
+                       "touchdown error (mean, p95, max), landing time, wrong-pad landings and estimator accuracy.")
+    c.add_argument("scenarios", nargs="*", metavar="SCENARIO", default=["led-landing-wind", "gps-landing"],
+                   help="scenario names or TOML paths (default: led-landing-wind gps-landing)")
+    c.add_argument("--trials", type=_pos_int, default=100, help="trials per scenario (default 100)")
+    c.add_argument("--seed0", type=_nonneg_int, default=1000, help="first seed (default 1000)")
+    c.add_argument("--workers", type=_pos_int, help="worker processes (default: one per core)")
+    c.add_argument("--json", type=Path, metavar="PATH", help="also write the statistics as JSON to PATH")
+
     rp = sub.add_parser("reproduce", help="reproduce a paper's study (led-paper)",
                         description="Reproduce the LED paper's simulation study in kinematic mode and write a report.")
     rp.add_argument("study", choices=["led-paper"], help="the study")
@@ -98,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
             "tune": _cmd_tune,
             "bench": _cmd_bench,
             "reproduce": _cmd_reproduce,
+            "campaign": _cmd_campaign,
             "replay": _cmd_replay,
         }[args.command](args)
     except ConfigError as e:
@@ -210,11 +221,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         raise ConfigError(f"--rate must be from 50 to 2000 Hz, got {args.rate}.", field="--rate")
     d = design_gains(args.airframe, args.rate)
     t = Table(title=f"{args.airframe}: loop-shaping design at {args.rate:g} Hz (targets GM ≥ 6 dB, PM ≥ 45°)")
-    for col in ("loop", "Kp", "Ki", "ω_c rad/s", "GM dB", "PM °", "rise s", "overshoot %", "settle s"):
+    for col in ("loop", "Kp", "Ki", "Kd", "ω_c rad/s", "GM dB", "PM °", "rise s", "overshoot %", "settle s"):
         t.add_column(col, justify="right" if col != "loop" else "left")
     for lp in d.loops:
         ok = lp.gain_margin_db >= 6 and lp.phase_margin_deg >= 45
-        t.add_row(lp.name, f"{lp.kp:.3f}", f"{lp.ki:.3f}", f"{lp.crossover:.2f}", f"{lp.gain_margin_db:.1f}",
+        t.add_row(lp.name, f"{lp.kp:.3f}", f"{lp.ki:.3f}", f"{lp.kd:.3f}", f"{lp.crossover:.2f}", f"{lp.gain_margin_db:.1f}",
                   f"{'' if ok else '[red]'}{lp.phase_margin_deg:.1f}", f"{lp.rise_time_s:.2f}", f"{lp.overshoot_pct:.1f}",
                   f"{lp.settling_time_s:.2f}")
     Console(width=max(140, Console().width)).print(t)
@@ -231,6 +242,41 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         args.json.write_text(json.dumps(rows_to_json(rows), indent=2) + "\n")
     if args.profile:
         print(profile_core())
+    return EXIT_OK
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import Progress
+    from rich.table import Table
+
+    from sim.campaign import run_campaign, stats, to_json
+
+    console = Console(stderr=True)
+    with Progress(console=console, transient=True, disable=not console.is_terminal) as prog:
+        task = prog.add_task("trials", total=len(args.scenarios) * args.trials)
+        recs = run_campaign(args.scenarios, args.trials, args.seed0, args.workers,
+                            progress=lambda done, total: prog.update(task, completed=done))
+    st = [stats(name, r) for name, r in recs.items()]
+    t = Table(title=f"campaign: {args.trials} trials per scenario, seeds {args.seed0}…{args.seed0 + args.trials - 1}")
+    for col in ("scenario", "landed on target", "wrong pad", "error mean / p95 / max (m)", "landing time mean / max (s)",
+                "from detection mean / max (s)", "nav RMS >20 / 10-20 / <10 m (m)", "NEES in band"):
+        t.add_column(col)
+    f = lambda v, nd=3: "—" if v is None else f"{v:.{nd}f}"  # noqa: E731
+    for s in st:
+        nav = s.nav_rms_m
+        t.add_row(s.scenario, f"{s.landed_on_target}/{s.trials} ({s.success_rate:.0%})", str(s.wrong_pad),
+                  f"{f(s.error_mean_m)} / {f(s.error_p95_m)} / {f(s.error_max_m)}",
+                  f"{f(s.landing_time_mean_s, 1)} / {f(s.landing_time_max_s, 1)}",
+                  f"{f(s.landing_time_from_detection_mean_s, 1)} / {f(s.landing_time_from_detection_max_s, 1)}",
+                  " / ".join(f(nav.get(k)) for k in (">20 m", "10-20 m", "<10 m")) if nav else "—",
+                  "—" if s.nees_fraction_in_band is None else f"{s.nees_fraction_in_band:.0%}")
+    Console(width=max(160, Console().width)).print(t)
+    if len(st) >= 2 and st[0].error_mean_m > 0:
+        print(f"mean touchdown error ratio {st[-1].scenario} / {st[0].scenario}: {st[-1].error_mean_m / st[0].error_mean_m:.1f}×")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps([to_json(s) for s in st], indent=2) + "\n")
     return EXIT_OK
 
 

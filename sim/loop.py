@@ -57,11 +57,12 @@ class Trace:
     """Columns sampled at the log rate (SI units), stored as one preallocated row-major array so that a log row is a
     single numpy assignment. Column views: t, p_true, v_true, q_true, p_est, v_est, q_est (world, GPS/INS),
     rotor_cmd, wind, and for vision landings p_l_est (pad-relative estimate), sigma_pos, nis, height_ok, cov_ok,
-    vision_mode (NaN where unused)."""
+    vision_mode and nees_pos (the position NEES against the truth, in vision mode only; NaN where unused)."""
 
     def __init__(self, rows: int, n_rotors: int) -> None:
         widths = {"t": 1, "p_true": 3, "v_true": 3, "q_true": 4, "p_est": 3, "v_est": 3, "q_est": 4, "rotor_cmd": n_rotors,
-                  "wind": 3, "p_l_est": 3, "sigma_pos": 1, "nis": 1, "height_ok": 1, "cov_ok": 1, "vision_mode": 1}
+                  "wind": 3, "p_l_est": 3, "sigma_pos": 1, "nis": 1, "height_ok": 1, "cov_ok": 1, "vision_mode": 1,
+                  "nees_pos": 1}
         self._slices: dict[str, slice | int] = {}
         c = 0
         for name, w in widths.items():
@@ -96,7 +97,7 @@ class TrialResult:
 
 ProgressFn = Callable[[float, float], None]
 
-_NO_REL = [math.nan] * 8
+_NO_REL = [math.nan] * 9
 
 
 class VisionStats:
@@ -123,9 +124,8 @@ class VisionStats:
             self.candidate_seen_t = t
         if tr.target_identified and not self.identified:
             self.identified, self.identified_s, self.latency_frames = True, t, tr.latency_frames
-        if tr.target is not None:
+        if out.pose is not None:  # the identified target, seen whole or tracked in a partial view
             self.target_seen_t = t
-        if out.pose is not None:
             self.poses += 1
 
 #: Time constant of the low-pass on the navigation filter's acceleration that the AHRS subtracts (s).
@@ -334,9 +334,12 @@ class Trial:
                 j += 1
         finally:
             wall = time.perf_counter() - wall0
-            self._log(trace, j * dt_imu, rotor)
-            if rec is not None:
-                self._send(trace)  # whatever ended the loop (done, crash, Ctrl-C), the rows so far reach the file
+            try:
+                if trace.n == 0 or trace.t[-1] < (j - 0.5) * dt_imu:  # not when this tick's row is already logged
+                    self._log(trace, j * dt_imu, rotor)
+            finally:
+                if rec is not None:
+                    self._send(trace)  # whatever ended the loop (done, crash, Ctrl-C), the rows so far reach the file
         summary = scorer.summary(guid, j * dt_imu, wall, trace, self.vstats if cam is not None else None)
         return TrialResult(summary, trace, guid)
 
@@ -346,7 +349,12 @@ class Trial:
         if self.relnav is not None and self.relnav.initialized:
             est = self.relnav.estimate()
             f = validity(est, self.validity_cfg)
-            rel = [*est.p_l, f.sigma_pos_m, est.nis_last, float(f.height_ok), float(f.covariance_ok), float(est.mode == "vision")]
+            vis = est.mode == "vision"
+            # Truth for scoring only: the pad-relative position error and its NEES εᵀ P⁻¹ ε (3 dof).
+            p_l_true = self.target_pad.R_w_l.T @ (np.array(v.truth_row()[:3]) - self.target_pad.p_w)
+            e = est.p_l - p_l_true
+            nees = float(e @ np.linalg.solve(est.P_pos, e)) if vis else math.nan
+            rel = [*est.p_l, f.sigma_pos_m, est.nis_last, float(f.height_ok), float(f.covariance_ok), float(vis), nees]
         else:
             rel = _NO_REL
         p_nav, v_nav = self._nav_solution()
@@ -390,8 +398,8 @@ class Trial:
                 if i >= 0:
                     labels[int(i)] = tgt.pad.names[k]
         st = self.vstats
-        text = (f"frame {out.index}: {'target identified' if st.identified else 'not identified'}; "
-                f"{len(out.tracking.tracks)} track(s); pose: {'yes' if out.pose is not None else 'no'}")
+        text = (f"{'target identified' if st.identified else 'not identified'}; {len(out.tracking.tracks)} track(s); "
+                f"pose: {'yes' if out.pose is not None else 'no'}")
         self.recorder.log_camera_frame(frame.t, out.index, image=frame.image,
                                        points_px=out.points_px if frame.image is None else None,
                                        labels=labels if frame.image is None else None, ident_text=text)
@@ -408,6 +416,10 @@ class Trial:
         rec.log_scalars_batch(t, {"wind/north": w[:, 0], "wind/east": w[:, 1], "wind/down": w[:, 2],
                                   "guidance/phase": np.array([PHASE_INDEX[p] for p in trace.phase[a:b]], float)})
         rec.log_rotors_batch(t, trace.rotor_cmd[a:b])
+        if self.relnav is not None:
+            rec.log_scalars_batch(t, {"filter/nis": trace.nis[a:b], "filter/nees": trace.nees_pos[a:b],
+                                      "filter/sigma_pos": trace.sigma_pos[a:b], "flags/height_ok": trace.height_ok[a:b],
+                                      "flags/covariance_ok": trace.cov_ok[a:b], "flags/vision_mode": trace.vision_mode[a:b]})
         self._sent = b
 
     def _log_transitions(self, guid: StateMachine, start: int) -> None:

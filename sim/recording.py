@@ -494,7 +494,7 @@ class TrialRecorder:
         cols[active & ~lit] = _ACTIVE_OFF
         return cols
 
-    # ------------------------------------------------------------------ buffered, control rate
+    # ------------------------------------------------------------------ buffered, log rate
     def log_vehicle(
         self,
         t: float,
@@ -634,7 +634,7 @@ class TrialRecorder:
         Args:
             image: raster frame (H, W) or (H, W, 3) uint8; JPEG-compressed unless ``jpeg_quality`` is None.
             points_px: detected (or, in geometric mode, simulated) marker image points (M, 2) px.
-            labels: marker name per point, or None/"" while it is not identified; length M.
+            labels: marker name per point, or None / "" / "?" while it is not identified; length M.
             marker_states: pad name → lit flags (N,) bool of its markers at this frame; pads with a
                 ``lit_fn`` and no entry here are evaluated with it.
             ident_text: identification state as Markdown (e.g. which active markers are identified).
@@ -650,7 +650,8 @@ class TrialRecorder:
                 self._ident_last = ident_text
         if points_px is not None:
             pts = np.array(points_px, dtype=float).reshape(-1, 2)
-            names = [(s or "") for s in labels] if labels is not None else [""] * len(pts)
+            # None, "" and "?" all mean "not identified" (the loop labels unidentified points "?").
+            names = [("" if s in (None, "", "?") else s) for s in labels] if labels is not None else [""] * len(pts)
             if len(names) != len(pts):
                 raise ValueError(f"log_camera_frame: {len(pts)} points but {len(names)} labels; give one per point.")
             self._cam.append((float(t), int(index), pts, names))
@@ -1087,7 +1088,8 @@ def is_finalised(path: Path) -> bool:
 
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("error")  # rerun warns "RRD file has no footer/manifest" and falls back
+            # rerun warns "RRD file has no footer/manifest" and falls back to a scan: that is the unfinished file.
+            warnings.filterwarnings("error", message=".*no footer")
             reader = RrdReader(Path(path))
             return bool(reader.recordings()) and reader.store() is not None
     except Exception:
@@ -1168,8 +1170,8 @@ def benchmark(
         t0 = time.perf_counter()
         for i in range(n):
             ti = float(t[i])
-            vals = {"filter/nis": 1.0, "filter/nees": 3.0, "flags/pose_valid": 1.0, "guidance/state": 2.0,
-                    "wind/n": 0.5, "wind/e": 0.1, "wind/d": 0.0, "flags/identified": 1.0}
+            vals = {"filter/nis": 1.0, "filter/nees": 3.0, "flags/pose_valid": 1.0, "guidance/phase": 2.0,
+                    "wind/north": 0.5, "wind/east": 0.1, "wind/down": 0.0, "flags/identified": 1.0}
             if rec is not None:
                 rec.log_vehicle(ti, p[i], q[i], p_est[i], q[i], P)
                 rec.log_scalars(ti, vals)

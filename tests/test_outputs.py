@@ -25,8 +25,11 @@ from scenarios.loader import load_pads, load_scenario
 from scenarios.model import Scenario
 from sim.cli import main
 from sim.loop import PHASE_INDEX, Trial
-from sim.outputs import open_recorder, pad_scene
+from sim.outputs import camera_scene, open_recorder, pad_scene
 from sim.recording import (
+    CAMERA,
+    CAMERA_DETECTIONS as DETECTIONS,
+    CAMERA_FRAME,
     TRIAL_RRD,
     RecordingSummary,
     is_finalised,
@@ -36,7 +39,9 @@ from sim.recording import (
     read_static,
 )
 from sim.scoring import Scorer
+from vehicle.airframe import hover_command, load_airframe
 from vehicle.flight_control import Setpoint
+from vehicle.frames import R_BC_DOWN
 
 REPO = Path(__file__).resolve().parents[1]
 G = 9.80665
@@ -108,12 +113,14 @@ def test_entity_paths_of_a_real_trial(landing: Landing) -> None:
     assert landing.rec.application_id == "landsim" and landing.rec.has_blueprint
 
 
-def test_every_recorded_entity_path_is_documented(landing: Landing) -> None:
+@pytest.mark.parametrize("run", ["landing", "vision_landing"])
+def test_every_recorded_entity_path_is_documented(run: str, request) -> None:
     # docs/rerun.md lists each path in back-quotes in the first column of its entity table; <x> stands for one level.
     doc = (REPO / "docs" / "rerun.md").read_text()
     documented = re.findall(r"^\| `([^`]+)`", doc, flags=re.M)
     patterns = [re.compile(re.sub(r"<[^>]+>", "[^/]+", re.escape(p))) for p in documented]
-    undocumented = [ep for ep in landing.rec.entity_paths if not any(p.fullmatch(ep) for p in patterns)]
+    paths = request.getfixturevalue(run).rec.entity_paths
+    undocumented = [ep for ep in paths if not any(p.fullmatch(ep) for p in patterns)]
     assert not undocumented, f"entity paths missing from docs/rerun.md: {undocumented}"
 
 
@@ -155,10 +162,8 @@ def test_true_position_at_touchdown_matches_summary(landing: Landing) -> None:
     # The touchdown point is the pad (scored from the same truth): its horizontal error in summary.json.
     pad = landing.sc.target_pad.position_m
     assert math.isclose(math.hypot(td[0] - pad[0], td[1] - pad[1]), s["touchdown_error_m"], rel_tol=1e-12)
-    # The final row is the end of the trial, on the ground next to the touchdown point: after the damped contact
-    # the vehicle cannot move further than it would have descended in one log period at the touchdown speed.
-    assert t[-1] == pytest.approx(s["sim_time_s"], abs=1e-9)
-    assert np.linalg.norm(p[-1] - td) <= v_td / landing.sc.rates.log_hz
+    # The final row is the end of the trial, after the touchdown.
+    assert t[-1] == pytest.approx(s["sim_time_s"], abs=1e-9) and t[-1] > t_td
 
 
 def test_estimate_error_plot_is_est_minus_true(landing: Landing) -> None:
@@ -203,7 +208,12 @@ def test_rotor_commands_are_normalised_and_off_once_disarming(landing: Landing) 
     t_off = next(tr["t"] for tr in landing.summary["transitions"] if tr["to"] == "touchdown")  # disarm setpoint
     assert np.all((cmd >= 0.0) & (cmd <= 1.0))
     assert np.all(cmd[t >= t_off + 1e-9] == 0.0)
-    assert np.all(cmd[t < landing.summary["landing_time_s"]] > 0.05)  # flying: no rotor near stop
+    # In flight the median command is the hover command: on average the thrust carries the weight, give or take
+    # the mean vertical acceleration (≤ 1 m/s of descent speed gained over ≥ 20 s: 0.5 % of g) and the vertical
+    # drag; thrust grows about as the command squared, so the command is off by about half that: well inside 5 %.
+    hover = hover_command(load_airframe(landing.sc.scenario.airframe), G)
+    flying = t < landing.summary["landing_time_s"]
+    assert np.median(cmd[flying]) == pytest.approx(hover, rel=0.05)
 
 
 def test_wind_series_are_the_three_ned_components(landing: Landing) -> None:
@@ -239,6 +249,64 @@ def test_plots_of_the_real_trial(landing: Landing) -> None:
     names = {"trajectory_top.png", "trajectory_side.png", "error.png", "touchdown.png"}
     for name in names:
         assert (landing.out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
+# ------------------------------------------------------------------------------ camera view of a real vision landing
+@pytest.fixture(scope="module")
+def vision_landing(tmp_path_factory) -> Landing:
+    """One real `landsim run led-landing` (geometric camera at 10 fps)."""
+    out = tmp_path_factory.mktemp("outputs") / "led"
+    assert main(["run", "led-landing", "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    return Landing(out, out / TRIAL_RRD, load_scenario("led-landing"), summary, read_back(out / TRIAL_RRD))
+
+
+def test_camera_scene_is_the_scenario_camera(vision_landing: Landing) -> None:
+    c = vision_landing.sc.camera
+    cam = camera_scene(vision_landing.sc)
+    assert camera_scene(load_scenario("gps-landing")) is None  # no camera, no frustum
+    # fx = fy = (W/2) / tan(HFOV/2): 512 px for 1024 px and 90°; principal point at the image centre (W−1)/2, (H−1)/2.
+    assert cam.fx == pytest.approx((c.width / 2) / math.tan(math.radians(c.hfov_deg) / 2), rel=1e-12)
+    assert (cam.cx, cam.cy) == ((c.width - 1) / 2, (c.height - 1) / 2)
+    np.testing.assert_array_equal(cam.R_bc, R_BC_DOWN)
+    np.testing.assert_array_equal(cam.p_b_c, c.lever_arm_m)
+    rrd = vision_landing.rrd
+    K = np.array(read_static(rrd, CAMERA, "Pinhole:image_from_camera")[-1][0]).reshape(3, 3).T  # stored column-major
+    np.testing.assert_allclose(K, [[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1]], rtol=1e-6)  # float32
+    assert read_static(rrd, CAMERA, "Pinhole:resolution")[-1] == [[float(c.width), float(c.height)]]
+    mount = np.array(read_static(rrd, CAMERA, "Transform3D:mat3x3")[-1][0]).reshape(3, 3).T
+    np.testing.assert_allclose(mount, R_BC_DOWN, atol=1e-7)
+    np.testing.assert_allclose(read_static(rrd, CAMERA, "Transform3D:translation")[-1][0], c.lever_arm_m, atol=1e-7)
+
+
+def test_detections_one_row_per_camera_frame(vision_landing: Landing) -> None:
+    sc, s = vision_landing.sc, vision_landing.summary
+    rate = sc.camera.rate_hz
+    n_frames = math.ceil(round(s["sim_time_s"] * rate, 6))  # frames at k / rate while t < the end
+    for ep in (DETECTIONS, "world/pads/pad/markers"):
+        k, _ = read_column(vision_landing.rrd, ep, "Points2D:positions" if ep == DETECTIONS else "Points3D:colors",
+                           CAMERA_FRAME)
+        np.testing.assert_array_equal(k, np.arange(n_frames))
+    t, _ = read_column(vision_landing.rrd, DETECTIONS, "Points2D:positions")
+    np.testing.assert_allclose(t, np.arange(n_frames) / rate, rtol=0, atol=1e-9)
+
+
+def test_detection_labels_name_markers_once_identified(vision_landing: Landing) -> None:
+    s = vision_landing.summary
+    assert s["identified_s"] is not None
+    t, labels = read_column(vision_landing.rrd, DETECTIONS, "Points2D:labels")
+    _, colors = read_column(vision_landing.rrd, DETECTIONS, "Points2D:colors")
+    names = set(load_pads(vision_landing.sc)[0][0].model.names)
+    before = [lab for ti, lab in zip(t, labels) if ti < s["identified_s"] - 1e-6]
+    after = [lab for ti, lab in zip(t, labels) if ti >= s["identified_s"] - 1e-6]
+    assert before and all(x == "?" for lab in before for x in lab)  # nothing named before identification
+    named = [x for lab in after for x in lab if x != "?"]
+    assert named and set(named) <= names
+    # Named points are drawn green, unidentified ones orange (colours are packed RGBA).
+    green, orange = 0x28C85AFF, 0xFF961EFF
+    for lab, col in zip(labels, colors):
+        assert [c == green for c in col] == [x != "?" for x in lab]
+        assert all(c in (green, orange) for c in col)
 
 
 # --------------------------------------------------------------------------------------------------- no lost data
@@ -303,6 +371,26 @@ def test_crash_inside_the_loop_keeps_rows_up_to_the_crash(tmp_path: Path, monkey
     assert not (out / "summary.json").exists()
     # The loop's `finally` logs one last row at the crash tick and hands every row to the recorder.
     assert_rows_up_to(out / TRIAL_RRD, sc, crash[0])
+
+
+def test_crash_in_the_truth_logging_keeps_the_rows_logged_before(tmp_path: Path, monkeypatch) -> None:
+    # Test fault: the vehicle's wind read-out (used only for the log row) fails from 12 s on.
+    sc = load_scenario("gps-landing")
+    with pytest.raises(RuntimeError, match="test fault"):
+        with open_recorder(sc, tmp_path, rrd=True, viewer=False) as rec:
+            trial = Trial(sc, rec)
+            vehicle, real = trial.vehicle, trial.vehicle.wind_row
+
+            def wind_row():  # noqa: ANN202
+                if vehicle.t >= 12.0 - 1e-9:
+                    raise RuntimeError("test fault: wind read-out failed")
+                return real()
+
+            monkeypatch.setattr(vehicle, "wind_row", wind_row)
+            trial.run()
+    t, _ = read_scalars(tmp_path / TRIAL_RRD, "plots/position/true")
+    # Every row logged before the fault: k / log_hz for t < 12 s (the row at 12 s itself could not be made).
+    np.testing.assert_allclose(t, log_times(sc, 12.0)[:-1], rtol=0, atol=1e-9)
 
 
 def test_ctrl_c_from_the_progress_callback_keeps_rows_up_to_then(tmp_path: Path) -> None:

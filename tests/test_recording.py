@@ -83,7 +83,7 @@ def _run_trial(path: Path, seconds: float = 10.0, est_from_s: float = 2.0, flush
                 rec.log_vehicle(t[i], p[i], q[i], pe[i], qe[i], P)
             else:
                 rec.log_vehicle(t[i], p[i], q[i])
-            rec.log_scalars(t[i], {"filter/nis": float(i % 7), "wind/n": 0.5})
+            rec.log_scalars(t[i], {"filter/nis": float(i % 7), "wind/north": 0.5})
             rec.log_rotors(t[i], np.array([0.5, 0.51, 0.52, 0.53]))
             if i % cam_every == 0:
                 k = i // cam_every
@@ -118,8 +118,8 @@ def test_entity_paths_and_rows_per_timeline(trial) -> None:
         "world/vehicle/est_cov", "world/vehicle/true/camera", "world/vehicle/true/camera/detections",
         "world/trajectory/true", "world/trajectory/est", "events", "status/identification",
         "plots/position/true", "plots/position/est", "plots/attitude/true", "plots/attitude/est",
-        "plots/pos_error/error", "plots/pos_error/sigma", "plots/att_error/error", "plots/filter/nis", "plots/wind/n",
-        "plots/rotors/cmd",
+        "plots/pos_error/error", "plots/pos_error/sigma", "plots/att_error/error", "plots/filter/nis",
+        "plots/wind/north", "plots/rotors/cmd",
     }
     assert expected <= s.entity_paths
     r = s.rows

@@ -23,7 +23,9 @@ def test_rate_gain_puts_the_crossover_where_designed():
     rate = d.loops[0]
     num, den = control.pade(1.5 / 200.0, 2)
     P = control.tf(num, den) * control.tf([1], [af.motor_tau, 1]) * control.tf([1], [1, 0])
-    C = control.tf([rate.kp, rate.ki], [1, 0])
+    # PID with the derivative low-passed at ω_f: C = kp + ki/s + kd s / (1 + s/ω_f)
+    wf = d.gains.rate_d_filter
+    C = control.tf([rate.kp, rate.ki], [1, 0]) + control.tf([rate.kd, 0], [1 / wf, 1])
     assert abs(control.evalfr(C * P, 1j * rate.crossover)) == pytest.approx(1.0, rel=1e-9)
     gm, pm, _, wcp = control.margin(C * P)
     assert pm == pytest.approx(rate.phase_margin_deg, rel=1e-6)

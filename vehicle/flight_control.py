@@ -44,7 +44,8 @@ class Setpoint:
 
 @dataclass(frozen=True, slots=True)
 class Gains:
-    """Controller gains (SI: 1/s for P gains on rates of change, 1/s² for integrators)."""
+    """Controller gains (SI: 1/s for P gains on rates of change, 1/s² for integrators, s for the rate derivative;
+    ``rate_d_filter`` is the derivative's low-pass corner in rad/s)."""
 
     pos_xy: float
     pos_z: float
@@ -56,6 +57,8 @@ class Gains:
     att_yaw: float
     rate_rp: float
     rate_rp_i: float
+    rate_rp_d: float
+    rate_d_filter: float
     rate_yaw: float
     rate_yaw_i: float
 
@@ -101,7 +104,7 @@ class FlightController:
         jx, jy, jz = (float(v) for v in airframe.inertia)
         k, lim = gains, limits
         self._inner = (k.att_rp, k.att_yaw, lim.rate_rp, lim.rate_yaw, k.rate_rp, k.rate_rp_i, k.rate_yaw, k.rate_yaw_i,
-                       lim.integ_alpha, jx, jy, jz)
+                       lim.integ_alpha, jx, jy, jz, k.rate_rp_d, k.rate_d_filter)
         self._tmax = airframe.thrust_max
         self._u_of_t = 1.0 / (math.sqrt(airframe.kT) * airframe.omega_max)  # u = √(t/kT)/ω_max
         self.reset()
@@ -110,6 +113,8 @@ class FlightController:
         """Clear integrators and the held setpoints."""
         self._vi = [0.0, 0.0, 0.0]  # velocity-loop integrators (m/s²)
         self._ri = (0.0, 0.0, 0.0)  # rate-loop integrators (rad/s²)
+        self._rd = (0.0, 0.0)  # filtered roll/pitch angular accelerations (rad/s²), for the derivative
+        self._w_prev: tuple[float, float] | None = None
         self._q_sp = [1.0, 0.0, 0.0, 0.0]
         self._thrust = self.af.mass * self.g
         self._armed = True
@@ -171,7 +176,7 @@ class FlightController:
         """
         if not self._armed:
             return self._off
-        katt, kyaw, rr, ry, kr, kri, kry, kryi, li, jx, jy, jz = self._inner
+        katt, kyaw, rr, ry, kr, kri, kry, kryi, li, jx, jy, jz, kd, wf = self._inner
         # Attitude error: q_e = q⁻¹ ⊗ q_sp, e = 2 sgn(w_e) v_e (body axes, small-angle rotation vector).
         w, x, y, z = q_wb
         sw, sx, sy, sz = self._q_sp
@@ -184,7 +189,7 @@ class FlightController:
         px = rr if px > rr else (-rr if px < -rr else px)
         py = rr if py > rr else (-rr if py < -rr else py)
         pz = ry if pz > ry else (-ry if pz < -ry else pz)
-        # α = K_r (ω_sp − ω) + ∫ K_ri (ω_sp − ω);  τ = J α
+        # α = K_r (ω_sp − ω) + ∫ K_ri (ω_sp − ω) − K_d ω̇_filtered;  τ = J α
         ex, ey, ez = px - omega_b[0], py - omega_b[1], pz - omega_b[2]
         ix, iy, iz = self._ri
         if not self._saturated:
@@ -195,7 +200,16 @@ class FlightController:
             iy = li if iy > li else (-li if iy < -li else iy)
             iz = li if iz > li else (-li if iz < -li else iz)
             self._ri = (ix, iy, iz)
-        return self._mixer(self._thrust, jx * (kr * ex + ix), jy * (kr * ey + iy), jz * (kry * ez + iz))
+        # Derivative on the measured roll/pitch rates, low-passed: ḋ = ω_f (ω̇ − d)
+        wp, wq = omega_b[0], omega_b[1]
+        dp, dq = self._rd
+        if self._w_prev is not None:
+            b = dt * wf / (1.0 + dt * wf)
+            dp += b * ((wp - self._w_prev[0]) / dt - dp)
+            dq += b * ((wq - self._w_prev[1]) / dt - dq)
+            self._rd = (dp, dq)
+        self._w_prev = (wp, wq)
+        return self._mixer(self._thrust, jx * (kr * ex + ix - kd * dp), jy * (kr * ey + iy - kd * dq), jz * (kry * ez + iz))
 
     def _mixer(self, thrust: float, tx: float, ty: float, tz: float) -> list[float]:
         """Rotor thrusts t = B⁺ [T, τ]; on saturation yaw is given up first, then the collective is shifted, then

@@ -1,7 +1,8 @@
 """The onboard vision stage: one camera frame in, the target pad's identification and camera pose out.
 
 frame → (raster: blob detection) → undistortion → pad tracking and identification → pose solve on the target's
-visible markers. It reads the frame's pixels and the AHRS estimate only; the frame's truth record is never touched.
+visible markers; once identified, a partial view (the pad overflowing the frame near the ground) is tracked marker
+by marker from the last pose. It reads the frame's pixels and the AHRS estimate only; the frame's truth record is never touched.
 """
 from __future__ import annotations
 
@@ -19,6 +20,13 @@ from vision.pose import PoseSolution, TiltPrior, gravity_aided, refine_lm
 from vision.tracker import PadTracker, TrackerOutput
 
 PoseSolverName = Literal["refine_lm", "gravity_aided"]
+
+#: Partial-view tracking: largest frame gap since the last pose, association gate (px), fewest markers (with the
+#: gravity-aided solver), and the largest reprojection RMS accepted (in pixel σ).
+TRACK_MAX_GAP_FRAMES = 3
+TRACK_GATE_PX = 40.0
+TRACK_MIN_MARKERS = 2
+TRACK_MAX_RMS_SIGMA = 3.0
 
 
 @dataclass(frozen=True)
@@ -59,6 +67,7 @@ class VisionPipeline:
         self.solver = solver
         self.tilt_extra = tilt_sigma_extra
         self.tracker = PadTracker(target, camera.rate_hz, sigma_px)
+        self._last: tuple[int, PoseSolution] | None = None  # frame index and pose of the last solve
 
     def process(self, frame: CameraFrame, att: AttitudeEstimate) -> VisionOutput:
         """Run the stage on one frame with the AHRS estimate at its capture time."""
@@ -71,7 +80,37 @@ class VisionPipeline:
         pose, names = None, ()
         if tr.target is not None:
             pose, names = self._solve(tr, att)
+        elif self._last is not None and frame.index - self._last[0] <= TRACK_MAX_GAP_FRAMES:
+            pose, names = self._track_markers(pts, att)
+        if pose is not None:
+            self._last = (frame.index, pose)
         return VisionOutput(frame.t, frame.index, pts, tr, pose, names)
+
+    def _track_markers(self, pts: np.ndarray, att: AttitudeEstimate) -> tuple[PoseSolution | None, tuple[str, ...]]:
+        """Pose from a partial view of the identified pad: when the full finder pattern is no longer in the frame
+        (below about 4 m the 6 m pad overflows the field of view), the markers still in view are associated with
+        the blobs nearest to where the last pose projects them, and the pose is solved from those alone."""
+        if len(pts) < TRACK_MIN_MARKERS:
+            return None, ()
+        last = self._last[1]
+        pad, K, cam = self.target, self.camera.K, self.camera
+        pc = (pad.pts_l - last.p_pad_cam) @ last.R_pad_cam  # markers in the camera frame: R_pad_camᵀ (X − p)
+        front = pc[:, 2] > 0
+        proj = np.full((len(pc), 2), np.inf)
+        proj[front] = (pc[front, :2] / pc[front, 2:3]) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+        inside = front & (proj[:, 0] >= 0) & (proj[:, 0] < cam.width) & (proj[:, 1] >= 0) & (proj[:, 1] < cam.height)
+        d = np.linalg.norm(proj[:, None, :] - pts[None, :, :], axis=2)  # (markers, blobs)
+        near_blob = np.argmin(d, axis=1)
+        near_marker = np.argmin(d, axis=0)
+        # A marker takes its nearest blob when that blob's nearest marker is this one (mutual), within the gate.
+        ok = [m for m in range(len(pc)) if inside[m] and d[m, near_blob[m]] <= TRACK_GATE_PX and near_marker[near_blob[m]] == m]
+        # Two markers fix yaw and position only with the AHRS tilt; without it the pose needs four.
+        if len(ok) < (TRACK_MIN_MARKERS if self.solver == "gravity_aided" else 4):
+            return None, ()
+        sol = self._pose(pts[[near_blob[m] for m in ok]], pad.pts_l[ok], att)
+        if sol is None or sol.reproj_rms_px > TRACK_MAX_RMS_SIGMA * self.sigma:
+            return None, ()
+        return sol, tuple(pad.names[m] for m in ok)
 
     def _solve(self, tr: TrackerOutput, att: AttitudeEstimate) -> tuple[PoseSolution | None, tuple[str, ...]]:
         det = tr.target
@@ -84,12 +123,15 @@ class VisionPipeline:
             if obs.status[a] == 1:  # a lit active marker, found on its line: one more point for the pose
                 idx.append(m)
                 px.append(obs.px[a])
-        pts_px = np.array(px)
-        pts_l = pad.pts_l[idx]
-        names = tuple(pad.names[i] for i in idx)
+        return self._pose(np.array(px), pad.pts_l[idx], att), tuple(pad.names[i] for i in idx)
+
+    def _pose(self, pts_px: np.ndarray, pts_l: np.ndarray, att: AttitudeEstimate) -> PoseSolution | None:
+        """The configured solver on named marker pixels (N, 2) and their pad-frame positions (N, 3)."""
         K = self.camera.K
         if self.solver == "gravity_aided":
             sigma_t = float(np.hypot(att.tilt_sigma, self.tilt_extra))
             prior = TiltPrior.from_ahrs(quat_to_dcm(att.q_wb), sigma_t, self.camera.R_bc)
-            return gravity_aided(pts_px, pts_l, K, self.sigma, tilt=prior), names
-        return refine_lm(pts_px, pts_l, K, self.sigma), names
+            return gravity_aided(pts_px, pts_l, K, self.sigma, tilt=prior)
+        if len(pts_px) < 4:
+            return None
+        return refine_lm(pts_px, pts_l, K, self.sigma)

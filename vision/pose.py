@@ -190,7 +190,7 @@ def crlb(R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, pts_l: np.ndarray, K: np.
 
 def _rms(R: np.ndarray, p: np.ndarray, pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> float:
     """RMS reprojection error (px) over the points."""
-    uvw = ((pts_l - p) @ R) @ K.T
+    uvw = (pts_l - p) @ (R @ K.T)
     d = uvw[:, :2] / uvw[:, 2:3] - pts_px
     return math.sqrt(float(np.vdot(d, d)) / len(d))
 
