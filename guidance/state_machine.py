@@ -92,6 +92,26 @@ class LandDetector:
                 f"{self.thrust_unloaded:.2f} of hover, for {self.hold_s:.1f} s")
 
 
+class Carrot:
+    """A point that moves toward a goal at a fixed speed: the approach setpoint, tracked with velocity feed-forward."""
+
+    def __init__(self, start_xy: tuple[float, float], goal_xy: tuple[float, float], speed: float) -> None:
+        self.xy = [float(start_xy[0]), float(start_xy[1])]
+        self.goal = goal_xy
+        self.speed = speed
+
+    def advance(self, dt: float) -> tuple[float, float]:
+        """Move by speed·dt (s) toward the goal; returns the feed-forward velocity (m/s), zero once arrived."""
+        dx, dy = self.goal[0] - self.xy[0], self.goal[1] - self.xy[1]
+        dist = math.hypot(dx, dy)
+        if dist <= 1e-9:
+            return 0.0, 0.0
+        step = min(dist, self.speed * dt)
+        self.xy[0] += dx / dist * step
+        self.xy[1] += dy / dist * step
+        return (dx / dist * self.speed, dy / dist * self.speed) if step < dist else (0.0, 0.0)
+
+
 class StateMachine:
     """Base: the current phase, the transition log and the setpoint last sent."""
 
@@ -142,7 +162,7 @@ class GpsLandingGuidance(StateMachine):
         self.cfg = cfg
         self.pad = pad_p_w
         self.yaw = yaw
-        self._carrot = [p0_w[0], p0_w[1]]
+        self._carrot = Carrot((p0_w[0], p0_w[1]), (pad_p_w[0], pad_p_w[1]), cfg.cruise_speed_mps)
         self._cruise_z = pad_p_w[2] - cfg.cruise_height_m
         self._t_last: float | None = None
         self._over_since: float | None = None
@@ -155,15 +175,7 @@ class GpsLandingGuidance(StateMachine):
         self._t_last = inp.t
         if self.phase == Phase.APPROACH:
             # A carrot moves toward the pad at cruise speed; the controller tracks it with velocity feed-forward.
-            dx, dy = self.pad[0] - self._carrot[0], self.pad[1] - self._carrot[1]
-            dist = math.hypot(dx, dy)
-            step = min(dist, cfg.cruise_speed_mps * dt)
-            vff = (0.0, 0.0)
-            if dist > 1e-9:
-                self._carrot[0] += dx / dist * step
-                self._carrot[1] += dy / dist * step
-                if step < dist:
-                    vff = (dx / dist * cfg.cruise_speed_mps, dy / dist * cfg.cruise_speed_mps)
+            vff = self._carrot.advance(dt)
             err = math.hypot(self.pad[0] - inp.p_w[0], self.pad[1] - inp.p_w[1])
             if err < cfg.arrive_radius_m and math.hypot(inp.v_w[0], inp.v_w[1]) < 0.3:
                 self._over_since = inp.t if self._over_since is None else self._over_since
@@ -171,7 +183,7 @@ class GpsLandingGuidance(StateMachine):
                     self._go(inp.t, Phase.DESCEND, f"over the surveyed pad position (GPS {err:.2f} m) for {cfg.settle_s:.1f} s")
             else:
                 self._over_since = None
-            return Setpoint("position", (self._carrot[0], self._carrot[1], self._cruise_z), (vff[0], vff[1], 0.0), self.yaw)
+            return Setpoint("position", (*self._carrot.xy, self._cruise_z), (vff[0], vff[1], 0.0), self.yaw)
         if self.phase == Phase.DESCEND:
             if self._detector.update(inp):
                 self._go(inp.t, Phase.TOUCHDOWN, self._detector.reason())
@@ -213,6 +225,10 @@ class VisionGuidanceInput:
         return t_seen is not None and self.t - t_seen <= window
 
 
+#: A descent continues until the vehicle is outside the virtual border widened by this factor.
+BORDER_HYSTERESIS = 1.3
+
+
 class VisionLandingGuidance(StateMachine):
     """Vision-guided landing: APPROACH → (SEARCH) → IDENTIFY → ALIGN ⇄ DESCEND → FINAL → TOUCHDOWN → DISARMED, with
     ABORT when the retries run out.
@@ -233,7 +249,7 @@ class VisionLandingGuidance(StateMachine):
         self.cfg = cfg
         self.pad = pad_p_w
         self.yaw = yaw
-        self._carrot = [p0_w[0], p0_w[1]]
+        self._carrot = Carrot((p0_w[0], p0_w[1]), (pad_p_w[0], pad_p_w[1]), cfg.cruise_speed_mps)
         self._z_cruise = pad_p_w[2] - cfg.cruise_height_m
         self._hold = (p0_w[0], p0_w[1], self._z_cruise)
         self._t_enter = 0.0
@@ -257,12 +273,13 @@ class VisionLandingGuidance(StateMachine):
         pct = c.v3_pct if h <= c.slow_below_m else min(c.descent_max_pct, c.descent_pct_per_m * h)
         return pct / 100.0 * c.full_stick_mps
 
-    def inside_border(self, inp: VisionGuidanceInput) -> bool:
-        """|atan(x/h)| ≤ α and |atan(y/h)| ≤ α with the pad-relative position: inside the virtual border."""
+    def inside_border(self, inp: VisionGuidanceInput, scale: float = 1.0) -> bool:
+        """|atan(x/h)| ≤ α and |atan(y/h)| ≤ α with the pad-relative position: inside the virtual border (its
+        half-angle α scaled by ``scale``: the hysteresis of leaving a descent)."""
         if inp.p_l is None:
             return False
         h = max(self._height(inp), 1e-3)
-        alpha = math.radians(self.cfg.alpha_high_deg if h > self.cfg.z2_m else self.cfg.alpha_low_deg)
+        alpha = scale * math.radians(self.cfg.alpha_high_deg if h > self.cfg.z2_m else self.cfg.alpha_low_deg)
         return abs(math.atan2(inp.p_l[0], h)) <= alpha and abs(math.atan2(inp.p_l[1], h)) <= alpha
 
     def _hold_sp(self) -> Setpoint:
@@ -286,42 +303,30 @@ class VisionLandingGuidance(StateMachine):
                 self._hold_here(inp)
                 self._go(t, Phase.IDENTIFY, "pad candidate detected: holding height for its blink codes")
                 return self._hold_sp()
-            dx, dy = self.pad[0] - self._carrot[0], self.pad[1] - self._carrot[1]
-            dist = math.hypot(dx, dy)
-            step = min(dist, c.cruise_speed_mps * dt)
-            vff = (0.0, 0.0)
-            if dist > 1e-9:
-                self._carrot[0] += dx / dist * step
-                self._carrot[1] += dy / dist * step
-                if step < dist:
-                    vff = (dx / dist * c.cruise_speed_mps, dy / dist * c.cruise_speed_mps)
+            vff = self._carrot.advance(dt)
             if math.hypot(self.pad[0] - inp.p_w[0], self.pad[1] - inp.p_w[1]) < c.arrive_radius_m:
                 self._hold_here(inp)
                 self._go(t, Phase.SEARCH, "over the surveyed pad position and no pad in view")
-            return Setpoint("position", (self._carrot[0], self._carrot[1], self._z_cruise), (vff[0], vff[1], 0.0), self.yaw)
+            return Setpoint("position", (*self._carrot.xy, self._z_cruise), (vff[0], vff[1], 0.0), self.yaw)
         if ph == Phase.SEARCH:
             if inp.identified and not target_lost:
                 self._go(t, Phase.ALIGN, "target pad identified and in view")
             elif candidate:
                 self._go(t, Phase.IDENTIFY, "pad candidate detected")
             elif t - self._t_enter >= c.search_hold_s:
-                if self.retries >= c.max_retries:
-                    return self._abort(inp, f"no pad found after {self.retries} retries")
-                self.retries += 1
-                self._hold = (self._hold[0], self._hold[1], self._hold[2] - c.search_climb_m)
-                self._go(t, Phase.SEARCH, f"retry {self.retries}/{c.max_retries}: climbing {c.search_climb_m:.1f} m to widen the view")
+                return self._retry(inp, "no pad found")
             return self._hold_sp()
         if ph == Phase.IDENTIFY:
             # Hold the approach height and creep on toward the surveyed pad at v1: it keeps the candidate in view
             # (it comes toward the image centre) without committing to it.
-            if inp.identified:
+            if inp.identified and not target_lost:
                 self._go(t, Phase.ALIGN, "blink codes match the target pad")
             elif not inp.seen_within(inp.candidate_seen_t, c.lost_timeout_s):
-                self._carrot = [inp.p_w[0], inp.p_w[1]]
+                self._carrot.xy = [inp.p_w[0], inp.p_w[1]]
                 self._go(t, Phase.APPROACH, "candidate lost or rejected as a decoy: resuming the approach")
             elif t - self._t_enter >= c.identify_timeout_s:
                 self._hold_here(inp)
-                self._go(t, Phase.SEARCH, f"not identified within {c.identify_timeout_s:.0f} s")
+                return self._retry(inp, f"not identified within {c.identify_timeout_s:.0f} s")
             if self.phase == Phase.IDENTIFY:
                 return Setpoint("position", (self.pad[0], self.pad[1], self._hold[2]), (0.0, 0.0, 0.0), self.yaw,
                                 c.v1_pct / 100.0 * c.full_stick_h_mps)
@@ -335,9 +340,13 @@ class VisionLandingGuidance(StateMachine):
             if h <= c.final_height_m and ph == Phase.DESCEND:
                 self._go(t, Phase.FINAL, f"below {c.final_height_m:.1f} m: the pad leaves the view, landing on the filter's prediction")
                 return self._land_sp(c.v3_pct / 100.0 * c.full_stick_mps, inp)
-            ok = self.inside_border(inp) and inp.valid
+            # A descent stops only once the vehicle is clearly outside the border (hysteresis), not at every gust.
+            ok = self.inside_border(inp, 1.0 if ph == Phase.ALIGN else BORDER_HYSTERESIS) and inp.valid
             if ph == Phase.ALIGN and ok:
                 self._go(t, Phase.DESCEND, "inside the virtual border and the validity flag holds")
+            elif ph == Phase.ALIGN and t - self._t_enter >= c.align_timeout_s:
+                self._hold_here(inp)
+                return self._retry(inp, f"not inside the border with a valid estimate within {c.align_timeout_s:.0f} s")
             elif ph == Phase.DESCEND and not ok:
                 self._hold_here(inp)
                 why = "outside the virtual border" if inp.valid else "validity flag dropped"
@@ -369,6 +378,16 @@ class VisionLandingGuidance(StateMachine):
         c = self.cfg
         d = math.hypot(inp.p_l[0], inp.p_l[1]) if inp.p_l is not None else math.inf
         return (c.v1_pct if d > 1.0 else c.v2_pct) / 100.0 * c.full_stick_h_mps
+
+    def _retry(self, inp: VisionGuidanceInput, why: str) -> Setpoint:
+        """One bounded search retry (climb to widen the view, as the ArUco paper's recovery), or the abort."""
+        c = self.cfg
+        if self.retries >= c.max_retries:
+            return self._abort(inp, f"{why} after {self.retries} retries")
+        self.retries += 1
+        self._hold = (self._hold[0], self._hold[1], self._hold[2] - c.search_climb_m)
+        self._go(inp.t, Phase.SEARCH, f"{why}: retry {self.retries}/{c.max_retries}, climbing {c.search_climb_m:.1f} m to widen the view")
+        return self._hold_sp()
 
     def _land_sp(self, speed: float, inp: VisionGuidanceInput | None = None) -> Setpoint:
         cap = None if inp is None else self.horizontal_speed(inp)

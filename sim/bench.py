@@ -8,24 +8,13 @@ from __future__ import annotations
 import cProfile
 import pstats
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 from scenarios.loader import load_scenario
 from sim.loop import Trial
 from vehicle.airframe import hover_command
 from vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
-
-
-@dataclass(frozen=True)
-class BenchRow:
-    """One measured figure, with its target when it has one."""
-
-    section: str
-    name: str
-    value: float
-    unit: str
-    target: str | None = None
-    ok: bool | None = None
+from vision.bench import BenchRow
 
 
 def bare_jsbsim_rtf(airframe: str, physics_hz: float, sim_seconds: float, wind=None) -> float:  # noqa: ANN001
@@ -85,20 +74,12 @@ def rows_to_json(rows: list[BenchRow]) -> list[dict]:
 def run_all(quick: bool = False) -> list[BenchRow]:
     """Every benchmark section, in one process."""
     rows = bench_core(repeats=1 if quick else 3)
-    try:
-        from vision.bench import bench_frontend
-    except ImportError:  # vision front-end not installed in this checkout
-        bench_frontend = None
-    if bench_frontend is not None:
-        rows += [BenchRow(**asdict(r)) for r in bench_frontend(quick=quick)]
-    try:
-        from vision.bench_pose import bench_pose
-    except ImportError:
-        bench_pose = None
-    if bench_pose is not None:
-        rows += [BenchRow(**asdict(r)) for r in bench_pose(quick=quick)]
     from sim.bench_recording import bench_recording
+    from vision.bench import bench_frontend
+    from vision.bench_pose import bench_pose
 
+    rows += bench_frontend(quick=quick)
+    rows += bench_pose(quick=quick)
     rows += bench_recording(quick=quick)
     return rows
 

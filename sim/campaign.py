@@ -99,9 +99,14 @@ def nees_band(n_trials: int, dof: int = 3, prob: float = 0.95) -> tuple[float, f
     return float(lo / n_trials), float(hi / n_trials)
 
 
-def nees_fraction(records: list[TrialRecord]) -> float | None:
-    """Fraction of the common vision-mode time during which the trial-averaged position NEES is in its 95 % band."""
-    series = [(r.nees_t, r.nees) for r in records]
+#: Trials the NEES consistency is judged over (issue 4: "over 50 seeded trials").
+NEES_TRIALS = 50
+
+
+def nees_fraction(records: list[TrialRecord], n_trials: int = NEES_TRIALS) -> float | None:
+    """Fraction of the common vision-mode time during which the position NEES averaged over the first ``n_trials``
+    trials lies in its 95 % χ² band."""
+    series = [(r.nees_t, r.nees) for r in records[:n_trials]]
     if not series:
         return None
     n = min(len(t) for t, _ in series)
@@ -155,3 +160,10 @@ def to_json(st: CampaignStats) -> dict:
     d = asdict(st)
     d["success_rate"] = st.success_rate
     return d
+
+
+def trial_rows(records: dict[str, list[TrialRecord]]) -> list[dict]:
+    """One JSON-ready row per trial: the summary fields that matter for a campaign, and the transitions."""
+    keep = ("scenario", "seed", "outcome", "touchdown_error_m", "touchdown_speed_mps", "landed_pad", "landing_time_s",
+            "landing_time_from_detection_s", "first_detection_s", "identified_s", "nav_error_rms_m", "transitions")
+    return [{k: r.summary.get(k) for k in keep} for recs in records.values() for r in recs]

@@ -250,7 +250,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     from rich.progress import Progress
     from rich.table import Table
 
-    from sim.campaign import run_campaign, stats, to_json
+    from sim.campaign import NEES_TRIALS, run_campaign, stats, to_json, trial_rows
 
     console = Console(stderr=True)
     with Progress(console=console, transient=True, disable=not console.is_terminal) as prog:
@@ -260,7 +260,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     st = [stats(name, r) for name, r in recs.items()]
     t = Table(title=f"campaign: {args.trials} trials per scenario, seeds {args.seed0}…{args.seed0 + args.trials - 1}")
     for col in ("scenario", "landed on target", "wrong pad", "error mean / p95 / max (m)", "landing time mean / max (s)",
-                "from detection mean / max (s)", "nav RMS >20 / 10-20 / <10 m (m)", "NEES in band"):
+                "from detection mean / max (s)", "nav RMS >20 / 10-20 / <10 m (m)", f"NEES in band ({NEES_TRIALS} trials)"):
         t.add_column(col)
     f = lambda v, nd=3: "—" if v is None else f"{v:.{nd}f}"  # noqa: E731
     for s in st:
@@ -276,7 +276,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         print(f"mean touchdown error ratio {st[-1].scenario} / {st[0].scenario}: {st[-1].error_mean_m / st[0].error_mean_m:.1f}×")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps([to_json(s) for s in st], indent=2) + "\n")
+        doc = {"stats": [to_json(s) for s in st], "trials": trial_rows(recs)}
+        args.json.write_text(json.dumps(doc, indent=2) + "\n")
     return EXIT_OK
 
 

@@ -37,7 +37,7 @@ from scenarios.loader import load_pads
 from scenarios.model import Scenario
 from sim.scoring import Scorer, Summary
 from vehicle.flight_control import FlightController, Limits
-from vehicle.frames import quat_to_euler
+from vehicle.frames import quat_to_euler, rot_z
 from vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
 from vehicle.kinematic import KinematicVehicle, Waypoint
 from vehicle.sensors import Compass, Gps, Imu
@@ -56,12 +56,12 @@ def component_rng(seed: int, name: str) -> np.random.Generator:
 class Trace:
     """Columns sampled at the log rate (SI units), stored as one preallocated row-major array so that a log row is a
     single numpy assignment. Column views: t, p_true, v_true, q_true, p_est, v_est, q_est (world, GPS/INS),
-    rotor_cmd, wind, and for vision landings p_l_est (pad-relative estimate), sigma_pos, nis, height_ok, cov_ok,
+    rotor_cmd, wind, p_var (variances of the navigation position, world axes), and for vision landings p_l_est (pad-relative estimate), sigma_pos, nis, height_ok, cov_ok,
     vision_mode and nees_pos (the position NEES against the truth, in vision mode only; NaN where unused)."""
 
     def __init__(self, rows: int, n_rotors: int) -> None:
         widths = {"t": 1, "p_true": 3, "v_true": 3, "q_true": 4, "p_est": 3, "v_est": 3, "q_est": 4, "rotor_cmd": n_rotors,
-                  "wind": 3, "p_l_est": 3, "sigma_pos": 1, "nis": 1, "height_ok": 1, "cov_ok": 1, "vision_mode": 1,
+                  "wind": 3, "p_var": 3, "p_l_est": 3, "sigma_pos": 1, "nis": 1, "height_ok": 1, "cov_ok": 1, "vision_mode": 1,
                   "nees_pos": 1}
         self._slices: dict[str, slice | int] = {}
         c = 0
@@ -122,8 +122,10 @@ class VisionStats:
             self.first_detection_s = t
         if any(s.det is not None and not s.rejected for s in tr.tracks):
             self.candidate_seen_t = t
-        if tr.target_identified and not self.identified:
-            self.identified, self.identified_s, self.latency_frames = True, t, tr.latency_frames
+        # `identified` is the current state (a live track carries the target's codes); `identified_s` the first time.
+        self.identified = tr.target_identified
+        if tr.target_identified and self.identified_s is None:
+            self.identified_s, self.latency_frames = t, tr.latency_frames
         if out.pose is not None:  # the identified target, seen whole or tracked in a partial view
             self.target_seen_t = t
             self.poses += 1
@@ -346,8 +348,12 @@ class Trial:
     def _log(self, trace: Trace, t: float, rotor: list[float]) -> None:
         """One row of truth and estimates (truth for scoring and logging only)."""
         v = self.vehicle
-        if self.relnav is not None and self.relnav.initialized:
-            est = self.relnav.estimate()
+        relnav = self.relnav
+        if relnav is not None and relnav.initialized:
+            est = relnav.estimate()
+            p_nav, v_nav = est.p_w.tolist(), est.v_w.tolist()
+            R = rot_z(est.pad_yaw)
+            p_var = np.diag(R @ est.P_pos @ R.T).tolist()
             f = validity(est, self.validity_cfg)
             vis = est.mode == "vision"
             # Truth for scoring only: the pad-relative position error and its NEES εᵀ P⁻¹ ε (3 dof).
@@ -356,9 +362,10 @@ class Trial:
             nees = float(e @ np.linalg.solve(est.P_pos, e)) if vis else math.nan
             rel = [*est.p_l, f.sigma_pos_m, est.nis_last, float(f.height_ok), float(f.covariance_ok), float(vis), nees]
         else:
+            p_nav, v_nav = self.nav.p, self.nav.v
+            p_var = [P[0] for P in self.nav.P]
             rel = _NO_REL
-        p_nav, v_nav = self._nav_solution()
-        trace.append([t, *v.truth_row(), *p_nav, *v_nav, *self.ahrs.q_wb, *rotor, *v.wind_row(), *rel],
+        trace.append([t, *v.truth_row(), *p_nav, *v_nav, *self.ahrs.q_wb, *rotor, *v.wind_row(), *p_var, *rel],
                      self.guidance.phase)
 
     def _nav_solution(self) -> tuple[list[float], list[float]]:
@@ -411,7 +418,9 @@ class Trial:
             return
         rec = self.recorder
         t = trace.t[a:b]
-        rec.log_vehicle_batch(t, trace.p_true[a:b], trace.q_true[a:b], trace.p_est[a:b], trace.q_est[a:b])
+        P = np.zeros((b - a, 3, 3))
+        P[:, [0, 1, 2], [0, 1, 2]] = trace.p_var[a:b]  # the recorder draws the ellipsoid and the σ bands
+        rec.log_vehicle_batch(t, trace.p_true[a:b], trace.q_true[a:b], trace.p_est[a:b], trace.q_est[a:b], P)
         w = trace.wind[a:b]
         rec.log_scalars_batch(t, {"wind/north": w[:, 0], "wind/east": w[:, 1], "wind/down": w[:, 2],
                                   "guidance/phase": np.array([PHASE_INDEX[p] for p in trace.phase[a:b]], float)})

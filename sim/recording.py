@@ -30,6 +30,8 @@ from pathlib import Path
 from types import TracebackType
 
 import numpy as np
+
+from vehicle.frames import quat_mul
 import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
@@ -183,24 +185,9 @@ def quat_to_euler_deg(q_wxyz: np.ndarray) -> np.ndarray:
     return np.degrees(np.stack([roll, pitch, yaw], axis=1))
 
 
-def quat_mul_batch(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton products p ⊗ q of scalar-first quaternions, (N, 4) × (N, 4) → (N, 4)."""
-    pw, px, py, pz = p.T
-    qw, qx, qy, qz = q.T
-    return np.stack(
-        [
-            pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ],
-        axis=1,
-    )
-
-
 def attitude_error_deg(q_true: np.ndarray, q_est: np.ndarray) -> np.ndarray:
     """SPEC §1 attitude error, vectorised: rotation vector of R_trueᵀ R_est in degrees, (N, 4) ×2 → (N, 3)."""
-    q_err = quat_mul_batch(q_true * np.array([1.0, -1.0, -1.0, -1.0]), q_est)  # q_err = q_true* ⊗ q_est
+    q_err = quat_mul((q_true * np.array([1.0, -1.0, -1.0, -1.0])).T, q_est.T).T  # q_err = q_true* ⊗ q_est
     q_err *= np.where(q_err[:, :1] < 0, -1.0, 1.0)  # same rotation, angle in [0, π]
     v = q_err[:, 1:]
     s = np.linalg.norm(v, axis=1)

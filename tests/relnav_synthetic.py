@@ -24,7 +24,7 @@ from scipy.stats import chi2
 
 from estimator.ahrs import Ahrs, AhrsConfig, AttitudeEstimate
 from estimator.relative_nav import NavEstimate, RelativeNavFilter, RelNavConfig, VisionFix
-from vehicle.frames import R_BC_DOWN, quat_to_dcm, rot_z, skew, so3_exp, so3_log
+from vehicle.frames import R_BC_DOWN, quat_mul, quat_to_dcm, rot_z, skew, so3_exp, so3_log
 from vehicle.sensors import Compass, CompassConfig, Gps, GpsConfig, GpsSample, Imu, ImuConfig, ImuSample
 from vehicle.state import G0, VehicleState
 
@@ -93,21 +93,6 @@ class Step:
     gps: GpsSample | None
     fixes: tuple[VisionFix, ...]
     x_true: np.ndarray
-
-
-def _quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Row-wise Hamilton product of (n, 4) quaternions (R(p⊗q) = R(p) R(q))."""
-    pw, px, py, pz = p.T
-    qw, qx, qy, qz = q.T
-    return np.stack(
-        [
-            pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ],
-        axis=1,
-    )
 
 
 def _quat_to_dcm(q: np.ndarray) -> np.ndarray:
@@ -184,7 +169,7 @@ def generate(cfg: SynthConfig, seed: int) -> list[Step]:
     ang = np.linalg.norm(eps, axis=1)
     axis = eps / np.maximum(ang, 1e-300)[:, None]
     q_err = np.concatenate([np.cos(ang / 2)[:, None], -np.sin(ang / 2)[:, None] * axis], axis=1)
-    q_ahrs = _quat_mul(q_err, q_wb)
+    q_ahrs = quat_mul(q_err.T, q_wb.T).T
     theta_true = eps @ R_lw.T  # θ = R_lw ε (the correction in the pad frame)
 
     mahony = None

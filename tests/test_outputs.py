@@ -49,9 +49,9 @@ G = 9.80665
 #: Entities the loop writes at the log rate: one row per trace row (the vehicle batch and its derived plots, the
 #: scalar batch and the rotor batch of `Trial._send`).
 LOG_RATE_ENTITIES = (
-    "world/vehicle/true", "world/vehicle/est",
+    "world/vehicle/true", "world/vehicle/est", "world/vehicle/est_cov",
     "plots/position/true", "plots/position/est", "plots/attitude/true", "plots/attitude/est",
-    "plots/pos_error/error", "plots/att_error/error", "plots/rotors/cmd",
+    "plots/pos_error/error", "plots/pos_error/sigma", "plots/att_error/error", "plots/rotors/cmd",
     "plots/wind/north", "plots/wind/east", "plots/wind/down", "plots/guidance/phase",
 )
 #: Static entities of every recording of a scenario with one pad named "pad" (no camera in a GPS landing).
@@ -133,7 +133,7 @@ def test_rows_per_timeline_follow_sim_time_and_log_rate(landing: Landing) -> Non
         assert landing.rec.rows.get((ep, "camera_frame"), 0) == 0, ep  # no camera in a GPS landing
     for ep in STATIC_ENTITIES:
         assert landing.rec.rows[(ep, "static")] == 1, ep
-    for ep in LOG_RATE_ENTITIES[2:]:  # every plot carries its static line styles
+    for ep in LOG_RATE_ENTITIES[3:]:  # every plot carries its static line styles
         assert landing.rec.rows[(ep, "static")] == 1, ep
     # Trajectory trail: one growing row per whole second (the row at 0 s has one point only, so none), plus the
     # final row at the end when it is not a whole second.

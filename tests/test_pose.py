@@ -104,19 +104,61 @@ def test_batched_and_per_frame_four_point_are_the_same_algorithm() -> None:
         assert np.allclose(Ri, Rb[i], atol=1e-10) and np.allclose(pi, pb[i], atol=1e-8)
 
 
-def test_projection_jacobian_matches_finite_differences() -> None:
+def test_four_marker_dlt_matches_the_papers_12_row_matrix() -> None:
+    """With exactly A, C, E, G the per-frame path stacks only the 8 independent rows of Eq. 22; the batched core
+    stacks the paper's 12. Same null vector, so the same pose to round-off, also with noise."""
+    rng = np.random.default_rng(5)
+    sel = [NAMES.index(c) for c in "ACEG"]
+    for R, p in POSES:
+        frames = project(R, p, PTS[sel], K)[None] + rng.normal(0, SIGMA, (10, 4, 2))
+        Rb, pb, ok = _four_point_core(frames, PTS[sel], K)
+        assert ok.all()
+        for i in range(len(frames)):
+            Ri, pi = _four_point_one(frames[i], PTS[sel], K)
+            # Round-off of two SVD routines on a matrix of condition ~1e3–1e5 (the far poses): ~1e-12 relative.
+            assert np.allclose(Ri, Rb[i], atol=1e-10) and np.allclose(pi, pb[i], rtol=1e-9, atol=1e-9)
+
+
+def test_four_point_checks_the_markers_it_uses() -> None:
+    """The fast path validates lazily; bad values in A, C, E, G still raise, with either covariance setting."""
     R, p = POSES[1]
-    uv, J = projection_jacobian(R, p, PTS, K)
+    uv = project(R, p, PTS, K)
+    for with_cov in (False, True):
+        for bad_px in (np.nan, np.inf):
+            px = uv.copy()
+            px[NAMES.index("C"), 0] = bad_px
+            with pytest.raises(PoseInputError, match="non-finite"):
+                modified_four_point(px, PTS, K, SIGMA, names=NAMES, with_cov=with_cov)
+        for bad_z in (0.05, np.nan):
+            off = PTS.copy()
+            off[NAMES.index("G"), 2] = bad_z
+            with pytest.raises(PoseInputError, match="z = 0"):
+                modified_four_point(uv, off, K, SIGMA, names=NAMES, with_cov=with_cov)
+            with pytest.raises(PoseInputError, match="z = 0"):
+                refine_lm(uv, off, K, SIGMA)
+    # A marker the algorithm does not read cannot spoil the result.
+    px = uv.copy()
+    px[NAMES.index("B")] = np.nan
+    sol = modified_four_point(px, PTS, K, SIGMA, names=NAMES, with_cov=False)
+    assert np.max(np.abs(pose_error(R, p, sol.R_pad_cam, sol.p_pad_cam))) < 1e-9
+
+
+@pytest.mark.parametrize("skew", [0.0, 2.5])
+def test_projection_jacobian_matches_finite_differences(skew: float) -> None:
+    R, p = POSES[1]
+    Ks = K.copy()
+    Ks[0, 1] = skew  # the skew term enters ∂u/∂x_c: cover it
+    uv, J = projection_jacobian(R, p, PTS, Ks)
     h = 1e-6
     Jn = np.zeros_like(J)
     for k in range(6):
         d = np.zeros(6)
         d[k] = h
-        up = project(so3_exp(d[:3]) @ R, p + d[3:], PTS, K).ravel()
+        up = project(so3_exp(d[:3]) @ R, p + d[3:], PTS, Ks).ravel()
         d[k] = -h
-        um = project(so3_exp(d[:3]) @ R, p + d[3:], PTS, K).ravel()
+        um = project(so3_exp(d[:3]) @ R, p + d[3:], PTS, Ks).ravel()
         Jn[:, k] = (up - um) / (2 * h)
-    assert np.allclose(uv, project(R, p, PTS, K))
+    assert np.allclose(uv, project(R, p, PTS, Ks))
     assert np.allclose(J, Jn, rtol=1e-6, atol=1e-4)
 
 

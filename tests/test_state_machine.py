@@ -1,5 +1,20 @@
 """Guidance transitions with scripted inputs (no simulator)."""
-from guidance.state_machine import GpsLandingGuidance, GuidanceInput, HoldGuidance, LandDetector, Phase
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from guidance.state_machine import (
+    BORDER_HYSTERESIS,
+    GpsLandingGuidance,
+    GuidanceInput,
+    HoldGuidance,
+    LandDetector,
+    Phase,
+    VisionGuidanceInput,
+    VisionLandingGuidance,
+)
 from scenarios.model import GuidanceConfig
 
 CFG = GuidanceConfig(cruise_height_m=20.0, cruise_speed_mps=4.0, arrive_radius_m=0.5, settle_s=2.0, descent_rate_mps=1.0,
@@ -63,3 +78,312 @@ def test_hold_keeps_its_setpoint():
     sp = g.step(_gi(5.0))
     assert sp.mode == "position" and sp.p_w == (1.0, 2.0, -10.0) and sp.yaw == 0.3
     assert not g.done and not g.aborted
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Vision-guided landing (issue 4 §3): every transition of VisionLandingGuidance with scripted onboard inputs.
+
+PAD = (0.0, 0.0, 0.0)
+# Round numbers so the expected setpoints can be written down; the ArUco Tables 1–2 values are the defaults.
+VCFG = GuidanceConfig(mode="vision-landing", cruise_height_m=20.0, cruise_speed_mps=4.0, arrive_radius_m=0.5,
+                      descent_rate_mps=1.0, land_detect_s=1.0, search_hold_s=2.0, search_climb_m=1.5, max_retries=2,
+                      identify_timeout_s=10.0, lost_timeout_s=3.0, final_height_m=4.5, final_timeout_s=15.0,
+                      abort_climb_m=5.0)
+
+
+def _vi(t, p=(0.0, 0.0, -20.0), v=(0.0, 0.0, 0.0), thrust=1.0, p_l="pad", cand=None, tgt=None, ident=False,
+        valid=True):
+    """A scripted guidance input; p_l defaults to the pad-relative position equal to p_w (pad at the origin, yaw 0)."""
+    return VisionGuidanceInput(t, p, v, thrust, p if p_l == "pad" else p_l, cand, tgt, ident, valid)
+
+
+def _vision(p0=(0.0, 0.0, -20.0), cfg=VCFG):
+    return VisionLandingGuidance(cfg, PAD, 0.0, p0)
+
+
+def _aligned(t=0.0, p=(0.0, 0.0, -20.0), cfg=VCFG):
+    """A machine in ALIGN over the pad (identified during the approach)."""
+    g = _vision(p, cfg)
+    g.step(_vi(t, p, tgt=t, ident=True, valid=False))
+    assert g.phase == Phase.ALIGN
+    return g
+
+
+def _last(g):
+    return g.transitions[-1]
+
+
+def test_vision_approach_flies_the_carrot_at_cruise_height_toward_the_surveyed_pad():
+    g = _vision((-20.0, 0.0, -20.0))
+    g.step(_vi(0.0, (-20.0, 0.0, -20.0), p_l=None))
+    sp = g.step(_vi(1.0, (-20.0, 0.0, -20.0), p_l=None))
+    assert g.phase == Phase.APPROACH
+    assert sp.mode == "position" and sp.p_w == (-16.0, 0.0, -20.0)  # 4 m/s × 1 s along the path, at cruise height
+    assert sp.v_w == (4.0, 0.0, 0.0)
+
+
+def test_approach_to_identify_on_a_candidate_then_align_on_identification():
+    g = _vision((-20.0, 0.0, -20.0))
+    g.step(_vi(0.0, (-20.0, 0.0, -20.0), p_l=None))
+    sp = g.step(_vi(1.0, (-16.0, 0.0, -20.0), p_l=None, cand=1.0))
+    assert g.phase == Phase.IDENTIFY
+    tr = _last(g)
+    assert (tr.src, tr.dst, tr.t) == (Phase.APPROACH, Phase.IDENTIFY, 1.0) and "candidate detected" in tr.reason
+    assert sp.mode == "position" and sp.p_w == (-16.0, 0.0, -20.0)  # holds where it saw the candidate
+    # While identifying it creeps on toward the surveyed pad at v1 = 15 % of the 10 m/s full stick, same height.
+    sp = g.step(_vi(2.0, (-16.0, 0.0, -20.0), p_l=None, cand=2.0))
+    assert g.phase == Phase.IDENTIFY
+    assert sp.p_w == (0.0, 0.0, -20.0) and sp.max_speed_xy == pytest.approx(1.5)
+    g.step(_vi(3.0, (-15.0, 0.0, -20.0), p_l=None, cand=3.0, tgt=3.0, ident=True))
+    tr = _last(g)
+    assert g.phase == Phase.ALIGN and tr.src == Phase.IDENTIFY and "blink codes match" in tr.reason
+
+
+def test_identify_back_to_approach_when_the_candidate_is_rejected_as_a_decoy():
+    # A decoy's track is rejected by its blink codes: the loop stops reporting it as a candidate (candidate_seen_t
+    # freezes at its last unrejected sighting) and it never becomes identified.
+    g = _vision((-20.0, 0.0, -20.0))
+    g.step(_vi(0.0, (-20.0, 0.0, -20.0), p_l=None, cand=0.0))
+    assert g.phase == Phase.IDENTIFY
+    for t in (1.0, 2.0, 2.9):  # within lost_timeout_s = 3 s of the last sighting: still identifying
+        g.step(_vi(t, (-19.0, 0.0, -20.0), p_l=None, cand=0.0))
+        assert g.phase == Phase.IDENTIFY
+    g.step(_vi(3.1, (-18.0, 0.0, -20.0), p_l=None, cand=0.0))
+    tr = _last(g)
+    assert g.phase == Phase.APPROACH and tr.src == Phase.IDENTIFY
+    assert "decoy" in tr.reason and "resuming the approach" in tr.reason
+    # The approach resumes from where the vehicle is, not from the old carrot, and the stale candidate is ignored.
+    sp = g.step(_vi(4.1, (-18.0, 0.0, -20.0), p_l=None, cand=0.0))
+    assert g.phase == Phase.APPROACH and sp.p_w == (pytest.approx(-14.0), 0.0, -20.0)
+
+
+def test_identify_times_out_into_search():
+    g = _vision((-20.0, 0.0, -20.0))
+    g.step(_vi(0.0, (-20.0, 0.0, -20.0), p_l=None, cand=0.0))
+    for t in np.arange(1.0, 10.0, 1.0):  # the candidate stays in view but its codes never match
+        g.step(_vi(float(t), (-19.0, 0.0, -20.0), p_l=None, cand=float(t)))
+    assert g.phase == Phase.IDENTIFY
+    sp = g.step(_vi(10.0, (-19.0, 0.0, -20.0), p_l=None, cand=10.0))
+    assert g.phase == Phase.SEARCH and "not identified within 10 s" in _last(g).reason
+    assert g.retries == 1 and sp.p_w == (-19.0, 0.0, -21.5)  # a bounded retry: climb search_climb_m where it is
+
+
+def test_approach_to_search_over_the_surveyed_position_with_nothing_in_view():
+    g = _vision((-3.0, 0.0, -20.0))
+    g.step(_vi(0.0, (-3.0, 0.0, -20.0), p_l=None))
+    g.step(_vi(0.5, (-0.6, 0.0, -20.0), p_l=None))  # 0.6 m out: outside arrive_radius_m = 0.5
+    assert g.phase == Phase.APPROACH
+    sp = g.step(_vi(1.0, (-0.4, 0.0, -20.0), p_l=None))
+    tr = _last(g)
+    assert g.phase == Phase.SEARCH and tr.src == Phase.APPROACH and "no pad in view" in tr.reason
+
+
+def test_search_climbs_each_retry_then_aborts_when_the_retries_run_out():
+    g = _vision((0.0, 0.0, -20.0))
+    z = -20.0
+    sp = g.step(_vi(0.0, (0.0, 0.0, z), p_l=None))
+    assert g.phase == Phase.SEARCH
+    t = 0.0
+    for k in (1, 2):  # max_retries = 2
+        sp = g.step(_vi(t + 1.0, (0.0, 0.0, z), p_l=None))  # hold within search_hold_s = 2 s
+        assert g.phase == Phase.SEARCH and sp.p_w[2] == pytest.approx(z) and g.retries == k - 1
+        t += 2.0
+        sp = g.step(_vi(t, (0.0, 0.0, z), p_l=None))
+        z -= 1.5  # search_climb_m per retry (NED: up is −z)
+        tr = _last(g)
+        assert g.retries == k and (tr.src, tr.dst) == (Phase.SEARCH, Phase.SEARCH)
+        assert f"retry {k}/2" in tr.reason and "climbing 1.5 m" in tr.reason
+        assert sp.mode == "position" and sp.p_w == (0.0, 0.0, pytest.approx(z))
+    t += 2.0
+    sp = g.step(_vi(t, (0.0, 0.0, z), p_l=None))  # the vehicle reached the last retry's height
+    tr = _last(g)
+    assert g.phase == Phase.ABORT and g.aborted and g.retries == 2
+    assert "no pad found after 2 retries" in tr.reason and "climbing to hold" in tr.reason
+    assert sp.mode == "position" and sp.p_w[2] == pytest.approx(z - 5.0)  # abort_climb_m above where it was
+    sp = g.step(_vi(t + 10.0, (0.0, 0.0, z - 5.0), p_l=None))
+    assert g.phase == Phase.ABORT and sp.mode == "position" and sp.p_w[2] == pytest.approx(z - 5.0)
+
+
+def test_search_ends_on_a_candidate_or_an_identified_target():
+    g = _vision((0.0, 0.0, -20.0))
+    g.step(_vi(0.0, p_l=None))
+    g.step(_vi(1.0, p_l=None, cand=1.0))
+    assert g.phase == Phase.IDENTIFY and _last(g).src == Phase.SEARCH and "candidate" in _last(g).reason
+    g = _vision((0.0, 0.0, -20.0))
+    g.step(_vi(0.0, p_l=None))
+    g.step(_vi(1.0, tgt=1.0, ident=True))
+    assert g.phase == Phase.ALIGN and _last(g).src == Phase.SEARCH and "identified" in _last(g).reason
+
+
+def _border_half(h, cfg=VCFG):
+    """SPEC §4: the virtual border's side a = 2·tan(α)·h, α = 20° above z2 = 13 m and 10° below; half of it (m)."""
+    alpha = math.radians(20.0 if h > cfg.z2_m else 10.0)
+    return 0.5 * 2.0 * math.tan(alpha) * h
+
+
+@pytest.mark.parametrize("h", [20.0, 10.0])
+@pytest.mark.parametrize("axis", [0, 1])
+def test_align_descends_only_inside_the_virtual_border_and_while_valid(h, axis):
+    half = _border_half(h)  # 7.28 m at 20 m, 1.76 m at 10 m
+    out = [0.0, 0.0, -h]
+    out[axis] = 1.03 * half
+    g = _aligned(0.0, tuple(out))
+    sp = g.step(_vi(0.1, tuple(out), tgt=0.1, valid=True, ident=True))
+    assert g.phase == Phase.ALIGN  # valid but outside the border: move horizontally, hold height
+    assert sp.mode == "position" and sp.p_w == (0.0, 0.0, -h)
+    inside = [0.0, 0.0, -h]
+    inside[axis] = -0.97 * half
+    sp = g.step(_vi(0.2, tuple(inside), tgt=0.2, valid=False, ident=True))
+    assert g.phase == Phase.ALIGN  # inside but the validity flag is down
+    sp = g.step(_vi(0.3, tuple(inside), tgt=0.3, valid=True, ident=True))
+    tr = _last(g)
+    assert g.phase == Phase.DESCEND and tr.src == Phase.ALIGN
+    assert "inside the virtual border" in tr.reason and "validity flag holds" in tr.reason
+    assert sp.mode == "land" and sp.v_w[2] == pytest.approx(g.descent_speed(h))
+
+
+def test_descend_back_to_align_outside_the_border_or_when_the_flag_drops():
+    # Leaving a descent has hysteresis: the border's half-angle widened by BORDER_HYSTERESIS (10° → 13° below z2).
+    exit_half = 10.0 * math.tan(BORDER_HYSTERESIS * math.radians(10.0))  # 2.31 m at h = 10 m
+    g = _aligned(0.0, (0.0, 0.0, -10.0))
+    g.step(_vi(0.1, (0.5, 0.0, -10.0), tgt=0.1, ident=True))
+    assert g.phase == Phase.DESCEND
+    g.step(_vi(0.15, (1.03 * _border_half(10.0), 0.0, -10.0), tgt=0.15, ident=True))  # past the entry border only
+    assert g.phase == Phase.DESCEND
+    g.step(_vi(0.18, (0.0, 0.97 * exit_half, -10.0), tgt=0.18, ident=True))
+    assert g.phase == Phase.DESCEND
+    sp = g.step(_vi(0.2, (0.0, 1.03 * exit_half, -10.0), tgt=0.2, ident=True))  # drifted out
+    tr = _last(g)
+    assert g.phase == Phase.ALIGN and tr.src == Phase.DESCEND and "outside the virtual border" in tr.reason
+    assert sp.mode == "position" and sp.p_w == (0.0, 0.0, -10.0)  # holds the height it had, steering to the pad
+    g.step(_vi(0.3, (0.5, 0.0, -9.8), tgt=0.3, ident=True))
+    assert g.phase == Phase.DESCEND
+    sp = g.step(_vi(0.4, (0.5, 0.0, -9.7), tgt=0.4, ident=True, valid=False))  # e.g. the covariance flag dropped
+    tr = _last(g)
+    assert g.phase == Phase.ALIGN and "validity flag dropped" in tr.reason
+    assert sp.mode == "position" and sp.p_w[2] == -9.7
+
+
+@pytest.mark.parametrize("start", [Phase.ALIGN, Phase.DESCEND])
+def test_target_lost_in_align_or_descend_climbs_into_search(start):
+    valid = start == Phase.DESCEND  # an invalid flag keeps the machine in ALIGN
+    g = _aligned(0.0, (0.0, 0.0, -10.0))
+    g.step(_vi(0.1, (0.2, 0.0, -10.0), tgt=0.1, ident=True, valid=valid))
+    assert g.phase == start
+    g.step(_vi(3.0, (0.2, 0.0, -9.0), tgt=0.1, ident=True, valid=valid))  # 2.9 s unseen < lost_timeout_s = 3 s
+    assert g.phase == start
+    sp = g.step(_vi(3.2, (0.2, 0.0, -9.0), tgt=0.1, ident=True, valid=valid))
+    tr = _last(g)
+    assert g.phase == Phase.SEARCH and tr.src == start and "target unseen for 3.0 s" in tr.reason
+    assert sp.mode == "position" and sp.p_w == (0.2, 0.0, pytest.approx(-10.5))  # search_climb_m = 1.5 above
+
+
+def test_descend_to_final_below_final_height_then_touchdown_and_disarm():
+    g = _aligned(0.0, (0.0, 0.0, -6.0))
+    g.step(_vi(0.1, (0.0, 0.0, -6.0), tgt=0.1, ident=True))
+    assert g.phase == Phase.DESCEND
+    g.step(_vi(1.0, (0.0, 0.0, -4.6), tgt=1.0, ident=True))
+    assert g.phase == Phase.DESCEND
+    sp = g.step(_vi(1.1, (0.0, 0.0, -4.4), tgt=1.1, ident=True))
+    tr = _last(g)
+    assert g.phase == Phase.FINAL and tr.src == Phase.DESCEND and "below 4.5 m" in tr.reason
+    v3 = VCFG.v3_pct / 100.0 * VCFG.full_stick_mps  # v3 of the full-stick speed
+    assert sp.mode == "land" and sp.v_w[2] == pytest.approx(v3)
+    # The pad leaves the view: FINAL goes on with the filter's prediction and does not fall back to SEARCH.
+    sp = g.step(_vi(6.0, (0.0, 0.0, -0.5), (0.0, 0.0, v3), tgt=1.1, ident=True, valid=False))
+    assert g.phase == Phase.FINAL and sp.mode == "land"
+    # Contact: the descent stalls and the collective unloads, for land_detect_s = 1 s.
+    g.step(_vi(6.1, (0.0, 0.0, -0.1), (0.0, 0.0, 0.05), 0.6, tgt=1.1, ident=True))
+    g.step(_vi(6.6, (0.0, 0.0, -0.1), (0.0, 0.0, 0.05), 0.6, tgt=1.1, ident=True))
+    assert g.phase == Phase.FINAL
+    sp = g.step(_vi(7.1, (0.0, 0.0, -0.1), (0.0, 0.0, 0.05), 0.6, tgt=1.1, ident=True))
+    assert g.phase == Phase.TOUCHDOWN and sp.mode == "disarm" and "land detector" in _last(g).reason
+    g.step(_vi(7.2, (0.0, 0.0, 0.0), thrust=0.0))
+    assert g.done and not g.aborted
+    assert [tr.dst for tr in g.transitions] == [Phase.APPROACH, Phase.ALIGN, Phase.DESCEND, Phase.FINAL,
+                                                Phase.TOUCHDOWN, Phase.DISARMED]
+
+
+def _final(cfg):
+    g = _aligned(0.0, (0.0, 0.0, -5.0), cfg)
+    g.step(_vi(0.1, (0.0, 0.0, -5.0), tgt=0.1, ident=True))
+    g.step(_vi(0.2, (0.0, 0.0, -4.0), tgt=0.2, ident=True))
+    assert g.phase == Phase.FINAL
+    return g
+
+
+def test_final_timeout_aborts_to_hold():
+    g = _final(VCFG)
+    for t in (5.0, 10.0, 15.2):  # still flying (descending at 1.2 m/s, full collective): no contact
+        sp = g.step(_vi(t, (0.0, 0.0, -2.0), (0.0, 0.0, 1.2), 1.0))
+        assert g.phase == Phase.FINAL and sp.mode == "land"
+    sp = g.step(_vi(15.3, (0.0, 0.0, -2.0), (0.0, 0.0, 1.2), 1.0))  # 15.1 s > final_timeout_s = 15 s
+    tr = _last(g)
+    assert g.phase == Phase.ABORT and tr.src == Phase.FINAL
+    assert "no touchdown within 15 s" in tr.reason and "climbing to hold" in tr.reason
+    assert sp.mode == "position" and sp.p_w == (0.0, 0.0, -7.0)  # abort_climb_m = 5 m above
+
+
+def test_abort_gps_land_lands_on_the_surveyed_position_and_disarms():
+    cfg = dataclasses.replace(VCFG, abort_action="gps-land")
+    g = _final(cfg)
+    sp = g.step(_vi(15.3, (0.3, 0.0, -2.0), (0.0, 0.0, 1.2), 1.0))
+    assert g.phase == Phase.ABORT and "landing on GPS" in _last(g).reason
+    # GPS landing: hold the surveyed pad position, descend at descent_rate_mps, no vision speed cap.
+    assert sp.mode == "land" and sp.p_w == PAD and sp.v_w[2] == 1.0 and sp.max_speed_xy is None
+    sp = g.step(_vi(16.0, (0.3, 0.0, -1.0), (0.0, 0.0, 1.0), 1.0))
+    assert g.phase == Phase.ABORT and sp.mode == "land" and sp.v_w[2] == 1.0
+    for t in (17.0, 17.5):
+        g.step(_vi(t, (0.3, 0.0, 0.0), (0.0, 0.0, 0.05), 0.6))
+    g.step(_vi(18.0, (0.3, 0.0, 0.0), (0.0, 0.0, 0.05), 0.6))
+    assert g.phase == Phase.TOUCHDOWN
+    g.step(_vi(18.1, (0.3, 0.0, 0.0), thrust=0.0))
+    assert g.done and g.aborted
+
+
+@pytest.mark.parametrize("v3_pct", [10.0, 20.0])
+def test_descent_speed_follows_aruco_algorithm_2(v3_pct):
+    # ArUco Algorithm 2 (SPEC §4): min(60 %, 2 %/m · h) of full stick above 6 m, else v3.
+    cfg = dataclasses.replace(VCFG, v3_pct=v3_pct)
+    g = _vision(cfg=cfg)
+    for h, pct in ((40.0, 60.0), (30.0, 60.0), (25.0, 50.0), (10.0, 20.0), (6.5, 13.0), (6.0, v3_pct), (1.0, v3_pct)):
+        assert g.descent_speed(h) == pytest.approx(pct / 100.0 * cfg.full_stick_mps, abs=1e-12), h
+
+
+def test_horizontal_speed_is_v1_beyond_1_m_and_v2_within():
+    # ArUco Algorithm 2: v1 = 15 %, v2 = 5 % of the 10 m/s horizontal full stick.
+    g = _vision()
+    assert g.horizontal_speed(_vi(0.0, (0.8, 0.7, -5.0))) == pytest.approx(1.5)  # 1.06 m away
+    assert g.horizontal_speed(_vi(0.0, (0.7, 0.7, -5.0))) == pytest.approx(0.5)  # 0.99 m away
+    assert g.horizontal_speed(_vi(0.0, p_l=None)) == pytest.approx(1.5)  # no pad-relative fix yet: v1
+    # The cap reaches the controller in ALIGN and DESCEND.
+    g = _aligned(0.0, (3.0, 0.0, -20.0))
+    sp = g.step(_vi(0.1, (3.0, 0.0, -20.0), tgt=0.1, ident=True))
+    assert g.phase == Phase.DESCEND and sp.max_speed_xy == pytest.approx(1.5)
+    sp = g.step(_vi(0.2, (0.3, 0.0, -19.0), tgt=0.2, ident=True))
+    assert sp.max_speed_xy == pytest.approx(0.5)
+
+
+def test_every_vision_transition_is_logged_with_time_and_reason():
+    g = _vision((-3.0, 0.0, -20.0))
+    g.step(_vi(0.0, (-3.0, 0.0, -20.0), p_l=None, cand=0.0))
+    g.step(_vi(0.5, (-3.0, 0.0, -20.0), cand=0.5, tgt=0.5, ident=True))
+    g.step(_vi(0.6, (-0.5, 0.0, -20.0), tgt=0.6, ident=True))
+    for a, b in zip(g.transitions, g.transitions[1:]):
+        assert b.src == a.dst and b.t >= a.t and len(b.reason) > 10
+    assert [tr.dst for tr in g.transitions] == [Phase.APPROACH, Phase.IDENTIFY, Phase.ALIGN, Phase.DESCEND]
+
+
+def test_a_candidate_that_never_identifies_still_ends_in_abort_after_the_bounded_retries():
+    # A candidate always in view whose codes never match nor mismatch (e.g. an active marker hidden). Each identify
+    # timeout (10 s) counts as a search retry with its climb; after max_retries = 2 the machine aborts: within
+    # (max_retries + 1) × identify_timeout_s = 30 s (plus one guidance step per re-entry), far less than 200 s.
+    g = _vision((0.0, 0.0, -20.0))
+    for k in range(2000):
+        t = 0.1 * k
+        g.step(_vi(t, (0.0, 0.0, -20.0), p_l=None, cand=t))
+        if g.aborted:
+            break
+    assert g.aborted and g.retries == 2 and t <= 30.5
+    timeouts = [tr for tr in g.transitions if "not identified within 10 s" in tr.reason]
+    assert len(timeouts) == 3 and "retry 1/2" in timeouts[0].reason and "after 2 retries" in timeouts[2].reason

@@ -88,7 +88,7 @@ def rot_z(yaw: float) -> np.ndarray:
 
 
 def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product p ⊗ q (R(p⊗q) = R(p) R(q))."""
+    """Hamilton product p ⊗ q (R(p⊗q) = R(p) R(q)); with (4, N) inputs, N products at once (shape (4, N))."""
     pw, px, py, pz = p
     qw, qx, qy, qz = q
     return np.array(

@@ -29,6 +29,7 @@ TRACK_MIN_MARKERS = 2
 TRACK_MAX_RMS_SIGMA = 3.0
 
 
+
 @dataclass(frozen=True)
 class VisionOutput:
     """The vision stage's result for one frame.
@@ -56,7 +57,8 @@ class VisionPipeline:
     Args:
         camera: the camera model (intrinsics, distortion, mount).
         target: the target pad's model.
-        sigma_px: blob-centre noise σ assumed by detection and pose (px).
+        sigma_px: blob-centre noise σ assumed by detection and pose (px); with rendered frames, the floor under the
+            blob detector's own per-frame σ.
         solver: "refine_lm" (all visible markers, maximum likelihood) or "gravity_aided" (adds the AHRS tilt).
         tilt_sigma_extra: tilt error the AHRS does not report, added in quadrature to its σ for the prior (rad).
     """
@@ -64,6 +66,7 @@ class VisionPipeline:
     def __init__(self, camera: CameraModel, target: PadModel, sigma_px: float, solver: PoseSolverName = "refine_lm",
                  tilt_sigma_extra: float = 0.0) -> None:
         self.camera, self.target, self.sigma = camera, target, sigma_px
+        self.sigma_floor = sigma_px
         self.solver = solver
         self.tilt_extra = tilt_sigma_extra
         self.tracker = PadTracker(target, camera.rate_hz, sigma_px)
@@ -71,10 +74,17 @@ class VisionPipeline:
 
     def process(self, frame: CameraFrame, att: AttitudeEstimate) -> VisionOutput:
         """Run the stage on one frame with the AHRS estimate at its capture time."""
+        sigma = self.sigma_floor
         if frame.image is not None:
-            pts = detect_blobs(frame.image).centroids
+            blobs = detect_blobs(frame.image)
+            pts = blobs.centroids
+            if len(pts):
+                # Rendered frames: the blob detector's own centroid σ (its largest in the frame: one σ serves all
+                # points of the solve), not a nominal one.
+                sigma = max(float(np.max(blobs.sigma_px)), self.sigma_floor)
         else:
             pts = frame.points_px if frame.points_px is not None else np.zeros((0, 2))
+        self.sigma = sigma
         pts = self.camera.undistort_px(pts) if len(pts) and self.camera.has_distortion else np.asarray(pts, float).reshape(-1, 2)
         tr = self.tracker.update(pts, frame.index)
         pose, names = None, ()
@@ -104,8 +114,11 @@ class VisionPipeline:
         near_marker = np.argmin(d, axis=0)
         # A marker takes its nearest blob when that blob's nearest marker is this one (mutual), within the gate.
         ok = [m for m in range(len(pc)) if inside[m] and d[m, near_blob[m]] <= TRACK_GATE_PX and near_marker[near_blob[m]] == m]
-        # Two markers fix yaw and position only with the AHRS tilt; without it the pose needs four.
-        if len(ok) < (TRACK_MIN_MARKERS if self.solver == "gravity_aided" else 4):
+        # Two markers fix yaw and position only with the AHRS tilt; without it the pose needs four, not on a line.
+        if self.solver != "gravity_aided":
+            if len(ok) < 4 or (len(ok) == 4 and _three_collinear(pad.pts_l[ok, :2])):
+                return None, ()
+        elif len(ok) < TRACK_MIN_MARKERS:
             return None, ()
         sol = self._pose(pts[[near_blob[m] for m in ok]], pad.pts_l[ok], att)
         if sol is None or sol.reproj_rms_px > TRACK_MAX_RMS_SIGMA * self.sigma:
@@ -125,8 +138,10 @@ class VisionPipeline:
                 px.append(obs.px[a])
         return self._pose(np.array(px), pad.pts_l[idx], att), tuple(pad.names[i] for i in idx)
 
-    def _pose(self, pts_px: np.ndarray, pts_l: np.ndarray, att: AttitudeEstimate) -> PoseSolution | None:
-        """The configured solver on named marker pixels (N, 2) and their pad-frame positions (N, 3)."""
+    def _pose(self, pts_px: np.ndarray, pts_l: np.ndarray, att: AttitudeEstimate,
+              init: PoseSolution | None = None) -> PoseSolution | None:
+        """The configured solver on named marker pixels (N, 2) and their pad-frame positions (N, 3); ``init`` starts
+        the maximum-likelihood solver from a known pose (partial views can be degenerate for its own starts)."""
         K = self.camera.K
         if self.solver == "gravity_aided":
             sigma_t = float(np.hypot(att.tilt_sigma, self.tilt_extra))
@@ -134,4 +149,13 @@ class VisionPipeline:
             return gravity_aided(pts_px, pts_l, K, self.sigma, tilt=prior)
         if len(pts_px) < 4:
             return None
-        return refine_lm(pts_px, pts_l, K, self.sigma)
+        return refine_lm(pts_px, pts_l, K, self.sigma, init=init)
+
+
+def _three_collinear(xy: np.ndarray, tol_m2: float = 1e-3) -> bool:
+    """Whether three of four planar points (m) are collinear: four such points do not fix a planar pose."""
+    for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
+        a, b = xy[j] - xy[i], xy[k] - xy[i]
+        if abs(a[0] * b[1] - a[1] * b[0]) < tol_m2:
+            return True
+    return False

@@ -8,7 +8,7 @@ Every solver has the signature ``solver(pts_px, pts_l, K, sigma_px, *, names=Non
 - ``sigma_px``: 1-σ pixel noise of the blob centres (px), used for the covariance.
 - ``names``: marker names, one per row (only `modified_four_point` needs them, to pick A, C, E, G).
 - ``tilt``: a `TiltPrior` (only `gravity_aided` needs it).
-- ``with_cov``: compute the covariance (True) or leave it NaN (benchmarks of the bare solve).
+- ``with_cov``: compute the covariance (True) or leave it NaN (a shared read-only array; for the bare solve).
 
 and returns a `PoseSolution` or ``None`` when the solve fails on valid input (e.g. the points are behind the
 camera). Malformed input (wrong shapes, too few points, missing names) raises `PoseInputError`.
@@ -43,6 +43,12 @@ FOUR_POINT_NAMES = ("A", "C", "E", "G")
 _FD_STEP_PX = 1e-3
 
 
+#: (3, 9) map from a vector m to the entries of [m]×, row-major: [m]×[j, l] = Σ_q _SKEW_MAP[q, 3j + l] m_q.
+_SKEW_MAP = np.array(
+    [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]], dtype=float
+)
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of (..., 3) arrays (``np.cross`` costs ~50 µs of overhead per call)."""
     return np.stack(
@@ -72,7 +78,7 @@ class PoseSolution:
         R_pad_cam: (3, 3) rotation camera → pad.
         p_pad_cam: (3,) camera origin in the pad frame (m).
         cov: (6, 6) covariance of ``[δθ (rad), δp (m)]``, ``R_true = exp([δθ]×) R_est`` in the pad frame,
-            ``p_true = p_est + δp``. NaN when the solver was called with ``with_cov=False``.
+            ``p_true = p_est + δp``. NaN (read-only) when the solver was called with ``with_cov=False``.
         reproj_rms_px: RMS reprojection error over the points the solver was given (px).
         solver: name of the solver (a key of `SOLVERS`).
     """
@@ -141,24 +147,25 @@ def projection_jacobian(
     """Projections (N, 2) and their Jacobian (2N, 6) with respect to ``[δθ, δp]`` (module convention).
 
     With ``R = exp([δθ]×) R₀`` and ``p = p₀ + δp``: ``x_c = R₀ᵀ(X − p₀) + R₀ᵀ[X − p₀]× δθ − R₀ᵀ δp``.
-    Rows are ordered ``u₀, v₀, u₁, v₁, …``.
+    Rows are ordered ``u₀, v₀, u₁, v₁, …``. Written as a dozen whole-array operations: this runs in every
+    Levenberg–Marquardt iteration, and numpy's per-call overhead, not the arithmetic, is the cost for 10 points.
     """
     d = pts_l - p_pad_cam  # (N,3) pad-frame vectors camera → marker
     xc = d @ R_pad_cam  # (N,3) camera frame
     (fx, s, cx), (_, fy, cy), _ = K.tolist()
-    iz = 1.0 / xc[:, 2]
-    xn, yn = xc[:, 0] * iz, xc[:, 1] * iz
-    uv = np.column_stack([fx * xn + s * yn + cx, fy * yn + cy])
-    n = len(pts_l)
-    # ∂(u,v)/∂x_c (paper Eq. 8 differentiated) = (1/z) [[fx, s, −(fx x/z + s y/z)], [0, fy, −fy y/z]]
-    Jp = np.empty((n, 2, 3))
-    Jp[:, 0, 0], Jp[:, 0, 1], Jp[:, 0, 2] = fx, s, -(fx * xn + s * yn)
-    Jp[:, 1, 0], Jp[:, 1, 1], Jp[:, 1, 2] = 0.0, fy, -fy * yn
-    Jp *= iz[:, None, None]
-    # ∂x_c/∂δθ = R₀ᵀ [d]×, ∂x_c/∂δp = −R₀ᵀ; a row vector a times [d]× is a × d
-    JpR = Jp @ R_pad_cam.T  # (N,2,3)
-    J = np.concatenate([_cross(JpR, d[:, None, :]), -JpR], axis=2)  # (N,2,6)
-    return uv, J.reshape(2 * n, 6)
+    iz = 1.0 / xc[:, 2:3]  # (N,1)
+    nrm = xc[:, :2] * iz  # (N,2) normalised image coordinates (x/z, y/z)
+    # w = (fx x/z + s y/z, fy y/z): the pixel offsets from the principal point, (N,2)
+    w = nrm @ np.array([[fx, 0.0], [s, fy]])
+    uv = w + (cx, cy)
+    # ∂(u,v)/∂x_c (paper Eq. 8 differentiated) = (1/z) [[fx, s, −w_u], [0, fy, −w_v]]; times R₀ᵀ it is
+    # (1/z) (C − w ⊗ R₀[:, 2]) with C = [[fx, s, 0], [0, fy, 0]] R₀ᵀ (pad-frame row vectors, (N,2,3))
+    Rt = R_pad_cam.T
+    C = np.array([[fx, s, 0.0], [0.0, fy, 0.0]]) @ Rt
+    JpR = (C - w[:, :, None] * Rt[2]) * iz[:, :, None]
+    # ∂x_c/∂δθ = R₀ᵀ [d]×, ∂x_c/∂δp = −R₀ᵀ; a row vector a times [d]× is (a × d)ᵀ: one batched product with [d]×
+    J = np.concatenate([JpR @ (d @ _SKEW_MAP).reshape(-1, 3, 3), -JpR], axis=2)  # (N,2,6)
+    return uv, J.reshape(-1, 6)
 
 
 def pose_error(R_true: np.ndarray, p_true: np.ndarray, R_est: np.ndarray, p_est: np.ndarray) -> np.ndarray:
@@ -190,19 +197,57 @@ def crlb(R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, pts_l: np.ndarray, K: np.
 
 def _rms(R: np.ndarray, p: np.ndarray, pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> float:
     """RMS reprojection error (px) over the points."""
-    uvw = (pts_l - p) @ (R @ K.T)
-    d = uvw[:, :2] / uvw[:, 2:3] - pts_px
-    return math.sqrt(float(np.vdot(d, d)) / len(d))
+    return _rms_lists(R.tolist(), p.tolist(), pts_px.tolist(), pts_l.tolist(), K.tolist())
+
+
+def _rms_lists(
+    R: Sequence[Sequence[float]],
+    p: Sequence[float],
+    uv: Sequence[Sequence[float]],
+    xyz: Sequence[Sequence[float]],
+    Kl: Sequence[Sequence[float]],
+) -> float:
+    """`_rms` on nested lists (R 3×3, p 3, uv N×2 px, xyz N×3 m, K 3×3): a scalar loop, because for ≤ 10 points
+    numpy's per-call overhead (~2 µs a call on this machine) costs more than the arithmetic."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    px, py, pz = p
+    (fx, sk, cx), (_, fy, cy), _ = Kl
+    ss = 0.0
+    for (u, v), (x, y, z) in zip(uv, xyz):
+        dx, dy, dz = x - px, y - py, z - pz
+        # x_c = R_pad_camᵀ (X − p): column k of R dotted with the pad-frame offset
+        iz = 1.0 / (r02 * dx + r12 * dy + r22 * dz)
+        xn, yn = (r00 * dx + r10 * dy + r20 * dz) * iz, (r01 * dx + r11 * dy + r21 * dz) * iz
+        eu, ev = fx * xn + sk * yn + cx - u, fy * yn + cy - v  # Eq. 8: p̄ = K x_c / z_c
+        ss += eu * eu + ev * ev
+    return math.sqrt(ss / len(uv))
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+#: The covariance of every ``with_cov=False`` solution: one shared read-only NaN array, because a fresh one per
+#: solve costs ~3 µs here (as much as a tenth of the four-point solve) and `PoseSolution` is immutable anyway.
+_NAN_COV = _read_only(np.full((6, 6), np.nan))
 
 
 def _nan_cov() -> np.ndarray:
-    return np.full((6, 6), np.nan)
+    return _NAN_COV
 
 
-def _check(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, n_min: int, who: str) -> tuple[np.ndarray, np.ndarray]:
-    """Validate solver input; cheap on the good path (it runs on every frame)."""
-    pts_px = np.asarray(pts_px, dtype=float)
-    pts_l = np.asarray(pts_l, dtype=float)
+def _check_shapes(
+    pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, n_min: int, who: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Validate the shapes of solver input (cheap attribute checks) and return the arrays as float arrays."""
+    if type(pts_px) is not np.ndarray or pts_px.dtype != np.float64:  # np.asarray's call costs more than the test
+        pts_px = np.asarray(pts_px, dtype=float)
+    if type(pts_l) is not np.ndarray or pts_l.dtype != np.float64:
+        pts_l = np.asarray(pts_l, dtype=float)
+    n = len(pts_px)
+    if pts_px.shape == (n, 2) and pts_l.shape == (n, 3) and n >= n_min and K.shape == (3, 3):
+        return pts_px, pts_l  # the good path: one comparison per condition below
     if pts_px.ndim != 2 or pts_px.shape[1] != 2:
         raise PoseInputError(f"{who}: pts_px must have shape (N, 2) (undistorted pixels); got {pts_px.shape}")
     if pts_l.shape != (len(pts_px), 3):
@@ -214,13 +259,26 @@ def _check(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, n_min: int, who
         raise PoseInputError(f"{who}: needs at least {n_min} markers, got {len(pts_px)}")
     if K.shape != (3, 3):
         raise PoseInputError(f"{who}: K must be a 3×3 intrinsic matrix; got shape {K.shape}")
-    zmax = float(np.abs(pts_l[:, 2]).max())
-    if not zmax <= 1e-9:  # also catches NaN
+    return pts_px, pts_l
+
+
+def _check_values(uv: Sequence[Sequence[float]], xyz: Sequence[Sequence[float]], who: str) -> None:
+    """Validate the values of solver input given as nested lists (pixels N×2, pad points N×3); raises
+    `PoseInputError`, returns None when they are fine."""
+    off = [q[2] for q in xyz if not -1e-9 <= q[2] <= 1e-9]  # the comparison also catches NaN
+    if off:
         raise PoseInputError(
-            f"{who}: pad markers must lie on the pad surface (z = 0 in the pad frame); max |z| = {zmax}"
+            f"{who}: pad markers must lie on the pad surface (z = 0 in the pad frame); got z = {off} m "
+            "(fix the pad-frame marker positions)"
         )
-    if not math.isfinite(float(pts_px.sum())):
+    if not all(math.isfinite(u) and math.isfinite(v) for u, v in uv):
         raise PoseInputError(f"{who}: non-finite pixel coordinates in the input")
+
+
+def _check(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, n_min: int, who: str) -> tuple[np.ndarray, np.ndarray]:
+    """Validate solver input (shapes, then values); returns the arrays as float arrays."""
+    pts_px, pts_l = _check_shapes(pts_px, pts_l, K, n_min, who)
+    _check_values(pts_px.tolist(), pts_l.tolist(), who)
     return pts_px, pts_l
 
 
@@ -295,7 +353,7 @@ def _four_point_core(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tu
     b1 /= np.linalg.norm(b1, axis=1, keepdims=True)
     b2 = _cross(np.broadcast_to(_N, b1.shape), b1)
     # Eq. 35: H̄b₁ = R_cl' b₁, H̄b₂ = R_cl' b₂; with noisy pixels they are only nearly orthonormal, and Eq. 39
-    # needs a rotation, so take the nearest orthonormal pair C (CᵀC)^(−1/2) (the same formula as `_four_point_one`).
+    # needs a rotation, so take the nearest orthonormal pair C (CᵀC)^(−1/2) (the same formula as `_four_point_lists`).
     c1 = np.einsum("bij,bj->bi", H, b1)
     c2 = np.einsum("bij,bj->bi", H, b2)
     a_, b_, d_ = (c1 * c1).sum(1), (c1 * c2).sum(1), (c2 * c2).sum(1)
@@ -320,12 +378,6 @@ def _four_point_core(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tu
     return R_lc, p_l, ok
 
 
-#: (3, 9) map from a vector m to the entries of [m]×, row-major: [m]×[j, l] = Σ_q _SKEW_MAP[q, 3j + l] m_q.
-_SKEW_MAP = np.array(
-    [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]], dtype=float
-)
-
-
 def _dlt(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Paper Eq. 17–23 for one frame: normalised image points m (N, 3), l' points r (N, 3), H̄_L (3, 3) up to scale."""
     n = len(pts_px)
@@ -339,28 +391,83 @@ def _dlt(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tuple[np.ndarr
     return m, r, vt[8].reshape(3, 3).T  # Eq. 23: ninth right singular vector, unstacked column-wise
 
 
-def _four_point_one(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """`_four_point_core` for one frame, step for step, with OpenCV for the SVDs and plain floats for the 3×3
-    algebra: numpy costs ~2 µs per call on small arrays and its LAPACK wrappers 20–40 µs, as much as IPPE's whole
-    solve, so the per-frame path keeps numpy calls to a handful.
+def _four_point_scalar(
+    uv: Sequence[Sequence[float]], xyz: Sequence[Sequence[float]], Kl: Sequence[Sequence[float]], who: str
+) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """`_four_point_core` for one frame, step for step, on nested lists: pixels ``uv`` (N×2), pad points ``xyz``
+    (N×3, z = 0), ``Kl`` = K as a 3×3 list.
 
-    Returns (R_pad_cam, p_pad_cam) or None when the positive-depth test fails.
+    Why lists: on this machine numpy costs ~2 µs per call on small arrays and its LAPACK wrappers 20–40 µs, as much
+    as IPPE's whole solve. So the only array work left is the two SVDs (OpenCV's, the fastest here: ~14 µs for
+    the 8×9 DLT matrix against 40 µs for np.linalg.svd, ~4 µs for the 3×3) and one array build each way; the rest
+    is plain float arithmetic. (A closed-form 3×3 eigen-solve was tried: through the characteristic polynomial
+    σ₂ loses half its digits when σ₂ ≈ σ₃, i.e. with the camera over the pad centre, and it saved nothing.)
+
+    Returns (R_pad_cam (3, 3), p_pad_cam (3,), reprojection RMS over the given points (px)), or None when the
+    positive-depth test fails. Raises `PoseInputError` (naming ``who``) for a marker off the pad plane or a
+    non-finite pixel. The value checks cost nothing on the good path: z is compared in the loop that reads it, and
+    a NaN or infinite pixel propagates into the RMS (or fails the depth test), which is when `_check_values` runs.
     """
-    m, r, HL = _dlt(pts_px, pts_l, K)
-    w, _, vh = cv2.SVDecomp(HL)
-    depth = (m * (r @ HL.T)).sum(axis=1).tolist()  # Eq. 32 (up to the positive factor 1/|λ|): r̄ᵐᵀ H̄ r' > 0
-    sg = 1.0 if sum(depth) >= 0 else -1.0
-    if min(depth) * sg <= 0 or max(depth) * sg <= 0:
+    (fx, sk, cx), (_, fy, cy), _ = Kl
+    ms = []
+    a: list[float] = []
+    four = len(uv) == 4
+    for (u, v), (x, y, z) in zip(uv, xyz):
+        if not -1e-9 <= z <= 1e-9:
+            _check_values(uv, xyz, who)  # raises: the algorithm takes every marker on the plane z = 0 (Eq. 3)
+        # Eq. 17: r̄ᵐ = K⁻¹ p̄ = (m_x, m_y, 1) for an upper-triangular K
+        my = (v - cy) / fy
+        mx = (u - cx - sk * my) / fx
+        ms.append((mx, my, x, y))
+        # Eq. 21: a_i = r'ᵀ ⊗ [r̄ᵐ]× with r' = (x, y, 1) (Eq. 3), i.e. the 3×9 block [x S, y S, S] where
+        # S = [r̄ᵐ]× has rows (0, −1, m_y), (1, 0, −m_x), (−m_y, m_x, 0); written out row by row.
+        # With exactly four markers only a_i's first two rows go in: the third is −(m_x row₁ + m_y row₂) (a_i
+        # has rank 2, as the paper notes), so the 8×9 and the paper's 12×9 A have the same row space and the
+        # same exact null vector, H̄_L, to round-off (tested against `_four_point_core`, which stacks all 12);
+        # the SVD of the 8 rows is the cheaper one. With more markers the least-squares null vector depends on
+        # the rows, so all 3N are kept.
+        if four:
+            a += (0.0, -x, x * my, 0.0, -y, y * my, 0.0, -1.0, my,
+                  x, 0.0, -x * mx, y, 0.0, -y * mx, 1.0, 0.0, -mx)  # fmt: skip
+        else:
+            a += (0.0, -x, x * my, 0.0, -y, y * my, 0.0, -1.0, my,
+                  x, 0.0, -x * mx, y, 0.0, -y * mx, 1.0, 0.0, -mx,
+                  -x * my, x * mx, 0.0, -y * my, y * mx, 0.0, -my, mx, 0.0)  # fmt: skip
+    n = len(ms)
+    # Eq. 22–23: H̄_L = ninth right singular vector of A (8×9 or 3N×9), unstacked column-wise, so the vector is
+    # H̄_Lᵀ row by row (SVD_FULL_UV: for the 8×9 A the ninth right vector is the null vector)
+    if four:
+        _, _, vt = cv2.SVDecomp(np.fromiter(a, float, 72).reshape(8, 9), flags=cv2.SVD_FULL_UV)
+    else:
+        _, _, vt = cv2.SVDecomp(np.fromiter(a, float, 27 * n).reshape(3 * n, 9))
+    HLt = vt[8].reshape(3, 3)  # H̄_Lᵀ
+    (h00, h10, h20), (h01, h11, h21), (h02, h12, h22) = HLt.tolist()
+    # Eq. 28–30: |λ| = σ₂(H̄_L), v₂ its right singular vector. The SVD of H̄_Lᵀ (contiguous, no copy) gives them
+    # too: its left singular vectors are H̄_L's right ones.
+    w, uu, _ = cv2.SVDecomp(HLt)
+    (_, v2x, _), (_, v2y, _), _ = uu.tolist()
+    # Eq. 32 (up to the positive factor 1/|λ|): r̄ᵐᵀ H̄ r' > 0 for every point, with one sign for all
+    dmin, dmax, dsum = math.inf, -math.inf, 0.0
+    for mx, my, x, y in ms:
+        d = mx * (h00 * x + h01 * y + h02) + my * (h10 * x + h11 * y + h12) + (h20 * x + h21 * y + h22)
+        dsum += d
+        if d < dmin:
+            dmin = d
+        if d > dmax:
+            dmax = d
+    sg = 1.0 if dsum >= 0 else -1.0
+    if dmin * sg <= 0 or dmax * sg <= 0:
+        _check_values(uv, xyz, who)  # a NaN depth fails the test too: report bad input as such
         return None
     sg /= float(w[1, 0])  # Eq. 30–31: H̄ = ± H̄_L / σ₂(H̄_L)
-    (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = HL.tolist()
-    v2x, v2y, _ = vh[1].tolist()
     nb = math.hypot(v2x, v2y)
     bx, by = v2x / nb, v2y / nb  # Eq. 33 with n = e_z: b₁ = n × v₂ × n is v₂ without its z part; b₂ = (−b₁y, b₁x, 0)
     # Eq. 35: H̄b₁ and H̄b₂ are R_cl' b₁ and R_cl' b₂
     a0, a1, a2 = (h00 * bx + h01 * by) * sg, (h10 * bx + h11 * by) * sg, (h20 * bx + h21 * by) * sg
     c0, c1, c2 = (h01 * bx - h00 * by) * sg, (h11 * bx - h10 * by) * sg, (h21 * bx - h20 * by) * sg
-    # Nearest orthonormal pair to (H̄b₁, H̄b₂): C (CᵀC)^(−1/2), see `_orthonormal_pair_batch`.
+    # With noisy pixels H̄b₁, H̄b₂ are only nearly orthonormal and Eq. 38a needs a rotation: take the nearest
+    # orthonormal pair C (CᵀC)^(−1/2), with the closed-form square root of the 2×2 Gram matrix [[pa pb] [pb pd]]
+    # (√M = (M + √det M I)/√(tr M + 2√det M)), the same formula as `_four_point_core`.
     pa, pb, pd = a0 * a0 + a1 * a1 + a2 * a2, a0 * c0 + a1 * c1 + a2 * c2, c0 * c0 + c1 * c1 + c2 * c2
     s = math.sqrt(pa * pd - pb * pb)
     t = math.sqrt(pa + pd + 2.0 * s)
@@ -370,47 +477,73 @@ def _four_point_one(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tup
     a0, a1, a2, c0, c1, c2 = (
         a0 * i00 + c0 * i01, a1 * i00 + c1 * i01, a2 * i00 + c2 * i01,
         a0 * i01 + c0 * i11, a1 * i01 + c1 * i11, a2 * i01 + c2 * i11,
-    )
-    e0, e1, e2 = a1 * c2 - a2 * c1, a2 * c0 - a0 * c2, a0 * c1 - a1 * c0  # Eq. 36: third column H̄b₁ × H̄b₂
-    # Eq. 37–39a: R_cl' = W Uᵀ with W = [a c e], U = [b₁ b₂ n]; R_lc = R_cl'ᵀ, whose row k is column k of W Uᵀ
-    R_lc = np.array(
-        [
-            [a0 * bx - c0 * by, a1 * bx - c1 * by, a2 * bx - c2 * by],
-            [a0 * by + c0 * bx, a1 * by + c1 * bx, a2 * by + c2 * bx],
-            [e0, e1, e2],
-        ]
-    )
+    )  # fmt: skip
+    # Eq. 36: third column of W is H̄b₁ × H̄b₂. Eq. 37–39a: R_cl' = W Uᵀ with W = [a c e], U = [b₁ b₂ n];
+    # R_lc = R_cl'ᵀ, whose row k is column k of W Uᵀ.
+    r00, r01, r02 = a0 * bx - c0 * by, a1 * bx - c1 * by, a2 * bx - c2 * by
+    r10, r11, r12 = a0 * by + c0 * bx, a1 * by + c1 * bx, a2 * by + c2 * bx
+    r20, r21, r22 = a1 * c2 - a2 * c1, a2 * c0 - a0 * c2, a0 * c1 - a1 * c0
     # Eq. 38b r^c_ol' = (H̄ − R_cl') n; Eq. 39b: camera in l' = −R_lc r^c_ol' = e_z − R_lc H̄ n, and l' is 1 m above
     # the pad, so the camera in l is −R_lc H̄ n.
-    return R_lc, R_lc @ (-h02 * sg, -h12 * sg, -h22 * sg)
+    t0, t1, t2 = -h02 * sg, -h12 * sg, -h22 * sg
+    # Reprojection RMS: x_c = R_lcᵀ (X − p) = x R_lc[0] + y R_lc[1] − (t₀, t₁, t₂) for X = (x, y, 0), because
+    # R_lcᵀ p = −H̄ n; the same markers on the pad plane that the algorithm used.
+    ss = 0.0
+    for (u, v), (mx, my, x, y) in zip(uv, ms):
+        iz = 1.0 / (x * r02 + y * r12 - t2)
+        xn, yn = (x * r00 + y * r10 - t0) * iz, (x * r01 + y * r11 - t1) * iz
+        eu, ev = fx * xn + sk * yn + cx - u, fy * yn + cy - v  # Eq. 8: p̄ = K x_c / z_c
+        ss += eu * eu + ev * ev
+    if not math.isfinite(ss):
+        _check_values(uv, xyz, who)  # raises for a non-finite pixel (it reaches ss through eu, ev)
+        return None
+    out = np.fromiter(
+        (r00, r01, r02, r10, r11, r12, r20, r21, r22,
+         r00 * t0 + r01 * t1 + r02 * t2, r10 * t0 + r11 * t1 + r12 * t2, r20 * t0 + r21 * t1 + r22 * t2),
+        float, 12,
+    )  # fmt: skip
+    return out[:9].reshape(3, 3), out[9:], math.sqrt(ss / n)  # R_pad_cam and p_pad_cam: two views of one array
+
+
+def _four_point_lists(
+    uv: Sequence[Sequence[float]], xyz: Sequence[Sequence[float]], Kl: Sequence[Sequence[float]], who: str
+) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """`_four_point_scalar`, with a degenerate configuration (a zero division or the square root of a negative
+    round-off in the float algebra) reported as a failed solve, or as bad input when the input is bad."""
+    try:
+        return _four_point_scalar(uv, xyz, Kl, who)
+    except (ZeroDivisionError, ValueError):
+        _check_values(uv, xyz, who)
+        return None
+
+
+def _four_point_one(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """`_four_point_lists` on arrays (N ≥ 4 points): (R_pad_cam, p_pad_cam), or None when the depth test fails."""
+    res = _four_point_lists(pts_px.tolist(), pts_l.tolist(), K.tolist(), "_four_point_one")
+    return None if res is None else (res[0], res[1])
 
 
 def _four_point_solution(
-    pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sigma_px: float, with_cov: bool, solver: str
+    pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sigma_px: float, solver: str
 ) -> PoseSolution | None:
-    if with_cov:
-        # Nominal frame plus ±h on every pixel coordinate, in one batched call.
-        n = pts_px.size
-        steps = np.zeros((2 * n + 1, n))
-        idx = np.arange(n)
-        steps[1 + idx, idx] = _FD_STEP_PX
-        steps[1 + n + idx, idx] = -_FD_STEP_PX
-        batch = pts_px.ravel()[None, :] + steps
-        R, p, ok = _four_point_core(batch.reshape(-1, *pts_px.shape), pts_l, K)
-        if not ok[0]:
-            return None
-        # δθ = log(R_k R₀ᵀ) ≈ vee of the antisymmetric part (the steps are 1e-3 px, so angles are ~1e-8 rad)
-        dR = R[1:] @ R[0].T
-        dth = 0.5 * np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], axis=1)
-        e = np.concatenate([dth, p[1:] - p[0]], axis=1)  # (2n, 6)
-        G = (e[:n] - e[n:]).T / (2 * _FD_STEP_PX)  # (6, n) central differences
-        cov = sigma_px**2 * (G @ G.T)  # C = σ² G Gᵀ
-        R0, p0 = R[0], p[0]
-    else:
-        res = _four_point_one(pts_px, pts_l, K)
-        if res is None:
-            return None
-        (R0, p0), cov = res, _nan_cov()
+    """The four-point solution with its covariance by batched central differences (``with_cov=True``)."""
+    # Nominal frame plus ±h on every pixel coordinate, in one batched call.
+    n = pts_px.size
+    steps = np.zeros((2 * n + 1, n))
+    idx = np.arange(n)
+    steps[1 + idx, idx] = _FD_STEP_PX
+    steps[1 + n + idx, idx] = -_FD_STEP_PX
+    batch = pts_px.ravel()[None, :] + steps
+    R, p, ok = _four_point_core(batch.reshape(-1, *pts_px.shape), pts_l, K)
+    if not ok[0]:
+        return None
+    # δθ = log(R_k R₀ᵀ) ≈ vee of the antisymmetric part (the steps are 1e-3 px, so angles are ~1e-8 rad)
+    dR = R[1:] @ R[0].T
+    dth = 0.5 * np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], axis=1)
+    e = np.concatenate([dth, p[1:] - p[0]], axis=1)  # (2n, 6)
+    G = (e[:n] - e[n:]).T / (2 * _FD_STEP_PX)  # (6, n) central differences
+    cov = sigma_px**2 * (G @ G.T)  # C = σ² G Gᵀ
+    R0, p0 = R[0], p[0]
     return PoseSolution(R0, p0, cov, _rms(R0, p0, pts_px, pts_l, K), solver)
 
 
@@ -433,26 +566,37 @@ def modified_four_point(
     orthonormal pair before Eq. 36–38 (W U⁻¹ is then a rotation); at zero noise this changes nothing.
     ``tilt`` is ignored. Returns None when the positive-depth test fails.
     """
-    pts_px, pts_l = _check(pts_px, pts_l, K, 4, "modified_four_point")
+    pts_px, pts_l = _check_shapes(pts_px, pts_l, K, 4, "modified_four_point")
     if names is None:
         if len(pts_px) != 4:
             raise PoseInputError(
                 f"modified_four_point: got {len(pts_px)} markers without names; pass names=[...] so that A, C, E, G "
                 "can be picked, or pass exactly those four"
             )
-        sel = np.arange(4)
+        sel = [0, 1, 2, 3]
     else:
-        names = list(names)
+        if not isinstance(names, (list, tuple)):
+            names = list(names)
         if len(names) != len(pts_px):
             raise PoseInputError(f"modified_four_point: {len(names)} names for {len(pts_px)} markers")
-        missing = [c for c in FOUR_POINT_NAMES if c not in names]
-        if missing:
+        try:
+            sel = [names.index(c) for c in FOUR_POINT_NAMES]
+        except ValueError:
+            missing = [c for c in FOUR_POINT_NAMES if c not in names]
             raise PoseInputError(
-                f"modified_four_point: markers {missing} are not among the identified ones {names}; the paper's "
+                f"modified_four_point: markers {missing} are not among the identified ones {list(names)}; the paper's "
                 "algorithm needs all four corners A, C, E, G (use modified_four_point_all otherwise)"
-            )
-        sel = np.array([names.index(c) for c in FOUR_POINT_NAMES])
-    return _four_point_solution(pts_px[sel], pts_l[sel], K, sigma_px, with_cov, "modified_four_point")
+            ) from None
+    if with_cov:
+        pts_px, pts_l = pts_px[sel], pts_l[sel]
+        _check_values(pts_px.tolist(), pts_l.tolist(), "modified_four_point")
+        return _four_point_solution(pts_px, pts_l, K, sigma_px, "modified_four_point")
+    # Only the four markers the algorithm uses are read, and so checked (see `_four_point_lists`).
+    uv, xyz = pts_px.tolist(), pts_l.tolist()
+    ia, ic, ie, ig = sel
+    res = _four_point_lists([uv[ia], uv[ic], uv[ie], uv[ig]], [xyz[ia], xyz[ic], xyz[ie], xyz[ig]], K.tolist(),
+                            "modified_four_point")
+    return None if res is None else PoseSolution(res[0], res[1], _NAN_COV, res[2], "modified_four_point")
 
 
 def modified_four_point_all(
@@ -470,8 +614,12 @@ def modified_four_point_all(
     Identical steps to `modified_four_point`; the homography is the least-squares null vector of the stacked 3N×9
     DLT matrix. ``names`` and ``tilt`` are ignored.
     """
-    pts_px, pts_l = _check(pts_px, pts_l, K, 4, "modified_four_point_all")
-    return _four_point_solution(pts_px, pts_l, K, sigma_px, with_cov, "modified_four_point_all")
+    pts_px, pts_l = _check_shapes(pts_px, pts_l, K, 4, "modified_four_point_all")
+    if with_cov:
+        _check_values(pts_px.tolist(), pts_l.tolist(), "modified_four_point_all")
+        return _four_point_solution(pts_px, pts_l, K, sigma_px, "modified_four_point_all")
+    res = _four_point_lists(pts_px.tolist(), pts_l.tolist(), K.tolist(), "modified_four_point_all")
+    return None if res is None else PoseSolution(res[0], res[1], _NAN_COV, res[2], "modified_four_point_all")
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -593,6 +741,10 @@ def pnp_sqpnp(
 # ----------------------------------------------------------------------------------------------------------------
 
 
+#: Two rotations closer than this (deg) lie in the same basin of the reprojection error (see `refine_lm`).
+_BASIN_DEG = 3.0
+
+
 def _gauss_newton(
     R: np.ndarray,
     p: np.ndarray,
@@ -602,51 +754,85 @@ def _gauss_newton(
     sigma_px: float,
     prior: tuple[np.ndarray, np.ndarray] | None = None,
     max_iter: int = 20,
+    basin: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Levenberg–Marquardt on ``Σ|z − π(x)|²/σ² (+ r_gᵀ C_g⁻¹ r_g)`` from (R, p).
 
     ``prior`` is ``(d_cam (3,), C_g⁻¹ (2,2))``: tilt residual ``r_g = (m_y, −m_x)`` of ``m = R d_cam`` (= ε to first
     order, see `TiltPrior`), with ``∂r_g/∂δθ = [[−1, 0, 0], [0, −1, 0]]``.
 
+    ``basin`` is the rotation of an already converged solution: once an iterate comes within `_BASIN_DEG` of it,
+    the descent is in that solution's basin and would end there, so it stops and reports an infinite cost.
+
     Returns R, p, the information matrix at the solution (6, 6) and the final cost.
     """
+    basin_cos = 1.0 + 2.0 * math.cos(math.radians(_BASIN_DEG))  # trace(R₁ᵀR₂) > this ⇔ angle < _BASIN_DEG
     Jg = np.array([[-1.0, 0, 0, 0, 0, 0], [0, -1.0, 0, 0, 0, 0]])
     w = 1.0 / sigma_px**2
 
-    def cost_terms(R: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-        uv, J = projection_jacobian(R, p, pts_l, K)
-        r = (pts_px - uv).ravel()  # r = z − h(x)
+    KT = K.T
+
+    def cost_at(R: np.ndarray, p: np.ndarray, front: bool = True) -> tuple[float, np.ndarray] | None:
+        """Cost and pixel residuals r = z − h(x) (2N,); None when ``front`` and a marker is not in front of the
+        camera (a trial step there is rejected)."""
+        xc = (pts_l - p) @ R  # rows: R_padᵀ (X − p)
+        if front and (xc[:, 2] <= 0).any():
+            return None
+        uvw = xc @ KT
+        r = (pts_px - uvw[:, :2] / uvw[:, 2:3]).ravel()
         cost = w * float(r @ r)
+        if prior is not None:
+            mm = R @ prior[0]
+            rg = np.array([mm[1], -mm[0]])
+            cost += float(rg @ prior[1] @ rg)
+        return cost, r
+
+    if prior is not None:
+        info_g, JgT_Ci = Jg.T @ prior[1] @ Jg, Jg.T @ prior[1]  # the prior's constant information J_gᵀ C_g⁻¹ J_g
+
+    def linearise(R: np.ndarray, p: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gauss–Newton information and gradient at (R, p): only for accepted points (a rejected trial step
+        needs the cost alone, which is a fifth of the price)."""
+        _, J = projection_jacobian(R, p, pts_l, K)
         info = w * (J.T @ J)  # Gauss–Newton information JᵀWJ
         grad = w * (J.T @ r)
         if prior is not None:
-            d, Ci = prior
-            mm = R @ d
-            rg = np.array([mm[1], -mm[0]])
-            cost += float(rg @ Ci @ rg)
-            info = info + Jg.T @ Ci @ Jg
-            grad = grad - Jg.T @ Ci @ rg  # residual of the prior enters with −∂r_g/∂x
-        return cost, info, grad, r
+            mm = R @ prior[0]
+            info = info + info_g
+            grad = grad - JgT_Ci @ np.array([mm[1], -mm[0]])  # residual r_g of the prior enters with −∂r_g/∂x
+        return info, grad
 
-    cost, info, grad, _ = cost_terms(R, p)
+    cost, r = cost_at(R, p, front=False)  # type: ignore[misc]  # never None with front=False
+    info, grad = linearise(R, p, r)
     mu = 1e-4  # Marquardt damping, relative to diag(JᵀWJ)
     for _ in range(max_iter):
-        # (JᵀWJ + μ diag) δ = JᵀW r
-        dx = np.linalg.solve(info + mu * np.diag(np.diag(info)), grad)
-        Rn, pn = so3_exp(dx[:3]) @ R, p + dx[3:]
-        if np.any(((pts_l - pn) @ Rn)[:, 2] <= 0):
+        # (JᵀWJ + μ diag) δ = JᵀW r, by LU with partial pivoting like np.linalg.solve (OpenCV's call costs a
+        # quarter of numpy's on a 6×6)
+        damped = info.copy()
+        damped.flat[::7] *= 1.0 + mu
+        ok, dx = cv2.solve(damped, grad.reshape(6, 1), flags=cv2.DECOMP_LU)
+        if not ok:
             mu *= 10.0
             continue
-        cost_n, info_n, grad_n, _ = cost_terms(Rn, pn)
+        dx = dx.ravel()
+        Rn, pn = cv2.Rodrigues(dx[:3])[0] @ R, p + dx[3:]  # exp([δθ]×) R (Rodrigues' formula)
+        trial = cost_at(Rn, pn)
+        if trial is None:
+            mu *= 10.0
+            continue
+        cost_n, r_n = trial
         if abs(cost_n - cost) <= 1e-12 * cost + 1e-20:
             break  # converged: the step changes the cost by round-off only (keep the current point)
         if cost_n <= cost:
             converged = cost - cost_n <= 1e-12 * cost + 1e-20 or (
                 float(dx[:3] @ dx[:3]) < 1e-20 and float(dx[3:] @ dx[3:]) < 1e-20 * (1.0 + float(pn @ pn)))
-            R, p, cost, info, grad = Rn, pn, cost_n, info_n, grad_n
+            R, p, cost = Rn, pn, cost_n
+            info, grad = linearise(R, p, r_n)
             mu = max(mu / 10.0, 1e-12)
             if converged:
                 break
+            if basin is not None and float(np.vdot(basin, R)) > basin_cos:  # vdot(A, B) = trace(AᵀB)
+                return R, p, info, math.inf
         else:
             mu *= 10.0
             if mu > 1e12:
@@ -668,7 +854,8 @@ def refine_lm(
     """Maximum-likelihood pose: Levenberg–Marquardt on the reprojection error over all given markers.
 
     Starts from ``init`` or, by default, from `modified_four_point_all` and from both IPPE solutions
-    (``cv2.solvePnPGeneric``), and keeps the lowest cost: at long range the planar pose has two local minima.
+    (``cv2.solvePnPGeneric``), and keeps the lowest cost: at long range the planar pose has two local minima. A
+    later start that begins in, or walks into, the basin of an earlier solution (within 3°) is dropped.
     Covariance ``σ² (JᵀJ)⁻¹`` at the solution. ``names`` and ``tilt`` are ignored.
     """
     pts_px, pts_l = _check(pts_px, pts_l, K, 4, "refine_lm")
@@ -685,13 +872,15 @@ def refine_lm(
             starts.append((Rc.T, -Rc.T @ tv.ravel()))
     best = None
     for R0, p0 in starts:
-        if np.any(((pts_l - p0) @ R0)[:, 2] <= 0):
+        if (((pts_l - p0) @ R0)[:, 2] <= 0).any():
             continue
         # A start within 3° of a converged solution lies in its basin (the two planar-pose minima are twice the
-        # viewing angle off the normal apart, and merge below that): skip the second descent into it.
-        if best is not None and np.trace(best[0].T @ R0) > 1.0 + 2.0 * math.cos(math.radians(3.0)):
+        # viewing angle off the normal apart, and merge below that): skip the second descent into it, and stop a
+        # descent that walks into it (at long range the flipped IPPE start often does, over ~15 slow iterations).
+        basin = None if best is None else best[0]
+        if basin is not None and np.trace(basin.T @ R0) > 1.0 + 2.0 * math.cos(math.radians(_BASIN_DEG)):
             continue
-        R, p, info, cost = _gauss_newton(R0, p0, pts_px, pts_l, K, sigma_px)
+        R, p, info, cost = _gauss_newton(R0, p0, pts_px, pts_l, K, sigma_px, basin=basin)
         if best is None or cost < best[3] - 1e-12:
             best = (R, p, info, cost)
     if best is None:
@@ -703,12 +892,13 @@ def refine_lm(
 
 def _level_rotation(d: np.ndarray) -> np.ndarray:
     """A rotation ``R`` with ``R d = e_z`` (camera → a gravity-levelled frame with arbitrary yaw)."""
-    d = d / np.linalg.norm(d)
-    axis = np.cross(d, _N)
-    s, c = float(np.linalg.norm(axis)), float(d @ _N)
+    dx, dy, dz = d.tolist()
+    nd = math.sqrt(dx * dx + dy * dy + dz * dz)
+    s, c = math.hypot(dx, dy) / nd, dz / nd  # |d × e_z| and d · e_z of the unit d
     if s < 1e-12:
         return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    return so3_exp(axis / s * math.atan2(s, c))
+    ang = math.atan2(s, c) / (s * nd)
+    return cv2.Rodrigues(np.array([dy * ang, -dx * ang, 0.0]))[0]  # exp of the angle about d × e_z = (d_y, −d_x, 0)
 
 
 def gravity_aided(

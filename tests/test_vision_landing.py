@@ -1,0 +1,116 @@
+"""Closed-loop vision landings (issue 4 §7): JSBSim flies, the geometric camera sees the LEDs, the vision stage, the
+pad-relative filter and the landing state machine close the loop. Each trial takes a few seconds."""
+from __future__ import annotations
+
+import pytest
+
+from conftest import scenario_from_toml  # the function behind the make_scenario fixture (module-scoped use)
+from guidance.state_machine import Phase
+from scenarios.loader import load_scenario
+from sim.loop import Trial, TrialResult, run_trial
+
+# led-landing shortened: 20 m from the pad at 20 m instead of 50 m at 30 m; everything else is the built-in's
+# (still air, geometric camera 1024×768, 90°, 10 fps, σ 0.5 px, 50 ms vision latency, gravity-aided solver).
+SHORT_LED_LANDING = """
+[scenario]
+name = "led-landing-short"
+duration_s = 60.0
+seed = 3
+airframe = "quad_x"
+
+[start]
+position_m = [-20.0, 0.0, -20.0]
+
+[[pads]]
+name = "pad"
+file = "led_default"
+position_m = [0.0, 0.0]
+target = true
+
+[camera]
+enabled = true
+mode = "geometric"
+latency_s = 0.05
+
+[guidance]
+mode = "vision-landing"
+cruise_height_m = 20.0
+cruise_speed_mps = 5.0
+
+[relnav]
+compensate_latency = {compensate}
+"""
+
+
+@pytest.fixture(scope="module")
+def short_landing() -> TrialResult:
+    return run_trial(scenario_from_toml(SHORT_LED_LANDING.format(compensate="true")))
+
+
+def test_short_led_landing_lands_within_10_cm_of_the_pad_centre(short_landing):
+    s = short_landing.summary
+    assert s.outcome == "landed" and s.landed_pad == s.target_pad == "pad"
+    assert s.touchdown_error_m < 0.1  # issue 4 §7
+    phases = [tr["to"] for tr in s.transitions]
+    # The whole vision path, in order, with no search, no abort.
+    assert phases == ["approach", "identify", "align", "descend", "final", "touchdown", "disarmed"]
+    assert all(tr["reason"] for tr in s.transitions)
+    assert s.first_detection_s is not None and s.identified_s is not None
+    assert s.first_detection_s <= s.identified_s < s.landing_time_s
+    assert s.landing_time_from_detection_s <= 30.0  # issue 4 §6 target
+    assert s.time_valid_s > 0.0
+    assert short_landing.guidance.phase == Phase.DISARMED
+
+
+def test_latency_compensation_matters_in_closed_loop(short_landing):
+    # Fused at arrival instead of capture, a 50 ms-old fix is off by v·latency: 0.72–1.2 m/s of descent below 10 m
+    # (Algorithm 2: 2 %/m·h of 6 m/s, then v3 = 1.2 m/s) is a 3.6–6 cm lag, well above the ~2 cm the pose noise
+    # leaves below 10 m. The same seed flies both trials.
+    late = run_trial(scenario_from_toml(SHORT_LED_LANDING.format(compensate="false"))).summary
+    on_time = short_landing.summary
+    rms_ok, rms_late = on_time.nav_error_rms_m["<10 m"], late.nav_error_rms_m["<10 m"]
+    assert rms_ok <= 0.05  # issue 4 §6 target below 10 m
+    assert rms_late >= 0.5 * 1.2 * 0.05  # at least half the v3 lag
+    assert rms_late >= 2.0 * rms_ok
+
+
+def test_decoy_is_rejected_in_closed_loop():
+    trial = Trial(load_scenario("led-landing-decoy"))
+    decoy_idx = next(i for i, p in enumerate(trial.pads) if p.name == "decoy")
+    seen = []  # (frame, vision output): a spy on the real stages, for scoring against the frame's truth
+    capture, process = trial.camera.capture, trial.vision.process
+
+    def capture_spy(state, pads, index):
+        frame = capture(state, pads, index)
+        seen.append([frame, None])
+        return frame
+
+    def process_spy(frame, att):
+        out = process(frame, att)
+        seen[-1][1] = out
+        return out
+
+    trial.camera.capture, trial.vision.process = capture_spy, process_spy
+    s = trial.run().summary
+    assert s.outcome == "landed" and s.landed_pad == s.target_pad == "pad"
+    # Which pad each tracked detection really is: its centre marker D's point, looked up in the frame's truth.
+    decoy_tracks, decoy_rejected, decoy_identified = set(), False, False
+    for frame, out in seen:
+        for st in out.tracking.tracks:
+            if st.det is None:
+                continue
+            row = int(st.det.finder_idx[st.det.pad.center])
+            if int(frame.truth.pad[row]) == decoy_idx:
+                decoy_tracks.add(st.track_id)
+                decoy_rejected |= st.rejected
+                decoy_identified |= st.identified
+        if out.tracking.target is not None:
+            row = int(out.tracking.target.finder_idx[out.tracking.target.pad.center])
+            assert int(frame.truth.pad[row]) != decoy_idx  # the decoy never becomes the target
+    assert decoy_tracks, "the decoy must have been in view for the test to mean anything"
+    assert decoy_rejected and not decoy_identified
+    # Guidance held for the decoy's codes, then resumed the approach when they did not match.
+    tr = [(x["from"], x["to"], x["reason"]) for x in s.transitions]
+    back = [i for i, (a, b, _) in enumerate(tr) if (a, b) == ("identify", "approach")]
+    assert back and "decoy" in tr[back[0]][2]
+    assert ("identify", "align") in [(a, b) for a, b, _ in tr[back[0]:]]
