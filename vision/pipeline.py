@@ -22,10 +22,14 @@ from vision.tracker import PadTracker, TrackerOutput
 PoseSolverName = Literal["refine_lm", "gravity_aided"]
 
 #: Partial-view tracking: largest frame gap since the last pose, association gate (px), fewest markers (with the
-#: gravity-aided solver), and the largest reprojection RMS accepted (in pixel σ).
+#: gravity-aided solver: three, so that the residual can expose a wrong association), and the largest reprojection
+#: RMS accepted (in pixel σ).
 TRACK_MAX_GAP_FRAMES = 3
 TRACK_GATE_PX = 40.0
-TRACK_MIN_MARKERS = 2
+TRACK_MIN_MARKERS = 3
+#: Partial views are tracked only below this camera height (m): above it the whole pad fits the frame, and a frame
+#: without a full detection is better skipped than solved from a guess.
+TRACK_BELOW_M = 6.0
 TRACK_MAX_RMS_SIGMA = 3.0
 
 
@@ -70,7 +74,7 @@ class VisionPipeline:
         self.solver = solver
         self.tilt_extra = tilt_sigma_extra
         self.tracker = PadTracker(target, camera.rate_hz, sigma_px)
-        self._last: tuple[int, PoseSolution] | None = None  # frame index and pose of the last solve
+        self._last: tuple[int, PoseSolution, np.ndarray] | None = None  # frame, pose and AHRS R_w_c of the last solve
 
     def process(self, frame: CameraFrame, att: AttitudeEstimate) -> VisionOutput:
         """Run the stage on one frame with the AHRS estimate at its capture time."""
@@ -86,25 +90,29 @@ class VisionPipeline:
             pts = frame.points_px if frame.points_px is not None else np.zeros((0, 2))
         self.sigma = sigma
         pts = self.camera.undistort_px(pts) if len(pts) and self.camera.has_distortion else np.asarray(pts, float).reshape(-1, 2)
-        tr = self.tracker.update(pts, frame.index)
+        R_w_c = quat_to_dcm(att.q_wb) @ self.camera.R_bc
+        tr = self.tracker.update(pts, frame.index, R_w_c @ np.linalg.inv(self.camera.K))
         pose, names = None, ()
         if tr.target is not None:
             pose, names = self._solve(tr, att)
-        elif self._last is not None and frame.index - self._last[0] <= TRACK_MAX_GAP_FRAMES:
-            pose, names = self._track_markers(pts, att)
+        elif (self._last is not None and frame.index - self._last[0] <= TRACK_MAX_GAP_FRAMES
+              and -self._last[1].p_pad_cam[2] < TRACK_BELOW_M):
+            pose, names = self._track_markers(pts, att, R_w_c)
         if pose is not None:
-            self._last = (frame.index, pose)
+            self._last = (frame.index, pose, R_w_c)
         return VisionOutput(frame.t, frame.index, pts, tr, pose, names)
 
-    def _track_markers(self, pts: np.ndarray, att: AttitudeEstimate) -> tuple[PoseSolution | None, tuple[str, ...]]:
+    def _track_markers(self, pts: np.ndarray, att: AttitudeEstimate, R_w_c: np.ndarray) -> tuple[PoseSolution | None, tuple[str, ...]]:
         """Pose from a partial view of the identified pad: when the full finder pattern is no longer in the frame
         (below about 4 m the 6 m pad overflows the field of view), the markers still in view are associated with
-        the blobs nearest to where the last pose projects them, and the pose is solved from those alone."""
+        the blobs nearest to where the last pose projects them, and the pose is solved from those alone. The
+        prediction takes the rotation since the last pose from the AHRS: R_pad_cam ≈ R_pad_cam,last R_w_c,lastᵀ R_w_c."""
         if len(pts) < TRACK_MIN_MARKERS:
             return None, ()
-        last = self._last[1]
+        _, last, R_w_c_last = self._last
         pad, K, cam = self.target, self.camera.K, self.camera
-        pc = (pad.pts_l - last.p_pad_cam) @ last.R_pad_cam  # markers in the camera frame: R_pad_camᵀ (X − p)
+        R_pred = last.R_pad_cam @ R_w_c_last.T @ R_w_c
+        pc = (pad.pts_l - last.p_pad_cam) @ R_pred  # markers in the camera frame: R_pad_camᵀ (X − p)
         front = pc[:, 2] > 0
         proj = np.full((len(pc), 2), np.inf)
         proj[front] = (pc[front, :2] / pc[front, 2:3]) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
@@ -114,7 +122,8 @@ class VisionPipeline:
         near_marker = np.argmin(d, axis=0)
         # A marker takes its nearest blob when that blob's nearest marker is this one (mutual), within the gate.
         ok = [m for m in range(len(pc)) if inside[m] and d[m, near_blob[m]] <= TRACK_GATE_PX and near_marker[near_blob[m]] == m]
-        # Two markers fix yaw and position only with the AHRS tilt; without it the pose needs four, not on a line.
+        # With the AHRS tilt three markers over-determine yaw and position; without it the pose needs four, no three
+        # on a line.
         if self.solver != "gravity_aided":
             if len(ok) < 4 or (len(ok) == 4 and _three_collinear(pad.pts_l[ok, :2])):
                 return None, ()
