@@ -44,9 +44,9 @@ class AhrsConfig:
         tilt_floor: unmodelled tilt error added in quadrature to the reported tilt σ (rad): manoeuvre-induced errors.
     """
 
-    kp_acc: float = param(0.5, lo=0.0, hi=10.0, unit="rad/s per rad", doc="gravity-direction correction gain")
+    kp_acc: float = param(0.5, lo=1e-3, hi=10.0, unit="rad/s per rad", doc="gravity-direction correction gain")
     ki_acc: float = param(0.06, lo=0.0, hi=10.0, unit="rad/s² per rad", doc="gyro-bias integral gain (k_p²/4: critically damped)")
-    kp_heading: float = param(0.3, lo=0.0, hi=10.0, unit="rad/s per rad", doc="compass heading correction gain")
+    kp_heading: float = param(0.3, lo=1e-3, hi=10.0, unit="rad/s per rad", doc="compass heading correction gain")
     ki_heading: float = param(0.02, lo=0.0, hi=10.0, unit="rad/s² per rad", doc="yaw-gyro bias integral gain")
     accel_gate: float = param(0.05, lo=0.0, hi=1.0, doc="skip the gravity correction while | |f| − g | exceeds this fraction of g")
     tilt_floor: float = param(math.radians(0.2), lo=0.0, hi=0.2, unit="rad", doc="unmodelled tilt error in the reported σ")
@@ -89,8 +89,8 @@ class Ahrs:
         # gyro noise integrates as N_g²/(2k); an accelerometer bias b tilts the estimate by b/g, unobservably.
         var_tilt = cfg.kp_acc * (na / gravity) ** 2 / 2 + ng**2 / (2 * cfg.kp_acc) + (imu.accel_bias / gravity) ** 2
         self._tilt_sigma = math.sqrt(var_tilt + cfg.tilt_floor**2)
-        self._compass_var = compass_noise**2
-        self._gyro_var = ng**2
+        # Heading σ of the same complementary filter on the compass (k N²/2) and the gyro (N_g²/2k).
+        self._yaw_sigma = math.sqrt(cfg.kp_heading * compass_noise**2 / 2 + ng**2 / (2 * cfg.kp_heading))
 
     def initialise(self, f_b: Sequence[float], yaw: float) -> None:
         """Level from one specific-force sample (m/s²) at rest and take the compass heading (rad), as autopilots do
@@ -175,5 +175,4 @@ class Ahrs:
 
     def estimate(self) -> AttitudeEstimate:
         """The current estimate as a typed record."""
-        yaw_sigma = math.sqrt(self.cfg.kp_heading * self._compass_var / 2 + self._gyro_var / (2 * self.cfg.kp_heading))
-        return AttitudeEstimate(self._t, np.array(self._q), np.array(self._omega), self._tilt_sigma, yaw_sigma)
+        return AttitudeEstimate(self._t, np.array(self._q), np.array(self._omega), self._tilt_sigma, self._yaw_sigma)

@@ -300,6 +300,7 @@ class RelativeNavFilter:
         self._g_l = self._R_lw @ np.array([0.0, 0.0, G0])
         self._kf = KalmanFilter(dim_x=self.N, dim_z=6)
         self._x = np.zeros(self.N)
+        self._est: NavEstimate | None = None  # the estimate of the current state, built on demand
         self._t: float | None = None
         self._att: AttitudeEstimate | None = None
         self._hist: list[_Record] = []
@@ -336,6 +337,7 @@ class RelativeNavFilter:
 
     def predict_imu(self, imu: ImuSample, att: AttitudeEstimate) -> None:
         """Propagate to ``imu.t``: specific force ``imu.f_b`` held over (t_prev, imu.t], attitude from the AHRS."""
+        self._est = None
         if not self._initialized:
             self._att, self._t = att, float(imu.t)
             return
@@ -349,6 +351,7 @@ class RelativeNavFilter:
         The first fix starts the filter. ``gps.sigma_p`` is not used: it lumps the white noise and the drift, which the
         filter models separately (``gps_noise_*`` white, ``gps_drift_*`` as a state); ``gps.sigma_v`` is used.
         """
+        self._est = None
         if not self._initialized:
             self._init_from_gps(gps)
             return True
@@ -359,6 +362,7 @@ class RelativeNavFilter:
 
         A fix older than the history (``cfg.history_s``) cannot be placed and is rejected.
         """
+        self._est = None
         cov = np.asarray(fix.cov, dtype=float)
         if cov.shape != (6, 6) or not np.all(np.isfinite(cov)):
             raise ValueError(f"VisionFix.cov must be a finite (6, 6) matrix, got shape {cov.shape}")
@@ -383,14 +387,17 @@ class RelativeNavFilter:
         return ok
 
     def estimate(self) -> NavEstimate:
-        """Current estimate (after :meth:`predict_imu` and the updates of this step)."""
+        """Current estimate (after :meth:`predict_imu` and the updates of this step); built once per change of the
+        state, since guidance, control and logging all ask for it between two IMU samples."""
+        if self._est is not None:
+            return self._est
         if not self._initialized or self._att is None:
             raise RuntimeError(
                 "RelativeNavFilter.estimate() needs one AHRS sample (predict_imu) and one GPS or vision fix first"
             )
         x, P = self._x, self._kf.P
         R_l_b = self._R_l_b(self._att)
-        return NavEstimate(
+        self._est = NavEstimate(
             t=float(self._t),
             p_l=x[self.P_].copy(),
             v_l=x[self.V_].copy(),
@@ -410,6 +417,7 @@ class RelativeNavFilter:
             p_w_pad=self.pad_p_w.copy(),
             pad_yaw=self.pad_yaw,
         )
+        return self._est
 
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray]:

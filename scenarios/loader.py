@@ -63,7 +63,15 @@ def load_scenario(name_or_path: str, seed: int | None = None) -> Scenario:
         raise ConfigError("unknown key 'source' (it is set by landsim).", path=src, field="source")
     if "scenario" not in doc:
         raise ConfigError("is required but missing. Add a [scenario] table with at least `name = ...`.", path=src, field="scenario")
-    sc: Scenario = build(Scenario, doc, src, "")
+    try:
+        sc: Scenario = build(Scenario, doc, src, "")
+    except ConfigError as e:
+        if e.path is not None:
+            raise
+        # A section's own checks (e.g. RelNavConfig.__post_init__) know the field but not the file or the section.
+        section = next((k for k in ("relnav", "guidance", "camera") if isinstance(doc.get(k), dict) and e.field in doc[k]), None)
+        raise ConfigError(str(e), path=src) if section is None else ConfigError(
+            str(e).split(": ", 1)[-1], path=src, field=f"{section}.{e.field}") from None
     if seed is not None:
         sc = dataclasses.replace(sc, scenario=dataclasses.replace(sc.scenario, seed=seed))
     sc = dataclasses.replace(sc, source=src)
@@ -86,7 +94,7 @@ def check(sc: Scenario) -> None:
         ("gps.rate_hz", sc.gps.rate_hz, imu, "imu.rate_hz"),
         ("compass.rate_hz", sc.compass.rate_hz, imu, "imu.rate_hz"),
         ("rates.outer_hz", sc.rates.outer_hz, imu, "imu.rate_hz"),
-        ("rates.guidance_hz", sc.rates.guidance_hz, imu, "imu.rate_hz"),
+        ("rates.guidance_hz", sc.rates.guidance_hz, sc.rates.outer_hz, "rates.outer_hz"),
         ("rates.log_hz", sc.rates.log_hz, imu, "imu.rate_hz"),
     ):
         ratio = base / rate
@@ -110,9 +118,10 @@ def check(sc: Scenario) -> None:
     if len(set(names)) != len(names):
         raise ConfigError("pad names must be unique.", path=src, field="pads.name")
     targets = [p for p in sc.pads if p.target]
-    if sc.guidance.mode != "hold" and len(targets) != 1:
+    if (sc.guidance.mode != "hold" or sc.camera.enabled) and len(targets) != 1:
         raise ConfigError(
-            f"a landing needs exactly one pad with `target = true`; found {len(targets)}.", path=src, field="pads.target"
+            f"a landing, and the camera's vision stage, need exactly one pad with `target = true`; found {len(targets)}.",
+            path=src, field="pads.target"
         )
     if sc.scenario.vehicle == "kinematic":
         wps = sc.kinematic.waypoints

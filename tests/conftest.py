@@ -11,6 +11,39 @@ from scenarios.model import Scenario
 from scenarios.schema import build
 
 
+#: A short led-landing (20 m out at 20 m, still air, geometric camera; about 3 s per trial). ``{compensate}`` sets
+#: the filter's latency compensation.
+SHORT_LED_LANDING = """
+[scenario]
+name = "led-landing-short"
+duration_s = 60.0
+seed = 3
+airframe = "quad_x"
+
+[start]
+position_m = [-20.0, 0.0, -20.0]
+
+[[pads]]
+name = "pad"
+file = "led_default"
+position_m = [0.0, 0.0]
+target = true
+
+[camera]
+enabled = true
+mode = "geometric"
+latency_s = 0.05
+
+[guidance]
+mode = "vision-landing"
+cruise_height_m = 20.0
+cruise_speed_mps = 5.0
+
+[relnav]
+compensate_latency = {compensate}
+"""
+
+
 def scenario_from_toml(text: str, source: str = "<test>") -> Scenario:
     """A validated scenario from TOML text."""
     sc = build(Scenario, tomllib.loads(text), source, "")

@@ -6,38 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from conftest import SHORT_LED_LANDING
 from scipy.stats import chi2
 
 from scenarios.errors import ConfigError
 from sim.campaign import TrialRecord, nees_band, nees_fraction, run_campaign, stats, to_json
 from sim.scoring import TIMING_FIELDS
 
-# A short led-landing (20 m out at 20 m, still air, geometric camera): ~3 s per trial.
-SHORT = """
-[scenario]
-name = "campaign-short"
-duration_s = 60.0
-seed = 1
-airframe = "quad_x"
-
-[start]
-position_m = [-20.0, 0.0, -20.0]
-
-[[pads]]
-name = "pad"
-file = "led_default"
-position_m = [0.0, 0.0]
-target = true
-
-[camera]
-enabled = true
-mode = "geometric"
-
-[guidance]
-mode = "vision-landing"
-cruise_height_m = 20.0
-cruise_speed_mps = 5.0
-"""
 
 SEED0 = 500
 
@@ -45,7 +20,7 @@ SEED0 = 500
 @pytest.fixture(scope="module")
 def short_path(tmp_path_factory):
     p = tmp_path_factory.mktemp("campaign") / "campaign-short.toml"
-    p.write_text(SHORT, encoding="utf-8")
+    p.write_text(SHORT_LED_LANDING.format(compensate="true"), encoding="utf-8")
     return str(p)
 
 

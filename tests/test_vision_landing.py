@@ -4,42 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from conftest import scenario_from_toml  # the function behind the make_scenario fixture (module-scoped use)
+from conftest import SHORT_LED_LANDING, scenario_from_toml  # the function behind the make_scenario fixture (module-scoped use)
 from guidance.state_machine import Phase
 from scenarios.loader import load_scenario
 from sim.loop import Trial, TrialResult, run_trial
 
 # led-landing shortened: 20 m from the pad at 20 m instead of 50 m at 30 m; everything else is the built-in's
 # (still air, geometric camera 1024×768, 90°, 10 fps, σ 0.5 px, 50 ms vision latency, gravity-aided solver).
-SHORT_LED_LANDING = """
-[scenario]
-name = "led-landing-short"
-duration_s = 60.0
-seed = 3
-airframe = "quad_x"
-
-[start]
-position_m = [-20.0, 0.0, -20.0]
-
-[[pads]]
-name = "pad"
-file = "led_default"
-position_m = [0.0, 0.0]
-target = true
-
-[camera]
-enabled = true
-mode = "geometric"
-latency_s = 0.05
-
-[guidance]
-mode = "vision-landing"
-cruise_height_m = 20.0
-cruise_speed_mps = 5.0
-
-[relnav]
-compensate_latency = {compensate}
-"""
 
 
 @pytest.fixture(scope="module")
