@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import traceback
 from pathlib import Path
@@ -133,6 +134,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError(f"cannot create the output directory: {e.strerror}. Pass a writable --out DIR.", path=str(out)) from None
     console = Console(stderr=True)
     show = not args.quiet and console.is_terminal
+    # A batch runner stops a trial with SIGTERM: treat it as Ctrl-C, so the recording is closed complete.
+    signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         result = _fly(sc, out, args, console, show)
     except KeyboardInterrupt:
@@ -155,6 +158,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if not args.quiet:
         _print_summary(summary, out)
     return EXIT_OK
+
+
+def _raise_interrupt(signum: int, frame) -> None:  # noqa: ANN001
+    raise KeyboardInterrupt
 
 
 def _fly(sc, out: Path, args: argparse.Namespace, console, show: bool):  # noqa: ANN001, ANN202

@@ -276,9 +276,11 @@ def test_real_sigint_to_a_running_trial(tmp_path: Path) -> None:
     path = tmp_path / "sigint.rrd"
     script = textwrap.dedent(
         f"""
-        import sys, time, numpy as np
+        import signal, sys, time, numpy as np
         from pathlib import Path
         from sim.recording import TrialRecorder
+        # A job started in the background (CI, nohup) inherits SIGINT as ignored; Ctrl-C means KeyboardInterrupt.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         with TrialRecorder(Path({str(path)!r}), recording_name="sigint", flush_every=1000) as rec:
             for i in range(1500):
                 rec.log_vehicle(i / 200.0, np.array([i, 0.0, -10.0]), np.array([1.0, 0, 0, 0]))
