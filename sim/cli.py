@@ -196,6 +196,13 @@ def _print_summary(s: dict, out: Path) -> None:
     t.add_row("landing time", f(s["landing_time_s"], " s", 1))
     if s.get("hold_error_max_m") is not None:
         t.add_row("hold error max", f(s["hold_error_max_m"], " m"))
+    if s.get("first_detection_s") is not None or s.get("nav_error_rms_m"):
+        t.add_row("first detection / identified", f"{f(s['first_detection_s'], ' s', 1)} / {f(s['identified_s'], ' s', 1)}"
+                  f" ({f(s['identification_latency_frames'])} frames)")
+        t.add_row("landing time from detection", f(s["landing_time_from_detection_s"], " s", 1))
+        nav = s.get("nav_error_rms_m") or {}
+        t.add_row("estimator RMS by height", ", ".join(f"{k}: {f(v, ' m')}" for k, v in nav.items()))
+        t.add_row("validity flag held", f(s["time_valid_s"], " s", 1))
     t.add_row("sim time", f(s["sim_time_s"], " s", 1))
     t.add_row("wall time", f(s["wall_time_s"], " s", 2))
     t.add_row("real-time factor", f(s["realtime_factor"], "×", 0))
