@@ -36,6 +36,7 @@ from guidance.validity import ValidityConfig, validity
 from scenarios.loader import load_pads
 from scenarios.model import Scenario
 from sim.scoring import Scorer, Summary
+from vehicle.airframe import load_airframe
 from vehicle.flight_control import FlightController, Limits
 from vehicle.frames import quat_to_euler, rot_z
 from vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
@@ -178,21 +179,22 @@ class Trial:
         head0 = self.compass.sample(0.0, quat_to_euler(truth0.q_wb)[2])
         self.ahrs = Ahrs(sc.ahrs, sc.imu, sc.compass.noise, gravity=g)
         self.ahrs.initialise(imu0.f_b, head0.yaw)
+        # The filter's GPS noise is the receiver's white noise plus 0.1 m for the part of the drift that varies within
+        # its correlation window (the slow drift itself is not observable: it passes into the estimate); the velocity
+        # σ has a floor so that an ideal receiver does not make the filter singular.
         self.nav = GpsNav(GpsNavConfig(gps_pos_sigma=math.hypot(sc.gps.noise_h, 0.1), gps_alt_sigma=sc.gps.noise_v,
                                        gps_vel_sigma=max(sc.gps.vel_noise, 0.02)), g, fix0.p_w, fix0.v_w)
         # Control and guidance.
-        af = self.vehicle.airframe if isinstance(self.vehicle, JsbsimVehicle) else None
-        from vehicle.airframe import load_airframe
-
-        af = af or load_airframe(sc.scenario.airframe)
+        af = load_airframe(sc.scenario.airframe)
         design = design_gains(sc.scenario.airframe, sc.imu.rate_hz)
         self.controller = FlightController(af, design.gains, Limits(), g)
         pad = sc.target_pad
         p_est0 = tuple(fix0.p_w.tolist())
-        self.pads = [pp for pp, _ in load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)]
+        placed = load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
+        self.pads = [pp for pp, _ in placed]
         self.camera = self.vision = self.relnav = None
         if sc.camera.enabled:
-            self._build_vision(sc, next(pp for pp, is_t in load_pads(sc) if is_t))
+            self._build_vision(sc, next(pp for pp, is_t in placed if is_t))
         if sc.guidance.mode == "hold":
             self.guidance: StateMachine = HoldGuidance(tuple(start.position_m), yaw0)
         elif sc.guidance.mode == "vision-landing":
@@ -202,7 +204,7 @@ class Trial:
             assert pad is not None
             self.guidance = GpsLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0, p_est0)
         self.validity_cfg = ValidityConfig(sc.guidance.h_th_m, sc.guidance.sigma_max_m)
-        self.scorer = Scorer(sc, af)
+        self.scorer = Scorer(sc, af, self.pads)
         self.n_rotors = af.n_rotors
 
     def _build_vision(self, sc: Scenario, target: PlacedPad) -> None:
@@ -217,6 +219,7 @@ class Trial:
         else:
             self.camera = GeometricCamera(model, rng, sigma_px=c.sigma_px, dropout=c.dropout, spurious_rate=c.spurious_rate)
         tilt_extra = sc.relnav.ahrs_tilt_extra_sigma
+        # σ has a floor: a noise-free camera would make the pose covariances singular.
         self.vision = VisionPipeline(model, target.model, max(c.sigma_px, 0.05), c.solver, tilt_extra)
         # A gravity-aided pose repeats the AHRS tilt, so its tilt is not independent information for the filter.
         rn = dataclasses.replace(sc.relnav, vision_latency_s=c.latency_s,
@@ -288,7 +291,7 @@ class Trial:
                 if cam is not None and j % m_cam == 0:
                     # --- camera (truth → sensor) → vision stage (onboard) ---
                     frame = cam.capture(vehicle.state(), self.pads, j // m_cam)
-                    out = self.vision.process(frame, att)
+                    out = self.vision.process(frame.onboard(), att)
                     self.vstats.update(out)
                     if out.pose is not None:
                         p = out.pose

@@ -15,6 +15,7 @@ from scenarios.loader import load_pads
 from scenarios.model import Scenario
 from vehicle.airframe import Airframe
 from vehicle.frames import quat_to_dcm
+from vision.pad import PlacedPad
 
 #: Summary fields that measure the machine, not the trial; determinism compares everything else.
 TIMING_FIELDS = ("wall_time_s", "realtime_factor")
@@ -74,12 +75,12 @@ class Summary:
 class Scorer:
     """Watches the truth for the first contact and scores the trial at its end."""
 
-    def __init__(self, sc: Scenario, airframe: Airframe) -> None:
+    def __init__(self, sc: Scenario, airframe: Airframe, pads: list[PlacedPad] | None = None) -> None:
         self.sc = sc
         self.af = airframe
         self.touchdown: Touchdown | None = None
         self._v_down_prev: float | None = None
-        self._pads = [pad for pad, _ in load_pads(sc)]
+        self._pads = pads if pads is not None else [pad for pad, _ in load_pads(sc)]
 
     def check_contact(self, t: float, vehicle) -> None:  # noqa: ANN001
         """Record the first weight-on-wheels (truth), with the vertical speed of the check before it: the gear's

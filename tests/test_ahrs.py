@@ -1,7 +1,6 @@
 import math
 
 import numpy as np
-import pytest
 
 from estimator.ahrs import Ahrs, AhrsConfig
 from vehicle.frames import attitude_error, euler_to_quat, quat_to_dcm

@@ -1,5 +1,4 @@
 """Closed-loop behaviour of the cascaded controller on the real JSBSim airframe."""
-import dataclasses
 import math
 
 import numpy as np

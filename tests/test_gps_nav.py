@@ -3,7 +3,7 @@ import math
 import numpy as np
 
 from estimator.gps_nav import GpsNav, GpsNavConfig
-from vehicle.sensors import GpsConfig, GpsSample
+from vehicle.sensors import GpsSample
 
 
 def test_tracks_an_accelerating_vehicle_with_white_gps_noise():

@@ -156,6 +156,23 @@ class FrameTruth:
 
 
 @dataclass(frozen=True, eq=False)
+class SensorFrame:
+    """What the onboard vision stage receives of a frame: the pixels and their time, no truth.
+
+    Attributes:
+        t: mid-exposure time (s).
+        index: frame number.
+        points_px: geometric mode: the noisy marker centres (N, 2), distorted pixels; raster mode: None.
+        image: raster mode: greyscale frame (H, W) uint8; geometric mode: None.
+    """
+
+    t: float
+    index: int
+    points_px: np.ndarray | None
+    image: np.ndarray | None
+
+
+@dataclass(frozen=True, eq=False)
 class CameraFrame:
     """One captured frame.
 
@@ -176,6 +193,10 @@ class CameraFrame:
     points_px: np.ndarray | None
     image: np.ndarray | None
     truth: FrameTruth
+
+    def onboard(self) -> SensorFrame:
+        """The frame as the vehicle has it: pixels and time only (the truth boundary)."""
+        return SensorFrame(self.t, self.index, self.points_px, self.image)
 
 
 @dataclass(frozen=True, eq=False)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vision.detection import K_SIGMA, Detected, Invalid
-from vision.pad import PadModel, cross2, identity_code
+from vision.pad import PadModel, identity_code
 
 VISIBLE = 1
 INVISIBLE = 0

@@ -14,7 +14,7 @@ import numpy as np
 from estimator.ahrs import AttitudeEstimate
 from vehicle.frames import quat_to_dcm
 from vision.blobs import detect_blobs
-from vision.camera import CameraFrame, CameraModel
+from vision.camera import CameraFrame, CameraModel, SensorFrame
 from vision.pad import PadModel
 from vision.pose import PoseSolution, TiltPrior, gravity_aided, refine_lm
 from vision.tracker import PadTracker, TrackerOutput
@@ -76,8 +76,9 @@ class VisionPipeline:
         self.tracker = PadTracker(target, camera.rate_hz, sigma_px)
         self._last: tuple[int, PoseSolution, np.ndarray] | None = None  # frame, pose and AHRS R_w_c of the last solve
 
-    def process(self, frame: CameraFrame, att: AttitudeEstimate) -> VisionOutput:
-        """Run the stage on one frame with the AHRS estimate at its capture time."""
+    def process(self, frame: SensorFrame | CameraFrame, att: AttitudeEstimate) -> VisionOutput:
+        """Run the stage on one frame with the AHRS estimate at its capture time. It reads the pixels, the time and
+        the index only; the loop hands it `CameraFrame.onboard()`, which carries no truth."""
         sigma = self.sigma_floor
         if frame.image is not None:
             blobs = detect_blobs(frame.image)
