@@ -91,6 +91,8 @@ def design_gains(
     w_rate: float = 24.0,
     w_yaw: float = 5.0,
     att_ratio: float = 2.5,
+    vel_zero: float = 4.0,
+    pos_ratio: float = 3.0,
 ) -> Design:
     """Design every loop for ``airframe`` at the given inner-loop rate (Hz).
 
@@ -100,6 +102,8 @@ def design_gains(
         w_rate: roll/pitch rate-loop crossover (rad/s); the outer crossovers follow from it (see module docstring).
         w_yaw: yaw rate-loop crossover (rad/s).
         att_ratio: rate-loop crossover over attitude-loop crossover (the cascade's separation).
+        vel_zero: velocity-loop crossover over its PI zero (lower: more integral action against wind).
+        pos_ratio: velocity-loop crossover over position-loop crossover.
     """
     af = load_airframe(airframe)
     delay = 1.5 / inner_rate_hz
@@ -129,8 +133,8 @@ def design_gains(
     # Yaw attitude: the yaw-rate loop's closed loop is close to first order at w_yaw.
     kay, _, _ = loop("yaw attitude", control.tf([w_yaw], [1.0, w_yaw]) * integ, w_yaw / 4.0, False)
     w_vel = w_att / 2.5
-    kv, kvi, t_vel = loop("horizontal velocity", t_att * integ, w_vel, True)
-    kp, _, _ = loop("horizontal position", t_vel * integ, w_vel / 3.0, False)
+    kv, kvi, t_vel = loop("horizontal velocity", t_att * integ, w_vel, True, zero=vel_zero)
+    kp, _, _ = loop("horizontal position", t_vel * integ, w_vel / pos_ratio, False)
     vz_plant = d * motor * integ
     w_vz = 3.0
     kvz, kvzi, t_vz = loop("vertical velocity", vz_plant, w_vz, True)
