@@ -146,7 +146,22 @@ class HoldGuidance(StateMachine):
         return self._sp
 
 
-class GpsLandingGuidance(StateMachine):
+class PadLanding(StateMachine):
+    """What every landing shares: the pad it flies to, the heading, the approach carrot at cruise height, the land
+    detector and the guidance clock."""
+
+    def __init__(self, cfg: GuidanceConfig, pad_p_w: tuple[float, float, float], yaw: float, p0_w: tuple[float, float, float]) -> None:
+        super().__init__(Phase.APPROACH)
+        self.cfg = cfg
+        self.pad = pad_p_w
+        self.yaw = yaw
+        self._carrot = Carrot((p0_w[0], p0_w[1]), (pad_p_w[0], pad_p_w[1]), cfg.cruise_speed_mps)
+        self._z_cruise = pad_p_w[2] - cfg.cruise_height_m
+        self._t_last: float | None = None
+        self._detector = LandDetector(cfg.descent_rate_mps, cfg.land_detect_s)
+
+
+class GpsLandingGuidance(PadLanding):
     """GPS-only landing: fly to the pad's surveyed position at cruise height, descend at a fixed rate, detect
     touchdown, disarm.
 
@@ -158,15 +173,8 @@ class GpsLandingGuidance(StateMachine):
     """
 
     def __init__(self, cfg: GuidanceConfig, pad_p_w: tuple[float, float, float], yaw: float, p0_w: tuple[float, float, float]) -> None:
-        super().__init__(Phase.APPROACH)
-        self.cfg = cfg
-        self.pad = pad_p_w
-        self.yaw = yaw
-        self._carrot = Carrot((p0_w[0], p0_w[1]), (pad_p_w[0], pad_p_w[1]), cfg.cruise_speed_mps)
-        self._cruise_z = pad_p_w[2] - cfg.cruise_height_m
-        self._t_last: float | None = None
+        super().__init__(cfg, pad_p_w, yaw, p0_w)
         self._over_since: float | None = None
-        self._detector = LandDetector(cfg.descent_rate_mps, cfg.land_detect_s)
 
     def step(self, inp: GuidanceInput) -> Setpoint:
         """Advance the state machine one guidance step and return the setpoint."""
@@ -183,7 +191,7 @@ class GpsLandingGuidance(StateMachine):
                     self._go(inp.t, Phase.DESCEND, f"over the surveyed pad position (GPS {err:.2f} m) for {cfg.settle_s:.1f} s")
             else:
                 self._over_since = None
-            return Setpoint("position", (*self._carrot.xy, self._cruise_z), (vff[0], vff[1], 0.0), self.yaw)
+            return Setpoint("position", (*self._carrot.xy, self._z_cruise), (vff[0], vff[1], 0.0), self.yaw)
         if self.phase == Phase.DESCEND:
             if self._detector.update(inp):
                 self._go(inp.t, Phase.TOUCHDOWN, self._detector.reason())
@@ -229,7 +237,7 @@ class VisionGuidanceInput:
 BORDER_HYSTERESIS = 1.3
 
 
-class VisionLandingGuidance(StateMachine):
+class VisionLandingGuidance(PadLanding):
     """Vision-guided landing: APPROACH → (SEARCH) → IDENTIFY → ALIGN ⇄ DESCEND → FINAL → TOUCHDOWN → DISARMED, with
     ABORT when the retries run out.
 
@@ -245,17 +253,10 @@ class VisionLandingGuidance(StateMachine):
     """
 
     def __init__(self, cfg: GuidanceConfig, pad_p_w: tuple[float, float, float], yaw: float, p0_w: tuple[float, float, float]) -> None:
-        super().__init__(Phase.APPROACH)
-        self.cfg = cfg
-        self.pad = pad_p_w
-        self.yaw = yaw
-        self._carrot = Carrot((p0_w[0], p0_w[1]), (pad_p_w[0], pad_p_w[1]), cfg.cruise_speed_mps)
-        self._z_cruise = pad_p_w[2] - cfg.cruise_height_m
+        super().__init__(cfg, pad_p_w, yaw, p0_w)
         self._hold = (p0_w[0], p0_w[1], self._z_cruise)
         self._t_enter = 0.0
-        self._t_last: float | None = None
         self.retries = 0
-        self._detector = LandDetector(cfg.descent_rate_mps, cfg.land_detect_s)
 
     def _go(self, t: float, dst: Phase, reason: str) -> None:
         super()._go(t, dst, reason)
