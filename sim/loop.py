@@ -5,9 +5,9 @@ of steps per IMU tick and every other component runs every `imu_rate / rate` tic
 
     scenario → vehicle (truth) → sensors → estimators → guidance → control → vehicle
 
-THE TRUTH BOUNDARY. `truth_*` values come from the vehicle and go only to the sensors (which add their errors),
-to scoring and to logging. The estimators, guidance and control see only `ImuSample`, `GpsSample`, `HeadingSample`
-and the estimates built from them.
+THE TRUTH BOUNDARY. The vehicle's true state goes only to the sensors (IMU, GPS, compass, camera: they add their
+errors), to scoring and to logging. The estimators, the vision stage, guidance and control see only `ImuSample`,
+`GpsSample`, `HeadingSample`, `SensorFrame` (a camera frame without its truth) and the estimates built from them.
 """
 from __future__ import annotations
 
@@ -56,8 +56,9 @@ def component_rng(seed: int, name: str) -> np.random.Generator:
 
 class Trace:
     """Columns sampled at the log rate (SI units), stored as one preallocated row-major array so that a log row is a
-    single numpy assignment. Column views: t, p_true, v_true, q_true, p_est, v_est, q_est (world, GPS/INS),
-    rotor_cmd, wind, p_var (variances of the navigation position, world axes), and for vision landings p_l_est (pad-relative estimate), sigma_pos, nis, height_ok, cov_ok,
+    single numpy assignment. Column views: t, p_true, v_true, q_true, p_est, v_est, q_est (the navigation solution
+    control flies on), rotor_cmd, wind, p_var (variances of that position, world axes), and for vision landings
+    p_l_est (pad-relative estimate), sigma_pos, nis, height_ok, cov_ok,
     vision_mode and nees_pos (the position NEES against the truth, in vision mode only; NaN where unused)."""
 
     def __init__(self, rows: int, n_rotors: int) -> None:
