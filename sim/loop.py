@@ -174,8 +174,7 @@ class Trial:
         self.compass = Compass(sc.compass, component_rng(seed, "compass"))
         # Onboard estimators, initialised from the first sensor samples as an autopilot does before take-off.
         truth0 = self.vehicle.state()
-        f0, w0 = self.vehicle.imu_truth()
-        imu0 = self.imu.sample(0.0, f0, w0)
+        imu0 = self.imu.sample(0.0, self.vehicle.specific_force(), self.vehicle.body_rates())
         fix0 = self.gps.sample(truth0)
         head0 = self.compass.sample(0.0, quat_to_euler(truth0.q_wb)[2])
         self.ahrs = Ahrs(sc.ahrs, sc.imu, sc.compass.noise, gravity=g)
@@ -352,6 +351,7 @@ class Trial:
     def _log(self, trace: Trace, t: float, rotor: list[float]) -> None:
         """One row of truth and estimates (truth for scoring and logging only)."""
         v = self.vehicle
+        truth = v.truth_row()
         relnav = self.relnav
         if relnav is not None and relnav.initialized:
             est = relnav.estimate()
@@ -361,7 +361,7 @@ class Trial:
             f = validity(est, self.validity_cfg)
             vis = est.mode == "vision"
             # Truth for scoring only: the pad-relative position error and its NEES εᵀ P⁻¹ ε (3 dof).
-            p_l_true = self.target_pad.R_w_l.T @ (np.array(v.truth_row()[:3]) - self.target_pad.p_w)
+            p_l_true = self.target_pad.R_w_l.T @ (np.array(truth[:3]) - self.target_pad.p_w)
             e = est.p_l - p_l_true
             nees = float(e @ np.linalg.solve(est.P_pos, e)) if vis else math.nan
             rel = [*est.p_l, f.sigma_pos_m, est.nis_last, float(f.height_ok), float(f.covariance_ok), float(vis), nees]
@@ -369,7 +369,7 @@ class Trial:
             p_nav, v_nav = self.nav.p, self.nav.v
             p_var = [P[0] for P in self.nav.P]
             rel = _NO_REL
-        trace.append([t, *v.truth_row(), *p_nav, *v_nav, *self.ahrs.q_wb, *rotor, *v.wind_row(), *p_var, *rel],
+        trace.append([t, *truth, *p_nav, *v_nav, *self.ahrs.q_wb, *rotor, *v.wind_row(), *p_var, *rel],
                      self.guidance.phase)
 
     def _nav_solution(self) -> tuple[list[float], list[float]]:

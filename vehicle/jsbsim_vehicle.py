@@ -163,17 +163,9 @@ class JsbsimVehicle:
         """Advance the physics by one step."""
         self._fdm.run()
 
-    def imu_truth(self) -> tuple[list[float], list[float]]:
-        """True specific force (m/s², body FRD) and body rates (rad/s): the fast path for the IMU.
-
-        Specific force is the sum of all non-gravitational forces (rotors, drag, gear) over mass.
-        """
-        k = self._lbf_per_kg
-        fx, fy, fz, p, q, r = self._imu_getters
-        return [fx() * k, fy() * k, fz() * k], [p(), q(), r()]
-
     def specific_force(self) -> tuple[float, float, float]:
-        """True specific force (m/s², body FRD) now; the IMU model averages it over its sample interval."""
+        """True specific force (m/s², body FRD) now: all non-gravitational forces (rotors, drag, gear) over mass.
+        The IMU model averages it over its sample interval."""
         k = self._lbf_per_kg
         fx, fy, fz = self._imu_getters[:3]
         return fx() * k, fy() * k, fz() * k
@@ -214,7 +206,7 @@ class JsbsimVehicle:
 
     def state(self) -> VehicleState:
         """The full true state in SI units."""
-        f_b, omega = self.imu_truth()
+        f_b, omega = self.specific_force(), self.body_rates()
         row = self.truth_row()
         return VehicleState(self.t, np.array(row[0:3]), np.array(row[3:6]), np.array(row[6:10]), np.array(omega),
                             np.array(f_b), self.on_ground())

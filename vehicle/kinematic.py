@@ -62,11 +62,6 @@ class KinematicVehicle:
         """Advance one step."""
         self._t += self.dt
 
-    def imu_truth(self) -> tuple[list[float], list[float]]:
-        """True specific force (m/s², body) and body rates (rad/s)."""
-        s = self.state()
-        return s.f_b.tolist(), s.omega_b.tolist()
-
     def specific_force(self) -> tuple[float, float, float]:
         """Specific force (m/s², body)."""
         return tuple(self.state().f_b.tolist())
