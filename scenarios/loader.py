@@ -111,6 +111,12 @@ def check(sc: Scenario) -> None:
             raise ConfigError(
                 f"{sc.camera.rate_hz} Hz does not divide imu.rate_hz = {imu} Hz; pick a camera rate such that "
                 f"{imu}/rate is an integer.", path=src, field="camera.rate_hz")
+    if sc.camera.mode == "geometric":
+        for fld, used in (("camera.street_lights", bool(sc.camera.street_lights)),
+                          ("camera.motion_blur", sc.camera.motion_blur)):
+            if used:
+                raise ConfigError(f"`{fld.split('.')[1]}` needs rendered frames, and the geometric camera renders none: "
+                                  "set `mode = \"raster\"` in [camera] or remove it.", path=src, field=fld)
     if sc.guidance.mode == "vision-landing" and not sc.camera.enabled:
         raise ConfigError("a vision-landing needs the camera: add `[camera]` with `enabled = true`.", path=src,
                           field="camera.enabled")

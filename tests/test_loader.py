@@ -39,3 +39,16 @@ def test_relative_pad_file_resolves_next_to_the_scenario(tmp_path):
     p = tmp_path / "s.toml"
     p.write_text('[scenario]\nname = "s"\n[[pads]]\nname = "p"\nfile = "mypad.toml"\ntarget = true\n')
     assert load_scenario(str(p)).pads[0].file == "mypad.toml"
+
+
+@pytest.mark.parametrize("extra, field", [
+    ("motion_blur = true\n", "camera.motion_blur"),
+    ("[[camera.street_lights]]\nposition_m = [5.0, 5.0, -6.0]\n", "camera.street_lights"),
+])
+def test_raster_only_options_are_refused_with_the_geometric_camera(tmp_path, extra, field):
+    p = tmp_path / "s.toml"
+    p.write_text('[scenario]\nname = "s"\n[[pads]]\nname = "p"\nfile = "led_default"\ntarget = true\n'
+                 f'[camera]\nenabled = true\nmode = "geometric"\n{extra}')
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(p))
+    assert e.value.field == field and 'mode = "raster"' in str(e.value) and str(p) in str(e.value)

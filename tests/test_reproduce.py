@@ -12,14 +12,18 @@ import math
 import numpy as np
 import pytest
 
+from vehicle.frames import so3_exp
+from vision.pose import crlb, project
 from vision.reproduce import (
     CRUISE_HEIGHT_M,
     PITCH_POSE_DEG,
     PITCH_RECOGNITION_DEG,
+    AhrsTiltError,
     Setup,
     hover_state,
     paper_trajectory,
     run_led_paper,
+    t_cam_cov,
 )
 
 HALF_V = math.atan(384.0 / 512.0)  # half the along-track field of view (rad)
@@ -95,4 +99,38 @@ def test_pose_study_geometry_and_gravity_aid(quick_report) -> None:
     assert all(np.isfinite(rr["solvers"]["refine_lm"]["efficiency"]))
     ss = rep["seed_study"]
     assert ss["n_seeds"] == 2 and len(ss["gravity_max_pos_m"]) == 2
+    cols = ss["gravity_by_ahrs_sigma_deg"]
+    assert cols["0.2"]["max_pos_m"] == ss["gravity_max_pos_m"] and all(len(c["max_pos_m"]) == 2 for c in cols.values())
+    assert all(np.isfinite(rr["solvers"]["refine_lm"]["efficiency_t_cam"]))
     assert max(ss["gravity_max_pos_m"]) < min(ss["four_point_max_pos_m"])
+
+
+def test_ahrs_tilt_error_is_gauss_markov() -> None:
+    """Stationary σ and lag-one correlation φ = exp(−Δt/τ); τ = 0 is white. N = 20 000 steps: the sample σ has a
+    relative standard error ≈ √((1 + φ²) / (2N(1 − φ²))) ≈ 0.8 %, the lag-one correlation ≈ √((1 − φ²)/N) ≈ 0.005;
+    the tolerances are about 4 standard errors."""
+    sigma, tau, dt, n = math.radians(0.2), 0.25, 0.1, 20_000
+    for tau_s, phi in ((tau, math.exp(-dt / tau)), (0.0, 0.0)):
+        m = AhrsTiltError(sigma, tau_s, np.random.default_rng(5))
+        e = np.array([m.error(k * dt) for k in range(n)])
+        assert np.allclose(e.std(axis=0), sigma, rtol=0.035)
+        for ax in range(2):
+            assert abs(np.corrcoef(e[:-1, ax], e[1:, ax])[0, 1] - phi) < 0.025
+
+
+def test_t_cam_cov_matches_the_bound_in_camera_coordinates() -> None:
+    """The transformed CRLB equals σ²(JᵀJ)⁻¹ computed directly with t = −Rᵀp as the position parameter."""
+    setup = Setup.paper()
+    R, p = setup.truth_pose(hover_state(20.0, 0.3))
+    pad = setup.pad
+    pts, K, s = pad.pts_l, setup.camera.K, 0.5
+
+    def pixels(x: np.ndarray) -> np.ndarray:  # x = [δθ (pad frame, left), t]; p = −R' t
+        R_ = so3_exp(x[:3]) @ R
+        return project(R_, -R_ @ x[3:], pts, K).ravel()
+
+    x0 = np.concatenate([np.zeros(3), -R.T @ p])
+    h = 1e-6
+    J = np.column_stack([(pixels(x0 + h * d) - pixels(x0 - h * d)) / (2 * h) for d in np.eye(6)])
+    direct = s**2 * np.linalg.inv(J.T @ J)[3:, 3:]
+    assert np.allclose(t_cam_cov(R, p, crlb(R, p, pts, K, s)), direct, rtol=1e-5, atol=1e-12)

@@ -34,7 +34,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from vehicle.frames import attitude_error, so3_exp
+from vehicle.frames import attitude_error, skew, so3_exp
 from vehicle.kinematic import KinematicVehicle, Waypoint
 from vehicle.state import VehicleState
 from vision.blobs import detect_blobs
@@ -56,6 +56,12 @@ PITCH_RECOGNITION_DEG = 15.0
 APPROACH_VZ_MS = (0.0, 1.0, 2.0, 3.0)
 RANGES_M = (5.0, 10.0, 20.0, 30.0, 50.0)
 AHRS_TILT_SIGMA_DEG = 0.2
+#: Correlation time of the simulated AHRS tilt error (s): the 1/e time of the roll/pitch error of landsim's own Mahony
+#: AHRS on the simulated IMU, measured in the `hover` scenario (seeds 1–3: 0.24–0.28 s). An AHRS integrates the gyros,
+#: so its error is not white at the camera rate.
+AHRS_TILT_TAU_S = 0.25
+#: AHRS tilt σ (°, per axis) of the gravity-aided seed study: near-perfect, half the target's, the target's.
+GRAVITY_STUDY_SIGMAS_DEG = (0.02, 0.1, AHRS_TILT_SIGMA_DEG)
 
 #: What the paper reports (SPEC §3), for the comparison table.
 PAPER_TIMELINE = {
@@ -137,11 +143,34 @@ def correspondences(det: Detected, pad: PadModel) -> tuple[np.ndarray, np.ndarra
     return np.array(px), pad.pts_l[idx], [pad.names[i] for i in idx]
 
 
-def ahrs_tilt(R_w_b_true: np.ndarray, rng: np.random.Generator, sigma_rad: float, R_bc: np.ndarray) -> TiltPrior:
-    """Simulated AHRS tilt (no IMU in this open-loop study): truth rotated by N(0, σ²) about each horizontal axis."""
-    eps = rng.normal(0.0, sigma_rad, 2)
-    R_w_b = so3_exp(np.array([eps[0], eps[1], 0.0])) @ R_w_b_true
-    return TiltPrior.from_ahrs(R_w_b, sigma_rad, R_bc)
+@dataclass
+class AhrsTiltError:
+    """Simulated AHRS roll/pitch error (this open-loop study has no IMU): per horizontal axis a first-order
+    Gauss–Markov process with stationary σ ``sigma_rad`` and correlation time ``tau_s`` (0: white, a fresh draw per
+    frame), from its own seeded generator. The prior handed to the solver declares that σ."""
+
+    sigma_rad: float
+    tau_s: float
+    rng: np.random.Generator
+    _e: np.ndarray | None = field(default=None, repr=False)
+    _t: float = field(default=0.0, repr=False)
+
+    def error(self, t: float) -> np.ndarray:
+        """Advance to time ``t`` (s, non-decreasing) and return the roll/pitch error (2,) (rad)."""
+        w = self.rng.normal(0.0, self.sigma_rad, 2)
+        if self._e is None or self.tau_s <= 0.0:
+            self._e = w
+        else:
+            phi = math.exp(-(t - self._t) / self.tau_s)
+            self._e = phi * self._e + math.sqrt(1.0 - phi * phi) * w  # e_k = φ e_{k−1} + √(1 − φ²) σ w_k
+        self._t = t
+        return self._e
+
+    def prior(self, t: float, R_w_b_true: np.ndarray, R_bc: np.ndarray) -> TiltPrior:
+        """The AHRS tilt at time ``t`` (s, non-decreasing): the true attitude rotated by the current error."""
+        e = self.error(t)
+        R_w_b = so3_exp(np.array([e[0], e[1], 0.0])) @ R_w_b_true
+        return TiltPrior.from_ahrs(R_w_b, self.sigma_rad, R_bc)
 
 
 def _solve_all(px: np.ndarray, pl: np.ndarray, names: list[str], K: np.ndarray, tilt: TiltPrior,
@@ -264,7 +293,8 @@ LOW_HEIGHT_M = 6.0
 
 
 def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_rng: np.random.Generator,
-                   stride: int = 1, solvers: Sequence[str] = tuple(SOLVERS)) -> dict:
+                   stride: int = 1, solvers: Sequence[str] = tuple(SOLVERS), ahrs_sigma_deg: float = AHRS_TILT_SIGMA_DEG,
+                   ahrs_tau_s: float = AHRS_TILT_TAU_S) -> dict:
     """Paper §6.3–6.4 for one approach variant; returns per-phase stats per solver and the time series.
 
     Phases: ``approach`` (t < 10 s), ``descent`` (t ≥ 10 s) and ``low`` (the part of the descent below 6 m)."""
@@ -272,6 +302,7 @@ def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_r
     m = setup.camera
     K = m.K
     cam = GeometricCamera(m, cam_rng, SIGMA_PX)
+    ahrs = AhrsTiltError(math.radians(ahrs_sigma_deg), ahrs_tau_s, ahrs_rng)
     n_frames = int(round(veh.t_end * m.rate_hz)) + 1
     series: dict[str, dict[str, list]] = {s: {"t": [], "att": [], "pos": [], "p_est": [], "nees": [], "h": []}
                                           for s in solvers}
@@ -290,7 +321,7 @@ def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_r
             continue
         det_t.append(t)
         px, pl, names = correspondences(det, setup.pad)
-        tilt = ahrs_tilt(state.R_wb, ahrs_rng, math.radians(AHRS_TILT_SIGMA_DEG), R_bc)
+        tilt = ahrs.prior(t, state.R_wb, R_bc)
         phase = "approach" if t < CRUISE_TIME_S else "descent"
         for s, sol in _solve_all(px, pl, names, K, tilt, solvers).items():
             if sol is None:
@@ -325,17 +356,30 @@ def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_r
 # ---------------------------------------------------------------------------------------------------------------
 
 
-def run_range(setup: Setup, height: float, n: int, cam_rng: np.random.Generator, ahrs_rng: np.random.Generator
-              ) -> dict:
+def t_cam_cov(R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Covariance (3, 3) of the pad's position in the camera frame, t = −R_pad_camᵀ p_pad_cam, from a pose
+    covariance C (6, 6) on [δθ, δp] (`vision.pose.pose_error`'s convention), to first order."""
+    J_t = -R_pad_cam.T @ np.hstack([skew(p_pad_cam), np.eye(3)])  # δt = −Rᵀ([p]× δθ + δp)
+    return J_t @ C @ J_t.T  # C_t = J_t C J_tᵀ
+
+
+def run_range(setup: Setup, height: float, n: int, cam_rng: np.random.Generator, ahrs_rng: np.random.Generator,
+              ahrs_tau_s: float = AHRS_TILT_TAU_S) -> dict:
     """``n`` noisy frames at ``height`` over the pad centre; per solver RMS error per component, efficiency against
-    the mean CRLB of the frames' visible markers, mean NEES."""
+    the mean CRLB of the frames' visible markers, mean NEES.
+
+    Besides SPEC §5's components [δθ, δp] (p: the camera in the pad frame), the efficiency of the pad's position in
+    the camera frame, t = −R_pad_camᵀ p, is reported (``efficiency_t_cam``, camera axes): t is what the image measures
+    directly, so it shows whether a solver reaches the bound where p cannot (the curvature discussed in report.md)."""
     m = setup.camera
     K = m.K
     cam = GeometricCamera(m, cam_rng, SIGMA_PX)
+    ahrs = AhrsTiltError(math.radians(AHRS_TILT_SIGMA_DEG), ahrs_tau_s, ahrs_rng)
     errs: dict[str, list[np.ndarray]] = {s: [] for s in SOLVERS}
     nees: dict[str, list[float]] = {s: [] for s in SOLVERS}
     fails = {s: 0 for s in SOLVERS}
-    bounds, n_det, n_pts = [], 0, []
+    bounds, bounds_t, n_det, n_pts = [], [], 0, []
+    errs_t: dict[str, list[np.ndarray]] = {s: [] for s in SOLVERS}
     for k in range(n):
         # Frames at 10 fps plus an irrational offset, so the blink states of X, Y, Z vary from frame to frame.
         state = hover_state(height, k / m.rate_hz + 0.0137 * math.sqrt(2))
@@ -347,25 +391,32 @@ def run_range(setup: Setup, height: float, n: int, cam_rng: np.random.Generator,
         n_det += 1
         px, pl, names = correspondences(det, setup.pad)
         n_pts.append(len(px))
-        bounds.append(np.diag(crlb(R_true, p_true, pl, K, SIGMA_PX)))
-        tilt = ahrs_tilt(state.R_wb, ahrs_rng, math.radians(AHRS_TILT_SIGMA_DEG), m.R_bc)
+        C = crlb(R_true, p_true, pl, K, SIGMA_PX)
+        bounds.append(np.diag(C))
+        bounds_t.append(np.diag(t_cam_cov(R_true, p_true, C)))
+        t_true = -R_true.T @ p_true
+        tilt = ahrs.prior(state.t, state.R_wb, m.R_bc)
         for s, sol in _solve_all(px, pl, names, K, tilt).items():
             if sol is None:
                 fails[s] += 1
                 continue
             e = pose_error(R_true, p_true, sol.R_pad_cam, sol.p_pad_cam)
             errs[s].append(e)
+            errs_t[s].append(t_true + sol.R_pad_cam.T @ sol.p_pad_cam)
             nees[s].append(float(e @ np.linalg.solve(sol.cov, e)))
     crlb_sd = np.sqrt(np.mean(bounds, axis=0))  # √ of the mean bound: the floor of the RMS over these frames
+    crlb_t_sd = np.sqrt(np.mean(bounds_t, axis=0))
     out = {"height_m": height, "n_frames": n, "n_detected": n_det, "mean_points": float(np.mean(n_pts)),
-           "crlb_sd": crlb_sd.tolist(), "solvers": {}}
+           "crlb_sd": crlb_sd.tolist(), "crlb_t_cam_sd": crlb_t_sd.tolist(), "solvers": {}}
     for s in SOLVERS:
         E = np.array(errs[s]).reshape(-1, 6)
         rms = np.sqrt(np.mean(E**2, axis=0)) if len(E) else np.full(6, np.nan)
         eff = rms / crlb_sd
+        rms_t = np.sqrt(np.mean(np.reshape(errs_t[s], (-1, 3)) ** 2, axis=0)) if len(E) else np.full(3, np.nan)
         out["solvers"][s] = {"n": len(E), "n_failed": fails[s], "rms": rms.tolist(), "mean": E.mean(0).tolist()
                              if len(E) else [float("nan")] * 6, "efficiency": eff.tolist(),
-                             "max_efficiency": float(np.max(eff)), "mean_nees": float(np.mean(nees[s]))
+                             "max_efficiency": float(np.max(eff)),
+                             "efficiency_t_cam": (rms_t / crlb_t_sd).tolist(), "mean_nees": float(np.mean(nees[s]))
                              if nees[s] else float("nan")}
     return out
 
@@ -397,8 +448,9 @@ def _markdown(rep: dict) -> str:
          f"Wall time {rep['wall_time_s']:.0f} s.", "",
          "Pitch sign: +θ (nose up) tilts the downward camera forward, toward the direction of flight "
          "(body z = (sin θ, 0, cos θ) in NED), as the paper's text implies. The AHRS tilt for `gravity_aided` is "
-         "simulated — this open-loop study has no IMU: truth rotated by N(0, "
-         f"{AHRS_TILT_SIGMA_DEG}°) about each horizontal axis, from its own seeded generator.", "",
+         "simulated — this open-loop study has no IMU: truth rotated about each horizontal axis by a first-order "
+         f"Gauss–Markov error with σ = {AHRS_TILT_SIGMA_DEG}° and correlation time {AHRS_TILT_TAU_S} s (the 1/e time "
+         "of landsim's Mahony AHRS tilt error in `hover`), from its own seeded generator.", "",
          "## 1. Recognition timeline (attitude [0°, 15°, 0°], 0 m/s trajectory)", "",
          "Raster: frames rendered by `RasterCamera`, blobs found by OpenCV (`detect_blobs`), then `detect_pad` and "
          "`PadIdentifier`. Geometric: true centres + N(0, 0.5²) px. Images are counted from the first detection, "
@@ -465,7 +517,15 @@ def _markdown(rep: dict) -> str:
               f"attitude error {_q(sd_['four_point_max_att_deg'])}° (paper 7.5°), position "
               f"{_q(sd_['four_point_max_pos_m'])} m (paper 4 m); `gravity_aided` position "
               f"{_q(sd_['gravity_max_pos_m'])} m, ≤ 0.3 m in {100 * sd_['gravity_ok_fraction']:.0f} % of the seeds.",
-              ""]
+              "", "`gravity_aided` approach maxima against the AHRS tilt σ (same pixel noise in every row): median "
+              "(10–90 %) over the seeds.", "",
+              "| AHRS tilt σ per axis (°) | max ‖δp‖ (m) | max horizontal (m) | max vertical (m) | ≤ 0.3 m |",
+              "|---|---|---|---|---|"]
+        for sig, col in sd_["gravity_by_ahrs_sigma_deg"].items():
+            ok = 100 * float(np.mean(np.array(col["max_pos_m"]) <= 0.3))
+            L.append(f"| {sig} | {_q(col['max_pos_m'])} | {_q(col['max_horizontal_m'])} | "
+                     f"{_q(col['max_vertical_m'])} | {ok:.0f} % |")
+        L.append("")
     L += ["## 3. Range study against the Cramér–Rao bound", "",
           f"Camera over the pad centre, attitude [0°, 2°, 0°], {rep['frames_per_range']} frames per range, every frame "
           "through detection and identification (blinking markers give 7–10 points). Efficiency = RMS error / "
@@ -497,6 +557,13 @@ def _markdown(rep: dict) -> str:
     for rr in rep["ranges"]:
         e = rr["solvers"]["refine_lm"]["efficiency"]
         L.append(f"- {rr['height_m']:g} m: " + ", ".join(f"{v:.3f}" for v in e))
+    L += ["", "Efficiency of the pad's position in the camera frame, t = −R_pad_camᵀ p [x, y, z camera axes], the "
+          "quantity the image measures directly:", "",
+          "| range (m) | CRLB σ t (m) | " + " | ".join(SOLVERS) + " |", "|---|---|" + "---|" * len(SOLVERS)]
+    for rr in rep["ranges"]:
+        cells = [", ".join(f"{v:.2f}" for v in rr["solvers"][s_]["efficiency_t_cam"]) for s_ in SOLVERS]
+        L.append(f"| {rr['height_m']:g} | " + ", ".join(f"{v:.3f}" for v in rr["crlb_t_cam_sd"]) + " | " +
+                 " | ".join(cells) + " |")
     L += ["", "`gravity_aided` may go below 1: it uses information (the AHRS tilt) the bound does not include.", ""]
     tg_ = rep["targets"]
     L += ["## 4. Targets (σ = 0.5 px)", "",
@@ -525,20 +592,29 @@ def _markdown(rep: dict) -> str:
           f"≈ range × tilt error: the CRLB of the tilt over the pad centre is {tg_['crlb_tilt_deg_30m']:.1f}° at 30 m. "
           "The AHRS tilt removes that valley: `gravity_aided` is an order of magnitude better than vision alone "
           f"({tg_['gravity_aided_approach_max_pos_m']:.2f} m against {tg_['refine_lm_approach_max_pos_m']:.2f} m for "
-          "`refine_lm`). What remains is the AHRS tilt error times the slant range (0.2° per axis at 30–37 m: "
-          "≈ 0.16 m RMS) plus the vision yaw error times the horizontal distance (≈ 0.06 m at 21 m): ≈ 0.18 m RMS "
-          "per frame, and the maximum over the ~42 approach frames, with a fresh tilt error in each, is ≈ 0.35 m. "
-          + (f"The seed study gives {_q(sd_['gravity_max_pos_m'])} m, ≤ 0.3 m in "
-             f"{100 * sd_['gravity_ok_fraction']:.0f} % of seeds. " if sd_ else "")
-          + "A single-frame solve meets 0.3 m reliably only with roughly ≤ 0.15° per axis, or once the tilt error is "
-          "correlated over frames and filtered (the estimator's job, not this solver's).",
+          "`refine_lm`). What remains has three parts: the AHRS tilt error times the slant range (0.2° per axis at "
+          "30–37 m: ≈ 0.15 m RMS horizontally), the vision yaw error times the horizontal distance (≈ 0.06 m at 21 m), "
+          f"and the depth from the pad's image scale (CRLB σ_pz {tg_['crlb_pz_30m']:.3f} m over the pad at 30 m, "
+          "more on the oblique part), which no AHRS improves. A maximum over the ~42 approach frames is ≈ 3 σ of "
+          "these. "
+          + (f"The seed study gives {_q(sd_['gravity_max_pos_m'])} m at 0.2°, ≤ 0.3 m in "
+             f"{100 * sd_['gravity_ok_fraction']:.0f} % of seeds; with a near-perfect AHRS "
+             f"({min(sd_['gravity_by_ahrs_sigma_deg'], key=float)}°) the depth term alone still gives "
+             f"{_q(sd_['gravity_by_ahrs_sigma_deg'][min(sd_['gravity_by_ahrs_sigma_deg'], key=float)]['max_pos_m'])} m "
+             "(table above). " if sd_ else "")
+          + "So ≤ 0.3 m for the maximum of single-frame solves at σ = 0.5 px is out of reach with a 0.2° AHRS; it "
+          "holds in most seeds from ≈ 0.1°, and the RMS per frame (≈ 0.2 m) is what a filter averages down "
+          "(the estimator's job, not this solver's).",
           f"- **pz efficiency above 1.1 ({pz_over or 'none'}).** "
           "The CRLB bounds *unbiased* estimators to first order. A camera that swings by the tilt error ε on the "
           "sphere of radius r has height r·cos|ε| ≈ r(1 − |ε|²/2): a bias and a spread of order r·σ_θ² (≈ "
           f"{tg_['curvature_pz_30m']:.3f} m at 30 m, {tg_['curvature_pz_50m']:.2f} m at 50 m, against CRLB σ_pz of "
           f"{tg_['crlb_pz_30m']:.3f} m and {tg_['crlb_pz_50m']:.3f} m). No estimator reaches the linear bound there, "
           "and the first-order covariance (hence the NEES) is off too; the other five components of `refine_lm` stay "
-          f"at ≈ 1 at every range. At 20 m the term is {tg_['curvature_pz_20m'] / tg_['crlb_pz_20m'] * 100:.0f} % of "
+          "at ≈ 1 at every range. The pad's position in the camera frame (table in §3) is efficient to 30 m; at 50 m "
+          "its depth is not either, because a tilt error ε foreshortens the pad by cos ε, the same second-order term, "
+          "and only a known tilt (`gravity_aided`) removes it. "
+          f"At 20 m the term is {tg_['curvature_pz_20m'] / tg_['crlb_pz_20m'] * 100:.0f} % of "
           "σ_pz, which with the ~3 % sampling error of a 500-frame RMS puts pz at the 1.1 line.",
           "- **Centimetre level before the track is lost.** Below 6 m the paper's solver has "
           f"{tg_['four_point_low_rms_pos_m'] * 100:.1f} cm RMS position error (Trajectory 0 m/s), `refine_lm` "
@@ -681,7 +757,7 @@ def _plots(rep: dict, series: list[dict], out: Path) -> list[str]:
 def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
                   progress: Callable[[str, float], None] | None = None, trajectory_stride: int = 1,
                   approach_vz: Sequence[float] = APPROACH_VZ_MS, ranges_m: Sequence[float] = RANGES_M,
-                  gravity_seeds: int = 20) -> dict:
+                  gravity_seeds: int = 20, gravity_sigmas_deg: Sequence[float] = GRAVITY_STUDY_SIGMAS_DEG) -> dict:
     """Run the reproduction and write ``out_dir/report.json``, ``out_dir/report.md`` and the PNG plots.
 
     Args:
@@ -694,9 +770,14 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
         ranges_m: ranges of the range study (m).
         gravity_seeds: extra seeds of Trajectory (0 m/s) with the paper's and the gravity-aided solvers only, for
             the spread of the approach maxima (0 to skip).
+        gravity_sigmas_deg: AHRS tilt σ per axis (°) of the seed study's gravity-aided runs; must hold
+            `AHRS_TILT_SIGMA_DEG`, the target's σ.
     Returns:
         The report dict (what ``report.json`` holds, without the per-frame series).
     """
+    if gravity_seeds and AHRS_TILT_SIGMA_DEG not in gravity_sigmas_deg:
+        raise ValueError(f"gravity_sigmas_deg {tuple(gravity_sigmas_deg)} must hold the target's "
+                         f"{AHRS_TILT_SIGMA_DEG}°")
     t_wall = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -730,14 +811,26 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
     for j, h in enumerate(ranges_m):
         ranges.append(run_range(setup, h, frames_per_range, rngs[base + 2 * j], rngs[base + 2 * j + 1]))
         tick(f"range {h:g} m")
-    seed_rngs = [np.random.default_rng(s) for s in ss.spawn(2 * gravity_seeds)]
-    fp_att, fp_pos, ga_pos = [], [], []
-    for j in range(gravity_seeds):
-        st = run_trajectory(setup, 0.0, seed_rngs[2 * j], seed_rngs[2 * j + 1], 1,
-                            solvers=("modified_four_point", "gravity_aided"))["stats"]
-        fp_att.append(st["modified_four_point"]["approach"]["max_att_deg"])
-        fp_pos.append(st["modified_four_point"]["approach"]["max_pos_m"])
-        ga_pos.append(st["gravity_aided"]["approach"]["max_pos_m"])
+    # Seed study: the same camera and AHRS noise draws (common random numbers) for every AHRS σ, so that the columns
+    # differ by the AHRS quality alone.
+    seed_seqs = ss.spawn(2 * gravity_seeds)
+    fp_att, fp_pos = [], []
+    by_sigma: dict[str, dict[str, list[float]]] = {}
+    for sig in gravity_sigmas_deg:
+        col = by_sigma.setdefault(f"{sig:g}", {"max_pos_m": [], "max_horizontal_m": [], "max_vertical_m": []})
+        with_fp = sig == AHRS_TILT_SIGMA_DEG
+        for j in range(gravity_seeds):
+            tr = run_trajectory(setup, 0.0, np.random.default_rng(seed_seqs[2 * j]),
+                                np.random.default_rng(seed_seqs[2 * j + 1]), 1, ahrs_sigma_deg=sig,
+                                solvers=("modified_four_point", "gravity_aided") if with_fp else ("gravity_aided",))
+            if with_fp:
+                fp_att.append(tr["stats"]["modified_four_point"]["approach"]["max_att_deg"])
+                fp_pos.append(tr["stats"]["modified_four_point"]["approach"]["max_pos_m"])
+            ser = tr["series"]["gravity_aided"]
+            e = np.reshape(ser["pos"], (-1, 3))[np.asarray(ser["t"]) < CRUISE_TIME_S]
+            col["max_pos_m"].append(float(np.max(np.linalg.norm(e, axis=1))))
+            col["max_horizontal_m"].append(float(np.max(np.linalg.norm(e[:, :2], axis=1))))
+            col["max_vertical_m"].append(float(np.max(np.abs(e[:, 2]))))
     if gravity_seeds:
         tick("seed study")
     rep = {
@@ -755,9 +848,11 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
         "ranges": ranges,
     }
     if gravity_seeds:
+        ga_pos = by_sigma[f"{AHRS_TILT_SIGMA_DEG:g}"]["max_pos_m"]
         rep["seed_study"] = {"n_seeds": gravity_seeds, "four_point_max_att_deg": fp_att, "four_point_max_pos_m": fp_pos,
                              "gravity_max_pos_m": ga_pos,
-                             "gravity_ok_fraction": float(np.mean(np.array(ga_pos) <= 0.3))}
+                             "gravity_ok_fraction": float(np.mean(np.array(ga_pos) <= 0.3)),
+                             "gravity_by_ahrs_sigma_deg": by_sigma}
     # Targets
     by_h = {r["height_m"]: r for r in ranges}
     eff = {h: r["solvers"]["refine_lm"]["max_efficiency"] for h, r in by_h.items()}
