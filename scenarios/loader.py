@@ -15,6 +15,7 @@ from scenarios.schema import build
 from vehicle.airframe import airframe_names
 
 if TYPE_CHECKING:
+    from vision.camera import CameraModel
     from vision.pad import PlacedPad
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "builtin"
@@ -159,6 +160,16 @@ def pad_file(sc: Scenario, i: int) -> Path:
             field=f"pads[{i}].file",
         )
     return p
+
+
+def camera_model(sc: Scenario) -> CameraModel:
+    """The camera of ``[camera]``: intrinsics from the resolution and HFOV, distortion, the downward mount
+    ``R_BC_DOWN``, the lever arm, rate and exposure."""
+    from vision.camera import CameraModel
+
+    c = sc.camera
+    return CameraModel.from_fov(c.width, c.height, c.hfov_deg, dist=np.array(c.distortion, float),
+                                lever_b=np.array(c.lever_arm_m, float), rate_hz=c.rate_hz, exposure_s=c.exposure_s)
 
 
 def load_pads(sc: Scenario, camera_rate_hz: float | None = None) -> list[tuple[PlacedPad, bool]]:

@@ -7,11 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from scenarios.errors import ConfigError
-from scenarios.loader import load_pads
+from scenarios.loader import camera_model, load_pads
 from scenarios.model import Scenario
 from sim.plots import TrialTrace, write_plots
-from sim.recording import CameraScene, PadScene, TrialRecorder, ViewerUnavailableError, recorder_for_run
-from vision.camera import CameraModel
+from sim.recording import PadScene, TrialRecorder, ViewerUnavailableError, recorder_for_run
 from vision.pad import PlacedPad
 
 
@@ -23,17 +22,6 @@ def pad_scene(pad: PlacedPad, is_target: bool) -> PadScene:
         marker_names=tuple(m.names), roles=tuple(m.roles), markers_w=pad.markers_w(),
         lit_fn=lambda t, pad=pad: np.array([pad.is_lit(n, t) for n in pad.model.names]),
     )
-
-
-def camera_scene(sc: Scenario) -> CameraScene | None:
-    """The recorder's camera (frustum and the camera view's pinhole), built like the loop's camera model from
-    ``[camera]``: intrinsics from the resolution and HFOV, the downward mount ``R_BC_DOWN``, the lever arm;
-    None when the scenario flies without a camera."""
-    c = sc.camera
-    if not c.enabled:
-        return None
-    m = CameraModel.from_fov(c.width, c.height, c.hfov_deg, lever_b=np.array(c.lever_arm_m, float))
-    return CameraScene(m.width, m.height, m.fx, m.fy, m.cx, m.cy, np.asarray(m.R_bc, float), np.asarray(m.lever_b, float))
 
 
 def open_recorder(sc: Scenario, out: Path, *, rrd: bool, viewer: bool) -> TrialRecorder:
@@ -49,7 +37,7 @@ def open_recorder(sc: Scenario, out: Path, *, rrd: bool, viewer: bool) -> TrialR
     except ViewerUnavailableError as e:
         raise ConfigError(str(e), field="--viewer") from None
     try:
-        rec.log_scene([pad_scene(p, t) for p, t in load_pads(sc)], camera_scene(sc))
+        rec.log_scene([pad_scene(p, t) for p, t in load_pads(sc)], camera_model(sc) if sc.camera.enabled else None)
     except BaseException:
         rec.close()  # a half-written scene still leaves a finalised, readable file
         raise

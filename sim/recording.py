@@ -37,6 +37,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from scenarios.errors import ConfigError
+from vision.camera import CameraModel
 
 #: Timeline of simulation time (Rerun duration timeline, seconds).
 SIM_TIME = "sim_time"
@@ -128,28 +129,8 @@ class PadScene:
             raise ConfigError(f"pad '{self.name}': size_m must be > 0 m, got {self.size_m}.", field="size_m")
 
 
-@dataclass(frozen=True)
-class CameraScene:
-    """Camera intrinsics and mount, drawn as the frustum under the true vehicle.
-
-    Attributes:
-        width, height: image size (px).
-        fx, fy: focal lengths (px).
-        cx, cy: principal point (px).
-        R_bc: camera→body rotation (3×3), e.g. ``vehicle.frames.R_BC_DOWN``.
-        p_b_c: camera optical centre in the body frame (m), shape (3,) (lever arm).
-        frustum_m: drawn depth of the image plane in the 3-D view (m); display only.
-    """
-
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    R_bc: np.ndarray
-    p_b_c: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    frustum_m: float = 3.0
+#: Depth at which the camera's image plane is drawn in the 3-D view (m); display only.
+FRUSTUM_M = 3.0
 
 
 #: Arrow field metadata of a Scalars column, as rr.send_columns writes it.
@@ -422,7 +403,7 @@ class TrialRecorder:
             )
             rec.log(f"{path}/forward", rr.Arrows3D(vectors=[[0.8, 0.0, 0.0]], colors=[color]), static=True)
 
-    def log_scene(self, pads: Sequence[PadScene], camera: CameraScene | None) -> None:
+    def log_scene(self, pads: Sequence[PadScene], camera: CameraModel | None) -> None:
         """Static scene: pad outlines, markers by role (labelled), and the camera mount + pinhole frustum."""
         if self._closed:
             return
@@ -455,7 +436,7 @@ class TrialRecorder:
         if camera is not None:
             rec.log(
                 CAMERA,
-                rr.Transform3D(translation=np.asarray(camera.p_b_c, float), mat3x3=np.asarray(camera.R_bc, float)),
+                rr.Transform3D(translation=np.asarray(camera.lever_b, float), mat3x3=np.asarray(camera.R_bc, float)),
                 static=True,
             )
             rec.log(
@@ -466,7 +447,7 @@ class TrialRecorder:
                     width=camera.width,
                     height=camera.height,
                     camera_xyz=rr.ViewCoordinates.RDF,  # camera x right, y down, z optical axis (SPEC §1)
-                    image_plane_distance=camera.frustum_m,
+                    image_plane_distance=FRUSTUM_M,
                 ),
                 static=True,
             )

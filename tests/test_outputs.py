@@ -21,11 +21,11 @@ import pytest
 from estimator.gps_nav import GpsNav
 from guidance.state_machine import Phase
 from scenarios.errors import ConfigError
-from scenarios.loader import load_pads, load_scenario
+from scenarios.loader import camera_model, load_pads, load_scenario
 from scenarios.model import Scenario
 from sim.cli import main
 from sim.loop import PHASE_INDEX, Trial
-from sim.outputs import camera_scene, open_recorder, pad_scene
+from sim.outputs import open_recorder, pad_scene
 from sim.recording import (
     CAMERA,
     CAMERA_DETECTIONS as DETECTIONS,
@@ -261,15 +261,14 @@ def vision_landing(tmp_path_factory) -> Landing:
     return Landing(out, out / TRIAL_RRD, load_scenario("led-landing"), summary, read_back(out / TRIAL_RRD))
 
 
-def test_camera_scene_is_the_scenario_camera(vision_landing: Landing) -> None:
+def test_recorded_camera_is_the_scenario_camera(vision_landing: Landing) -> None:
     c = vision_landing.sc.camera
-    cam = camera_scene(vision_landing.sc)
-    assert camera_scene(load_scenario("gps-landing")) is None  # no camera, no frustum
+    cam = camera_model(vision_landing.sc)
     # fx = fy = (W/2) / tan(HFOV/2): 512 px for 1024 px and 90°; principal point at the image centre (W−1)/2, (H−1)/2.
     assert cam.fx == pytest.approx((c.width / 2) / math.tan(math.radians(c.hfov_deg) / 2), rel=1e-12)
     assert (cam.cx, cam.cy) == ((c.width - 1) / 2, (c.height - 1) / 2)
     np.testing.assert_array_equal(cam.R_bc, R_BC_DOWN)
-    np.testing.assert_array_equal(cam.p_b_c, c.lever_arm_m)
+    np.testing.assert_array_equal(cam.lever_b, c.lever_arm_m)
     rrd = vision_landing.rrd
     K = np.array(read_static(rrd, CAMERA, "Pinhole:image_from_camera")[-1][0]).reshape(3, 3).T  # stored column-major
     np.testing.assert_allclose(K, [[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1]], rtol=1e-6)  # float32

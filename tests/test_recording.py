@@ -14,7 +14,6 @@ from rerun.chunk import RrdReader
 
 from scenarios.errors import ConfigError
 from sim.recording import (
-    CameraScene,
     PadScene,
     TrialRecorder,
     ViewerUnavailableError,
@@ -31,7 +30,8 @@ from sim.recording import (
     recorder_for_run,
     replay,
 )
-from vehicle.frames import R_BC_DOWN, attitude_error, euler_to_quat, quat_to_dcm
+from vehicle.frames import attitude_error, euler_to_quat, quat_to_dcm
+from vision.camera import CameraModel
 
 RATE_HZ = 200.0
 CAM_HZ = 10.0
@@ -50,9 +50,9 @@ def _pad(lit_fn=None) -> PadScene:
     return PadScene("led", True, np.zeros(3), 0.0, 4 * A_M, NAMES, ROLES, MARKERS_W, lit_fn=lit_fn)
 
 
-def _camera() -> CameraScene:
-    """SPEC §3 camera: 1024×768, fx = fy = 512 px, centred principal point, mounted looking down."""
-    return CameraScene(1024, 768, 512.0, 512.0, 512.0, 384.0, R_BC_DOWN)
+def _camera() -> CameraModel:
+    """SPEC §3 camera: 1024×768, HFOV 90° (fx = fy = 512 px), centred principal point, mounted looking down."""
+    return CameraModel.from_fov(1024, 768, 90.0)
 
 
 def _synthetic(seconds: float, est_from_s: float, seed: int = 0):
