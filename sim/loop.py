@@ -252,9 +252,8 @@ class Trial:
         vehicle, imu, gps, compass, ahrs, nav = self.vehicle, self.imu, self.gps, self.compass, self.ahrs, self.nav
         ctrl, guid, scorer, rec = self.controller, self.guidance, self.scorer, self.recorder
         self._sent = 0
-        step, set_rotors = vehicle.step, vehicle.set_rotor_commands
-        specific_force, body_rates = vehicle.specific_force, vehicle.body_rates
-        f_int = list(specific_force())  # sum of the specific force over the physics steps of the last IMU interval
+        advance, set_rotors, body_rates = vehicle.advance, vehicle.set_rotor_commands, vehicle.body_rates
+        f_true = vehicle.specific_force()  # mean true specific force over the last IMU interval (at t = 0: now)
         fx = fy = fz = 0.0
         v_prev, a_lp = list(nav.v), [0.0, 0.0, 0.0]
         p_nav, v_nav = self._nav_solution()
@@ -270,8 +269,7 @@ class Trial:
                 # --- truth → sensors: the boundary ---
                 # An IMU integrates: its accelerometer sample is the mean specific force over the interval (the
                 # delta-velocity), so short contact impulses are not aliased away.
-                n_int = n_sub if j > 0 else 1
-                s = imu.sample(t, (f_int[0] / n_int, f_int[1] / n_int, f_int[2] / n_int), body_rates())
+                s = imu.sample(t, f_true, body_rates())
                 if j % m_compass == 0:
                     ahrs.update_heading(compass.sample(t, vehicle.true_yaw()).yaw)
                 # --- estimators: onboard signals only from here on ---
@@ -329,13 +327,7 @@ class Trial:
                         progress(t, sc.scenario.duration_s)
                     if rec is not None and trace.n - self._sent >= RECORD_CHUNK_ROWS:
                         self._send(trace)
-                f_int = [0.0, 0.0, 0.0]
-                for _ in range(n_sub):
-                    step()
-                    ax, ay, az = specific_force()
-                    f_int[0] += ax
-                    f_int[1] += ay
-                    f_int[2] += az
+                f_true = advance(n_sub)
                 j += 1
         finally:
             wall = time.perf_counter() - wall0
@@ -367,7 +359,8 @@ class Trial:
             rel = [*est.p_l, f.sigma_pos_m, est.nis_last, float(f.height_ok), float(f.covariance_ok), float(vis), nees]
         else:
             p_nav, v_nav = self.nav.p, self.nav.v
-            p_var = [P[0] for P in self.nav.P]
+            Px, Py, Pz = self.nav.P
+            p_var = (Px[0], Py[0], Pz[0])
             rel = _NO_REL
         trace.append([t, *truth, *p_nav, *v_nav, *self.ahrs.q_wb, *rotor, *v.wind_row(), *p_var, *rel],
                      self.guidance.phase)

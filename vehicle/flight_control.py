@@ -106,6 +106,7 @@ class FlightController:
         self._inner = (k.att_rp, k.att_yaw, lim.rate_rp, lim.rate_yaw, k.rate_rp, k.rate_rp_i, k.rate_yaw, k.rate_yaw_i,
                        lim.integ_alpha, jx, jy, jz, k.rate_rp_d, k.rate_d_filter)
         self._tmax = airframe.thrust_max
+        self._tan_tilt = math.tan(limits.tilt)
         self._u_of_t = 1.0 / (math.sqrt(airframe.kT) * airframe.omega_max)  # u = √(t/kT)/ω_max
         self.reset()
 
@@ -143,29 +144,33 @@ class FlightController:
         if vh > v_cap:
             vx, vy = vx * v_cap / vh, vy * v_cap / vh
         vz = min(lim.v_down, max(-lim.v_up, vz))
-        # Acceleration setpoint: a = Kv (v_sp − v) + ∫ Ki (v_sp − v)
-        ev = (vx - v_w[0], vy - v_w[1], vz - v_w[2])
-        gains_p = (k.vel_xy, k.vel_xy, k.vel_z)
-        gains_i = (k.vel_xy_i, k.vel_xy_i, k.vel_z_i)
-        a = [gains_p[i] * ev[i] + self._vi[i] for i in range(3)]
-        a[2] = min(lim.a_z, max(-lim.a_z, a[2]))
+        # Acceleration setpoint: a = Kv (v_sp − v) + ∫ Ki (v_sp − v); per axis in scalars (the loop's 50 Hz path).
+        evx, evy, evz = vx - v_w[0], vy - v_w[1], vz - v_w[2]
+        ix, iy, iz = self._vi
+        ax, ay = k.vel_xy * evx + ix, k.vel_xy * evy + iy
+        az = min(lim.a_z, max(-lim.a_z, k.vel_z * evz + iz))
         # Tilt limit |a_xy| ≤ (g − a_z) tan(tilt_max), and the horizontal acceleration limit.
-        ah_max = min(lim.a_xy, (self.g - a[2]) * math.tan(lim.tilt))
-        ah = math.hypot(a[0], a[1])
+        ah_max = min(lim.a_xy, (self.g - az) * self._tan_tilt)
+        ah = math.hypot(ax, ay)
         sat_h = ah > ah_max
         if sat_h:
-            a[0], a[1] = a[0] * ah_max / ah, a[1] * ah_max / ah
+            ax, ay = ax * ah_max / ah, ay * ah_max / ah
         # Anti-windup: integrate only while the axis is not saturated, and clamp the authority.
-        for i in range(3):
-            if not (sat_h and i < 2) and not (i == 2 and abs(a[2]) >= lim.a_z):
-                self._vi[i] = min(lim.integ_a, max(-lim.integ_a, self._vi[i] + gains_i[i] * ev[i] * dt))
+        ia = lim.integ_a
+        if not sat_h:
+            ix = min(ia, max(-ia, ix + k.vel_xy_i * evx * dt))
+            iy = min(ia, max(-ia, iy + k.vel_xy_i * evy * dt))
+        if not abs(az) >= lim.a_z:
+            iz = min(ia, max(-ia, iz + k.vel_z_i * evz * dt))
+        self._vi = [ix, iy, iz]
         # Thrust vector: f = m (a − g_w); body z points along −f.
-        fx, fy, fz = self.af.mass * a[0], self.af.mass * a[1], self.af.mass * (a[2] - self.g)
+        m = self.af.mass
+        fx, fy, fz = m * ax, m * ay, m * (az - self.g)
         self._q_sp = _attitude_from_thrust(fx, fy, fz, sp.yaw)
         # Collective along the current body z (what the rotors can actually produce there).
         w, x, y, z = q_wb
-        zcur = (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
-        self._thrust = max(0.0, -(fx * zcur[0] + fy * zcur[1] + fz * zcur[2]))
+        zx, zy, zz = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
+        self._thrust = max(0.0, -(fx * zx + fy * zy + fz * zz))
         self.thrust_ratio = self._thrust / (self.af.mass * self.g)
 
     # -- inner loops ---------------------------------------------------------------------------------------------------
@@ -190,7 +195,8 @@ class FlightController:
         py = rr if py > rr else (-rr if py < -rr else py)
         pz = ry if pz > ry else (-ry if pz < -ry else pz)
         # α = K_r (ω_sp − ω) + ∫ K_ri (ω_sp − ω) − K_d ω̇_filtered;  τ = J α
-        ex, ey, ez = px - omega_b[0], py - omega_b[1], pz - omega_b[2]
+        wp, wq, wr = omega_b
+        ex, ey, ez = px - wp, py - wq, pz - wr
         ix, iy, iz = self._ri
         if not self._saturated:
             ix += kri * ex * dt
@@ -201,12 +207,12 @@ class FlightController:
             iz = li if iz > li else (-li if iz < -li else iz)
             self._ri = (ix, iy, iz)
         # Derivative on the measured roll/pitch rates, low-passed: ḋ = ω_f (ω̇ − d)
-        wp, wq = omega_b[0], omega_b[1]
         dp, dq = self._rd
-        if self._w_prev is not None:
+        w_prev = self._w_prev
+        if w_prev is not None:
             b = dt * wf / (1.0 + dt * wf)
-            dp += b * ((wp - self._w_prev[0]) / dt - dp)
-            dq += b * ((wq - self._w_prev[1]) / dt - dq)
+            dp += b * ((wp - w_prev[0]) / dt - dp)
+            dq += b * ((wq - w_prev[1]) / dt - dq)
             self._rd = (dp, dq)
         self._w_prev = (wp, wq)
         return self._mixer(self._thrust, jx * (kr * ex + ix - kd * dp), jy * (kr * ey + iy - kd * dq), jz * (kry * ez + iz))

@@ -101,7 +101,11 @@ class JsbsimVehicle:
         self._wow = [node(f"contact/unit[{i}]/WOW") for i in range(_count_contacts(fdm))]
         self._mass_kg = fdm["inertia/mass-slugs"] * SLUG
         self._lbf_per_kg = LBF / self._mass_kg
-        self._imu_getters = [n.get_double_value for n in (*self._fb, *self._pqr)]
+        # Bound getters of the nodes read every step or log row: a node's lookup costs more than its read.
+        self._fb_get = tuple(n.get_double_value for n in self._fb)
+        self._pqr_get = tuple(n.get_double_value for n in self._pqr)
+        self._truth_get = tuple(n.get_double_value for n in (self._lat, self._lon, self._hagl, *self._vned, *self._euler))
+        self._wind_get = tuple(n.get_double_value for n in self._wind)
 
         lat0 = math.radians(home_lat_deg)
         s2 = math.sin(lat0) ** 2
@@ -163,16 +167,30 @@ class JsbsimVehicle:
         """Advance the physics by one step."""
         self._fdm.run()
 
-    def specific_force(self) -> tuple[float, float, float]:
-        """True specific force (m/s², body FRD) now: all non-gravitational forces (rotors, drag, gear) over mass.
-        The IMU model averages it over its sample interval."""
+    def advance(self, n: int) -> tuple[float, float, float]:
+        """Advance the physics by ``n`` steps and return the mean true specific force over them (m/s², body FRD):
+        what an integrating accelerometer measures over the interval. One call per IMU interval, because the
+        per-step Python calls around JSBSim's step are what the loop's speed is made of."""
+        run = self._fdm.run
+        fx, fy, fz = self._fb_get
         k = self._lbf_per_kg
-        fx, fy, fz = self._imu_getters[:3]
+        sx = sy = sz = 0.0
+        for _ in range(n):
+            run()
+            sx += fx() * k
+            sy += fy() * k
+            sz += fz() * k
+        return sx / n, sy / n, sz / n
+
+    def specific_force(self) -> tuple[float, float, float]:
+        """True specific force (m/s², body FRD) now: all non-gravitational forces (rotors, drag, gear) over mass."""
+        k = self._lbf_per_kg
+        fx, fy, fz = self._fb_get
         return fx() * k, fy() * k, fz() * k
 
     def body_rates(self) -> tuple[float, float, float]:
         """True body rates p, q, r (rad/s) now."""
-        p, q, r = self._imu_getters[3:]
+        p, q, r = self._pqr_get
         return p(), q(), r()
 
     def true_yaw(self) -> float:
@@ -195,13 +213,15 @@ class JsbsimVehicle:
 
     def truth_row(self) -> list[float]:
         """True position (m), velocity (m/s) NED and attitude quaternion as 10 floats: the fast path for logging."""
-        phi, theta, psi = (n.get_double_value() for n in self._euler)
+        lat, lon, hagl, vn, ve, vd, phi, theta, psi = self._truth_get
         return [
-            (self._lat.get_double_value() - self._lat0) * self._r_north,
-            (self._lon.get_double_value() - self._lon0) * self._r_east,
-            -self._hagl.get_double_value() * FT,
-            *(n.get_double_value() * FT for n in self._vned),
-            *euler_to_quat_tuple(phi, theta, wrap_pi(psi)),
+            (lat() - self._lat0) * self._r_north,
+            (lon() - self._lon0) * self._r_east,
+            -hagl() * FT,
+            vn() * FT,
+            ve() * FT,
+            vd() * FT,
+            *euler_to_quat_tuple(phi(), theta(), wrap_pi(psi())),
         ]
 
     def state(self) -> VehicleState:
@@ -213,7 +233,8 @@ class JsbsimVehicle:
 
     def wind_row(self) -> list[float]:
         """Total wind (steady plus turbulence), NED (m/s), as floats; truth, for logging."""
-        return [n.get_double_value() * FT for n in self._wind]
+        wn, we, wd = self._wind_get
+        return [wn() * FT, we() * FT, wd() * FT]
 
     def wind_w(self) -> np.ndarray:
         """Total wind (steady plus turbulence), NED (m/s); truth, for logging."""

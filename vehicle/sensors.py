@@ -9,7 +9,7 @@ Noise is drawn in blocks from each sensor's own `numpy.random.Generator`, so tha
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -106,23 +106,15 @@ class GpsConfig:
 
 _BLOCK = 4096
 
+_new_tuple = tuple.__new__
 
-class _NormalBlock:
-    """Standard-normal draws of a fixed width, served row by row (as Python floats) from a pre-drawn block."""
 
-    def __init__(self, rng: np.random.Generator, width: int, scale: np.ndarray | None = None) -> None:
-        self._rng, self._width = rng, width
-        self._scale = np.ones(width) if scale is None else scale
-        self._buf: list[list[float]] = []
-        self._i = 0
-
-    def next(self) -> list[float]:
-        if self._i >= len(self._buf):
-            self._buf = (self._rng.standard_normal((_BLOCK, self._width)) * self._scale).tolist()
-            self._i = 0
-        row = self._buf[self._i]
-        self._i += 1
-        return row
+def _normal_rows(rng: np.random.Generator, width: int, scale: np.ndarray | None = None) -> Iterator[list[float]]:
+    """Standard-normal draws of a fixed width (times ``scale``, shape (width,)), served row by row as lists of Python
+    floats from pre-drawn blocks; `next()` on a generator is cheaper than a method call at the IMU rate."""
+    while True:
+        block = rng.standard_normal((_BLOCK, width))
+        yield from (block if scale is None else block * scale).tolist()
 
 
 class Imu:
@@ -144,9 +136,9 @@ class Imu:
             ]
         )
         b0 = rng.standard_normal(6)
-        self._ba = (b0[:3] * cfg.accel_bias).tolist()
-        self._bg = (b0[3:] * cfg.gyro_bias).tolist()
-        self._draw = _NormalBlock(rng, 12, scale)
+        self._ba = tuple((b0[:3] * cfg.accel_bias).tolist())
+        self._bg = tuple((b0[3:] * cfg.gyro_bias).tolist())
+        self._draw = _normal_rows(rng, 12, scale)
 
     @property
     def accel_bias(self) -> np.ndarray:
@@ -163,13 +155,16 @@ class Imu:
 
         ``y = x + b + n``, then ``b ← b + σ_b √Δt w``. Scalar floats: this runs at the IMU rate.
         """
-        w = self._draw.next()
-        ba, bg = self._ba, self._bg
-        f = (f_b[0] + ba[0] + w[0], f_b[1] + ba[1] + w[1], f_b[2] + ba[2] + w[2])
-        g = (omega_b[0] + bg[0] + w[3], omega_b[1] + bg[1] + w[4], omega_b[2] + bg[2] + w[5])
-        self._ba = [ba[0] + w[6], ba[1] + w[7], ba[2] + w[8]]
-        self._bg = [bg[0] + w[9], bg[1] + w[10], bg[2] + w[11]]
-        return ImuSample(t, f, g)
+        na0, na1, na2, ng0, ng1, ng2, wa0, wa1, wa2, wg0, wg1, wg2 = next(self._draw)
+        ba0, ba1, ba2 = self._ba
+        bg0, bg1, bg2 = self._bg
+        fx, fy, fz = f_b
+        p, q, r = omega_b
+        self._ba = (ba0 + wa0, ba1 + wa1, ba2 + wa2)
+        self._bg = (bg0 + wg0, bg1 + wg1, bg2 + wg2)
+        # tuple.__new__ directly: the NamedTuple's generated __new__ is a Python call, one per sample.
+        return _new_tuple(ImuSample, (t, (fx + ba0 + na0, fy + ba1 + na1, fz + ba2 + na2),
+                                      (p + bg0 + ng0, q + bg1 + ng1, r + bg2 + ng2)))
 
 
 class Gps:
@@ -183,12 +178,12 @@ class Gps:
         # d ← φ d + σ_d √(1−φ²) w keeps the drift's variance at σ_d² in steady state.
         self._drift_scale = sd * math.sqrt(1.0 - self._phi**2)
         self._noise_scale = np.array([cfg.noise_h, cfg.noise_h, cfg.noise_v])
-        self._draw = _NormalBlock(rng, 9)
+        self._draw = _normal_rows(rng, 9)
         self.drift = rng.standard_normal(3) * sd  # start in steady state
 
     def sample(self, truth: VehicleState) -> GpsSample:
         """One fix of the true state."""
-        w = np.array(self._draw.next())
+        w = np.array(next(self._draw))
         self.drift = self._phi * self.drift + self._drift_scale * w[0:3]
         p = truth.p_w + self.drift + self._noise_scale * w[3:6]
         v = truth.v_w + self.cfg.vel_noise * w[6:9]
@@ -196,9 +191,9 @@ class Gps:
         return GpsSample(truth.t, p, v, sigma_p, self.cfg.vel_noise)
 
 
-@dataclass(frozen=True, slots=True)
-class HeadingSample:
-    """One compass heading: time (s) and magnetic heading converted to true north (rad)."""
+class HeadingSample(NamedTuple):
+    """One compass heading: time (s) and magnetic heading converted to true north (rad). A NamedTuple, like
+    `ImuSample`: one is made at the compass rate, and a frozen dataclass's __init__ costs several times more."""
 
     t: float
     yaw: float
@@ -228,9 +223,9 @@ class Compass:
     def __init__(self, cfg: CompassConfig, rng: np.random.Generator) -> None:
         self.cfg = cfg
         self.bias = float(rng.standard_normal()) * cfg.bias
-        self._draw = _NormalBlock(rng, 1)
+        self._draw = _normal_rows(rng, 1)
 
     def sample(self, t: float, true_yaw: float) -> HeadingSample:
         """Heading at time ``t`` (s) for the true yaw (rad)."""
-        yaw = true_yaw + self.bias + self.cfg.noise * self._draw.next()[0]
+        yaw = true_yaw + self.bias + self.cfg.noise * next(self._draw)[0]
         return HeadingSample(t, (yaw + math.pi) % (2 * math.pi) - math.pi)
