@@ -65,6 +65,10 @@ class Ahrs:
         compass_noise: compass white noise σ (rad), used for the reported yaw σ.
         q0: initial attitude guess ``[w, x, y, z]``.
         gravity: local gravity (m/s²).
+
+    Attributes:
+        q_wb: current attitude estimate body→world ``[w, x, y, z]``, floats.
+        omega_b: current bias-corrected body rates (rad/s), floats.
     """
 
     def __init__(
@@ -78,9 +82,10 @@ class Ahrs:
         self.cfg = cfg
         self.g = gravity
         w, x, y, z = (1.0, 0.0, 0.0, 0.0) if q0 is None else (float(v) for v in q0)
-        self._q = [w, x, y, z]
+        # The current estimate as plain attributes, not properties: the controller reads them on every IMU sample.
+        self.q_wb = [w, x, y, z]
         self._b = [0.0, 0.0, 0.0]
-        self._omega = [0.0, 0.0, 0.0]
+        self.omega_b = [0.0, 0.0, 0.0]
         self._t = 0.0
         self._yaw_err = 0.0
         self._corr = (0.0, 0.0, 0.0)
@@ -98,7 +103,7 @@ class Ahrs:
         fx, fy, fz = f_b[0], f_b[1], f_b[2]
         roll = math.atan2(-fy, -fz)
         pitch = math.atan2(fx, math.sqrt(fy * fy + fz * fz))
-        self._q = [float(v) for v in euler_to_quat(roll, pitch, yaw)]
+        self.q_wb = [float(v) for v in euler_to_quat(roll, pitch, yaw)]
         self._yaw_err = 0.0
 
     def update_imu(self, t: float, omega_b: Sequence[float], dt: float) -> None:
@@ -107,7 +112,7 @@ class Ahrs:
         gx, gy, gz = omega_b[0] - bx, omega_b[1] - by, omega_b[2] - bz
         kx, ky, kz = self._corr
         cx, cy, cz = gx + kx, gy + ky, gz + kz
-        w, x, y, z = self._q
+        w, x, y, z = self.q_wb
         h = 0.5 * dt
         w, x, y, z = (
             w - h * (x * cx + y * cy + z * cz),
@@ -116,8 +121,8 @@ class Ahrs:
             z + h * (w * cz + x * cy - y * cx),
         )
         n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-        self._q = [w * n, x * n, y * n, z * n]
-        self._omega = [gx, gy, gz]
+        self.q_wb = [w * n, x * n, y * n, z * n]
+        self.omega_b = [gx, gy, gz]
         self._t = t
 
     def correct(self, f_b: Sequence[float], dt: float, a_w: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
@@ -129,7 +134,7 @@ class Ahrs:
         alone in the measurement, f_b − R_bw a_w = −R_bw g_w, so manoeuvres do not pull the tilt toward the thrust.
         """
         cfg = self.cfg
-        w, x, y, z = self._q
+        w, x, y, z = self.q_wb
         bx, by, bz = self._b
         # R_bw a_w, with R_bw = R(q)ᵀ
         awx, awy, awz = a_w
@@ -159,20 +164,10 @@ class Ahrs:
 
     def update_heading(self, yaw_meas: float) -> None:
         """Take a compass heading (rad); its error enters the next `correct`."""
-        w, x, y, z = self._q
+        w, x, y, z = self.q_wb
         yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         self._yaw_err = (yaw_meas - yaw + math.pi) % (2 * math.pi) - math.pi
 
-    @property
-    def q_wb(self) -> list[float]:
-        """Current attitude estimate ``[w, x, y, z]`` as floats (fast path for the controller)."""
-        return self._q
-
-    @property
-    def omega_b(self) -> list[float]:
-        """Current bias-corrected body rates (rad/s) as floats."""
-        return self._omega
-
     def estimate(self) -> AttitudeEstimate:
         """The current estimate as a typed record."""
-        return AttitudeEstimate(self._t, np.array(self._q), np.array(self._omega), self._tilt_sigma, self._yaw_sigma)
+        return AttitudeEstimate(self._t, np.array(self.q_wb), np.array(self.omega_b), self._tilt_sigma, self._yaw_sigma)

@@ -76,13 +76,15 @@ class GpsNav:
         )
         q = self.cfg.accel_noise**2  # continuous white-acceleration density (m²/s³)
         q00, q01, q11 = q * dt**3 / 3, q * dt**2 / 2, q * dt
+        p, v, P = self.p, self.v, self.P
         for i in range(3):
             # x = F x + B a, with F = [[1, dt], [0, 1]], B = [dt²/2, dt]
-            self.p[i] += self.v[i] * dt + 0.5 * a[i] * dt * dt
-            self.v[i] += a[i] * dt
-            P00, P01, P11 = self.P[i]
+            ai, vi = a[i], v[i]
+            p[i] += vi * dt + 0.5 * ai * dt * dt
+            v[i] = vi + ai * dt
+            P00, P01, P11 = P[i]
             # P = F P Fᵀ + Q
-            self.P[i] = [P00 + 2 * dt * P01 + dt * dt * P11 + q00, P01 + dt * P11 + q01, P11 + q11]
+            P[i] = [P00 + 2 * dt * P01 + dt * dt * P11 + q00, P01 + dt * P11 + q01, P11 + q11]
         self.t = t
 
     def update_gps(self, fix: GpsSample) -> None:

@@ -253,9 +253,10 @@ class Trial:
         ctrl, guid, scorer, rec = self.controller, self.guidance, self.scorer, self.recorder
         self._sent = 0
         advance, set_rotors, body_rates = vehicle.advance, vehicle.set_rotor_commands, vehicle.body_rates
+        near_ground = vehicle.near_ground
         f_true = vehicle.specific_force()  # mean true specific force over the last IMU interval (at t = 0: now)
         fx = fy = fz = 0.0
-        v_prev, a_lp = list(nav.v), [0.0, 0.0, 0.0]
+        v_prev, a_lp = tuple(nav.v), (0.0, 0.0, 0.0)
         p_nav, v_nav = self._nav_solution()
         k_lp = dt_outer / (ACCEL_LP_TAU_S + dt_outer)
         sp = guid.step(self._guidance_input(0.0, 1.0))
@@ -301,8 +302,10 @@ class Trial:
                     fx = fy = fz = 0.0
                     # Acceleration from the navigation filter's velocity, low-passed: the AHRS's manoeuvre compensation.
                     vn = nav.v
-                    a_lp = [a_lp[i] + k_lp * ((vn[i] - v_prev[i]) / dt_outer - a_lp[i]) for i in range(3)]
-                    v_prev = list(vn)
+                    a_lp = (a_lp[0] + k_lp * ((vn[0] - v_prev[0]) / dt_outer - a_lp[0]),
+                            a_lp[1] + k_lp * ((vn[1] - v_prev[1]) / dt_outer - a_lp[1]),
+                            a_lp[2] + k_lp * ((vn[2] - v_prev[2]) / dt_outer - a_lp[2]))
+                    v_prev = tuple(vn)
                     ahrs.correct(f_mean, dt_outer, a_lp)
                     nav.predict(t, f_mean, ahrs.q_wb, dt_outer)
                     p_nav, v_nav = self._nav_solution()
@@ -320,7 +323,8 @@ class Trial:
                 rotor = ctrl.update_inner(ahrs.q_wb, ahrs.omega_b, dt_imu)
                 set_rotors(rotor)
                 # --- scoring and logging: truth ---
-                scorer.check_contact(t, vehicle)
+                if near_ground():  # the scorer's cheap pre-check, here to spare a call per tick in flight
+                    scorer.check_contact(t, vehicle)
                 if j % m_log == 0:
                     self._log(trace, t, rotor)
                     if progress is not None:

@@ -38,10 +38,10 @@ from sim.recording import (
     read_scalars,
     read_static,
 )
-from sim.scoring import Scorer
 from vehicle.airframe import hover_command, load_airframe
 from vehicle.flight_control import Setpoint
 from vehicle.frames import R_BC_DOWN
+from vehicle.sensors import Imu
 
 REPO = Path(__file__).resolve().parents[1]
 G = 9.80665
@@ -414,15 +414,15 @@ def test_ctrl_c_from_the_progress_callback_keeps_rows_up_to_then(tmp_path: Path)
 
 
 def test_ctrl_c_through_the_cli_exits_130_with_the_recording(tmp_path: Path, monkeypatch, capsys) -> None:
-    # Test fault: Ctrl-C arrives during the scorer's contact check of the tick at 7 s (before that tick's log row).
-    real = Scorer.check_contact
+    # Test fault: Ctrl-C arrives during the IMU sample of the tick at 7 s (before that tick's log row).
+    real = Imu.sample
 
-    def check_contact(self, t, vehicle):  # noqa: ANN001, ANN202
+    def sample(self, t, f_b, omega_b):  # noqa: ANN001, ANN202
         if t >= 7.0 - 1e-9:
             raise KeyboardInterrupt
-        return real(self, t, vehicle)
+        return real(self, t, f_b, omega_b)
 
-    monkeypatch.setattr(Scorer, "check_contact", check_contact)
+    monkeypatch.setattr(Imu, "sample", sample)
     out = tmp_path / "int"
     assert main(["run", "gps-landing", "--out", str(out), "--quiet"]) == 130
     assert "interrupted" in capsys.readouterr().err

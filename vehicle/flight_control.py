@@ -103,7 +103,9 @@ class FlightController:
         self._off = [0.0] * airframe.n_rotors
         jx, jy, jz = (float(v) for v in airframe.inertia)
         k, lim = gains, limits
-        self._inner = (k.att_rp, k.att_yaw, lim.rate_rp, lim.rate_yaw, k.rate_rp, k.rate_rp_i, k.rate_yaw, k.rate_yaw_i,
+        # 2 K_att folded (the attitude law below multiplies by it first), and everything as one tuple: update_inner
+        # unpacks it in one step on every IMU sample.
+        self._inner = (2.0 * k.att_rp, 2.0 * k.att_yaw, lim.rate_rp, lim.rate_yaw, k.rate_rp, k.rate_rp_i, k.rate_yaw, k.rate_yaw_i,
                        lim.integ_alpha, jx, jy, jz, k.rate_rp_d, k.rate_d_filter)
         self._tmax = airframe.thrust_max
         self._tan_tilt = math.tan(limits.tilt)
@@ -143,14 +145,17 @@ class FlightController:
         v_cap = lim.v_xy if sp.max_speed_xy is None else min(lim.v_xy, sp.max_speed_xy)
         if vh > v_cap:
             vx, vy = vx * v_cap / vh, vy * v_cap / vh
-        vz = min(lim.v_down, max(-lim.v_up, vz))
-        # Acceleration setpoint: a = Kv (v_sp − v) + ∫ Ki (v_sp − v); per axis in scalars (the loop's 50 Hz path).
+        # Saturations as conditional expressions, not min/max calls: this runs at the outer rate in the loop.
+        vz = lim.v_down if vz > lim.v_down else (-lim.v_up if vz < -lim.v_up else vz)
+        # Acceleration setpoint: a = Kv (v_sp − v) + ∫ Ki (v_sp − v); per axis in scalars.
         evx, evy, evz = vx - v_w[0], vy - v_w[1], vz - v_w[2]
         ix, iy, iz = self._vi
-        ax, ay = k.vel_xy * evx + ix, k.vel_xy * evy + iy
-        az = min(lim.a_z, max(-lim.a_z, k.vel_z * evz + iz))
+        ax, ay, az = k.vel_xy * evx + ix, k.vel_xy * evy + iy, k.vel_z * evz + iz
+        az_max = lim.a_z
+        az = az_max if az > az_max else (-az_max if az < -az_max else az)
         # Tilt limit |a_xy| ≤ (g − a_z) tan(tilt_max), and the horizontal acceleration limit.
-        ah_max = min(lim.a_xy, (self.g - az) * self._tan_tilt)
+        ah_max = (self.g - az) * self._tan_tilt
+        ah_max = lim.a_xy if ah_max > lim.a_xy else ah_max
         ah = math.hypot(ax, ay)
         sat_h = ah > ah_max
         if sat_h:
@@ -158,10 +163,13 @@ class FlightController:
         # Anti-windup: integrate only while the axis is not saturated, and clamp the authority.
         ia = lim.integ_a
         if not sat_h:
-            ix = min(ia, max(-ia, ix + k.vel_xy_i * evx * dt))
-            iy = min(ia, max(-ia, iy + k.vel_xy_i * evy * dt))
-        if not abs(az) >= lim.a_z:
-            iz = min(ia, max(-ia, iz + k.vel_z_i * evz * dt))
+            ix += k.vel_xy_i * evx * dt
+            iy += k.vel_xy_i * evy * dt
+            ix = ia if ix > ia else (-ia if ix < -ia else ix)
+            iy = ia if iy > ia else (-ia if iy < -ia else iy)
+        if not abs(az) >= az_max:
+            iz += k.vel_z_i * evz * dt
+            iz = ia if iz > ia else (-ia if iz < -ia else iz)
         self._vi = [ix, iy, iz]
         # Thrust vector: f = m (a − g_w); body z points along −f.
         m = self.af.mass
@@ -170,7 +178,8 @@ class FlightController:
         # Collective along the current body z (what the rotors can actually produce there).
         w, x, y, z = q_wb
         zx, zy, zz = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
-        self._thrust = max(0.0, -(fx * zx + fy * zy + fz * zz))
+        thrust = -(fx * zx + fy * zy + fz * zz)
+        self._thrust = thrust if thrust > 0.0 else 0.0
         self.thrust_ratio = self._thrust / (self.af.mass * self.g)
 
     # -- inner loops ---------------------------------------------------------------------------------------------------
@@ -181,16 +190,16 @@ class FlightController:
         """
         if not self._armed:
             return self._off
-        katt, kyaw, rr, ry, kr, kri, kry, kryi, li, jx, jy, jz, kd, wf = self._inner
+        katt2, kyaw2, rr, ry, kr, kri, kry, kryi, li, jx, jy, jz, kd, wf = self._inner
         # Attitude error: q_e = q⁻¹ ⊗ q_sp, e = 2 sgn(w_e) v_e (body axes, small-angle rotation vector).
         w, x, y, z = q_wb
         sw, sx, sy, sz = self._q_sp
         if w * sw + x * sx + y * sy + z * sz < 0:
             sw, sx, sy, sz = -sw, -sx, -sy, -sz
         # ω_sp = K_att e, saturated
-        px = 2.0 * katt * (w * sx - x * sw - y * sz + z * sy)
-        py = 2.0 * katt * (w * sy + x * sz - y * sw - z * sx)
-        pz = 2.0 * kyaw * (w * sz - x * sy + y * sx - z * sw)
+        px = katt2 * (w * sx - x * sw - y * sz + z * sy)
+        py = katt2 * (w * sy + x * sz - y * sw - z * sx)
+        pz = kyaw2 * (w * sz - x * sy + y * sx - z * sw)
         px = rr if px > rr else (-rr if px < -rr else px)
         py = rr if py > rr else (-rr if py < -rr else py)
         pz = ry if pz > ry else (-ry if pz < -ry else pz)
@@ -221,7 +230,11 @@ class FlightController:
         """Rotor thrusts t = B⁺ [T, τ]; on saturation yaw is given up first, then the collective is shifted, then
         thrusts are clipped. Returns u = √(t/kT)/ω_max per rotor."""
         tmax = self._tmax
-        t = [a * thrust + b * tx + c * ty + d * tz for a, b, c, d in self._mix]
+        # Explicit loops, not comprehensions, on this per-sample path: Python 3.11 builds and calls a function for
+        # each comprehension, which costs more than the four rotors' arithmetic.
+        t = []
+        for a, b, c, d in self._mix:
+            t.append(a * thrust + b * tx + c * ty + d * tz)
         lo = min(t)
         hi = max(t)
         sat = lo < 0.0 or hi > tmax
@@ -235,7 +248,10 @@ class FlightController:
         self._saturated = sat
         u = self._u_of_t
         sqrt = math.sqrt
-        return [sqrt(ti) * u for ti in t]
+        cmd = []
+        for ti in t:
+            cmd.append(sqrt(ti) * u)
+        return cmd
 
 
 def _attitude_from_thrust(fx: float, fy: float, fz: float, yaw: float) -> list[float]:

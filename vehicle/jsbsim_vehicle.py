@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections import deque
 from dataclasses import dataclass
+from operator import call
 from typing import Literal
 
 import jsbsim
@@ -160,8 +162,8 @@ class JsbsimVehicle:
 
     def set_rotor_commands(self, u: list[float] | np.ndarray) -> None:
         """Normalised rotor commands in [0, 1], one per rotor (JSBSim's motor lag clips to that range)."""
-        for setter, ui in zip(self._cmd_set, u):
-            setter(ui)
+        # Consumed by a zero-length deque: the setters run from C, without a Python loop (this runs at the IMU rate).
+        deque(map(call, self._cmd_set, u), 0)
 
     def step(self) -> None:
         """Advance the physics by one step."""
@@ -226,10 +228,8 @@ class JsbsimVehicle:
 
     def state(self) -> VehicleState:
         """The full true state in SI units."""
-        f_b, omega = self.specific_force(), self.body_rates()
-        row = self.truth_row()
-        return VehicleState(self.t, np.array(row[0:3]), np.array(row[3:6]), np.array(row[6:10]), np.array(omega),
-                            np.array(f_b), self.on_ground())
+        row = np.array([*self.truth_row(), *self.body_rates(), *self.specific_force()])  # one array, five views
+        return VehicleState(self.t, row[0:3], row[3:6], row[6:10], row[10:13], row[13:16], self.on_ground())
 
     def wind_row(self) -> list[float]:
         """Total wind (steady plus turbulence), NED (m/s), as floats; truth, for logging."""
