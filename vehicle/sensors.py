@@ -9,7 +9,7 @@ Noise is drawn in blocks from each sensor's own `numpy.random.Generator`, so tha
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -109,12 +109,22 @@ _BLOCK = 4096
 _new_tuple = tuple.__new__
 
 
-def _normal_rows(rng: np.random.Generator, width: int, scale: np.ndarray | None = None) -> Iterator[list[float]]:
-    """Standard-normal draws of a fixed width (times ``scale``, shape (width,)), served row by row as lists of Python
-    floats from pre-drawn blocks; `next()` on a generator is cheaper than a method call at the IMU rate."""
-    while True:
-        block = rng.standard_normal((_BLOCK, width))
-        yield from (block if scale is None else block * scale).tolist()
+class _NormalBlock:
+    """Standard-normal draws of a fixed width, served row by row (as Python floats) from a pre-drawn block."""
+
+    def __init__(self, rng: np.random.Generator, width: int, scale: np.ndarray | None = None) -> None:
+        self._rng, self._width = rng, width
+        self._scale = np.ones(width) if scale is None else scale
+        self._buf: list[list[float]] = []
+        self._i = 0
+
+    def next(self) -> list[float]:
+        if self._i >= len(self._buf):
+            self._buf = (self._rng.standard_normal((_BLOCK, self._width)) * self._scale).tolist()
+            self._i = 0
+        row = self._buf[self._i]
+        self._i += 1
+        return row
 
 
 class Imu:
@@ -138,7 +148,7 @@ class Imu:
         b0 = rng.standard_normal(6)
         self._ba = tuple((b0[:3] * cfg.accel_bias).tolist())
         self._bg = tuple((b0[3:] * cfg.gyro_bias).tolist())
-        self._draw = _normal_rows(rng, 12, scale)
+        self._draw = _NormalBlock(rng, 12, scale)
 
     @property
     def accel_bias(self) -> np.ndarray:
@@ -155,7 +165,7 @@ class Imu:
 
         ``y = x + b + n``, then ``b ← b + σ_b √Δt w``. Scalar floats: this runs at the IMU rate.
         """
-        na0, na1, na2, ng0, ng1, ng2, wa0, wa1, wa2, wg0, wg1, wg2 = next(self._draw)
+        na0, na1, na2, ng0, ng1, ng2, wa0, wa1, wa2, wg0, wg1, wg2 = self._draw.next()
         ba0, ba1, ba2 = self._ba
         bg0, bg1, bg2 = self._bg
         fx, fy, fz = f_b
@@ -178,12 +188,12 @@ class Gps:
         # d ← φ d + σ_d √(1−φ²) w keeps the drift's variance at σ_d² in steady state.
         self._drift_scale = sd * math.sqrt(1.0 - self._phi**2)
         self._noise_scale = np.array([cfg.noise_h, cfg.noise_h, cfg.noise_v])
-        self._draw = _normal_rows(rng, 9)
+        self._draw = _NormalBlock(rng, 9)
         self.drift = rng.standard_normal(3) * sd  # start in steady state
 
     def sample(self, truth: VehicleState) -> GpsSample:
         """One fix of the true state."""
-        w = np.array(next(self._draw))
+        w = np.array(self._draw.next())
         self.drift = self._phi * self.drift + self._drift_scale * w[0:3]
         p = truth.p_w + self.drift + self._noise_scale * w[3:6]
         v = truth.v_w + self.cfg.vel_noise * w[6:9]
@@ -223,9 +233,9 @@ class Compass:
     def __init__(self, cfg: CompassConfig, rng: np.random.Generator) -> None:
         self.cfg = cfg
         self.bias = float(rng.standard_normal()) * cfg.bias
-        self._draw = _normal_rows(rng, 1)
+        self._draw = _NormalBlock(rng, 1)
 
     def sample(self, t: float, true_yaw: float) -> HeadingSample:
         """Heading at time ``t`` (s) for the true yaw (rad)."""
-        yaw = true_yaw + self.bias + self.cfg.noise * next(self._draw)[0]
+        yaw = true_yaw + self.bias + self.cfg.noise * self._draw.next()[0]
         return HeadingSample(t, (yaw + math.pi) % (2 * math.pi) - math.pi)
