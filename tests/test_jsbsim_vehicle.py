@@ -119,3 +119,21 @@ def test_turbulence_is_seeded():
     np.testing.assert_array_equal(a, b)
     assert np.abs(a - c).max() > 0.05
     assert a[:, :2].std(axis=0).max() > 0.05  # there is turbulence at all
+
+
+def test_advance_returns_the_mean_specific_force_over_its_steps():
+    # Two vehicles flown alike: one advanced three steps at a time, one stepped singly and averaged by hand.
+    a, b = (JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -10.0))) for _ in range(2))
+    u = [a.hover_command] * 4
+    u[1] += 0.05  # a manoeuvre, so the specific force changes from step to step
+    a.set_rotor_commands(u)
+    b.set_rotor_commands(u)
+    for _ in range(20):
+        f_mean = a.advance(3)
+        f = []
+        for _ in range(3):
+            b.step()
+            f.append(b.specific_force())
+        assert f_mean == pytest.approx(tuple(np.mean(f, axis=0)), rel=1e-12, abs=1e-12)
+    assert a.t == pytest.approx(b.t, abs=1e-12)
+    assert a.state().omega_b.tolist() == b.state().omega_b.tolist()
