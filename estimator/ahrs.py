@@ -136,16 +136,18 @@ class Ahrs:
         cfg = self.cfg
         w, x, y, z = self.q_wb
         bx, by, bz = self._b
+        # World down in body axes, d = R_wbᵀ (0, 0, 1): the third row of R(q).
+        dx, dy, dz = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
         # R_bw a_w, with R_bw = R(q)ᵀ
         awx, awy, awz = a_w
-        fx = f_b[0] - ((1 - 2 * (y * y + z * z)) * awx + 2 * (x * y + w * z) * awy + 2 * (x * z - w * y) * awz)
-        fy = f_b[1] - (2 * (x * y - w * z) * awx + (1 - 2 * (x * x + z * z)) * awy + 2 * (y * z + w * x) * awz)
-        fz = f_b[2] - (2 * (x * z + w * y) * awx + 2 * (y * z - w * x) * awy + (1 - 2 * (x * x + y * y)) * awz)
+        fx = f_b[0] - ((1 - 2 * (y * y + z * z)) * awx + 2 * (x * y + w * z) * awy + dx * awz)
+        fy = f_b[1] - (2 * (x * y - w * z) * awx + (1 - 2 * (x * x + z * z)) * awy + dy * awz)
+        fz = f_b[2] - (2 * (x * z + w * y) * awx + 2 * (y * z - w * x) * awy + dz * awz)
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
         ex = ey = ez = 0.0
         if fn > 1e-6 and abs(fn - self.g) < cfg.accel_gate * self.g:
-            # Estimated "up" in body axes: u = R_wbᵀ (0, 0, −1); the compensated specific force points up too.
-            ux, uy, uz = -2 * (x * z - w * y), -2 * (y * z + w * x), -(1 - 2 * (x * x + y * y))
+            # Estimated "up" in body axes: u = R_wbᵀ (0, 0, −1) = −d; the compensated specific force points up too.
+            ux, uy, uz = -dx, -dy, -dz
             ax, ay, az = fx / fn, fy / fn, fz / fn
             # e = a × u: the rotation that brings the estimate toward the measurement.
             ex, ey, ez = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
@@ -153,8 +155,7 @@ class Ahrs:
             bx -= cfg.ki_acc * ex * dt
             by -= cfg.ki_acc * ey * dt
             bz -= cfg.ki_acc * ez * dt
-        # Heading correction about world down, in body axes: d = R_wbᵀ (0, 0, 1).
-        dx, dy, dz = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+        # Heading correction about world down (d, in body axes).
         eh = self._yaw_err
         bi = cfg.ki_heading * eh * dt
         self._b = [bx - bi * dx, by - bi * dy, bz - bi * dz]
