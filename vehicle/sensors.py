@@ -131,13 +131,16 @@ class Imu:
     """Accelerometer and gyro from the true specific force and body rates.
 
     Discrete model at rate 1/Δt: ``y = x + b + n``, ``n ~ N(0, σ_n²/Δt)``, ``b ← b + σ_b √Δt w``.
+
+    The noise is drawn a block of samples at a time, and the bias random walk is integrated over the block at once
+    (`np.cumsum` adds in sequence, exactly as the per-sample update would), so a sample only adds two terms.
     """
 
     def __init__(self, cfg: ImuConfig, rng: np.random.Generator) -> None:
         self.cfg = cfg
         dt = 1.0 / cfg.rate_hz
         # Each scale maps one unit normal to the discrete-time standard deviation of its term.
-        scale = np.concatenate(
+        self._scale = np.concatenate(
             [
                 np.full(3, cfg.accel_noise / math.sqrt(dt)),
                 np.full(3, cfg.gyro_noise / math.sqrt(dt)),
@@ -145,33 +148,45 @@ class Imu:
                 np.full(3, cfg.gyro_bias_walk * math.sqrt(dt)),
             ]
         )
+        self._rng = rng
         b0 = rng.standard_normal(6)
-        self._ba = tuple((b0[:3] * cfg.accel_bias).tolist())
-        self._bg = tuple((b0[3:] * cfg.gyro_bias).tolist())
-        self._draw = _NormalBlock(rng, 12, scale)
+        self._b_next = np.concatenate([b0[:3] * cfg.accel_bias, b0[3:] * cfg.gyro_bias])  # bias after the block
+        # One row per sample: accelerometer and gyro noise, then the accelerometer and gyro bias it sees.
+        self._rows: list[list[float]] = []
+        self._i = 0
+
+    def _draw_block(self) -> None:
+        w = self._rng.standard_normal((_BLOCK, 12)) * self._scale
+        b = np.cumsum(np.vstack([self._b_next, w[:, 6:]]), axis=0)  # b_k = b_0 + Σ_{i<k} σ_b √Δt w_i
+        self._b_next = b[-1]
+        self._rows = np.hstack([w[:, :6], b[:-1]]).tolist()
+        self._i = 0
+
+    def _bias(self) -> np.ndarray:
+        """Bias (accelerometer, gyro) the next sample sees: truth."""
+        return np.array(self._rows[self._i][6:]) if self._i < len(self._rows) else self._b_next.copy()
 
     @property
     def accel_bias(self) -> np.ndarray:
         """Current accelerometer bias (m/s²), truth."""
-        return np.array(self._ba)
+        return self._bias()[:3]
 
     @property
     def gyro_bias(self) -> np.ndarray:
         """Current gyro bias (rad/s), truth."""
-        return np.array(self._bg)
+        return self._bias()[3:]
 
     def sample(self, t: float, f_b: Sequence[float], omega_b: Sequence[float]) -> ImuSample:
-        """Measure the true specific force (m/s²) and body rates (rad/s) at time ``t`` (s).
+        """Measure the true specific force (m/s²) and body rates (rad/s) at time ``t`` (s): ``y = x + b + n``.
 
-        ``y = x + b + n``, then ``b ← b + σ_b √Δt w``. Scalar floats: this runs at the IMU rate.
+        Scalar floats: this runs at the IMU rate.
         """
-        na0, na1, na2, ng0, ng1, ng2, wa0, wa1, wa2, wg0, wg1, wg2 = self._draw.next()
-        ba0, ba1, ba2 = self._ba
-        bg0, bg1, bg2 = self._bg
+        if self._i >= len(self._rows):
+            self._draw_block()
+        na0, na1, na2, ng0, ng1, ng2, ba0, ba1, ba2, bg0, bg1, bg2 = self._rows[self._i]
+        self._i += 1
         fx, fy, fz = f_b
         p, q, r = omega_b
-        self._ba = (ba0 + wa0, ba1 + wa1, ba2 + wa2)
-        self._bg = (bg0 + wg0, bg1 + wg1, bg2 + wg2)
         # tuple.__new__ directly: the NamedTuple's generated __new__ is a Python call, one per sample.
         return _new_tuple(ImuSample, (t, (fx + ba0 + na0, fy + ba1 + na1, fz + ba2 + na2),
                                       (p + bg0 + ng0, q + bg1 + ng1, r + bg2 + ng2)))
