@@ -146,7 +146,7 @@ class Ahrs:
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
         ex = ey = ez = 0.0
         if fn > 1e-6 and abs(fn - self.g) < cfg.accel_gate * self.g:
-            # Estimated "up" in body axes: u = R_wbᵀ (0, 0, −1) = −d; the compensated specific force points up too.
+            # Estimated "up" in body axes: u = R_wbᵀ (0, 0, −1) = −d; the compensated specific force points up.
             ux, uy, uz = -dx, -dy, -dz
             ax, ay, az = fx / fn, fy / fn, fz / fn
             # e = a × u: the rotation that brings the estimate toward the measurement.

@@ -105,8 +105,8 @@ class FlightController:
         k, lim = gains, limits
         # 2 K_att folded (the attitude law below multiplies by it first), and everything as one tuple: update_inner
         # unpacks it in one step on every IMU sample.
-        self._inner = (2.0 * k.att_rp, 2.0 * k.att_yaw, lim.rate_rp, lim.rate_yaw, k.rate_rp, k.rate_rp_i, k.rate_yaw, k.rate_yaw_i,
-                       lim.integ_alpha, jx, jy, jz, k.rate_rp_d, k.rate_d_filter)
+        self._inner = (2.0 * k.att_rp, 2.0 * k.att_yaw, lim.rate_rp, lim.rate_yaw, k.rate_rp, k.rate_rp_i, k.rate_yaw,
+                       k.rate_yaw_i, lim.integ_alpha, jx, jy, jz, k.rate_rp_d, k.rate_d_filter)
         self._tmax = airframe.thrust_max
         self._tan_tilt = math.tan(limits.tilt)
         self._u_of_t = 1.0 / (math.sqrt(airframe.kT) * airframe.omega_max)  # u = √(t/kT)/ω_max

@@ -106,7 +106,8 @@ class JsbsimVehicle:
         # Bound getters of the nodes read every step or log row: a node's lookup costs more than its read.
         self._fb_get = tuple(n.get_double_value for n in self._fb)
         self._pqr_get = tuple(n.get_double_value for n in self._pqr)
-        self._truth_get = tuple(n.get_double_value for n in (self._lat, self._lon, self._hagl, *self._vned, *self._euler))
+        truth_nodes = (self._lat, self._lon, self._hagl, *self._vned, *self._euler)
+        self._truth_get = tuple(n.get_double_value for n in truth_nodes)
         self._wind_get = tuple(n.get_double_value for n in self._wind)
 
         lat0 = math.radians(home_lat_deg)
