@@ -103,9 +103,12 @@ class FlightController:
         self._off = [0.0] * airframe.n_rotors
         jx, jy, jz = (float(v) for v in airframe.inertia)
         k, lim = gains, limits
-        self._inner = (k.att_rp, k.att_yaw, lim.rate_rp, lim.rate_yaw, k.rate_rp, k.rate_rp_i, k.rate_yaw, k.rate_yaw_i,
-                       lim.integ_alpha, jx, jy, jz, k.rate_rp_d, k.rate_d_filter)
+        # 2 K_att folded (the attitude law below multiplies by it first), and everything as one tuple: update_inner
+        # unpacks it in one step on every IMU sample.
+        self._inner = (2.0 * k.att_rp, 2.0 * k.att_yaw, lim.rate_rp, lim.rate_yaw, k.rate_rp, k.rate_rp_i, k.rate_yaw,
+                       k.rate_yaw_i, lim.integ_alpha, jx, jy, jz, k.rate_rp_d, k.rate_d_filter)
         self._tmax = airframe.thrust_max
+        self._tan_tilt = math.tan(limits.tilt)
         self._u_of_t = 1.0 / (math.sqrt(airframe.kT) * airframe.omega_max)  # u = √(t/kT)/ω_max
         self.reset()
 
@@ -142,30 +145,41 @@ class FlightController:
         v_cap = lim.v_xy if sp.max_speed_xy is None else min(lim.v_xy, sp.max_speed_xy)
         if vh > v_cap:
             vx, vy = vx * v_cap / vh, vy * v_cap / vh
-        vz = min(lim.v_down, max(-lim.v_up, vz))
-        # Acceleration setpoint: a = Kv (v_sp − v) + ∫ Ki (v_sp − v)
-        ev = (vx - v_w[0], vy - v_w[1], vz - v_w[2])
-        gains_p = (k.vel_xy, k.vel_xy, k.vel_z)
-        gains_i = (k.vel_xy_i, k.vel_xy_i, k.vel_z_i)
-        a = [gains_p[i] * ev[i] + self._vi[i] for i in range(3)]
-        a[2] = min(lim.a_z, max(-lim.a_z, a[2]))
+        # Saturations as conditional expressions, not min/max calls: this runs at the outer rate in the loop.
+        vz = lim.v_down if vz > lim.v_down else (-lim.v_up if vz < -lim.v_up else vz)
+        # Acceleration setpoint: a = Kv (v_sp − v) + ∫ Ki (v_sp − v); per axis in scalars.
+        evx, evy, evz = vx - v_w[0], vy - v_w[1], vz - v_w[2]
+        ix, iy, iz = self._vi
+        ax, ay, az = k.vel_xy * evx + ix, k.vel_xy * evy + iy, k.vel_z * evz + iz
+        az_max = lim.a_z
+        az = az_max if az > az_max else (-az_max if az < -az_max else az)
         # Tilt limit |a_xy| ≤ (g − a_z) tan(tilt_max), and the horizontal acceleration limit.
-        ah_max = min(lim.a_xy, (self.g - a[2]) * math.tan(lim.tilt))
-        ah = math.hypot(a[0], a[1])
+        ah_max = (self.g - az) * self._tan_tilt
+        ah_max = lim.a_xy if ah_max > lim.a_xy else ah_max
+        ah = math.hypot(ax, ay)
         sat_h = ah > ah_max
         if sat_h:
-            a[0], a[1] = a[0] * ah_max / ah, a[1] * ah_max / ah
+            ax, ay = ax * ah_max / ah, ay * ah_max / ah
         # Anti-windup: integrate only while the axis is not saturated, and clamp the authority.
-        for i in range(3):
-            if not (sat_h and i < 2) and not (i == 2 and abs(a[2]) >= lim.a_z):
-                self._vi[i] = min(lim.integ_a, max(-lim.integ_a, self._vi[i] + gains_i[i] * ev[i] * dt))
+        ia = lim.integ_a
+        if not sat_h:
+            ix += k.vel_xy_i * evx * dt
+            iy += k.vel_xy_i * evy * dt
+            ix = ia if ix > ia else (-ia if ix < -ia else ix)
+            iy = ia if iy > ia else (-ia if iy < -ia else iy)
+        if not abs(az) >= az_max:
+            iz += k.vel_z_i * evz * dt
+            iz = ia if iz > ia else (-ia if iz < -ia else iz)
+        self._vi = [ix, iy, iz]
         # Thrust vector: f = m (a − g_w); body z points along −f.
-        fx, fy, fz = self.af.mass * a[0], self.af.mass * a[1], self.af.mass * (a[2] - self.g)
+        m = self.af.mass
+        fx, fy, fz = m * ax, m * ay, m * (az - self.g)
         self._q_sp = _attitude_from_thrust(fx, fy, fz, sp.yaw)
         # Collective along the current body z (what the rotors can actually produce there).
         w, x, y, z = q_wb
-        zcur = (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
-        self._thrust = max(0.0, -(fx * zcur[0] + fy * zcur[1] + fz * zcur[2]))
+        zx, zy, zz = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
+        thrust = -(fx * zx + fy * zy + fz * zz)
+        self._thrust = thrust if thrust > 0.0 else 0.0
         self.thrust_ratio = self._thrust / (self.af.mass * self.g)
 
     # -- inner loops ---------------------------------------------------------------------------------------------------
@@ -176,21 +190,22 @@ class FlightController:
         """
         if not self._armed:
             return self._off
-        katt, kyaw, rr, ry, kr, kri, kry, kryi, li, jx, jy, jz, kd, wf = self._inner
+        katt2, kyaw2, rr, ry, kr, kri, kry, kryi, li, jx, jy, jz, kd, wf = self._inner
         # Attitude error: q_e = q⁻¹ ⊗ q_sp, e = 2 sgn(w_e) v_e (body axes, small-angle rotation vector).
         w, x, y, z = q_wb
         sw, sx, sy, sz = self._q_sp
         if w * sw + x * sx + y * sy + z * sz < 0:
             sw, sx, sy, sz = -sw, -sx, -sy, -sz
         # ω_sp = K_att e, saturated
-        px = 2.0 * katt * (w * sx - x * sw - y * sz + z * sy)
-        py = 2.0 * katt * (w * sy + x * sz - y * sw - z * sx)
-        pz = 2.0 * kyaw * (w * sz - x * sy + y * sx - z * sw)
+        px = katt2 * (w * sx - x * sw - y * sz + z * sy)
+        py = katt2 * (w * sy + x * sz - y * sw - z * sx)
+        pz = kyaw2 * (w * sz - x * sy + y * sx - z * sw)
         px = rr if px > rr else (-rr if px < -rr else px)
         py = rr if py > rr else (-rr if py < -rr else py)
         pz = ry if pz > ry else (-ry if pz < -ry else pz)
         # α = K_r (ω_sp − ω) + ∫ K_ri (ω_sp − ω) − K_d ω̇_filtered;  τ = J α
-        ex, ey, ez = px - omega_b[0], py - omega_b[1], pz - omega_b[2]
+        wp, wq, wr = omega_b
+        ex, ey, ez = px - wp, py - wq, pz - wr
         ix, iy, iz = self._ri
         if not self._saturated:
             ix += kri * ex * dt
@@ -201,12 +216,12 @@ class FlightController:
             iz = li if iz > li else (-li if iz < -li else iz)
             self._ri = (ix, iy, iz)
         # Derivative on the measured roll/pitch rates, low-passed: ḋ = ω_f (ω̇ − d)
-        wp, wq = omega_b[0], omega_b[1]
         dp, dq = self._rd
-        if self._w_prev is not None:
+        w_prev = self._w_prev
+        if w_prev is not None:
             b = dt * wf / (1.0 + dt * wf)
-            dp += b * ((wp - self._w_prev[0]) / dt - dp)
-            dq += b * ((wq - self._w_prev[1]) / dt - dq)
+            dp += b * ((wp - w_prev[0]) / dt - dp)
+            dq += b * ((wq - w_prev[1]) / dt - dq)
             self._rd = (dp, dq)
         self._w_prev = (wp, wq)
         return self._mixer(self._thrust, jx * (kr * ex + ix - kd * dp), jy * (kr * ey + iy - kd * dq), jz * (kry * ez + iz))
@@ -215,7 +230,11 @@ class FlightController:
         """Rotor thrusts t = B⁺ [T, τ]; on saturation yaw is given up first, then the collective is shifted, then
         thrusts are clipped. Returns u = √(t/kT)/ω_max per rotor."""
         tmax = self._tmax
-        t = [a * thrust + b * tx + c * ty + d * tz for a, b, c, d in self._mix]
+        # Explicit loops, not comprehensions, on this per-sample path: Python 3.11 builds and calls a function for
+        # each comprehension, which costs more than the four rotors' arithmetic.
+        t = []
+        for a, b, c, d in self._mix:
+            t.append(a * thrust + b * tx + c * ty + d * tz)
         lo = min(t)
         hi = max(t)
         sat = lo < 0.0 or hi > tmax
@@ -229,7 +248,10 @@ class FlightController:
         self._saturated = sat
         u = self._u_of_t
         sqrt = math.sqrt
-        return [sqrt(ti) * u for ti in t]
+        cmd = []
+        for ti in t:
+            cmd.append(sqrt(ti) * u)
+        return cmd
 
 
 def _attitude_from_thrust(fx: float, fy: float, fz: float, yaw: float) -> list[float]:

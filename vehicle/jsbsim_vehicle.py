@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections import deque
 from dataclasses import dataclass
+from operator import call
 from typing import Literal
 
 import jsbsim
@@ -101,7 +103,12 @@ class JsbsimVehicle:
         self._wow = [node(f"contact/unit[{i}]/WOW") for i in range(_count_contacts(fdm))]
         self._mass_kg = fdm["inertia/mass-slugs"] * SLUG
         self._lbf_per_kg = LBF / self._mass_kg
-        self._imu_getters = [n.get_double_value for n in (*self._fb, *self._pqr)]
+        # Bound getters of the nodes read every step or log row: a node's lookup costs more than its read.
+        self._fb_get = tuple(n.get_double_value for n in self._fb)
+        self._pqr_get = tuple(n.get_double_value for n in self._pqr)
+        truth_nodes = (self._lat, self._lon, self._hagl, *self._vned, *self._euler)
+        self._truth_get = tuple(n.get_double_value for n in truth_nodes)
+        self._wind_get = tuple(n.get_double_value for n in self._wind)
 
         lat0 = math.radians(home_lat_deg)
         s2 = math.sin(lat0) ** 2
@@ -156,23 +163,37 @@ class JsbsimVehicle:
 
     def set_rotor_commands(self, u: list[float] | np.ndarray) -> None:
         """Normalised rotor commands in [0, 1], one per rotor (JSBSim's motor lag clips to that range)."""
-        for setter, ui in zip(self._cmd_set, u):
-            setter(ui)
+        # Consumed by a zero-length deque: the setters run from C, without a Python loop (this runs at the IMU rate).
+        deque(map(call, self._cmd_set, u), 0)
 
     def step(self) -> None:
         """Advance the physics by one step."""
         self._fdm.run()
 
-    def specific_force(self) -> tuple[float, float, float]:
-        """True specific force (m/s², body FRD) now: all non-gravitational forces (rotors, drag, gear) over mass.
-        The IMU model averages it over its sample interval."""
+    def advance(self, n: int) -> tuple[float, float, float]:
+        """Advance the physics by ``n`` steps and return the mean true specific force over them (m/s², body FRD):
+        what an integrating accelerometer measures over the interval. One call per IMU interval, because the
+        per-step Python calls around JSBSim's step are what the loop's speed is made of."""
+        run = self._fdm.run
+        fx, fy, fz = self._fb_get
         k = self._lbf_per_kg
-        fx, fy, fz = self._imu_getters[:3]
+        sx = sy = sz = 0.0
+        for _ in range(n):
+            run()
+            sx += fx() * k
+            sy += fy() * k
+            sz += fz() * k
+        return sx / n, sy / n, sz / n
+
+    def specific_force(self) -> tuple[float, float, float]:
+        """True specific force (m/s², body FRD) now: all non-gravitational forces (rotors, drag, gear) over mass."""
+        k = self._lbf_per_kg
+        fx, fy, fz = self._fb_get
         return fx() * k, fy() * k, fz() * k
 
     def body_rates(self) -> tuple[float, float, float]:
         """True body rates p, q, r (rad/s) now."""
-        p, q, r = self._imu_getters[3:]
+        p, q, r = self._pqr_get
         return p(), q(), r()
 
     def true_yaw(self) -> float:
@@ -195,25 +216,26 @@ class JsbsimVehicle:
 
     def truth_row(self) -> list[float]:
         """True position (m), velocity (m/s) NED and attitude quaternion as 10 floats: the fast path for logging."""
-        phi, theta, psi = (n.get_double_value() for n in self._euler)
+        lat, lon, hagl, vn, ve, vd, phi, theta, psi = self._truth_get
         return [
-            (self._lat.get_double_value() - self._lat0) * self._r_north,
-            (self._lon.get_double_value() - self._lon0) * self._r_east,
-            -self._hagl.get_double_value() * FT,
-            *(n.get_double_value() * FT for n in self._vned),
-            *euler_to_quat_tuple(phi, theta, wrap_pi(psi)),
+            (lat() - self._lat0) * self._r_north,
+            (lon() - self._lon0) * self._r_east,
+            -hagl() * FT,
+            vn() * FT,
+            ve() * FT,
+            vd() * FT,
+            *euler_to_quat_tuple(phi(), theta(), wrap_pi(psi())),
         ]
 
     def state(self) -> VehicleState:
         """The full true state in SI units."""
-        f_b, omega = self.specific_force(), self.body_rates()
-        row = self.truth_row()
-        return VehicleState(self.t, np.array(row[0:3]), np.array(row[3:6]), np.array(row[6:10]), np.array(omega),
-                            np.array(f_b), self.on_ground())
+        row = np.array([*self.truth_row(), *self.body_rates(), *self.specific_force()])  # one array, five views
+        return VehicleState(self.t, row[0:3], row[3:6], row[6:10], row[10:13], row[13:16], self.on_ground())
 
     def wind_row(self) -> list[float]:
         """Total wind (steady plus turbulence), NED (m/s), as floats; truth, for logging."""
-        return [n.get_double_value() * FT for n in self._wind]
+        wn, we, wd = self._wind_get
+        return [wn() * FT, we() * FT, wd() * FT]
 
     def wind_w(self) -> np.ndarray:
         """Total wind (steady plus turbulence), NED (m/s); truth, for logging."""
