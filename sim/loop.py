@@ -33,7 +33,7 @@ from guidance.state_machine import (
     VisionLandingGuidance,
 )
 from guidance.validity import ValidityConfig, validity
-from scenarios.loader import load_pads
+from scenarios.loader import camera_model, load_pads
 from scenarios.model import Scenario
 from sim.scoring import Scorer, Summary
 from vehicle.airframe import load_airframe
@@ -43,7 +43,7 @@ from vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
 from vehicle.kinematic import KinematicVehicle, Waypoint
 from vehicle.sensors import Compass, Gps, Imu
 from vehicle.tuning import design_gains
-from vision.camera import CameraModel, ExtraLight, GeometricCamera, RasterCamera
+from vision.camera import ExtraLight, GeometricCamera, RasterCamera
 from vision.pad import PlacedPad
 from vision.pipeline import VisionOutput, VisionPipeline
 
@@ -210,8 +210,7 @@ class Trial:
     def _build_vision(self, sc: Scenario, target: PlacedPad) -> None:
         """The camera (a sensor: it sees the truth), the vision stage and the pad-relative filter (onboard)."""
         c = sc.camera
-        model = CameraModel.from_fov(c.width, c.height, c.hfov_deg, dist=np.array(c.distortion),
-                                     lever_b=np.array(c.lever_arm_m), rate_hz=c.rate_hz, exposure_s=c.exposure_s)
+        model = camera_model(sc)
         rng = component_rng(sc.scenario.seed, "camera")
         if c.mode == "raster":
             lights = [ExtraLight(np.array(s.position_m), s.diameter_m, s.intensity) for s in c.street_lights]
