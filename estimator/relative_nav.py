@@ -23,6 +23,11 @@ Why this design:
   filter overconfident, and the project's Mahony AHRS leans by ≈ a/g in manoeuvres while reporting ≈ 0.4°.
 - Vision measures the body position p_pad_cam − R_pad_b lever_b and, through R_pad_b = R_pad_cam R_bcᵀ, the attitude
   correction θ (its z component is the relative yaw); the solver's [δθ, δp] covariance is mapped onto both.
+- A gravity-aided fix (`vision.pose.gravity_aided`) took the AHRS tilt as a prior, so its error carries the AHRS
+  tilt error times the solution's tilt–position coupling (≈ h per rad laterally, weighted by the prior's share):
+  an error correlated in time, and with the filter's own θ. The fix brings the prior's information
+  (``VisionFix.tilt_prior_info``), and the filter models that share through θ (H gets its ∂z/∂θ block, R keeps
+  only the pixels' part of the solver's covariance, `_vision_model`) instead of averaging it as white noise.
 - GPS noise is not white: its drift (σ ≈ 0.6 m per horizontal axis, τ ≈ 60 s) is a state, so once the pad is seen the
   vision fixes observe the drift and the GPS no longer pulls the pad-relative solution toward its bias.
 - Vision fixes arrive late (latency, default 50 ms in the simulator). Every measurement is fused at the time it was
@@ -170,19 +175,25 @@ class VisionFix:
         p_pad_cam: camera origin in the pad frame (m), shape (3,).
         cov: (6, 6) covariance of [δθ (rad), δp (m)] with R_true = exp([δθ]×) R_est and p_true = p_est + δp,
             both in the pad frame.
+        tilt_prior_info: (2, 2) information C_g⁻¹ (rad⁻²) of the AHRS tilt prior the solver used
+            (``PoseSolution.tilt_info``), None when the solve had no prior. The prior's error is the filter's own
+            AHRS-tilt state, so with it the filter models that part of the fix's error through θ instead of as
+            white noise (see ``RelativeNavFilter._vision_model``).
     """
 
     t_capture: float
     R_pad_cam: np.ndarray
     p_pad_cam: np.ndarray
     cov: np.ndarray
+    tilt_prior_info: np.ndarray | None = None
 
     @classmethod
     def from_arrival(
-        cls, t_arrival: float, latency_s: float, R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, cov: np.ndarray
+        cls, t_arrival: float, latency_s: float, R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, cov: np.ndarray,
+        tilt_prior_info: np.ndarray | None = None,
     ) -> VisionFix:
         """A fix whose capture time is known only as arrival time (s) minus latency (s, ``cfg.vision_latency_s``)."""
-        return cls(float(t_arrival) - float(latency_s), R_pad_cam, p_pad_cam, cov)
+        return cls(float(t_arrival) - float(latency_s), R_pad_cam, p_pad_cam, cov, tilt_prior_info)
 
 
 @dataclass(frozen=True, slots=True)
@@ -467,7 +478,7 @@ class RelativeNavFilter:
         if self._att is not None:
             self._vision_reset(fix)
         else:
-            z, Rz = self._vision_measurement(fix)
+            z, _, Rz, _ = self._vision_model(fix)
             self._x[self.P_] = z
             P[self.P_, self.P_] = Rz[:3, :3]
             P[self.V_, self.V_] = np.eye(3) * self.cfg.init_vel_sigma**2
@@ -595,11 +606,25 @@ class RelativeNavFilter:
             _, ok = self._kalman_update(z_v - x[self.V_], np.eye(3) * gps.sigma_v**2, H, self._gate3)
         return ok
 
-    def _vision_measurement(self, fix: VisionFix) -> tuple[np.ndarray, np.ndarray]:
-        """Body position in the pad frame, z_p (3,), and the noise covariance R (6, 6) of the measurement [p_body, θ].
+    def _vision_model(self, fix: VisionFix) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Measurement model of a fix: z_p (3,), G (6, 2), the marginal noise R_m (6, 6) and the noise R (6, 6).
 
-        p_body = p_pad_cam − R_pad_b lever_b with R_pad_b = R_pad_cam R_bcᵀ. With the solver's errors δ = [δθ, δp]
-        the measurement noise is ν = −J δ, J = [[[R_pad_b lever_b]×, I], [I, 0]], so R = J C Jᵀ.
+        The measurement is [p_body, θ] with p_body = p_pad_cam − R_pad_b lever_b (R_pad_b = R_pad_cam R_bcᵀ) and the
+        attitude residual log(R_pad_b R̂_lbᵀ) ≈ θ − θ̂ (see `_vision_update_now`). The solver's solution is
+        perturbed by dx (R = exp([dx_θ]×) R_true, p = p_true + dx_p; dx = −[δθ, δp] of the cov convention), and
+
+            z = [p_body_true; θ_true] + J dx,   J = [[[R_pad_b lever_b]×, I], [I, 0]]
+
+        Without a tilt prior, dx is white with covariance C = fix.cov: G = 0 and R = R_m = J C Jᵀ. With the
+        gravity-aided solver's prior (information W = C_g⁻¹ over the prior's error ε, `vision.pose.gravity_aided`),
+        dx = u + B ε with u the pixels' part, B = C Sᵀ W and Cov(u) = C − B C_g Bᵀ. The prior's down vector is the
+        AHRS's, so ε = −θ_xy (R_true = exp([θ]×) R_AHRS), and
+
+            z = [p_body; θ] + G θ_xy + J u,   G = −J B,   R = J (C − B C_g Bᵀ) Jᵀ
+
+        i.e. the fix also measures the filter's AHRS-tilt state, and R keeps only the pixels' part of the solver's
+        covariance (the solution's covariance conditional on the tilt). R_m = J C Jᵀ is the marginal (tilt error
+        unknown), for resets. ``vision_cov_scale`` multiplies both.
         """
         R_lb = np.asarray(fix.R_pad_cam) @ self.R_bc.T
         lever_l = R_lb @ self.lever_b
@@ -608,18 +633,29 @@ class RelativeNavFilter:
         J[0:3, 0:3] = skew(lever_l)
         J[0:3, 3:6] = np.eye(3)
         J[3:6, 0:3] = np.eye(3)
-        R = self.cfg.vision_cov_scale * (J @ np.asarray(fix.cov) @ J.T)  # R = J C Jᵀ
-        return z_p, 0.5 * (R + R.T)
+        C = np.asarray(fix.cov, dtype=float)
+        scale = self.cfg.vision_cov_scale
+        R_m = scale * (J @ C @ J.T)  # R_m = J C Jᵀ
+        if fix.tilt_prior_info is None:
+            return z_p, np.zeros((6, 2)), 0.5 * (R_m + R_m.T), 0.5 * (R_m + R_m.T)
+        W = np.asarray(fix.tilt_prior_info, dtype=float)
+        B = C[:, 0:2] @ W  # B = C Sᵀ W (6, 2): solution shift per unit prior error
+        Cu = C - B @ C[0:2, :]  # Cov(u) = C − B C_g Bᵀ = C − C Sᵀ W S C  (S C = C[0:2, :])
+        G = -J @ B  # G = −J B: z = [p; θ] + G θ_xy + J u
+        R = scale * (J @ Cu @ J.T)  # R = J Cov(u) Jᵀ
+        return z_p, G, 0.5 * (R_m + R_m.T), 0.5 * (R + R.T)
 
     def _vision_update_now(self, fix: VisionFix) -> bool:
         x = self._x
-        z_p, R = self._vision_measurement(fix)
+        z_p, G, _, R = self._vision_model(fix)
         R_lb_vis = np.asarray(fix.R_pad_cam) @ self.R_bc.T
-        # Attitude residual y_θ = log(R_vis R̂_lbᵀ) ≈ θ_true − θ̂ (multiplicative, in the pad frame).
-        y = np.concatenate([z_p - x[self.P_], so3_log(R_lb_vis @ self._R_l_b(self._att).T)])
+        # Residual y = z − h(x̂), h(x) = [p; θ] + G θ_xy: the attitude part log(R_vis R̂_lbᵀ) ≈ θ_true − θ̂ already
+        # subtracts θ̂ (multiplicative, in the pad frame); the prior's term subtracts G θ̂_xy.
+        y = np.concatenate([z_p - x[self.P_], so3_log(R_lb_vis @ self._R_l_b(self._att).T)]) - G @ x[9:11]
         H = np.zeros((6, self.N))
         H[0:3, self.P_] = np.eye(3)
         H[3:6, self.TH_] = np.eye(3)
+        H[:, 9:11] += G  # H = [[I, 0, 0, G_p, 0], [0, 0, 0, I + [G_θ 0], 0]] over [p, v, b, θ, d]
         if self.cfg.vision_tilt_update:
             nis, ok = self._kalman_update(y, R, H, self._gate6)
         else:  # keep p and the yaw row only: R of the kept components is the sub-block of R
@@ -667,8 +703,11 @@ class RelativeNavFilter:
 
     def _vision_reset(self, fix: VisionFix) -> None:
         """Take position and attitude correction from the fix, with its covariance, decorrelated from the rest;
-        the velocity keeps its value but gets the start-up uncertainty (it may be as wrong as the position was)."""
-        z_p, R = self._vision_measurement(fix)
+        the velocity keeps its value but gets the start-up uncertainty (it may be as wrong as the position was).
+
+        The marginal covariance J C Jᵀ is used (see `_vision_model`): a reset forgets what the filter knew, so the
+        prior's share of the fix error is taken as unknown rather than through θ; a reset is rare and counted."""
+        z_p, _, R, _ = self._vision_model(fix)
         R_lb_vis = np.asarray(fix.R_pad_cam) @ self.R_bc.T
         x, P = self._x, self._kf.P.copy()
         theta = so3_log(R_lb_vis @ (self._R_lw @ quat_to_dcm(self._att.q_wb)).T)  # exp([θ]×) R̂ = R_vis

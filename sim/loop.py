@@ -295,7 +295,7 @@ class Trial:
                     self.vstats.update(out)
                     if out.pose is not None:
                         p = out.pose
-                        fixes.append((frame.t + sc.camera.latency_s, VisionFix(frame.t, p.R_pad_cam, p.p_pad_cam, p.cov)))
+                        fixes.append((frame.t + sc.camera.latency_s, VisionFix(frame.t, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
                     if rec is not None:
                         self._record_frame(frame, out)
                 if j % m_outer == 0:

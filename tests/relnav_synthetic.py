@@ -10,7 +10,10 @@ stand-ins with known error statistics, so that the filter's consistency can be c
 - Vision: the true camera pose perturbed by δ = [δθ, δp] ~ N(0, C(h)) with the `PoseSolution` convention
   (R_true = exp([δθ]×) R_est, p_true = p_est + δp), C(h) growing with the camera height h as a pose solver's does
   (tilt and depth worst, lateral position coupled to tilt), delivered ``latency_s`` after capture, only while the pad
-  centre is inside the camera's view cone.
+  centre is inside the camera's view cone. With ``tilt_prior_sigma`` set the fixes are those of a gravity-aided solve
+  instead: the vision-only solution above is combined with the AHRS tilt as a prior of that σ, exactly as
+  `vision.pose.gravity_aided`'s normal equations do to first order, so the fix's error then carries the AHRS error
+  (``PoseSolution.tilt_info`` goes with it).
 
 Each component draws from its own seeded generator, spawned from one seed.
 """
@@ -57,6 +60,8 @@ class SynthConfig:
     outliers: tuple[tuple[float, tuple[float, float, float]], ...] = ()  # (capture time, position offset m)
     gps_drift0: tuple[float, float, float] | None = None  # force the initial GPS drift (m), else steady-state draw
     mahony: bool = False  # use the project's Mahony AHRS on the simulated IMU and compass instead of the GM model
+    tilt_prior_sigma: float | None = None  # emulate a gravity-aided solver with an AHRS tilt prior of this σ (rad)
+    send_tilt_info: bool = True  # with tilt_prior_sigma: hand the prior's information to the filter with each fix
     imu: ImuConfig = field(default_factory=ImuConfig)
     gps: GpsConfig = field(default_factory=GpsConfig)
 
@@ -217,8 +222,21 @@ def generate(cfg: SynthConfig, seed: int) -> list[Step]:
             if h > 1.0 and math.acos(float(np.clip(R_pad_cam[:, 2] @ los, -1, 1))) < cfg.view_half_angle:
                 C = vision_cov(h)
                 d = np.linalg.cholesky(C) @ rng_vis.standard_normal(6)
+                W = None
+                if cfg.tilt_prior_sigma is not None:
+                    # Gravity-aided solve, first order (vision.pose.gravity_aided): with the vision-only solution
+                    # error dx_v = −d ~ N(0, C_v) and the prior error ε = −θ_xy (the AHRS's down vector),
+                    # C = (C_v⁻¹ + Sᵀ W S)⁻¹ and dx = C (C_v⁻¹ dx_v + Sᵀ W ε); the fix error is δ = −dx.
+                    W = np.eye(2) / cfg.tilt_prior_sigma**2
+                    info = np.linalg.inv(C)
+                    info[0:2, 0:2] += W
+                    C_post = np.linalg.inv(info)
+                    rhs = np.linalg.solve(C, -d)
+                    rhs[0:2] += W @ (-th_true[0:2])
+                    d, C = -(C_post @ rhs), C_post
+                    W = W if cfg.send_tilt_info else None
                 p_est = p_cam - d[3:] + outliers.get(k, np.zeros(3))
-                fix = VisionFix(float(t[i]), so3_exp(-d[:3]) @ R_pad_cam, p_est, C)
+                fix = VisionFix(float(t[i]), so3_exp(-d[:3]) @ R_pad_cam, p_est, C, W)
                 pending.setdefault(k + lat_steps, []).append(fix)
         x_true = np.concatenate([p_l[i], v_l[i], b_true, th_true, gps.drift])
         steps.append(Step(float(t[i]), imu_s, att, gps_s, tuple(pending.pop(k, [])), x_true))

@@ -236,6 +236,26 @@ def test_gravity_aided_beats_vision_alone_at_30_m() -> None:
     assert rms_l > 5 * rms_g
 
 
+@pytest.mark.parametrize("h", [5.0, 12.0, 25.0])
+def test_gravity_aided_prior_error_moves_the_solution_by_cov_times_tilt_info(h: float) -> None:
+    # Noise-free pixels and a prior whose down vector is off by ε: to first order the solution error is −B ε with
+    # B = cov[:, :2] · tilt_info (the normal equations in gravity_aided's docstring). The remainder is second order
+    # in the angles: |ε|² h in position (≤ (0.01 rad)² · 25 m = 2.5 mm here) and |ε|² in angle, plus the change of B
+    # across the solution shift (a few % of the first-order term); the bound is 3 % of it plus |ε|² max(h, 1).
+    R, p = cam_pose(h, 1.0, -0.5, 3, -4, 30)
+    uv = project(R, p, PTS, K)
+    s = math.radians(3.0)
+    for eps in (np.array([0.004, -0.007]), np.array([-0.01, 0.002])):
+        d = R.T @ so3_exp(-np.array([eps[0], eps[1], 0.0])) @ np.array([0.0, 0.0, 1.0])
+        sol = gravity_aided(uv, PTS, K, SIGMA, tilt=TiltPrior(d, s**2 * np.eye(2)))
+        assert sol.tilt_info is not None and np.allclose(sol.tilt_info, np.eye(2) / s**2)
+        e = pose_error(R, p, sol.R_pad_cam, sol.p_pad_cam)
+        first_order = -sol.cov[:, :2] @ sol.tilt_info @ eps
+        assert np.all(np.abs(e - first_order) <= 0.03 * np.abs(first_order) + float(eps @ eps) * max(h, 1.0)), (e, first_order)
+    # Solvers without a prior report none.
+    assert refine_lm(uv, PTS, K, SIGMA).tilt_info is None
+
+
 def test_tilt_prior_forms_agree() -> None:
     R, p = POSES[1]
     rng = np.random.default_rng(3)

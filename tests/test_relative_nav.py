@@ -177,6 +177,50 @@ def test_nees_consistency_over_seeded_trials() -> None:
     assert frac >= 0.90, (frac, lo, hi, mean)
 
 
+def test_gravity_aided_fixes_are_consistent_when_the_prior_is_modelled() -> None:
+    # Fixes of a gravity-aided solve whose tilt prior is the AHRS's (σ = the AHRS's 0.3°, so the prior weighs ~75 %
+    # of the fix tilt at 15 m and moves the fix ≈ 0.75 · h/2 · θ ≈ 3 cm laterally, 1.5× the fix's own σ): the error
+    # is correlated in time with the filter's own AHRS-tilt state. Modelled through θ (H gets G = −J B, R only the
+    # pixels' part), the full-state NEES is consistent by the criterion of test_nees_consistency_over_seeded_trials
+    # (measured 97 %). Treated as white noise (no tilt_info), it is not: measured 16 % in band, mean NEES 25 for 15.
+    cfg = replace(MATCHED, vision_tilt_update=False)  # as the closed loop runs the gravity-aided solver
+    syn = replace(SYN, tilt_prior_sigma=SYN.tilt_sigma)
+    frac, lo, hi, mean = nees_study(20, syn, cfg)
+    assert frac >= 0.90, (frac, lo, hi, mean)
+    frac_w, _, _, mean_w = nees_study(20, replace(syn, send_tilt_info=False), cfg)
+    assert frac_w < 0.5 and mean_w > hi, (frac_w, mean_w)
+
+
+def test_gravity_aided_measurement_model_matches_the_solver() -> None:
+    # The real solver, noise-free pixels, an AHRS off by θ (pad frame): the fix then differs from the truth only by
+    # the prior's share, which the filter's model predicts as G θ_xy (z = [p_body; θ] + G θ_xy, _vision_model). The
+    # remainder is second order in θ (|θ|² h ≈ (0.02 rad)² · 25 m = 1 cm at most): bound 3 % of G θ_xy + |θ|² h.
+    from vehicle.frames import euler_to_dcm, so3_exp, so3_log
+    from vision.pose import TiltPrior, gravity_aided, project
+
+    a = 1.5
+    pts = np.array([[a * x, a * y, 0.0] for x, y in ((0, 0), (2, -2), (2, 2), (-2, 2), (-2, -2), (-1, 1), (-1, -1))])
+    K = np.array([[512.0, 0.0, 511.5], [0.0, 512.0, 383.5], [0.0, 0.0, 1.0]])
+    yaw_pad, lever = 0.3, np.array([0.1, 0.0, 0.05])
+    f = RelativeNavFilter(RelNavConfig(), np.zeros(3), yaw_pad, R_BC_DOWN, lever)
+    R_lb = euler_to_dcm(0.05, -0.07, 0.4)
+    th = np.array([0.006, -0.009, 0.02])
+    R_lb_ahrs = so3_exp(-th) @ R_lb  # R_true = exp([θ]×) R_AHRS
+    for h in (25.0, 12.0, 5.0):
+        p_body = np.array([1.0, -0.5, -h])
+        R_pc, p_cam = R_lb @ R_BC_DOWN, p_body + R_lb @ lever
+        prior = TiltPrior.from_ahrs(rot_z(yaw_pad) @ R_lb_ahrs, math.radians(3.0))
+        sol = gravity_aided(project(R_pc, p_cam, pts, K), pts, K, 0.5, tilt=prior)
+        z_p, G, R_m, R = f._vision_model(VisionFix(0.0, sol.R_pad_cam, sol.p_pad_cam, sol.cov, sol.tilt_info))
+        z_th = so3_log(sol.R_pad_cam @ R_BC_DOWN.T @ R_lb_ahrs.T)  # the fix's correction of the AHRS attitude
+        dev = np.r_[z_p - p_body, z_th - th]
+        pred = G @ th[:2]
+        assert np.all(np.abs(dev - pred) <= 0.03 * np.abs(pred) + float(th @ th) * h), (h, dev, pred)
+        # The conditional noise is the marginal minus the prior's share: never larger, per component.
+        assert np.all(np.diag(R) <= np.diag(R_m) * (1 + 1e-9))
+        assert np.all(np.linalg.eigvalsh(R) > -1e-12 * np.abs(R).max())
+
+
 def _fix(t: float, p_cam: np.ndarray, h: float) -> VisionFix:
     return VisionFix(t, R_BC_DOWN.copy(), p_cam, vision_cov(h))
 

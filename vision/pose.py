@@ -81,6 +81,10 @@ class PoseSolution:
             ``p_true = p_est + δp``. NaN (read-only) when the solver was called with ``with_cov=False``.
         reproj_rms_px: RMS reprojection error over the points the solver was given (px).
         solver: name of the solver (a key of `SOLVERS`).
+        tilt_info: (2, 2) information ``C_g⁻¹`` (rad⁻²) of the tilt prior the solve used, over the prior's error
+            angles ``(ε_x, ε_y)`` of `TiltPrior` (pad x and y axes); None for a solve without a prior. With it a
+            consumer can split ``cov`` into the part due to the pixels and the part due to the prior's error
+            (``∂[δθ, δp]/∂ε = −cov[:, :2] C_g⁻¹``, see `gravity_aided`), which is correlated in time with the AHRS.
     """
 
     R_pad_cam: np.ndarray
@@ -88,6 +92,7 @@ class PoseSolution:
     cov: np.ndarray
     reproj_rms_px: float
     solver: str
+    tilt_info: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -920,6 +925,18 @@ def gravity_aided(
     camera can still correct the tilt where it sees it better than the AHRS. Covariance: the inverse of the
     posterior information ``JᵀJ/σ² + J_gᵀ C_g⁻¹ J_g`` (full 6×6).
 
+    What the prior does to the solution, to first order about the truth (pixel noise n, prior error ε, solution
+    perturbation dx with ``R = exp([dx_θ]×) R_true``, ``p = p_true + dx_p``; ``S = [I₂ 0]`` picks the tilt of dx)::
+
+        (JᵀJ/σ² + Sᵀ C_g⁻¹ S) dx = Jᵀ n/σ² + Sᵀ C_g⁻¹ ε    (normal equations; r_g = ε − S dx)
+        dx = u + B ε,   u = C Jᵀ n/σ²,   B = C Sᵀ C_g⁻¹,   C = cov
+        Cov(u) = C (JᵀJ/σ²) C = C − B C_g Bᵀ                (the pixels' part of cov)
+
+    so the error in the `PoseSolution` convention, ``[δθ, δp] = −dx``, carries ``−B ε``: the AHRS tilt error times
+    the solution's tilt–position coupling (≈ the height per rad laterally, weighted by C_tilt / C_g). ``tilt_info``
+    returns ``C_g⁻¹`` so that a filter holding the AHRS error as a state can model that term instead of treating it
+    as white noise (`estimator.relative_nav`).
+
     ``tilt`` is required; ``names`` is ignored.
     """
     pts_px, pts_l = _check(pts_px, pts_l, K, 2, "gravity_aided")
@@ -955,7 +972,7 @@ def gravity_aided(
     Ci = np.linalg.inv(C)
     R, p, info, _ = _gauss_newton(R0, p0, pts_px, pts_l, K, sigma_px, prior=(d, Ci))
     cov = np.linalg.inv(info) if with_cov else _nan_cov()  # posterior C = (JᵀJ/σ² + J_gᵀ C_g⁻¹ J_g)⁻¹
-    return PoseSolution(R, p, cov, _rms(R, p, pts_px, pts_l, K), "gravity_aided")
+    return PoseSolution(R, p, cov, _rms(R, p, pts_px, pts_l, K), "gravity_aided", _read_only(Ci.copy()))
 
 
 #: Every solver by name, for the reproduction and the benchmark to iterate over.
