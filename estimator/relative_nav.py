@@ -89,8 +89,10 @@ class RelNavConfig:
             drift; False fuses only the GPS velocity once the pad is seen).
         init_vel_sigma: 1-σ initial velocity per axis when the filter starts from a vision fix (m/s).
         vision_cov_scale: factor on the pose solver's covariance (1.0 trusts it as is).
-        vision_tilt_update: fuse the vision roll/pitch as well as the yaw. Set False when the pose solver used the
-            AHRS tilt as a prior (its tilt then repeats the AHRS error and is not independent information).
+        vision_tilt_update: fuse the vision roll/pitch as well as the yaw. A solver that used the AHRS tilt as a
+            prior repeats part of the AHRS error in its tilt: without ``VisionFix.tilt_prior_info`` that is not
+            independent information (set False); with it the filter models the repeated part (`_vision_model`) and
+            the rows are valid, so False only drops information.
         nis_gate_prob: χ² probability of the NIS gate (a measurement with NIS above the quantile is rejected).
         vision_latency_s: expected vision latency, capture to arrival (s); used by `VisionFix.from_arrival` when the
             caller knows only the arrival time. The history must hold at least twice it.
