@@ -135,8 +135,9 @@ class VisionStats:
 #: Time constant of the low-pass on the navigation filter's acceleration that the AHRS subtracts (s).
 ACCEL_LP_TAU_S = 0.3
 
-#: Trace rows handed to the recorder at once (10 s at the default 25 Hz log rate).
-RECORD_CHUNK_ROWS = 250
+#: Trace rows handed to the recorder at once: 40 s of simulated time at the default 25 Hz log rate, which a live
+#: viewer sees arrive every 0.4–3 s of wall time. Each hand-over costs ~5 ms of Rerun calls whatever its size.
+RECORD_CHUNK_ROWS = 1000
 
 #: Guidance phases as numbers for the recorded phase plot.
 PHASE_INDEX = {p: float(i) for i, p in enumerate(Phase)}

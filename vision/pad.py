@@ -19,6 +19,7 @@ coordinates; in pixel coordinates (y down) a clockwise rotation on screen has th
 """
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import tomllib
@@ -128,6 +129,11 @@ class PadModel:
     id_codes: np.ndarray
     active_lines: tuple[tuple[int, int], ...]
     source: str = ""
+
+    def __post_init__(self) -> None:
+        # Read-only arrays: one loaded model is shared by every user of the file (see `load_pad`).
+        for a in (self.pts_l, self.led_diameter_m, self.intensity, self.cross_ratios, self.id_codes):
+            a.setflags(write=False)
 
     @property
     def side_m(self) -> float:
@@ -270,13 +276,21 @@ def load_pad(path: str | Path, camera_rate_hz: float | None = None) -> PadModel:
     """
     path = Path(path)
     try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
+        data = path.read_bytes()
     except OSError as e:
         raise ConfigError(f"cannot read the pad file ({e}). Check the path.", path=str(path)) from e
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"not valid TOML ({e}). Fix the syntax.", path=str(path)) from e
-    return pad_from_dict(doc, source=str(path), camera_rate_hz=camera_rate_hz)
+    return _pad_from_bytes(data, str(path), camera_rate_hz)
+
+
+@functools.lru_cache(maxsize=32)
+def _pad_from_bytes(data: bytes, source: str, camera_rate_hz: float | None) -> PadModel:
+    """`load_pad` after the read, memoised on the file's bytes: a trial and its recorder load the same pads, and
+    deriving the layout costs milliseconds. Errors are raised, never cached."""
+    try:
+        doc = tomllib.loads(data.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ConfigError(f"not valid TOML ({e}). Fix the syntax.", path=source) from e
+    return pad_from_dict(doc, source=source, camera_rate_hz=camera_rate_hz)
 
 
 def _num(d: dict, key: str, src: str, fld: str, default: float | None = None) -> float:
