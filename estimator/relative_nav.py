@@ -33,6 +33,13 @@ Why this design:
 - Vision fixes arrive late (latency, default 50 ms in the simulator). Every measurement is fused at the time it was
   taken: the filter keeps a short history of (state, covariance, input) records, rewinds to the capture time, fuses,
   and re-propagates through the stored IMU samples and later measurements (``_fuse_at``).
+- Near the pad the pose fixes stop (below ~2 m too few markers are in view for a pose), but the markers still in
+  view are information: with `update_bearings` the filter predicts each known marker's pixel from its own state
+  (camera pose from p, the corrected attitude exp([θ]×) R_AHRS, the mount R_bc and the lever arm), associates it
+  with the nearest blob inside a Mahalanobis gate on the predicted pixel covariance H P Hᵀ + σ² I (dropping
+  ambiguous pairs), and fuses the associated pixels directly (a tightly coupled update, 2 rows per marker, H over
+  [p, θ]; `_bearing_update_now`). It runs only in vision mode below ``bearing_below_m``, so the pose fixes start
+  it and a lost pad stops it (no association passes the gate, the vision timeout runs out).
 - Outliers are rejected by NIS gating: NIS = yᵀ S⁻¹ y ~ χ²_m for a consistent filter, gated at ``nis_gate_prob``.
 - Navigation starts on GPS (mode ``"gps"``). The first accepted vision fix is the explicit hand-over to mode
   ``"vision"`` (time logged in ``NavEstimate.handover_t``); after ``vision_timeout_s`` without an accepted fix the mode
@@ -60,6 +67,7 @@ from scenarios.errors import ConfigError
 from vehicle.frames import R_BC_DOWN, quat_to_dcm, rot_z, skew, so3_log
 from vehicle.sensors import GpsSample, ImuSample
 from vehicle.state import G0
+from vision.pose import projection_jacobian
 
 NavMode = Literal["gps", "vision"]
 
@@ -102,6 +110,12 @@ class RelNavConfig:
         reset_after_rejects: after this many consecutive rejected vision fixes the filter resets its position and
             attitude correction to the next fix (an explicit, counted re-hand-over) instead of staying locked out by
             a model mismatch; 0 disables it. A single outlier never triggers it.
+        bearing_below_m: marker-bearing updates (`RelativeNavFilter.update_bearings`) are fused only while the
+            filter is in vision mode and its height above the pad is below this (m); 0 disables them. Above the
+            partial-view tracking height of the vision stage (``vision.pipeline.TRACK_BELOW_M``, 6 m) the whole pad
+            fits the frame, and a frame without a pose there is better skipped than associated from a prediction.
+        bearing_gate_prob: χ² probability (2 dof) of the per-marker association gate on the predicted pixel: a
+            marker takes a blob only when exactly one blob lies inside its gate and no other marker claims it.
     """
 
     accel_noise: float = 0.01
@@ -126,6 +140,8 @@ class RelNavConfig:
     compensate_latency: bool = True
     vision_timeout_s: float = 2.0
     reset_after_rejects: int = 10
+    bearing_below_m: float = 6.0
+    bearing_gate_prob: float = 0.999
 
     def __post_init__(self) -> None:
         positive = (
@@ -148,6 +164,13 @@ class RelNavConfig:
                     f"unreported AHRS error must be a finite angle ≥ 0 rad, got {v!r}; use 0 to trust the AHRS's σ.",
                     field=name,
                 )
+        if not (isinstance(self.bearing_below_m, (int, float)) and math.isfinite(self.bearing_below_m)
+                and self.bearing_below_m >= 0):
+            raise ConfigError(
+                f"bearing_below_m must be a finite height ≥ 0 m, got {self.bearing_below_m!r}; 0 disables the "
+                "marker-bearing updates.",
+                field="bearing_below_m",
+            )
         if not (isinstance(self.reset_after_rejects, int) and self.reset_after_rejects >= 0):
             raise ConfigError(
                 f"reset_after_rejects must be an integer ≥ 0, got {self.reset_after_rejects!r}; 0 disables the reset.",
@@ -159,12 +182,14 @@ class RelNavConfig:
                 f"({self.history_s} s), or late fixes cannot be placed; raise history_s or fix the latency.",
                 field="vision_latency_s",
             )
-        if not 0.5 < self.nis_gate_prob < 1.0:
-            raise ConfigError(
-                f"NIS gate probability must lie in (0.5, 1), got {self.nis_gate_prob!r}; "
-                "typical values are 0.99–0.9999 (higher rejects fewer measurements).",
-                field="nis_gate_prob",
-            )
+        for name in ("nis_gate_prob", "bearing_gate_prob"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0.5 < v < 1.0):
+                raise ConfigError(
+                    f"gate probability must lie in (0.5, 1), got {v!r}; "
+                    "typical values are 0.99–0.9999 (higher rejects fewer measurements).",
+                    field=name,
+                )
 
 
 @dataclass(frozen=True, slots=True)
@@ -198,6 +223,59 @@ class VisionFix:
         return cls(float(t_arrival) - float(latency_s), R_pad_cam, p_pad_cam, cov, tilt_prior_info)
 
 
+@dataclass(frozen=True, eq=False)
+class MarkerPixels:
+    """The unlabelled blob centres of one camera frame, for a marker-bearing update (`RelativeNavFilter.update_bearings`).
+
+    Handed over when the vision stage has no pose for the frame (``vision.pipeline.VisionOutput.points_px``); the
+    filter itself says which blob is which marker.
+
+    Attributes:
+        t_capture: mid-exposure time of the frame (s); earlier than its arrival by the vision latency.
+        px: (N, 2) undistorted (pinhole, intrinsics ``MarkerView.K``) pixel coordinates (px), any order; N may be 0.
+        sigma_px: 1-σ noise of each pixel coordinate (px), white and independent between blobs.
+    """
+
+    t_capture: float
+    px: np.ndarray
+    sigma_px: float
+
+
+@dataclass(frozen=True, eq=False)
+class MarkerView:
+    """What the filter needs to predict where the target pad's markers appear in an image (marker-bearing updates).
+
+    Attributes:
+        pts_l: (M, 3) marker positions in the pad frame (m), the surface at z = 0.
+        K: (3, 3) intrinsic matrix of the undistorted image `MarkerPixels.px` is given in (px).
+        width, height: image size (px); a marker predicted outside [−0.5, W − 0.5] × [−0.5, H − 0.5] is not looked for.
+    """
+
+    pts_l: np.ndarray
+    K: np.ndarray
+    width: int
+    height: int
+
+
+@dataclass(frozen=True, slots=True)
+class BearingResult:
+    """Outcome of one marker-bearing update.
+
+    Attributes:
+        t_capture: capture time of the frame (s).
+        predicted: markers predicted inside the image.
+        associated: markers associated with a blob (unambiguously, inside the gate): the update has 2 rows each.
+        nis: NIS of the stacked update (χ² with 2·associated dof when consistent); nan when nothing was fused.
+        accepted: the update passed the NIS gate and was fused.
+    """
+
+    t_capture: float
+    predicted: int
+    associated: int
+    nis: float
+    accepted: bool
+
+
 @dataclass(frozen=True, slots=True)
 class NavEstimate:
     """Relative-navigation output.
@@ -219,6 +297,7 @@ class NavEstimate:
         handover_t: time of the last GPS→vision hand-over (s), None before it.
         t_last_vision: capture time of the last accepted vision fix (s), None before it.
         resets: number of vision resets so far (see ``RelNavConfig.reset_after_rejects``).
+        bearing_updates: number of accepted marker-bearing updates so far (`RelativeNavFilter.update_bearings`).
         p_w_pad: surveyed pad centre in world NED (m), shape (3,).
         pad_yaw: pad yaw (rad).
     """
@@ -241,6 +320,7 @@ class NavEstimate:
     resets: int
     p_w_pad: np.ndarray
     pad_yaw: float
+    bearing_updates: int = 0
 
     @property
     def height_m(self) -> float:
@@ -277,6 +357,29 @@ class _Record:
     payload: object = field(default=None)
 
 
+def marker_pixel_model(
+    p_l: np.ndarray, R_lb: np.ndarray, R_bc: np.ndarray, lever_b: np.ndarray, pts_l: np.ndarray, K: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Predicted pixels of pad points and their Jacobians over the filter's position and attitude-error states.
+
+    h_i(x) = π(K R_cl (X_i − p − R_lb l_b)) with R_cl = R_bcᵀ R_lbᵀ, for a body at ``p_l`` (m, (3,)) with attitude
+    ``R_lb`` (body → pad, (3, 3)), camera mount ``R_bc`` (camera → body) and lever arm ``lever_b`` (m, (3,)), pad
+    points ``pts_l`` (M, 3) in front of the camera and intrinsics ``K`` (3, 3). The perturbations are the filter's
+    error state: p_true = p + δp, R_lb,true = exp([δθ]×) R_lb.
+
+    Returns uv (M, 2) px, H_p (2M, 3) px/m and H_θ (2M, 3) px/rad, rows ordered u₀, v₀, u₁, v₁, ….
+    """
+    lever_l = R_lb @ lever_b
+    # The camera pose is R_lc = R_lb R_bc, p_c = p + R_lb l_b; `projection_jacobian` gives ∂u over [δθ_c, δp_c]:
+    # ∂u/∂θ_c = J_π R_cl [X_i − p_c]×, ∂u/∂p_c = −J_π R_cl (J_π = ∂π/∂x_c at x_c = R_cl (X_i − p_c)).
+    uv, J = projection_jacobian(R_lb @ R_bc, p_l + lever_l, pts_l, K)
+    H_p = J[:, 3:6]  # H_p = ∂u/∂p_c ∂p_c/∂p = −J_π R_cl
+    # δθ turns the lever arm too: δp_c = δp − [R_lb l_b]× δθ, and δθ_c = δθ, so
+    # H_θ = J_π R_cl [X_i − p_c]× − H_p [R_lb l_b]× = J_π R_cl [X_i − p]×
+    H_th = J[:, 0:3] - H_p @ skew(lever_l)
+    return uv, H_p, H_th
+
+
 class RelativeNavFilter:
     """Error-state Kalman filter of the vehicle's pose relative to the target pad (see the module docstring).
 
@@ -286,6 +389,7 @@ class RelativeNavFilter:
         pad_yaw: pad yaw (rad): R_w_l = rot_z(pad_yaw).
         R_bc: camera→body rotation (3, 3), default the LED paper's down-looking mount.
         lever_b: camera optical centre in the body frame (m), shape (3,).
+        markers: the target pad's markers and the camera intrinsics, for marker-bearing updates; None disables them.
     """
 
     # State layout (slices into the 15-vector).
@@ -303,12 +407,17 @@ class RelativeNavFilter:
         pad_yaw: float,
         R_bc: np.ndarray = R_BC_DOWN,
         lever_b: np.ndarray | None = None,
+        markers: MarkerView | None = None,
     ) -> None:
         self.cfg = cfg
         self.pad_p_w = np.asarray(pad_p_w, dtype=float).reshape(3)
         self.pad_yaw = float(pad_yaw)
         self.R_bc = np.asarray(R_bc, dtype=float).reshape(3, 3)
         self.lever_b = np.zeros(3) if lever_b is None else np.asarray(lever_b, dtype=float).reshape(3)
+        self.markers = markers
+        if markers is not None and (np.shape(markers.pts_l)[1:] != (3,) or np.shape(markers.K) != (3, 3)):
+            raise ValueError(f"MarkerView needs pts_l (M, 3) and K (3, 3), got {np.shape(markers.pts_l)} and "
+                             f"{np.shape(markers.K)}")
         self._R_lw = rot_z(self.pad_yaw).T
         self._g_l = self._R_lw @ np.array([0.0, 0.0, G0])
         self._kf = KalmanFilter(dim_x=self.N, dim_z=6)
@@ -331,6 +440,10 @@ class RelativeNavFilter:
         self._reject_streak = 0
         self._resets = 0
         self._last_vision_result = (math.nan, False)
+        self._bearing_gate_m = float(chi2.ppf(cfg.bearing_gate_prob, 2))  # per-marker association gate, 2 dof
+        self._bearing_gates: dict[int, float] = {}  # NIS gate of a stacked update by its dimension
+        self._bearing_last: BearingResult | None = None
+        self._bearing_count = 0
         self._trans_key: float | None = None
         self._trans = (np.eye(self.N), np.zeros((self.N, self.N)), 1.0, 1.0)  # F0, Q0, φ_tilt, φ_yaw
         self._q_key: tuple[tuple[float, float], float | None] | None = None
@@ -399,6 +512,31 @@ class RelativeNavFilter:
             self._reject_streak += 1
         return ok
 
+    def update_bearings(self, pix: MarkerPixels) -> BearingResult:
+        """Fuse one frame's unlabelled marker pixels at ``pix.t_capture`` (tightly coupled, see `_bearing_update_now`).
+
+        Used only with a `MarkerView`, in vision mode, below ``cfg.bearing_below_m``; otherwise (and for a frame older
+        than the history) nothing is fused and the result says so. An accepted update counts as vision for the
+        mode's timeout (it is a measurement of the pad), never as a hand-over, and a rejected one never triggers a
+        reset (that needs a whole pose).
+        """
+        self._est = None
+        t = float(pix.t_capture)
+        self._bearing_last = BearingResult(t, 0, 0, math.nan, False)
+        if (self.markers is None or not self._initialized or self._att is None or self._mode != "vision"
+                or not -self._x[2] < self.cfg.bearing_below_m or len(pix.px) == 0):
+            return self._bearing_last
+        px = np.asarray(pix.px, dtype=float)
+        if px.ndim != 2 or px.shape[1] != 2 or not (math.isfinite(pix.sigma_px) and pix.sigma_px > 0):
+            raise ValueError(f"MarkerPixels needs px (N, 2) and sigma_px > 0, got {px.shape} and {pix.sigma_px!r}")
+        t_meas = t if self.cfg.compensate_latency else float(self._t)
+        ok = self._fuse_at(t_meas, "bearing", pix)
+        res = self._bearing_last
+        if ok:
+            self._bearing_count += 1
+            self._set_vision_accepted(t_meas)
+        return res
+
     def estimate(self) -> NavEstimate:
         """Current estimate (after :meth:`predict_imu` and the updates of this step); built once per change of the
         state, since guidance, control and logging all ask for it between two IMU samples."""
@@ -429,6 +567,7 @@ class RelativeNavFilter:
             resets=self._resets,
             p_w_pad=self.pad_p_w.copy(),
             pad_yaw=self.pad_yaw,
+            bearing_updates=self._bearing_count,
         )
         return self._est
 
@@ -667,6 +806,63 @@ class RelativeNavFilter:
             self._last_vision_result = (nis, ok)
         return ok
 
+    def _bearing_update_now(self, pix: MarkerPixels) -> bool:
+        """Predict every marker's pixel from the state, associate, fuse the associated pixels (one stacked update).
+
+        Measurement of marker i (pad-frame position X_i) in an image with the camera at p_c = p + R_lb l_b:
+
+            u_i = h_i(x) + n,   h_i(x) = π(K R_cl (X_i − p − R_lb l_b)),   R_cl = R_bcᵀ R_lbᵀ,   n ~ N(0, σ² I₂)
+
+        with R_lb = exp([θ]×) R_lw R_wb(AHRS); h and H = [H_p, H_θ] over [δp, δθ] from `marker_pixel_model`. Each
+        marker predicted inside the image is associated with the only blob inside its gate (S_i = H_i P H_iᵀ + σ² I₂,
+        ``bearing_gate_prob``), the pairs are stacked (2 rows each, R = σ² I) and the whole update is gated by NIS
+        like a pose fix.
+        """
+        mv, x, P = self.markers, self._x, self._kf.P
+        R_lb = self._R_l_b(self._att)
+        X = np.asarray(mv.pts_l, dtype=float)
+        front = (X - x[self.P_] - R_lb @ self.lever_b) @ (R_lb @ self.R_bc[:, 2]) > 1e-3  # depth z_c > 0
+        if not front.any():
+            return self._bearing_done(pix, 0, 0, math.nan, False)
+        uv, H_p, H_th = marker_pixel_model(x[self.P_], R_lb, self.R_bc, self.lever_b, X[front], mv.K)
+        inside = (uv[:, 0] >= -0.5) & (uv[:, 0] <= mv.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= mv.height - 0.5)
+        H = np.zeros((len(H_p), self.N))
+        H[:, self.P_] = H_p
+        H[:, self.TH_] = H_th
+        m = np.flatnonzero(inside)
+        s2 = float(pix.sigma_px) ** 2
+        blobs = np.asarray(pix.px, dtype=float)
+        # Predicted pixel covariance per marker: S_i = H_i P H_iᵀ + σ² I₂ (2×2 blocks of the rows 2i, 2i+1).
+        Hm = H.reshape(-1, 2, self.N)[m]  # (k, 2, 15)
+        S = np.einsum("kar,rs,kbs->kab", Hm, P, Hm) + s2 * np.eye(2)
+        Si = np.linalg.inv(S)
+        dv = blobs[None, :, :] - uv[m][:, None, :]  # (k, n, 2): blob − prediction
+        d2 = np.einsum("kna,kab,knb->kn", dv, Si, dv)  # Mahalanobis distance² of every blob to every marker
+        in_gate = d2 <= self._bearing_gate_m
+        # Unambiguous pairs only: a marker with exactly one blob in its gate, a blob in exactly one marker's gate
+        # (a spurious blob near a marker, or two markers sharing a blob, drop the pair rather than risk a wrong one).
+        one = in_gate.sum(axis=1) == 1
+        blob_of = np.argmax(in_gate, axis=1)
+        claimed = in_gate.sum(axis=0)
+        keep = one & (claimed[blob_of] == 1)
+        mk, bj = m[keep], blob_of[keep]
+        if len(mk) == 0:
+            return self._bearing_done(pix, len(m), 0, math.nan, False)
+        rows = (2 * mk[:, None] + np.arange(2)).ravel()
+        y = (blobs[bj] - uv[mk]).ravel()  # y = u − h(x̂)
+        dim = len(y)
+        gate = self._bearing_gates.get(dim)
+        if gate is None:
+            gate = self._bearing_gates[dim] = float(chi2.ppf(self.cfg.nis_gate_prob, dim))
+        nis, ok = self._kalman_update(y, s2 * np.eye(dim), H[rows], gate)  # R = σ² I (2 rows per marker)
+        return self._bearing_done(pix, len(m), len(mk), nis, ok)
+
+    def _bearing_done(self, pix: MarkerPixels, predicted: int, associated: int, nis: float, ok: bool) -> bool:
+        """Keep the result of a new bearing update (not of its replays) and return whether it was fused."""
+        if not self._replaying:
+            self._bearing_last = BearingResult(float(pix.t_capture), predicted, associated, nis, ok)
+        return ok
+
     # ------------------------------------------------------------------ history and delayed fusion
 
     def _record(self, kind: str, payload: object) -> None:
@@ -683,6 +879,8 @@ class RelativeNavFilter:
             return self._gps_update_now(payload)  # type: ignore[arg-type]
         if kind == "vision":
             return self._vision_update_now(payload)  # type: ignore[arg-type]
+        if kind == "bearing":
+            return self._bearing_update_now(payload)  # type: ignore[arg-type]
         if kind == "vision_reset":
             self._vision_reset(payload)  # type: ignore[arg-type]
             return True

@@ -125,6 +125,7 @@ class CameraConfig:
     motion_blur: bool = param(False, doc="raster: smear spots with the motion during the exposure")
     latency_s: float = param(0.05, lo=0.0, hi=0.25, unit="s", doc="capture-to-estimator latency of a vision fix")
     solver: Literal["refine_lm", "gravity_aided"] = param("gravity_aided", doc="pose solver of the vision stage")
+    marker_bearings: bool = param(True, doc="frames without a pose hand their marker pixels to the filter, which fuses the markers it can associate (near the pad, in vision mode)")
     street_lights: list[StreetLightConfig] = param([], doc="extra lights (raster)")
 
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from estimator.ahrs import Ahrs
 from estimator.gps_nav import GpsNav, GpsNavConfig
-from estimator.relative_nav import RelativeNavFilter, VisionFix
+from estimator.relative_nav import MarkerPixels, MarkerView, RelativeNavFilter, VisionFix
 from guidance.state_machine import (
     GpsLandingGuidance,
     GuidanceInput,
@@ -114,6 +114,7 @@ class VisionStats:
         self.identified = False
         self.frames = 0
         self.poses = 0
+        self.bearing_updates = 0  # frames without a pose whose marker pixels the filter fused (accepted updates)
 
     def update(self, out: VisionOutput) -> None:
         """Take one frame's output."""
@@ -223,7 +224,8 @@ class Trial:
         # A gravity-aided pose repeats the AHRS tilt, so its tilt is not independent information for the filter.
         rn = dataclasses.replace(sc.relnav, vision_latency_s=c.latency_s,
                                  vision_tilt_update=sc.relnav.vision_tilt_update and c.solver != "gravity_aided")
-        self.relnav = RelativeNavFilter(rn, target.p_w, target.yaw, model.R_bc, model.lever_b)
+        markers = MarkerView(target.model.pts_l, model.K, model.width, model.height) if c.marker_bearings else None
+        self.relnav = RelativeNavFilter(rn, target.p_w, target.yaw, model.R_bc, model.lever_b, markers)
         self.target_pad = target
         self.cam_model = model
 
@@ -246,7 +248,8 @@ class Trial:
         trace = Trace(j_end // m_log + 2, self.n_rotors)
         cam, relnav = self.camera, self.relnav
         m_cam = round(imu_hz / sc.camera.rate_hz) if cam is not None else 0
-        fixes: list[tuple[float, VisionFix]] = []  # (arrival time, fix), in arrival order
+        # (arrival time, pose fix or a frame's marker pixels), in arrival order
+        fixes: list[tuple[float, VisionFix | MarkerPixels]] = []
         self.vstats = VisionStats()
         vehicle, imu, gps, compass, ahrs, nav = self.vehicle, self.imu, self.gps, self.compass, self.ahrs, self.nav
         ctrl, guid, scorer, rec = self.controller, self.guidance, self.scorer, self.recorder
@@ -280,7 +283,11 @@ class Trial:
                     att = ahrs.estimate()
                     relnav.predict_imu(s, att)
                     while fixes and fixes[0][0] <= t + 1e-9:
-                        relnav.update_vision(fixes.pop(0)[1])
+                        m = fixes.pop(0)[1]
+                        if isinstance(m, VisionFix):
+                            relnav.update_vision(m)
+                        else:
+                            self.vstats.bearing_updates += relnav.update_bearings(m).accepted
                 if j % m_gps == 0 and j > 0:
                     fix = gps.sample(vehicle.state())
                     nav.update_gps(fix)
@@ -294,6 +301,8 @@ class Trial:
                     if out.pose is not None:
                         p = out.pose
                         fixes.append((frame.t + sc.camera.latency_s, VisionFix(frame.t, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
+                    elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
+                        fixes.append((out.t_capture + sc.camera.latency_s, MarkerPixels(out.t_capture, out.points_px, out.sigma_px)))
                     if rec is not None:
                         self._record_frame(frame, out)
                 if j % m_outer == 0:

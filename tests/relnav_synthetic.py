@@ -14,6 +14,9 @@ stand-ins with known error statistics, so that the filter's consistency can be c
   instead: the vision-only solution above is combined with the AHRS tilt as a prior of that σ, exactly as
   `vision.pose.gravity_aided`'s normal equations do to first order, so the fix's error then carries the AHRS error
   (``PoseSolution.tilt_info`` goes with it).
+- Marker pixels: with ``bearing_markers`` set, every camera frame that brings no fix (a dropout) brings instead the
+  true undistorted pixels of those pad points that project inside a 1024×768, 90° pinhole image, plus white noise of
+  σ ``pixel_sigma`` (`estimator.relative_nav.MarkerPixels`), with the same latency.
 
 Each component draws from its own seeded generator, spawned from one seed.
 """
@@ -26,10 +29,15 @@ import numpy as np
 from scipy.stats import chi2
 
 from estimator.ahrs import Ahrs, AhrsConfig, AttitudeEstimate
-from estimator.relative_nav import NavEstimate, RelativeNavFilter, RelNavConfig, VisionFix
+from estimator.relative_nav import MarkerPixels, MarkerView, NavEstimate, RelativeNavFilter, RelNavConfig, VisionFix
 from vehicle.frames import R_BC_DOWN, quat_mul, quat_to_dcm, rot_z, skew, so3_exp, so3_log
 from vehicle.sensors import Compass, CompassConfig, Gps, GpsConfig, GpsSample, Imu, ImuConfig, ImuSample
 from vehicle.state import G0, VehicleState
+from vision.camera import CameraModel
+from vision.pose import project
+
+#: The synthetic marker camera: 1024×768 px, 90° horizontal field of view, no distortion.
+CAMERA = CameraModel.from_fov()
 
 
 @dataclass(frozen=True)
@@ -62,6 +70,8 @@ class SynthConfig:
     mahony: bool = False  # use the project's Mahony AHRS on the simulated IMU and compass instead of the GM model
     tilt_prior_sigma: float | None = None  # emulate a gravity-aided solver with an AHRS tilt prior of this σ (rad)
     send_tilt_info: bool = True  # with tilt_prior_sigma: hand the prior's information to the filter with each fix
+    bearing_markers: tuple[tuple[float, float, float], ...] = ()  # pad points (m) seen as pixels in dropout frames
+    pixel_sigma: float = 0.5  # pixel noise σ of those (px)
     imu: ImuConfig = field(default_factory=ImuConfig)
     gps: GpsConfig = field(default_factory=GpsConfig)
 
@@ -87,7 +97,8 @@ def vision_cov(h: float) -> np.ndarray:
 class Step:
     """One IMU step of a synthetic run: sensor outputs (what the filter sees) and truth (for scoring only).
 
-    ``fixes`` are the vision fixes that arrive at this step (captured ``latency_s`` earlier).
+    ``fixes`` are the vision fixes that arrive at this step (captured ``latency_s`` earlier), ``pixels`` the marker
+    pixels of frames without a fix that arrive at this step.
 
     ``x_true`` is the true filter state (15,) in the layout of `estimator.relative_nav`.
     """
@@ -98,6 +109,7 @@ class Step:
     gps: GpsSample | None
     fixes: tuple[VisionFix, ...]
     x_true: np.ndarray
+    pixels: tuple[MarkerPixels, ...] = ()
 
 
 def _quat_to_dcm(q: np.ndarray) -> np.ndarray:
@@ -189,7 +201,10 @@ def generate(cfg: SynthConfig, seed: int) -> list[Step]:
         f_acc = None
         mahony.initialise(f_b[0] + imu.accel_bias, float(compass.sample(0.0, float(yaws[0])).yaw))
 
+    rng_px = np.random.default_rng(ss.spawn(1)[0])  # spawned after the others: their streams stay as they were
     pending: dict[int, list[VisionFix]] = {}
+    pending_px: dict[int, list[MarkerPixels]] = {}
+    markers = np.array(cfg.bearing_markers, dtype=float).reshape(-1, 3)
     outliers = {int(round(tc * cfg.imu_rate_hz)): np.array(off) for tc, off in cfg.outliers}
     steps: list[Step] = []
     for i in range(n):
@@ -213,7 +228,15 @@ def generate(cfg: SynthConfig, seed: int) -> list[Step]:
         if k % gps_every == 0:
             truth = VehicleState(float(t[i]), p_pad + R_wl @ p_l[i], R_wl @ v_l[i], q_wb[i], omega_b[i], f_b[i], False)
             gps_s = gps.sample(truth)
-        if k % cam_every == 0 and t[i] >= cfg.vision_start_s and not any(a <= t[i] < b for a, b in cfg.dropouts):
+        dropout = any(a <= t[i] < b for a, b in cfg.dropouts)
+        if k % cam_every == 0 and t[i] >= cfg.vision_start_s and dropout and len(markers):
+            R_lb = R_lw @ R_wb[i]
+            R_pad_cam, p_cam = R_lb @ R_BC_DOWN, p_l[i] + R_lb @ lever
+            seen = markers[(markers - p_cam) @ R_pad_cam[:, 2] > 0.0]
+            uv = project(R_pad_cam, p_cam, seen, CAMERA.K) + cfg.pixel_sigma * rng_px.standard_normal((len(seen), 2))
+            uv = uv[(uv[:, 0] >= 0) & (uv[:, 0] < CAMERA.width) & (uv[:, 1] >= 0) & (uv[:, 1] < CAMERA.height)]
+            pending_px.setdefault(k + lat_steps, []).append(MarkerPixels(float(t[i]), uv, cfg.pixel_sigma))
+        if k % cam_every == 0 and t[i] >= cfg.vision_start_s and not dropout:
             R_lb = R_lw @ R_wb[i]
             R_pad_cam = R_lb @ R_BC_DOWN
             p_cam = p_l[i] + R_lb @ lever
@@ -239,7 +262,8 @@ def generate(cfg: SynthConfig, seed: int) -> list[Step]:
                 fix = VisionFix(float(t[i]), so3_exp(-d[:3]) @ R_pad_cam, p_est, C, W)
                 pending.setdefault(k + lat_steps, []).append(fix)
         x_true = np.concatenate([p_l[i], v_l[i], b_true, th_true, gps.drift])
-        steps.append(Step(float(t[i]), imu_s, att, gps_s, tuple(pending.pop(k, [])), x_true))
+        steps.append(Step(float(t[i]), imu_s, att, gps_s, tuple(pending.pop(k, [])), x_true,
+                          tuple(pending_px.pop(k, []))))
     return steps
 
 
@@ -250,6 +274,7 @@ class RunResult:
     Attributes:
         t: times (s), (m,). err: x̂ − x_true (m, 15). sig: √diag P (m, 15). nees: (m,). est: the NavEstimates.
         accepted: per delivered vision fix, whether it was accepted, with its capture time: (t_capture, bool).
+        bearings: the result of every delivered marker-pixel frame (`estimator.relative_nav.BearingResult`).
     """
 
     t: np.ndarray
@@ -258,6 +283,14 @@ class RunResult:
     nees: np.ndarray
     est: list[NavEstimate]
     accepted: list[tuple[float, bool]]
+    bearings: list = field(default_factory=list)
+
+
+def marker_view(syn: SynthConfig) -> MarkerView | None:
+    """The filter's view of the synthetic markers (None without ``bearing_markers``)."""
+    if not syn.bearing_markers:
+        return None
+    return MarkerView(np.array(syn.bearing_markers, dtype=float), CAMERA.K, CAMERA.width, CAMERA.height)
 
 
 def run_filter(
@@ -270,11 +303,12 @@ def run_filter(
     """Run the filter over ``steps`` in the order a closed loop would: IMU predict, GPS, then arriving vision fixes.
 
     ``deliver_on_time`` hands each fix to the filter at its capture step instead of its arrival step (the reference
-    of the latency cross-check).
+    of the latency cross-check). Marker pixels go to `RelativeNavFilter.update_bearings` at their arrival.
     """
-    f = RelativeNavFilter(cfg or RelNavConfig(), np.array(syn.pad_p_w), syn.pad_yaw, R_BC_DOWN, np.array(syn.lever_b))
+    f = RelativeNavFilter(cfg or RelNavConfig(), np.array(syn.pad_p_w), syn.pad_yaw, R_BC_DOWN, np.array(syn.lever_b),
+                          marker_view(syn))
     lat = int(round(syn.latency_s * syn.imu_rate_hz))
-    ts, errs, sigs, nees, ests, acc = [], [], [], [], [], []
+    ts, errs, sigs, nees, ests, acc, brs = [], [], [], [], [], [], []
     for i, s in enumerate(steps):
         f.predict_imu(s.imu, s.att)
         if s.gps is not None:
@@ -285,6 +319,8 @@ def run_filter(
             fixes = s.fixes
         for fx in fixes:
             acc.append((fx.t_capture, f.update_vision(fx)))
+        for px in s.pixels:
+            brs.append(f.update_bearings(px))
         if (i + 1) % every == 0 and f.initialized:
             x, P = f.state
             e = x - s.x_true
@@ -293,7 +329,7 @@ def run_filter(
             sigs.append(np.sqrt(np.diag(P)))
             nees.append(float(e @ np.linalg.solve(P, e)))  # NEES = eᵀ P⁻¹ e
             ests.append(f.estimate())
-    return RunResult(np.array(ts), np.array(errs), np.array(sigs), np.array(nees), ests, acc)
+    return RunResult(np.array(ts), np.array(errs), np.array(sigs), np.array(nees), ests, acc, brs)
 
 
 def nees_study(

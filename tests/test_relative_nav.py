@@ -6,17 +6,18 @@ height-dependent covariance and 50 ms latency. Tolerances are derived from that 
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
-from relnav_synthetic import RunResult, Step, SynthConfig, generate, nees_study, run_filter, vision_cov
+from relnav_synthetic import RunResult, Step, SynthConfig, generate, marker_view, nees_study, run_filter, vision_cov
 from scipy.stats import chi2
 
-from estimator.relative_nav import RelativeNavFilter, RelNavConfig, VisionFix
+from estimator.relative_nav import MarkerPixels, RelativeNavFilter, RelNavConfig, VisionFix, marker_pixel_model
 from scenarios.errors import ConfigError
-from vehicle.frames import R_BC_DOWN, rot_z
+from vehicle.frames import R_BC_DOWN, rot_z, so3_exp
 
 SYN = SynthConfig()
 SEED = 7
@@ -252,6 +253,8 @@ def test_starts_from_vision_and_refuses_stale_fixes(base: tuple[list[Step], RunR
         ({"nis_gate_prob": 1.5}, "nis_gate_prob"),
         ({"vision_latency_s": 0.4}, "vision_latency_s"),
         ({"reset_after_rejects": -1}, "reset_after_rejects"),
+        ({"bearing_below_m": -1.0}, "bearing_below_m"),
+        ({"bearing_gate_prob": 0.2}, "bearing_gate_prob"),
     ],
 )
 def test_bad_config_is_refused_with_the_field_named(kwargs: dict, field: str) -> None:
@@ -293,3 +296,135 @@ def test_persistent_disagreement_triggers_one_reset() -> None:
     e = r.est[-1]
     assert e.resets == 1 and e.handover_t == pytest.approx(10.95) and e.mode == "vision"
     assert abs(r.err[-1, 0] - 3.0) < 0.1  # 0.1 m = 5σ of the converged position
+
+
+# ---------------------------------------------------------------------------------------------- marker bearings
+
+#: Low over the pad (3.5 → 1.5 m, ±0.3 m laterally), pose fixes until 8 s, then only the pixels of the centre
+#: marker D, as below ~2 m in a landing where the 6 m pad overflows the frame.
+LOW = replace(SYN, h0=3.5, vz_down=0.1, amp_xy=(0.3, 0.2), dropouts=((8.0, 20.1),), bearing_markers=((0.0, 0.0, 0.0),))
+
+
+def test_marker_pixel_jacobian_matches_central_differences() -> None:
+    rng = np.random.default_rng(3)
+    pts = np.array([[0.0, 0.0, 0.0], [1.5, -1.5, 0.0], [-3.0, 3.0, 0.0], [-1.5, 0.0, 0.0]])
+    K = np.array([[512.0, 0.0, 511.5], [0.0, 512.0, 383.5], [0.0, 0.0, 1.0]])
+    lever = np.array([0.10, -0.05, 0.05])
+    for _ in range(5):
+        p = np.array([*rng.uniform(-0.5, 0.5, 2), -rng.uniform(2.0, 6.0)])
+        R_lb = so3_exp(rng.normal(0.0, 0.1, 3)) @ rot_z(rng.uniform(-np.pi, np.pi))
+        uv, H_p, H_th = marker_pixel_model(p, R_lb, R_BC_DOWN, lever, pts, K)
+        h, fd_p, fd_th = 1e-6, np.zeros_like(H_p), np.zeros_like(H_th)
+        for k in range(3):
+            e = np.eye(3)[k] * h
+            up = marker_pixel_model(p + e, R_lb, R_BC_DOWN, lever, pts, K)[0]
+            um = marker_pixel_model(p - e, R_lb, R_BC_DOWN, lever, pts, K)[0]
+            fd_p[:, k] = (up - um).ravel() / (2 * h)
+            # The filter's attitude error: R_true = exp([δθ]×) R_lb (the lever arm turns with it).
+            up = marker_pixel_model(p, so3_exp(e) @ R_lb, R_BC_DOWN, lever, pts, K)[0]
+            um = marker_pixel_model(p, so3_exp(-e) @ R_lb, R_BC_DOWN, lever, pts, K)[0]
+            fd_th[:, k] = (up - um).ravel() / (2 * h)
+        # Central differences: truncation ~h² × third derivative (≲ 1e-9 of the entries here), round-off
+        # ~1e-16 · |u| / h ≈ 1e-7 px per unit; 1e-6 relative to the largest entry covers both.
+        np.testing.assert_allclose(H_p, fd_p, atol=1e-6 * np.abs(H_p).max())
+        np.testing.assert_allclose(H_th, fd_th, atol=1e-6 * np.abs(H_th).max())
+
+
+@pytest.fixture(scope="module")
+def low_steps() -> list[Step]:
+    return generate(LOW, SEED)
+
+
+def test_one_marker_bearings_bound_the_error_where_coasting_drifts(low_steps: list[Step]) -> None:
+    with_b = run_filter(low_steps, LOW, MATCHED, every=10)
+    coast = run_filter(low_steps, replace(LOW, bearing_markers=()), MATCHED, every=10)  # same data, pixels unused
+    dark = with_b.t >= 8.0
+    # One marker, two rows per frame; every frame is associated, and all but a gate's share (0.1 %) accepted.
+    assert len(with_b.bearings) == 120 and all(b.associated == 1 for b in with_b.bearings)
+    acc = [b for b in with_b.bearings if b.accepted]
+    assert len(acc) >= 118 and with_b.est[-1].bearing_updates == len(acc)
+    # NIS ~ χ²₂: mean 2, σ of a 118-sample mean 2/√118 ≈ 0.18; 4σ either side.
+    assert abs(np.mean([b.nis for b in acc]) - 2.0) < 4 * 2.0 / math.sqrt(len(acc))
+    # The accepted bearings keep the filter in vision mode (they measure the pad); without them it times out.
+    assert all(e.mode == "vision" for e, t in zip(with_b.est, with_b.t) if t >= 8.0)
+    assert coast.est[-1].mode == "gps"
+    # One marker cannot tell a lateral offset from a tilt: the bound is h σ_tilt per axis (σ_tilt the AHRS's 0.3°,
+    # h ≤ 3.5 m; the pixel term h σ_px / f = 3 mm is below it): √2 h σ_tilt horizontally ≈ 2.6 cm.
+    bound = math.sqrt(2.0) * LOW.h0 * LOW.tilt_sigma
+    eh = np.linalg.norm(with_b.err[dark, :2], axis=1)
+    assert math.sqrt(np.mean(eh**2)) < bound
+    sig_h = np.hypot(with_b.sig[dark, 0], with_b.sig[dark, 1])
+    assert sig_h.max() < bound  # the filter knows it: its σ stays bounded too
+    assert np.all(np.abs(with_b.err[dark, :3]) < 4.0 * with_b.sig[dark, :3])
+    # Coasting on the IMU (and the GPS once the mode times out): σ grows and the error goes past the bound.
+    coast_sig = np.hypot(coast.sig[dark, 0], coast.sig[dark, 1])
+    assert coast_sig[-1] > 5.0 * sig_h[-1]
+    assert np.linalg.norm(coast.err[dark, :2], axis=1).max() > 2.0 * bound
+
+
+def _low_filter(steps: list[Step], t_end: float, cfg: RelNavConfig = MATCHED) -> tuple[RelativeNavFilter, MarkerPixels]:
+    """The filter run on LOW until t_end (bearings fused), and the next arriving frame's pixels (not yet fused)."""
+    f = RelativeNavFilter(cfg, np.array(LOW.pad_p_w), LOW.pad_yaw, R_BC_DOWN, np.array(LOW.lever_b),
+                          marker_view(LOW))
+    for s in steps:
+        f.predict_imu(s.imu, s.att)
+        if s.gps is not None:
+            f.update_gps(s.gps)
+        for fx in s.fixes:
+            f.update_vision(fx)
+        if s.t >= t_end and s.pixels:
+            return f, s.pixels[0]
+        for px in s.pixels:
+            f.update_bearings(px)
+    raise AssertionError("no pixels after t_end")
+
+
+def test_association_ignores_a_blob_outside_the_gate_and_drops_an_ambiguous_pair(low_steps: list[Step]) -> None:
+    f0, pix = _low_filter(low_steps, 10.0)
+    assert len(pix.px) == 1 and f0.mode == "vision"
+    # The predicted pixel's covariance S = H P Hᵀ + σ² I at the current state (latency 0.05 s: close enough to
+    # place a blob well outside or well inside the gate).
+    x, P = f0.state
+    R_lb = f0.estimate().R_l_b
+    _, H_p, H_th = marker_pixel_model(x[:3], R_lb, R_BC_DOWN, np.array(LOW.lever_b), np.zeros((1, 3)), marker_view(LOW).K)
+    H = np.concatenate([H_p, H_th], axis=1)
+    idx = np.r_[0:3, 9:12]
+    S = H @ P[np.ix_(idx, idx)] @ H.T + pix.sigma_px**2 * np.eye(2)
+    gate = chi2.ppf(f0.cfg.bearing_gate_prob, 2)
+    far = 2.0 * math.sqrt(gate / np.linalg.inv(S)[0, 0])  # Mahalanobis² = 4 × the gate along u
+    near = 0.3 * math.sqrt(1.0 / np.linalg.inv(S)[0, 0])  # 0.3σ: inside the gate, next to the true blob
+
+    f_ref = copy.deepcopy(f0)
+    ref = f_ref.update_bearings(pix)
+    assert ref.associated == 1 and ref.accepted
+
+    # A spurious blob outside the gate changes nothing: the same marker, the same blob, the same state.
+    f = copy.deepcopy(f0)
+    r = f.update_bearings(replace(pix, px=np.vstack([pix.px, pix.px + [far, 0.0]])))
+    assert r.associated == 1 and r.accepted and r.nis == pytest.approx(ref.nis)
+    np.testing.assert_allclose(f.state[0], f_ref.state[0], atol=1e-12)
+    # The spurious blob alone (the marker missed): nothing associated, nothing fused.
+    f = copy.deepcopy(f0)
+    r = f.update_bearings(replace(pix, px=pix.px + [far, 0.0]))
+    assert r.predicted == 1 and r.associated == 0 and not r.accepted
+    np.testing.assert_array_equal(f.state[0], f0.state[0])
+    # A second blob inside the gate: which one is the marker is ambiguous, so neither is used.
+    f = copy.deepcopy(f0)
+    r = f.update_bearings(replace(pix, px=np.vstack([pix.px, pix.px + [near, 0.0]])))
+    assert r.associated == 0 and not r.accepted
+    np.testing.assert_array_equal(f.state[0], f0.state[0])
+
+
+def test_bearings_are_not_used_above_their_height_or_outside_vision_mode(low_steps: list[Step]) -> None:
+    high, pix = _low_filter(low_steps, 10.0, replace(MATCHED, bearing_below_m=1.0))  # the filter is at ≈ 2.8 m
+    x0 = high.state[0]
+    r = high.update_bearings(pix)
+    assert r.predicted == 0 and not r.accepted and high.estimate().bearing_updates == 0
+    np.testing.assert_array_equal(high.state[0], x0)
+    gps_only = RelativeNavFilter(MATCHED, np.array(LOW.pad_p_w), LOW.pad_yaw, R_BC_DOWN, np.array(LOW.lever_b),
+                                 marker_view(LOW))
+    for s in low_steps[:100]:  # GPS only (vision starts at 3 s): no hand-over, no bearings
+        gps_only.predict_imu(s.imu, s.att)
+        if s.gps is not None:
+            gps_only.update_gps(s.gps)
+    assert gps_only.mode == "gps" and not gps_only.update_bearings(replace(pix, t_capture=low_steps[99].t)).accepted

@@ -42,6 +42,7 @@ class VisionOutput:
         t_capture: mid-exposure time of the frame (s): the time the pose refers to.
         index: frame index.
         points_px: undistorted blob centres (N, 2) px.
+        sigma_px: 1-σ noise of each coordinate of ``points_px`` that detection and pose assumed for this frame (px).
         tracking: pad tracking and identification.
         pose: camera pose relative to the target pad, when the identified target was detected; else None.
         pose_markers: names of the markers the pose used.
@@ -50,6 +51,7 @@ class VisionOutput:
     t_capture: float
     index: int
     points_px: np.ndarray
+    sigma_px: float
     tracking: TrackerOutput
     pose: PoseSolution | None
     pose_markers: tuple[str, ...]
@@ -101,7 +103,7 @@ class VisionPipeline:
             pose, names = self._track_markers(pts, att, R_w_c)
         if pose is not None:
             self._last = (frame.index, pose, R_w_c)
-        return VisionOutput(frame.t, frame.index, pts, tr, pose, names)
+        return VisionOutput(frame.t, frame.index, pts, self.sigma, tr, pose, names)
 
     def _track_markers(self, pts: np.ndarray, att: AttitudeEstimate, R_w_c: np.ndarray) -> tuple[PoseSolution | None, tuple[str, ...]]:
         """Pose from a partial view of the identified pad: when the full finder pattern is no longer in the frame
