@@ -203,6 +203,7 @@ def _print_summary(s: dict, out: Path) -> None:
         nav = s.get("nav_error_rms_m") or {}
         t.add_row("estimator RMS by height", ", ".join(f"{k}: {f(v, ' m')}" for k, v in nav.items()))
         t.add_row("validity flag held", f(s["time_valid_s"], " s", 1))
+        t.add_row("vision poses / marker-bearing updates", f"{f(s.get('vision_poses'))} / {f(s.get('bearing_updates'))}")
     t.add_row("sim time", f(s["sim_time_s"], " s", 1))
     t.add_row("wall time", f(s["wall_time_s"], " s", 2))
     t.add_row("real-time factor", f(s["realtime_factor"], "×", 0))

@@ -61,6 +61,8 @@ class Summary:
     landing_time_from_detection_s: float | None = None
     nav_error_rms_m: dict[str, float | None] | None = None
     time_valid_s: float | None = None
+    vision_poses: int | None = None
+    bearing_updates: int | None = None
     transitions: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
@@ -156,6 +158,7 @@ class Scorer:
             vis = dict(
                 first_detection_s=vstats.first_detection_s, identified_s=vstats.identified_s,
                 identification_latency_frames=vstats.latency_frames, nav_error_rms_m=nav_rms, time_valid_s=t_valid,
+                vision_poses=vstats.poses, bearing_updates=vstats.bearing_updates,
                 landing_time_from_detection_s=(td.t - vstats.first_detection_s)
                 if td is not None and vstats.first_detection_s is not None else None,
             )

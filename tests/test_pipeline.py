@@ -77,7 +77,7 @@ def test_geometric_pose_is_consistent_with_its_covariance(pad_model, solver):
             continue
         first_pose = k if first_pose is None else first_pose
         assert out.tracking.target is not None and {"A", "C", "E", "G", "D"} <= set(out.pose_markers)
-        assert out.t_capture == pytest.approx(s.t)
+        assert out.t_capture == pytest.approx(s.t) and out.sigma_px == SIGMA_PX
         ne.append(nees(out.pose, *_truth_pose(cm, s, pad)))
     assert first_pose is not None and first_pose <= IDENT_FRAMES
     ne = np.array(ne)
@@ -106,6 +106,7 @@ def test_raster_frames_through_opencv_blob_detection_give_a_consistent_pose(pad_
         frame = cam.capture(s, [pad], k)
         assert frame.points_px is None  # only pixels: the pipeline must detect the blobs itself
         out = vp.process(frame, _ahrs(s, rng))
+        assert out.sigma_px >= sigma  # the σ handed on with the pixels: the detector's, floored at the configured one
         if out.pose is not None:
             ne.append(nees(out.pose, *_truth_pose(cm, s, pad)))
     assert len(ne) >= 20

@@ -30,6 +30,8 @@ def test_short_led_landing_lands_within_10_cm_of_the_pad_centre(short_landing):
     assert s.first_detection_s <= s.identified_s < s.landing_time_s
     assert s.landing_time_from_detection_s <= 30.0  # issue 4 §6 target
     assert s.time_valid_s > 0.0
+    # Below the last pose (the pad overflows the frame) the filter keeps fusing the markers still in view.
+    assert s.vision_poses > 0 and s.bearing_updates > 0
     assert short_landing.guidance.phase == Phase.DISARMED
 
 
