@@ -521,14 +521,14 @@ class RelativeNavFilter:
         reset (that needs a whole pose).
         """
         self._est = None
+        px = np.asarray(pix.px, dtype=float)
+        if (px.ndim != 2 or px.shape[1] != 2) and px.size or not (math.isfinite(pix.sigma_px) and pix.sigma_px > 0):
+            raise ValueError(f"MarkerPixels needs px (N, 2) and sigma_px > 0, got {px.shape} and {pix.sigma_px!r}")
         t = float(pix.t_capture)
         self._bearing_last = BearingResult(t, 0, 0, math.nan, False)
         if (self.markers is None or not self._initialized or self._att is None or self._mode != "vision"
-                or not -self._x[2] < self.cfg.bearing_below_m or len(pix.px) == 0):
+                or not -self._x[2] < self.cfg.bearing_below_m or px.size == 0):
             return self._bearing_last
-        px = np.asarray(pix.px, dtype=float)
-        if px.ndim != 2 or px.shape[1] != 2 or not (math.isfinite(pix.sigma_px) and pix.sigma_px > 0):
-            raise ValueError(f"MarkerPixels needs px (N, 2) and sigma_px > 0, got {px.shape} and {pix.sigma_px!r}")
         t_meas = t if self.cfg.compensate_latency else float(self._t)
         ok = self._fuse_at(t_meas, "bearing", pix)
         res = self._bearing_last
