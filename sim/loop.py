@@ -59,12 +59,13 @@ class Trace:
     single numpy assignment. Column views: t, p_true, v_true, q_true, p_est, v_est, q_est (the navigation solution
     control flies on), rotor_cmd, wind, p_var (variances of that position, world axes), and for vision landings
     p_l_est (pad-relative estimate), sigma_pos, nis, height_ok, cov_ok,
-    vision_mode and nees_pos (the position NEES against the truth, in vision mode only; NaN where unused)."""
+    vision_mode, nees_pos (the position NEES against the truth, in vision mode only) and bearing_updates (accepted
+    marker-bearing updates so far); NaN where unused."""
 
     def __init__(self, rows: int, n_rotors: int) -> None:
         widths = {"t": 1, "p_true": 3, "v_true": 3, "q_true": 4, "p_est": 3, "v_est": 3, "q_est": 4, "rotor_cmd": n_rotors,
                   "wind": 3, "p_var": 3, "p_l_est": 3, "sigma_pos": 1, "nis": 1, "height_ok": 1, "cov_ok": 1, "vision_mode": 1,
-                  "nees_pos": 1}
+                  "nees_pos": 1, "bearing_updates": 1}
         self._slices: dict[str, slice | int] = {}
         c = 0
         for name, w in widths.items():
@@ -99,7 +100,7 @@ class TrialResult:
 
 ProgressFn = Callable[[float, float], None]
 
-_NO_REL = [math.nan] * 9
+_NO_REL = [math.nan] * 10
 
 
 class VisionStats:
@@ -368,7 +369,8 @@ class Trial:
             p_l_true = self.target_pad.R_w_l.T @ (np.array(truth[:3]) - self.target_pad.p_w)
             e = est.p_l - p_l_true
             nees = float(e @ np.linalg.solve(est.P_pos, e)) if vis else math.nan
-            rel = [*est.p_l, f.sigma_pos_m, est.nis_last, float(f.height_ok), float(f.covariance_ok), float(vis), nees]
+            rel = [*est.p_l, f.sigma_pos_m, est.nis_last, float(f.height_ok), float(f.covariance_ok), float(vis), nees,
+                   float(est.bearing_updates)]
         else:
             p_nav, v_nav = self.nav.p, self.nav.v
             Px, Py, Pz = self.nav.P
@@ -437,7 +439,8 @@ class Trial:
         if self.relnav is not None:
             rec.log_scalars_batch(t, {"filter/nis": trace.nis[a:b], "filter/nees": trace.nees_pos[a:b],
                                       "filter/sigma_pos": trace.sigma_pos[a:b], "flags/height_ok": trace.height_ok[a:b],
-                                      "flags/covariance_ok": trace.cov_ok[a:b], "flags/vision_mode": trace.vision_mode[a:b]})
+                                      "flags/covariance_ok": trace.cov_ok[a:b], "flags/vision_mode": trace.vision_mode[a:b],
+                                      "filter/bearing_updates": trace.bearing_updates[a:b]})
         self._sent = b
 
     def _log_transitions(self, guid: StateMachine, start: int) -> None:

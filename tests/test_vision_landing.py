@@ -32,6 +32,7 @@ def test_short_led_landing_lands_within_10_cm_of_the_pad_centre(short_landing):
     assert s.time_valid_s > 0.0
     # Below the last pose (the pad overflows the frame) the filter keeps fusing the markers still in view.
     assert s.vision_poses > 0 and s.bearing_updates > 0
+    assert short_landing.trace.bearing_updates[-1] == s.bearing_updates  # the trace counts them as they are fused
     assert short_landing.guidance.phase == Phase.DISARMED
 
 
