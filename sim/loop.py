@@ -22,7 +22,7 @@ import numpy as np
 
 from estimator.ahrs import Ahrs
 from estimator.gps_nav import GpsNav, GpsNavConfig
-from estimator.relative_nav import RelativeNavFilter, VisionFix
+from estimator.relative_nav import MarkerPixels, MarkerView, RelativeNavFilter, VisionFix
 from guidance.state_machine import (
     GpsLandingGuidance,
     GuidanceInput,
@@ -59,12 +59,13 @@ class Trace:
     single numpy assignment. Column views: t, p_true, v_true, q_true, p_est, v_est, q_est (the navigation solution
     control flies on), rotor_cmd, wind, p_var (variances of that position, world axes), and for vision landings
     p_l_est (pad-relative estimate), sigma_pos, nis, height_ok, cov_ok,
-    vision_mode and nees_pos (the position NEES against the truth, in vision mode only; NaN where unused)."""
+    vision_mode, nees_pos (the position NEES against the truth, in vision mode only) and bearing_updates (accepted
+    marker-bearing updates so far); NaN where unused."""
 
     def __init__(self, rows: int, n_rotors: int) -> None:
         widths = {"t": 1, "p_true": 3, "v_true": 3, "q_true": 4, "p_est": 3, "v_est": 3, "q_est": 4, "rotor_cmd": n_rotors,
                   "wind": 3, "p_var": 3, "p_l_est": 3, "sigma_pos": 1, "nis": 1, "height_ok": 1, "cov_ok": 1, "vision_mode": 1,
-                  "nees_pos": 1}
+                  "nees_pos": 1, "bearing_updates": 1}
         self._slices: dict[str, slice | int] = {}
         c = 0
         for name, w in widths.items():
@@ -99,7 +100,7 @@ class TrialResult:
 
 ProgressFn = Callable[[float, float], None]
 
-_NO_REL = [math.nan] * 9
+_NO_REL = [math.nan] * 10
 
 
 class VisionStats:
@@ -114,6 +115,7 @@ class VisionStats:
         self.identified = False
         self.frames = 0
         self.poses = 0
+        self.bearing_updates = 0  # frames without a pose whose marker pixels the filter fused (accepted updates)
 
     def update(self, out: VisionOutput) -> None:
         """Take one frame's output."""
@@ -224,7 +226,8 @@ class Trial:
         # A gravity-aided pose repeats the AHRS tilt, so its tilt is not independent information for the filter.
         rn = dataclasses.replace(sc.relnav, vision_latency_s=c.latency_s,
                                  vision_tilt_update=sc.relnav.vision_tilt_update and c.solver != "gravity_aided")
-        self.relnav = RelativeNavFilter(rn, target.p_w, target.yaw, model.R_bc, model.lever_b)
+        markers = MarkerView(target.model.pts_l, model.K, model.width, model.height) if c.marker_bearings else None
+        self.relnav = RelativeNavFilter(rn, target.p_w, target.yaw, model.R_bc, model.lever_b, markers)
         self.target_pad = target
         self.cam_model = model
 
@@ -247,7 +250,8 @@ class Trial:
         trace = Trace(j_end // m_log + 2, self.n_rotors)
         cam, relnav = self.camera, self.relnav
         m_cam = round(imu_hz / sc.camera.rate_hz) if cam is not None else 0
-        fixes: list[tuple[float, VisionFix]] = []  # (arrival time, fix), in arrival order
+        # (arrival time, pose fix or a frame's marker pixels), in arrival order
+        fixes: list[tuple[float, VisionFix | MarkerPixels]] = []
         self.vstats = VisionStats()
         vehicle, imu, gps, compass, ahrs, nav = self.vehicle, self.imu, self.gps, self.compass, self.ahrs, self.nav
         ctrl, guid, scorer, rec = self.controller, self.guidance, self.scorer, self.recorder
@@ -281,7 +285,11 @@ class Trial:
                     att = ahrs.estimate()
                     relnav.predict_imu(s, att)
                     while fixes and fixes[0][0] <= t + 1e-9:
-                        relnav.update_vision(fixes.pop(0)[1])
+                        m = fixes.pop(0)[1]
+                        if isinstance(m, VisionFix):
+                            relnav.update_vision(m)
+                        else:
+                            self.vstats.bearing_updates += relnav.update_bearings(m).accepted
                 if j % m_gps == 0 and j > 0:
                     fix = gps.sample(vehicle.state())
                     nav.update_gps(fix)
@@ -295,6 +303,8 @@ class Trial:
                     if out.pose is not None:
                         p = out.pose
                         fixes.append((frame.t + sc.camera.latency_s, VisionFix(frame.t, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
+                    elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
+                        fixes.append((out.t_capture + sc.camera.latency_s, MarkerPixels(out.t_capture, out.points_px, out.sigma_px)))
                     if rec is not None:
                         self._record_frame(frame, out)
                 if j % m_outer == 0:
@@ -360,7 +370,8 @@ class Trial:
             p_l_true = self.target_pad.R_w_l.T @ (np.array(truth[:3]) - self.target_pad.p_w)
             e = est.p_l - p_l_true
             nees = float(e @ np.linalg.solve(est.P_pos, e)) if vis else math.nan
-            rel = [*est.p_l, f.sigma_pos_m, est.nis_last, float(f.height_ok), float(f.covariance_ok), float(vis), nees]
+            rel = [*est.p_l, f.sigma_pos_m, est.nis_last, float(f.height_ok), float(f.covariance_ok), float(vis), nees,
+                   float(est.bearing_updates)]
         else:
             p_nav, v_nav = self.nav.p, self.nav.v
             Px, Py, Pz = self.nav.P
@@ -429,7 +440,8 @@ class Trial:
         if self.relnav is not None:
             rec.log_scalars_batch(t, {"filter/nis": trace.nis[a:b], "filter/nees": trace.nees_pos[a:b],
                                       "filter/sigma_pos": trace.sigma_pos[a:b], "flags/height_ok": trace.height_ok[a:b],
-                                      "flags/covariance_ok": trace.cov_ok[a:b], "flags/vision_mode": trace.vision_mode[a:b]})
+                                      "flags/covariance_ok": trace.cov_ok[a:b], "flags/vision_mode": trace.vision_mode[a:b],
+                                      "filter/bearing_updates": trace.bearing_updates[a:b]})
         self._sent = b
 
     def _log_transitions(self, guid: StateMachine, start: int) -> None:
