@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import inspect
 import math
+import re
 import types
 import typing
 from typing import Any, Literal, get_args, get_origin, get_type_hints
@@ -61,8 +63,31 @@ def describe(cls: type, prefix: str) -> list[tuple[str, str, str, str]]:
         if m.get("lo") is not None or m.get("hi") is not None:
             rng = f" [{m.get('lo', '')} … {m.get('hi', '')}]"
         unit = f" ({m['unit']})" if m.get("unit") else ""
-        rows.append((_join(prefix, f.name), _type_text(hints[f.name]), default, f"{m.get('doc', '')}{unit}{rng}"))
+        doc = m.get("doc") or attribute_docs(cls).get(f.name, "")
+        rows.append((_join(prefix, f.name), _type_text(hints[f.name]), default, f"{doc}{unit}{rng}"))
     return rows
+
+
+def attribute_docs(cls: type) -> dict[str, str]:
+    """``name → text`` of the ``Attributes:`` section of a class docstring (Google style, continuation lines
+    indented further): the meaning of the fields of a config class that is not declared with `param`."""
+    lines = inspect.cleandoc(cls.__doc__ or "").splitlines()
+    out: dict[str, str] = {}
+    key = None
+    inside = False
+    for line in lines:
+        if line.strip() == "Attributes:":
+            inside = True
+            continue
+        m = re.match(r"^    (\w+): (.*)$", line)
+        if inside and m:
+            key = m.group(1)
+            out[key] = m.group(2).strip()
+        elif inside and key and line.startswith("        "):
+            out[key] += " " + line.strip()
+        elif inside and line.strip():
+            break  # the next section
+    return out
 
 
 def _convert(tp: Any, value: Any, path: str, dotted: str, meta: Any) -> Any:

@@ -55,3 +55,21 @@ def test_docs_reference_is_current():
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
     assert doc.read_text() == render(), "regenerate with: python -m scenarios.reference > docs/scenarios.md"
+
+
+def test_attribute_docs_read_the_attributes_section() -> None:
+    from scenarios.schema import attribute_docs
+
+    class Cfg:
+        """A config.
+
+        Attributes:
+            a: first line
+                and its continuation.
+            b: second.
+
+        Raises:
+            nothing: not an attribute.
+        """
+
+    assert attribute_docs(Cfg) == {"a": "first line and its continuation.", "b": "second."}
