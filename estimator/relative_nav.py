@@ -397,6 +397,7 @@ class RelativeNavFilter:
     V_ = slice(3, 6)
     B_ = slice(6, 9)
     TH_ = slice(9, 12)
+    TILT_ = slice(9, 11)  # roll/pitch of θ
     D_ = slice(12, 15)
     N = 15
 
@@ -792,11 +793,11 @@ class RelativeNavFilter:
         R_lb_vis = np.asarray(fix.R_pad_cam) @ self.R_bc.T
         # Residual y = z − h(x̂), h(x) = [p; θ] + G θ_xy: the attitude part log(R_vis R̂_lbᵀ) ≈ θ_true − θ̂ already
         # subtracts θ̂ (multiplicative, in the pad frame); the prior's term subtracts G θ̂_xy.
-        y = np.concatenate([z_p - x[self.P_], so3_log(R_lb_vis @ self._R_l_b(self._att).T)]) - G @ x[9:11]
+        y = np.concatenate([z_p - x[self.P_], so3_log(R_lb_vis @ self._R_l_b(self._att).T)]) - G @ x[self.TILT_]
         H = np.zeros((6, self.N))
         H[0:3, self.P_] = np.eye(3)
         H[3:6, self.TH_] = np.eye(3)
-        H[:, 9:11] += G  # H = [[I, 0, 0, G_p, 0], [0, 0, 0, I + [G_θ 0], 0]] over [p, v, b, θ, d]
+        H[:, self.TILT_] += G  # H = [[I, 0, 0, G_p, 0], [0, 0, 0, I + [G_θ 0], 0]] over [p, v, b, θ, d]
         if self.cfg.vision_tilt_update:
             nis, ok = self._kalman_update(y, R, H, self._gate6)
         else:  # keep p and the yaw row only: R of the kept components is the sub-block of R
