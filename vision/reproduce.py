@@ -18,7 +18,8 @@ camera, *forward*: body z in the world is (sin θ, 0, cos θ). The paper says th
 the approach (it tilts toward the direction of flight), so the paper's [0°, 15°, 0°] is taken literally, θ = +15°.
 
 The gravity-aided solver needs the AHRS tilt. This open-loop study has no IMU: the tilt is simulated as the true
-attitude rotated by N(0, 0.2°) per horizontal axis, from its own seeded generator, and declared with that σ.
+attitude rotated per horizontal axis by a first-order Gauss–Markov error (σ 0.2°, correlation time
+`AHRS_TILT_TAU_S`, `AhrsTiltError`), from its own seeded generator, and declared with that σ.
 
 Truth (vehicle state, frame truth) is used only to score the estimates and, in study 1, to report when the pad first
 enters the image.
@@ -297,7 +298,8 @@ def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_r
                    ahrs_tau_s: float = AHRS_TILT_TAU_S) -> dict:
     """Paper §6.3–6.4 for one approach variant; returns per-phase stats per solver and the time series.
 
-    Phases: ``approach`` (t < 10 s), ``descent`` (t ≥ 10 s) and ``low`` (the part of the descent below 6 m)."""
+    Phases: ``approach`` (t < 10 s), ``descent`` (t ≥ 10 s) and ``low`` (the part of the descent below 6 m).
+    ``ahrs_sigma_deg`` and ``ahrs_tau_s`` set the simulated AHRS tilt error (`AhrsTiltError`) of `gravity_aided`."""
     veh = paper_trajectory(vz, PITCH_POSE_DEG)
     m = setup.camera
     K = m.K
@@ -602,9 +604,9 @@ def _markdown(rep: dict) -> str:
              f"({min(sd_['gravity_by_ahrs_sigma_deg'], key=float)}°) the depth term alone still gives "
              f"{_q(sd_['gravity_by_ahrs_sigma_deg'][min(sd_['gravity_by_ahrs_sigma_deg'], key=float)]['max_pos_m'])} m "
              "(table above). " if sd_ else "")
-          + "So ≤ 0.3 m for the maximum of single-frame solves at σ = 0.5 px is out of reach with a 0.2° AHRS; it "
-          "holds in most seeds from ≈ 0.1°, and the RMS per frame (≈ 0.2 m) is what a filter averages down "
-          "(the estimator's job, not this solver's).",
+          + "So ≤ 0.3 m for the maximum of single-frame solves at σ = 0.5 px is out of reach with a 0.2° AHRS, and "
+          "even a near-perfect one meets it only in part of the seeds: the RMS per frame (≈ 0.2 m) is what a filter "
+          "averages down (the estimator's job, not this solver's).",
           f"- **pz efficiency above 1.1 ({pz_over or 'none'}).** "
           "The CRLB bounds *unbiased* estimators to first order. A camera that swings by the tilt error ε on the "
           "sphere of radius r has height r·cos|ε| ≈ r(1 − |ε|²/2): a bias and a spread of order r·σ_θ² (≈ "
