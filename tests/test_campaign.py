@@ -10,7 +10,7 @@ from conftest import SHORT_LED_LANDING
 from scipy.stats import chi2
 
 from scenarios.errors import ConfigError
-from sim.campaign import TrialRecord, nees_band, nees_fraction, run_campaign, stats, to_json
+from sim.campaign import TrialRecord, nees_band, nees_fraction, run_campaign, stats, to_json, trial_rows
 from sim.scoring import TIMING_FIELDS
 
 
@@ -108,6 +108,9 @@ def test_tiny_campaign_stats_match_the_trial_summaries(serial):
     avg = stack[:, both].mean(axis=0)
     assert st.nees_fraction_in_band == pytest.approx(np.mean((avg >= lo) & (avg <= hi)))
     assert to_json(st)["success_rate"] == 1.0
+    rows = trial_rows({"s": records})
+    assert [r["bearing_updates"] for r in rows] == [x["bearing_updates"] for x in s]  # the JSON keeps the vision counts
+    assert all(r["vision_poses"] > 0 for r in rows)
 
 
 def test_same_seeds_give_identical_summaries_with_one_or_two_workers(serial, short_path):
