@@ -302,7 +302,8 @@ class Trial:
                     self.vstats.update(out)
                     if out.pose is not None:
                         p = out.pose
-                        fixes.append((frame.t + sc.camera.latency_s, VisionFix(frame.t, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
+                        fixes.append((out.t_capture + sc.camera.latency_s,
+                                      VisionFix(out.t_capture, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
                     elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
                         fixes.append((out.t_capture + sc.camera.latency_s, MarkerPixels(out.t_capture, out.points_px, out.sigma_px)))
                     if rec is not None:
