@@ -19,6 +19,8 @@ import numpy as np
 
 from vehicle.airframe import Airframe
 
+_sqrt = math.sqrt
+
 SetpointMode = Literal["position", "velocity", "land", "disarm"]
 
 
@@ -224,7 +226,20 @@ class FlightController:
             dq += b * ((wq - w_prev[1]) / dt - dq)
             self._rd = (dp, dq)
         self._w_prev = (wp, wq)
-        return self._mixer(self._thrust, jx * (kr * ex + ix - kd * dp), jy * (kr * ey + iy - kd * dq), jz * (kry * ez + iz))
+        thrust = self._thrust
+        tx, ty, tz = jx * (kr * ex + ix - kd * dp), jy * (kr * ey + iy - kd * dq), jz * (kry * ez + iz)
+        # The mixer's unsaturated case written in here, in one pass over the rotors (a call and a second loop per
+        # sample cost as much as the rotors' arithmetic): t = B⁺ [T, τ], u = √(t/kT)/ω_max. A thrust outside
+        # [0, t_max] hands the whole allocation to `_mixer`, which computes the same thrusts before it saturates.
+        tmax, u_of_t = self._tmax, self._u_of_t
+        cmd = []
+        for a, b, c, d in self._mix:
+            ti = a * thrust + b * tx + c * ty + d * tz
+            if ti < 0.0 or ti > tmax:
+                return self._mixer(thrust, tx, ty, tz)
+            cmd.append(_sqrt(ti) * u_of_t)
+        self._saturated = False
+        return cmd
 
     def _mixer(self, thrust: float, tx: float, ty: float, tz: float) -> list[float]:
         """Rotor thrusts t = B⁺ [T, τ]; on saturation yaw is given up first, then the collective is shifted, then
