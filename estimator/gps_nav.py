@@ -62,29 +62,34 @@ class GpsNav:
         self.P = [[s * s, 0.0, cfg.gps_vel_sigma**2] for s in sp]
         self._r_pos = [s * s for s in sp]
         self._r_vel = cfg.gps_vel_sigma**2
+        self._q_dt = math.nan  # the step that the process noise `_q` (per axis Q00, Q01, Q11) was computed for
+        self._q = (0.0, 0.0, 0.0)
         self.t = 0.0
 
     def predict(self, t: float, f_b: Sequence[float], q_wb: Sequence[float], dt: float) -> None:
-        """Propagate by ``dt`` (s) with the mean specific force (body, m/s²) and the AHRS attitude ``[w, x, y, z]``."""
+        """Propagate by ``dt`` (s) with the mean specific force (body, m/s²) and the AHRS attitude ``[w, x, y, z]``.
+
+        The three axes written out, not looped: this runs at the outer rate, where a loop's indexing costs as much as
+        the arithmetic.
+        """
         w, x, y, z = q_wb
         fx, fy, fz = f_b
         # a_w = R_wb f_b + g_w
-        a = (
-            (1 - 2 * (y * y + z * z)) * fx + 2 * (x * y - w * z) * fy + 2 * (x * z + w * y) * fz,
-            2 * (x * y + w * z) * fx + (1 - 2 * (x * x + z * z)) * fy + 2 * (y * z - w * x) * fz,
-            2 * (x * z - w * y) * fx + 2 * (y * z + w * x) * fy + (1 - 2 * (x * x + y * y)) * fz + self.g,
-        )
-        q = self.cfg.accel_noise**2  # continuous white-acceleration density (m²/s³)
-        q00, q01, q11 = q * dt**3 / 3, q * dt**2 / 2, q * dt
-        p, v, P = self.p, self.v, self.P
-        for i in range(3):
-            # x = F x + B a, with F = [[1, dt], [0, 1]], B = [dt²/2, dt]
-            ai, vi = a[i], v[i]
-            p[i] += vi * dt + 0.5 * ai * dt * dt
-            v[i] = vi + ai * dt
-            P00, P01, P11 = P[i]
-            # P = F P Fᵀ + Q
-            P[i] = [P00 + 2 * dt * P01 + dt * dt * P11 + q00, P01 + dt * P11 + q01, P11 + q11]
+        ax = (1 - 2 * (y * y + z * z)) * fx + 2 * (x * y - w * z) * fy + 2 * (x * z + w * y) * fz
+        ay = 2 * (x * y + w * z) * fx + (1 - 2 * (x * x + z * z)) * fy + 2 * (y * z - w * x) * fz
+        az = 2 * (x * z - w * y) * fx + 2 * (y * z + w * x) * fy + (1 - 2 * (x * x + y * y)) * fz + self.g
+        if dt != self._q_dt:  # Q depends on dt alone, which the loop keeps fixed: computed once
+            q = self.cfg.accel_noise**2  # continuous white-acceleration density (m²/s³)
+            self._q, self._q_dt = (q * dt**3 / 3, q * dt**2 / 2, q * dt), dt
+        q00, q01, q11 = self._q
+        # x = F x + B a, with F = [[1, dt], [0, 1]], B = [dt²/2, dt]; P = F P Fᵀ + Q (per axis)
+        (px, py, pz), (vx, vy, vz) = self.p, self.v
+        self.p = [px + (vx * dt + 0.5 * ax * dt * dt), py + (vy * dt + 0.5 * ay * dt * dt), pz + (vz * dt + 0.5 * az * dt * dt)]
+        self.v = [vx + ax * dt, vy + ay * dt, vz + az * dt]
+        (P00, P01, P11), (Q00, Q01, Q11), (R00, R01, R11) = self.P
+        self.P = [[P00 + 2 * dt * P01 + dt * dt * P11 + q00, P01 + dt * P11 + q01, P11 + q11],
+                  [Q00 + 2 * dt * Q01 + dt * dt * Q11 + q00, Q01 + dt * Q11 + q01, Q11 + q11],
+                  [R00 + 2 * dt * R01 + dt * dt * R11 + q00, R01 + dt * R11 + q01, R11 + q11]]
         self.t = t
 
     def update_gps(self, fix: GpsSample) -> None:
