@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimator.ahrs import Ahrs
+from estimator.ahrs import Ahrs, AttitudeEstimate
 from estimator.gps_nav import GpsNav, GpsNavConfig
 from estimator.relative_nav import MarkerPixels, MarkerView, RelativeNavFilter, VisionFix
 from guidance.state_machine import (
@@ -267,9 +267,13 @@ class Trial:
         rotor = [0.0] * self.n_rotors
         n_trans = len(guid.transitions)
         wall0 = time.perf_counter()
+        # Every period is a whole number of IMU ticks; on the ticks between two multiples of their greatest common
+        # divisor none of the slower components is due, so those ticks run the IMU-rate chain alone, untested.
+        m_event = math.gcd(m_compass, m_gps, m_outer, m_log, m_cam)
         j = 0
         try:
             while j < j_end:
+                # --- tick j, a multiple of m_event: the slower components may be due ---
                 t = j * dt_imu
                 # --- truth → sensors: the boundary ---
                 # An IMU integrates: its accelerometer sample is the mean specific force over the interval (the
@@ -282,14 +286,7 @@ class Trial:
                 ahrs.update_imu(t, s.omega_b, dt_imu)
                 fx, fy, fz = fx + fb[0], fy + fb[1], fz + fb[2]
                 if relnav is not None:
-                    att = ahrs.estimate()
-                    relnav.predict_imu(s, att)
-                    while fixes and fixes[0][0] <= t + 1e-9:
-                        m = fixes.pop(0)[1]
-                        if isinstance(m, VisionFix):
-                            relnav.update_vision(m)
-                        else:
-                            self.vstats.bearing_updates += relnav.update_bearings(m).accepted
+                    att = self._relnav_imu(t, s, fixes)
                 if j % m_gps == 0 and j > 0:
                     fix = gps.sample(vehicle.state())
                     nav.update_gps(fix)
@@ -343,7 +340,21 @@ class Trial:
                     if rec is not None and trace.n - self._sent >= RECORD_CHUNK_ROWS:
                         self._send(trace)
                 f_true = advance(n_sub)
-                j += 1
+                # --- the ticks up to the next multiple of m_event: the same IMU-rate chain, nothing else due ---
+                for j in range(j + 1, min(j + m_event, j_end)):
+                    t = j * dt_imu
+                    s = imu.sample(t, f_true, body_rates())
+                    fb = s.f_b
+                    ahrs.update_imu(t, s.omega_b, dt_imu)
+                    fx, fy, fz = fx + fb[0], fy + fb[1], fz + fb[2]
+                    if relnav is not None:
+                        att = self._relnav_imu(t, s, fixes)
+                    rotor = ctrl.update_inner(ahrs.q_wb, ahrs.omega_b, dt_imu)
+                    set_rotors(rotor)
+                    if near_ground():
+                        scorer.check_contact(t, vehicle)
+                    f_true = advance(n_sub)
+                j += 1  # (the range is empty when m_event is 1: j is then still the event tick)
         finally:
             wall = time.perf_counter() - wall0
             try:
@@ -354,6 +365,21 @@ class Trial:
                     self._send(trace)  # whatever ended the loop (done, crash, Ctrl-C), the rows so far reach the file
         summary = scorer.summary(guid, j * dt_imu, wall, trace, self.vstats if cam is not None else None)
         return TrialResult(summary, trace, guid)
+
+    def _relnav_imu(self, t: float, s, fixes: list) -> AttitudeEstimate:  # noqa: ANN001
+        """The pad-relative filter's IMU-rate work at tick time ``t`` (s): predict with the IMU sample ``s`` and the
+        AHRS attitude, then fuse the vision fixes and marker pixels that have arrived by ``t``. Returns the attitude
+        estimate it used (the vision stage takes the same one)."""
+        relnav = self.relnav
+        att = self.ahrs.estimate()
+        relnav.predict_imu(s, att)
+        while fixes and fixes[0][0] <= t + 1e-9:
+            m = fixes.pop(0)[1]
+            if isinstance(m, VisionFix):
+                relnav.update_vision(m)
+            else:
+                self.vstats.bearing_updates += relnav.update_bearings(m).accepted
+        return att
 
     def _log(self, trace: Trace, t: float, rotor: list[float]) -> None:
         """One row of truth and estimates (truth for scoring and logging only)."""
