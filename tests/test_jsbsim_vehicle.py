@@ -137,3 +137,14 @@ def test_advance_returns_the_mean_specific_force_over_its_steps():
         assert f_mean == pytest.approx(tuple(np.mean(f, axis=0)), rel=1e-12, abs=1e-12)
     assert a.t == pytest.approx(b.t, abs=1e-12)
     assert a.state().omega_b.tolist() == b.state().omega_b.tolist()
+
+
+def test_height_read_as_geodetic_altitude_is_jsbsims_height_above_ground_bit_for_bit():
+    # The vehicle reads the geodetic altitude for h-agl (cheaper): over flat default terrain they are the same float,
+    # in the air, through a drop onto the ground and at rest on it.
+    v = JsbsimVehicle("quad_x", DT, InitialState((5.0, -2.0, -3.0), (1.0, 0.0, 0.5), yaw=0.3))
+    v.set_rotor_commands([0.8 * v.hover_command] * 4)
+    for _ in range(int(2.0 / DT)):
+        v.step()
+        assert v._hagl_get() == v.property("position/h-agl-ft")
+    assert v.on_ground()

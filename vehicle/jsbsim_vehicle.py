@@ -96,7 +96,11 @@ class JsbsimVehicle:
         self._euler = [node(f"attitude/{a}-rad") for a in ("phi", "theta", "psi")]
         self._vned = [node(f"velocities/v-{a}-fps") for a in ("north", "east", "down")]
         self._lat, self._lon = node("position/lat-geod-rad"), node("position/long-gc-rad")
-        self._hagl = node("position/h-agl-ft")
+        # Height above ground: the terrain is JSBSim's default ground, the WGS84 ellipsoid at the elevation set below
+        # (0), where h-agl is by definition the geodetic altitude minus 0, bit for bit. Reading h-agl re-runs the
+        # ground callback (~0.39 µs a read against ~0.11 µs): the geodetic altitude is read instead.
+        self._hagl = node("position/geod-alt-ft")
+        self._hagl_get = self._hagl.get_double_value
         self._wind = [node(f"atmosphere/total-wind-{a}-fps") for a in ("north", "east", "down")]
         self._wow = [node(f"contact/unit[{i}]/WOW") for i in range(_count_contacts(fdm))]
         self._mass_kg = fdm["inertia/mass-slugs"] * SLUG
@@ -117,7 +121,7 @@ class JsbsimVehicle:
         n0, e0, d0 = init.p_w
         fdm["ic/lat-geod-rad"] = lat0 + n0 / self._r_north
         fdm["ic/long-gc-rad"] = self._lon0 + e0 / self._r_east
-        fdm["ic/terrain-elevation-ft"] = 0.0
+        fdm["ic/terrain-elevation-ft"] = 0.0  # the height above ground read as the geodetic altitude relies on it
         fdm["ic/h-agl-ft"] = max(-d0, 0.0) / FT
         fdm["ic/psi-true-rad"] = init.yaw
         fdm["ic/vn-fps"], fdm["ic/ve-fps"], fdm["ic/vd-fps"] = (v / FT for v in init.v_w)
@@ -204,7 +208,7 @@ class JsbsimVehicle:
 
     def near_ground(self) -> bool:
         """Whether the reference point is low enough for a foot to touch (truth; the scorer's cheap pre-check)."""
-        return self._hagl.get_double_value() <= _CONTACT_CHECK_FT
+        return self._hagl_get() <= _CONTACT_CHECK_FT
 
     def v_down(self) -> float:
         """True vertical speed, down positive (m/s; for scoring)."""
