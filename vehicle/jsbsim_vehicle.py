@@ -27,6 +27,9 @@ SLUG = 14.5939029372  # kg per slug
 _WGS84_A = 6378137.0
 _WGS84_E2 = 6.69437999014e-3
 
+_PI = math.pi
+_TWO_PI = 2 * math.pi
+
 #: Above this height of the reference point no contact point can touch (ft; contacts lie within 0.3 m of it).
 _CONTACT_CHECK_FT = 2.0 / FT
 
@@ -111,6 +114,7 @@ class JsbsimVehicle:
         truth_nodes = (self._lat, self._lon, self._hagl, *self._vned, *self._euler)
         self._truth_get = tuple(n.get_double_value for n in truth_nodes)
         self._wind_get = tuple(n.get_double_value for n in self._wind)
+        self._psi_get = self._euler[2].get_double_value
 
         lat0 = math.radians(home_lat_deg)
         s2 = math.sin(lat0) ** 2
@@ -204,7 +208,8 @@ class JsbsimVehicle:
 
     def true_yaw(self) -> float:
         """True heading (rad); the fast path for the compass model."""
-        return wrap_pi(self._euler[2].get_double_value())
+        psi = self._psi_get()
+        return (psi + _PI) % _TWO_PI - _PI  # wrap_pi written in: this runs at the compass rate
 
     def near_ground(self) -> bool:
         """Whether the reference point is low enough for a foot to touch (truth; the scorer's cheap pre-check)."""

@@ -108,6 +108,9 @@ _BLOCK = 4096
 
 _new_tuple = tuple.__new__
 
+_PI = math.pi
+_TWO_PI = 2 * math.pi
+
 
 class _NormalBlock:
     """Standard-normal draws of a fixed width, served row by row (as Python floats) from a pre-drawn block."""
@@ -253,4 +256,5 @@ class Compass:
     def sample(self, t: float, true_yaw: float) -> HeadingSample:
         """Heading at time ``t`` (s) for the true yaw (rad)."""
         yaw = true_yaw + self.bias + self.cfg.noise * self._draw.next()[0]
-        return HeadingSample(t, (yaw + math.pi) % (2 * math.pi) - math.pi)
+        # tuple.__new__ directly, as for ImuSample: the NamedTuple's generated __new__ is a Python call.
+        return _new_tuple(HeadingSample, (t, (yaw + _PI) % _TWO_PI - _PI))
