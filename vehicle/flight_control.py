@@ -109,8 +109,10 @@ class FlightController:
         # unpacks it in one step on every IMU sample.
         self._inner = (2.0 * k.att_rp, 2.0 * k.att_yaw, lim.rate_rp, lim.rate_yaw, k.rate_rp, k.rate_rp_i, k.rate_yaw,
                        k.rate_yaw_i, lim.integ_alpha, jx, jy, jz, k.rate_rp_d, k.rate_d_filter)
+        # The outer loops' gains, limits and constants as one tuple too (update_outer runs at the outer rate).
+        self._outer = (k.pos_xy, k.pos_z, k.vel_xy, k.vel_xy_i, k.vel_z, k.vel_z_i, lim.v_xy, lim.v_up, lim.v_down, lim.a_z,
+                       lim.a_xy, lim.integ_a, gravity, math.tan(limits.tilt), airframe.mass)
         self._tmax = airframe.thrust_max
-        self._tan_tilt = math.tan(limits.tilt)
         self._u_of_t = 1.0 / (math.sqrt(airframe.kT) * airframe.omega_max)  # u = √(t/kT)/ω_max
         self.reset()
 
@@ -129,60 +131,57 @@ class FlightController:
     # -- outer loops ---------------------------------------------------------------------------------------------------
     def update_outer(self, p_w: Sequence[float], v_w: Sequence[float], q_wb: Sequence[float], sp: Setpoint, dt: float) -> None:
         """Position and velocity loops and the thrust vector, from the navigation estimate (m, m/s)."""
-        k, lim = self.k, self.lim
         if sp.mode == "disarm":
             self._armed = False
             return
         self._armed = True
+        kp_xy, kp_z, kv_xy, kvi_xy, kv_z, kvi_z, v_xy, v_up, v_down, az_max, a_xy, ia, g, tan_tilt, m = self._outer
         # Velocity setpoint: v = Kp (p_sp − p) + v_ff
         vx, vy, vz = sp.v_w
         if sp.mode == "position":
-            vx += k.pos_xy * (sp.p_w[0] - p_w[0])
-            vy += k.pos_xy * (sp.p_w[1] - p_w[1])
-            vz += k.pos_z * (sp.p_w[2] - p_w[2])
+            vx += kp_xy * (sp.p_w[0] - p_w[0])
+            vy += kp_xy * (sp.p_w[1] - p_w[1])
+            vz += kp_z * (sp.p_w[2] - p_w[2])
         elif sp.mode == "land":
-            vx = k.pos_xy * (sp.p_w[0] - p_w[0])
-            vy = k.pos_xy * (sp.p_w[1] - p_w[1])
+            vx = kp_xy * (sp.p_w[0] - p_w[0])
+            vy = kp_xy * (sp.p_w[1] - p_w[1])
         vh = math.hypot(vx, vy)
-        v_cap = lim.v_xy if sp.max_speed_xy is None else min(lim.v_xy, sp.max_speed_xy)
+        v_cap = v_xy if sp.max_speed_xy is None else min(v_xy, sp.max_speed_xy)
         if vh > v_cap:
             vx, vy = vx * v_cap / vh, vy * v_cap / vh
         # Saturations as conditional expressions, not min/max calls: this runs at the outer rate in the loop.
-        vz = lim.v_down if vz > lim.v_down else (-lim.v_up if vz < -lim.v_up else vz)
+        vz = v_down if vz > v_down else (-v_up if vz < -v_up else vz)
         # Acceleration setpoint: a = Kv (v_sp − v) + ∫ Ki (v_sp − v); per axis in scalars.
         evx, evy, evz = vx - v_w[0], vy - v_w[1], vz - v_w[2]
         ix, iy, iz = self._vi
-        ax, ay, az = k.vel_xy * evx + ix, k.vel_xy * evy + iy, k.vel_z * evz + iz
-        az_max = lim.a_z
+        ax, ay, az = kv_xy * evx + ix, kv_xy * evy + iy, kv_z * evz + iz
         az = az_max if az > az_max else (-az_max if az < -az_max else az)
         # Tilt limit |a_xy| ≤ (g − a_z) tan(tilt_max), and the horizontal acceleration limit.
-        ah_max = (self.g - az) * self._tan_tilt
-        ah_max = lim.a_xy if ah_max > lim.a_xy else ah_max
+        ah_max = (g - az) * tan_tilt
+        ah_max = a_xy if ah_max > a_xy else ah_max
         ah = math.hypot(ax, ay)
         sat_h = ah > ah_max
         if sat_h:
             ax, ay = ax * ah_max / ah, ay * ah_max / ah
         # Anti-windup: integrate only while the axis is not saturated, and clamp the authority.
-        ia = lim.integ_a
         if not sat_h:
-            ix += k.vel_xy_i * evx * dt
-            iy += k.vel_xy_i * evy * dt
+            ix += kvi_xy * evx * dt
+            iy += kvi_xy * evy * dt
             ix = ia if ix > ia else (-ia if ix < -ia else ix)
             iy = ia if iy > ia else (-ia if iy < -ia else iy)
         if not abs(az) >= az_max:
-            iz += k.vel_z_i * evz * dt
+            iz += kvi_z * evz * dt
             iz = ia if iz > ia else (-ia if iz < -ia else iz)
         self._vi = [ix, iy, iz]
         # Thrust vector: f = m (a − g_w); body z points along −f.
-        m = self.af.mass
-        fx, fy, fz = m * ax, m * ay, m * (az - self.g)
+        fx, fy, fz = m * ax, m * ay, m * (az - g)
         self._q_sp = _attitude_from_thrust(fx, fy, fz, sp.yaw)
         # Collective along the current body z (what the rotors can actually produce there).
         w, x, y, z = q_wb
         zx, zy, zz = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
         thrust = -(fx * zx + fy * zy + fz * zz)
         self._thrust = thrust if thrust > 0.0 else 0.0
-        self.thrust_ratio = self._thrust / (self.af.mass * self.g)
+        self.thrust_ratio = self._thrust / (m * g)
 
     # -- inner loops ---------------------------------------------------------------------------------------------------
     def update_inner(self, q_wb: Sequence[float], omega_b: Sequence[float], dt: float) -> list[float]:
