@@ -206,17 +206,28 @@ class Gps:
         # d ← φ d + σ_d √(1−φ²) w keeps the drift's variance at σ_d² in steady state.
         self._drift_scale = sd * math.sqrt(1.0 - self._phi**2)
         self._noise_scale = np.array([cfg.noise_h, cfg.noise_h, cfg.noise_v])
+        self._drift_scale_f, self._noise_scale_f = tuple(self._drift_scale.tolist()), tuple(self._noise_scale.tolist())
+        self._sigma_p = math.hypot(cfg.noise_h, cfg.drift_h)  # the reported horizontal accuracy (m)
         self._draw = _NormalBlock(rng, 9)
         self.drift = rng.standard_normal(3) * sd  # start in steady state
 
     def sample(self, truth: VehicleState) -> GpsSample:
-        """One fix of the true state."""
-        w = np.array(self._draw.next())
-        self.drift = self._phi * self.drift + self._drift_scale * w[0:3]
-        p = truth.p_w + self.drift + self._noise_scale * w[3:6]
-        v = truth.v_w + self.cfg.vel_noise * w[6:9]
-        sigma_p = math.hypot(self.cfg.noise_h, self.cfg.drift_h)
-        return GpsSample(truth.t, p, v, sigma_p, self.cfg.vel_noise)
+        """One fix of the true state.
+
+        In scalar floats, per axis: numpy's per-call overhead on 3-vectors cost more than the model (the operations
+        and their order are those of the vector form, so the fix is the same to the bit).
+        """
+        w0, w1, w2, w3, w4, w5, w6, w7, w8 = self._draw.next()
+        phi = self._phi
+        (s0, s1, s2), (n0, n1, n2) = self._drift_scale_f, self._noise_scale_f
+        d0, d1, d2 = self.drift.tolist()
+        d0, d1, d2 = phi * d0 + s0 * w0, phi * d1 + s1 * w1, phi * d2 + s2 * w2
+        self.drift = np.array((d0, d1, d2))
+        (p0, p1, p2), (v0, v1, v2) = truth.p_w.tolist(), truth.v_w.tolist()
+        vn = self.cfg.vel_noise
+        p = np.array((p0 + d0 + n0 * w3, p1 + d1 + n1 * w4, p2 + d2 + n2 * w5))
+        v = np.array((v0 + vn * w6, v1 + vn * w7, v2 + vn * w8))
+        return GpsSample(truth.t, p, v, self._sigma_p, vn)
 
 
 class HeadingSample(NamedTuple):
