@@ -94,13 +94,14 @@ class GpsNav:
 
     def update_gps(self, fix: GpsSample) -> None:
         """Sequential scalar updates with the fix's position, then velocity, per axis."""
+        pw, vw = fix.p_w.tolist(), fix.v_w.tolist()  # floats: indexing the arrays per axis costs more than the update
         for i in range(3):
             P00, P01, P11 = self.P[i]
             # Position: H = [1, 0]; S = P00 + R; K = P Hᵀ / S
             r = self._r_pos[i]
             s = P00 + r
             k0, k1 = P00 / s, P01 / s
-            y = float(fix.p_w[i]) - self.p[i]
+            y = pw[i] - self.p[i]
             self.p[i] += k0 * y
             self.v[i] += k1 * y
             # P = (I − K H) P
@@ -108,7 +109,7 @@ class GpsNav:
             # Velocity: H = [0, 1]
             s = P11 + self._r_vel
             k0, k1 = P01 / s, P11 / s
-            y = float(fix.v_w[i]) - self.v[i]
+            y = vw[i] - self.v[i]
             self.p[i] += k0 * y
             self.v[i] += k1 * y
             self.P[i] = [P00 - k0 * P01, (1 - k1) * P01, (1 - k1) * P11]
