@@ -256,9 +256,10 @@ class Trial:
         vehicle, imu, gps, compass, ahrs, nav = self.vehicle, self.imu, self.gps, self.compass, self.ahrs, self.nav
         ctrl, guid, scorer, rec = self.controller, self.guidance, self.scorer, self.recorder
         self._sent = 0
-        advance, set_rotors, body_rates = vehicle.advance, vehicle.set_rotor_commands, vehicle.body_rates
+        advance, set_rotors = vehicle.advance, vehicle.set_rotor_commands
         near_ground = vehicle.near_ground
-        f_true = vehicle.specific_force()  # mean true specific force over the last IMU interval (at t = 0: now)
+        # Mean true specific force over the last IMU interval and the body rates at its end (at t = 0: now).
+        f_true, w_true = vehicle.specific_force(), vehicle.body_rates()
         fx = fy = fz = 0.0
         v_prev, a_lp = tuple(nav.v), (0.0, 0.0, 0.0)
         p_nav, v_nav = self._nav_solution()
@@ -278,7 +279,7 @@ class Trial:
                 # --- truth → sensors: the boundary ---
                 # An IMU integrates: its accelerometer sample is the mean specific force over the interval (the
                 # delta-velocity), so short contact impulses are not aliased away.
-                s = imu.sample(t, f_true, body_rates())
+                s = imu.sample(t, f_true, w_true)
                 if j % m_compass == 0:
                     ahrs.update_heading(compass.sample(t, vehicle.true_yaw()).yaw)
                 # --- estimators: onboard signals only from here on ---
@@ -339,11 +340,11 @@ class Trial:
                         progress(t, sc.scenario.duration_s)
                     if rec is not None and trace.n - self._sent >= RECORD_CHUNK_ROWS:
                         self._send(trace)
-                f_true = advance(n_sub)
+                f_true, w_true = advance(n_sub)
                 # --- the ticks up to the next multiple of m_event: the same IMU-rate chain, nothing else due ---
                 for j in range(j + 1, min(j + m_event, j_end)):
                     t = j * dt_imu
-                    s = imu.sample(t, f_true, body_rates())
+                    s = imu.sample(t, f_true, w_true)
                     fb = s.f_b
                     ahrs.update_imu(t, s.omega_b, dt_imu)
                     fx, fy, fz = fx + fb[0], fy + fb[1], fz + fb[2]
@@ -353,7 +354,7 @@ class Trial:
                     set_rotors(rotor)
                     if near_ground():
                         scorer.check_contact(t, vehicle)
-                    f_true = advance(n_sub)
+                    f_true, w_true = advance(n_sub)
                 j += 1  # (the range is empty when m_event is 1: j is then still the event tick)
         finally:
             wall = time.perf_counter() - wall0

@@ -121,7 +121,7 @@ def test_turbulence_is_seeded():
     assert a[:, :2].std(axis=0).max() > 0.05  # there is turbulence at all
 
 
-def test_advance_returns_the_mean_specific_force_over_its_steps():
+def test_advance_returns_the_mean_specific_force_over_its_steps_and_the_final_rates():
     # Two vehicles flown alike: one advanced three steps at a time, one stepped singly and averaged by hand.
     a, b = (JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -10.0))) for _ in range(2))
     u = [a.hover_command] * 4
@@ -129,12 +129,13 @@ def test_advance_returns_the_mean_specific_force_over_its_steps():
     a.set_rotor_commands(u)
     b.set_rotor_commands(u)
     for _ in range(20):
-        f_mean = a.advance(3)
+        f_mean, omega = a.advance(3)
         f = []
         for _ in range(3):
             b.step()
             f.append(b.specific_force())
         assert f_mean == pytest.approx(tuple(np.mean(f, axis=0)), rel=1e-12, abs=1e-12)
+        assert omega == b.body_rates()
     assert a.t == pytest.approx(b.t, abs=1e-12)
     assert a.state().omega_b.tolist() == b.state().omega_b.tolist()
 

@@ -180,10 +180,11 @@ class JsbsimVehicle:
         """Advance the physics by one step."""
         self._fdm.run()
 
-    def advance(self, n: int) -> tuple[float, float, float]:
-        """Advance the physics by ``n`` steps and return the mean true specific force over them (m/s², body FRD):
-        what an integrating accelerometer measures over the interval. One call per IMU interval, because the
-        per-step Python calls around JSBSim's step are what the loop's speed is made of."""
+    def advance(self, n: int) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """Advance the physics by ``n`` steps and return what an IMU sees over them: the mean true specific force
+        (m/s², body FRD), as an integrating accelerometer measures it, and the true body rates p, q, r at the end
+        (rad/s). One call per IMU interval, because the per-step Python calls around JSBSim's step are what the
+        loop's speed is made of."""
         run = self._fdm.run
         fx, fy, fz = self._fb_get
         k = self._lbf_per_kg
@@ -193,7 +194,8 @@ class JsbsimVehicle:
             sx += fx() * k
             sy += fy() * k
             sz += fz() * k
-        return sx / n, sy / n, sz / n
+        p, q, r = self._pqr_get
+        return (sx / n, sy / n, sz / n), (p(), q(), r())
 
     def specific_force(self) -> tuple[float, float, float]:
         """True specific force (m/s², body FRD) now: all non-gravitational forces (rotors, drag, gear) over mass."""
