@@ -114,6 +114,8 @@ class JsbsimVehicle:
         truth_nodes = (self._lat, self._lon, self._hagl, *self._vned, *self._euler)
         self._truth_get = tuple(n.get_double_value for n in truth_nodes)
         self._wind_get = tuple(n.get_double_value for n in self._wind)
+        # What `advance` calls: JSBSim's step, the three body force getters, the three body rate getters; lbf → m/s².
+        self._advance_calls = (fdm.run, *self._fb_get, *self._pqr_get, self._lbf_per_kg)
         self._psi_get = self._euler[2].get_double_value
 
         lat0 = math.radians(home_lat_deg)
@@ -185,16 +187,17 @@ class JsbsimVehicle:
         (m/s², body FRD), as an integrating accelerometer measures it, and the true body rates p, q, r at the end
         (rad/s). One call per IMU interval, because the per-step Python calls around JSBSim's step are what the
         loop's speed is made of."""
-        run = self._fdm.run
-        fx, fy, fz = self._fb_get
-        k = self._lbf_per_kg
+        # One tuple unpack for everything the steps call, and a countdown instead of `for _ in range(n)`: the Python
+        # around JSBSim's step runs with cold caches, where each of these was measured to cost ~0.4–0.6 µs a call.
+        run, fx, fy, fz, p, q, r, k = self._advance_calls
         sx = sy = sz = 0.0
-        for _ in range(n):
+        i = n
+        while i:
             run()
             sx += fx() * k
             sy += fy() * k
             sz += fz() * k
-        p, q, r = self._pqr_get
+            i -= 1
         return (sx / n, sy / n, sz / n), (p(), q(), r())
 
     def specific_force(self) -> tuple[float, float, float]:
