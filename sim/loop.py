@@ -257,9 +257,9 @@ class Trial:
         ctrl, guid, scorer, rec = self.controller, self.guidance, self.scorer, self.recorder
         self._sent = 0
         advance, set_rotors = vehicle.advance, vehicle.set_rotor_commands
-        near_ground = vehicle.near_ground
         # Mean true specific force over the last IMU interval and the body rates at its end (at t = 0: now).
         f_true, w_true = vehicle.specific_force(), vehicle.body_rates()
+        low = vehicle.near_ground()  # the scorer's cheap contact pre-check, as `advance` returns it
         fx = fy = fz = 0.0
         v_prev, a_lp = tuple(nav.v), (0.0, 0.0, 0.0)
         p_nav, v_nav = self._nav_solution()
@@ -332,7 +332,7 @@ class Trial:
                 rotor = ctrl.update_inner(ahrs.q_wb, ahrs.omega_b, dt_imu)
                 set_rotors(rotor)
                 # --- scoring and logging: truth ---
-                if near_ground():  # the scorer's cheap pre-check, here to spare a call per tick in flight
+                if low:  # the scorer's cheap pre-check, here to spare a call per tick in flight
                     scorer.check_contact(t, vehicle)
                 if j % m_log == 0:
                     self._log(trace, t, rotor)
@@ -340,7 +340,7 @@ class Trial:
                         progress(t, sc.scenario.duration_s)
                     if rec is not None and trace.n - self._sent >= RECORD_CHUNK_ROWS:
                         self._send(trace)
-                f_true, w_true = advance(n_sub)
+                f_true, w_true, low = advance(n_sub)
                 # --- the ticks up to the next multiple of m_event: the same IMU-rate chain, nothing else due ---
                 for j in range(j + 1, min(j + m_event, j_end)):
                     t = j * dt_imu
@@ -352,9 +352,9 @@ class Trial:
                         att = self._relnav_imu(t, s, fixes)
                     rotor = ctrl.update_inner(ahrs.q_wb, ahrs.omega_b, dt_imu)
                     set_rotors(rotor)
-                    if near_ground():
+                    if low:
                         scorer.check_contact(t, vehicle)
-                    f_true, w_true = advance(n_sub)
+                    f_true, w_true, low = advance(n_sub)
                 j += 1  # (the range is empty when m_event is 1: j is then still the event tick)
         finally:
             wall = time.perf_counter() - wall0

@@ -129,13 +129,14 @@ def test_advance_returns_the_mean_specific_force_over_its_steps_and_the_final_ra
     a.set_rotor_commands(u)
     b.set_rotor_commands(u)
     for _ in range(20):
-        f_mean, omega = a.advance(3)
+        f_mean, omega, low = a.advance(3)
         f = []
         for _ in range(3):
             b.step()
             f.append(b.specific_force())
         assert f_mean == pytest.approx(tuple(np.mean(f, axis=0)), rel=1e-12, abs=1e-12)
         assert omega == b.body_rates()
+        assert low == b.near_ground()
     assert a.t == pytest.approx(b.t, abs=1e-12)
     assert a.state().omega_b.tolist() == b.state().omega_b.tolist()
 

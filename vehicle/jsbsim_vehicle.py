@@ -114,8 +114,9 @@ class JsbsimVehicle:
         truth_nodes = (self._lat, self._lon, self._hagl, *self._vned, *self._euler)
         self._truth_get = tuple(n.get_double_value for n in truth_nodes)
         self._wind_get = tuple(n.get_double_value for n in self._wind)
-        # What `advance` calls: JSBSim's step, the three body force getters, the three body rate getters; lbf → m/s².
-        self._advance_calls = (fdm.run, *self._fb_get, *self._pqr_get, self._lbf_per_kg)
+        # What `advance` calls: JSBSim's step, the three body force getters, the three body rate getters; lbf → m/s²;
+        # the height getter.
+        self._advance_calls = (fdm.run, *self._fb_get, *self._pqr_get, self._lbf_per_kg, self._hagl_get)
         self._psi_get = self._euler[2].get_double_value
 
         lat0 = math.radians(home_lat_deg)
@@ -182,14 +183,14 @@ class JsbsimVehicle:
         """Advance the physics by one step."""
         self._fdm.run()
 
-    def advance(self, n: int) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    def advance(self, n: int) -> tuple[tuple[float, float, float], tuple[float, float, float], bool]:
         """Advance the physics by ``n`` steps and return what an IMU sees over them: the mean true specific force
         (m/s², body FRD), as an integrating accelerometer measures it, and the true body rates p, q, r at the end
-        (rad/s). One call per IMU interval, because the per-step Python calls around JSBSim's step are what the
-        loop's speed is made of."""
+        (rad/s); and, for scoring, `near_ground()` at the end. One call per IMU interval, because the per-step Python
+        calls around JSBSim's step are what the loop's speed is made of."""
         # One tuple unpack for everything the steps call, and a countdown instead of `for _ in range(n)`: the Python
         # around JSBSim's step runs with cold caches, where each of these was measured to cost ~0.4–0.6 µs a call.
-        run, fx, fy, fz, p, q, r, k = self._advance_calls
+        run, fx, fy, fz, p, q, r, k, h = self._advance_calls
         sx = sy = sz = 0.0
         i = n
         while i:
@@ -198,7 +199,7 @@ class JsbsimVehicle:
             sy += fy() * k
             sz += fz() * k
             i -= 1
-        return (sx / n, sy / n, sz / n), (p(), q(), r())
+        return (sx / n, sy / n, sz / n), (p(), q(), r()), h() <= _CONTACT_CHECK_FT
 
     def specific_force(self) -> tuple[float, float, float]:
         """True specific force (m/s², body FRD) now: all non-gravitational forces (rotors, drag, gear) over mass."""

@@ -62,15 +62,15 @@ class KinematicVehicle:
         """Advance one step."""
         self._t += self.dt
 
-    def advance(self, n: int) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """Advance ``n`` steps; returns the mean specific force over them (m/s², body) and the body rates at the end
-        (rad/s), as the JSBSim vehicle does."""
+    def advance(self, n: int) -> tuple[tuple[float, float, float], tuple[float, float, float], bool]:
+        """Advance ``n`` steps; returns the mean specific force over them (m/s², body), the body rates at the end
+        (rad/s) and `near_ground()`, as the JSBSim vehicle does."""
         sx = sy = sz = 0.0
         for _ in range(n):
             self.step()
             ax, ay, az = self.specific_force()
             sx, sy, sz = sx + ax, sy + ay, sz + az
-        return (sx / n, sy / n, sz / n), self.body_rates()
+        return (sx / n, sy / n, sz / n), self.body_rates(), self.near_ground()
 
     def specific_force(self) -> tuple[float, float, float]:
         """Specific force (m/s², body)."""
