@@ -41,7 +41,7 @@ from vehicle.flight_control import FlightController, Limits
 from vehicle.frames import quat_to_euler, rot_z
 from vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
 from vehicle.kinematic import KinematicVehicle, Waypoint
-from vehicle.sensors import Compass, Gps, Imu
+from vehicle.sensors import Compass, Gps, Imu, ImuSample
 from vehicle.tuning import design_gains
 from vision.camera import ExtraLight, GeometricCamera, RasterCamera
 from vision.pad import PlacedPad
@@ -367,7 +367,7 @@ class Trial:
         summary = scorer.summary(guid, j * dt_imu, wall, trace, self.vstats if cam is not None else None)
         return TrialResult(summary, trace, guid)
 
-    def _relnav_imu(self, t: float, s, fixes: list) -> AttitudeEstimate:  # noqa: ANN001
+    def _relnav_imu(self, t: float, s: ImuSample, fixes: list[tuple[float, VisionFix | MarkerPixels]]) -> AttitudeEstimate:
         """The pad-relative filter's IMU-rate work at tick time ``t`` (s): predict with the IMU sample ``s`` and the
         AHRS attitude, then fuse the vision fixes and marker pixels that have arrived by ``t``. Returns the attitude
         estimate it used (the vision stage takes the same one)."""
