@@ -204,9 +204,8 @@ class Gps:
         self._phi = math.exp(-dt / cfg.drift_tau)
         sd = np.array([cfg.drift_h, cfg.drift_h, cfg.drift_v])
         # d ← φ d + σ_d √(1−φ²) w keeps the drift's variance at σ_d² in steady state.
-        self._drift_scale = sd * math.sqrt(1.0 - self._phi**2)
-        self._noise_scale = np.array([cfg.noise_h, cfg.noise_h, cfg.noise_v])
-        self._drift_scale_f, self._noise_scale_f = tuple(self._drift_scale.tolist()), tuple(self._noise_scale.tolist())
+        self._drift_scale = tuple((sd * math.sqrt(1.0 - self._phi**2)).tolist())
+        self._noise_scale = (cfg.noise_h, cfg.noise_h, cfg.noise_v)
         self._sigma_p = math.hypot(cfg.noise_h, cfg.drift_h)  # the reported horizontal accuracy (m)
         self._draw = _NormalBlock(rng, 9)
         self.drift = rng.standard_normal(3) * sd  # start in steady state
@@ -219,7 +218,7 @@ class Gps:
         """
         w0, w1, w2, w3, w4, w5, w6, w7, w8 = self._draw.next()
         phi = self._phi
-        (s0, s1, s2), (n0, n1, n2) = self._drift_scale_f, self._noise_scale_f
+        (s0, s1, s2), (n0, n1, n2) = self._drift_scale, self._noise_scale
         d0, d1, d2 = self.drift.tolist()
         d0, d1, d2 = phi * d0 + s0 * w0, phi * d1 + s1 * w1, phi * d2 + s2 * w2
         self.drift = np.array((d0, d1, d2))
