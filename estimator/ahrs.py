@@ -41,7 +41,14 @@ class AhrsConfig:
         kp_heading: proportional gain of the compass heading correction (rad/s per rad).
         ki_heading: integral gain for the yaw-gyro bias (rad/s² per rad).
         accel_gate: the gravity correction is skipped while | |f| − g | exceeds this fraction of g (manoeuvres).
-        tilt_floor: unmodelled tilt error added in quadrature to the reported tilt σ (rad): manoeuvre-induced errors.
+        tilt_floor: unmodelled tilt error added in quadrature to the reported tilt σ (rad).
+        lean_per_accel: reported manoeuvre lean of a compensated AHRS, as a fraction of a_h/g, added in quadrature
+            to the reported σ. The manoeuvre compensation subtracts a lagged acceleration, so in a manoeuvre the
+            filter leans toward what it misses: measured on 50 closed-loop turbulent landings, the tilt error's RMS
+            is ≈ 0.1–0.2 a_h/g at the 3 m/s² stops and ≈ 0.3° in calm descent. Without a compensation (`correct`
+            given no acceleration) the filter aligns with the specific force, and the lean is a_h/g itself. a_h is
+            the horizontal part of the measured specific force, held at its peak and released with the
+            correction's time constant 1/k_p, over which a lean decays after the manoeuvre.
     """
 
     kp_acc: float = param(0.5, lo=1e-3, hi=10.0, unit="rad/s per rad", doc="gravity-direction correction gain")
@@ -50,6 +57,7 @@ class AhrsConfig:
     ki_heading: float = param(0.02, lo=0.0, hi=10.0, unit="rad/s² per rad", doc="yaw-gyro bias integral gain")
     accel_gate: float = param(0.05, lo=0.0, hi=1.0, doc="skip the gravity correction while | |f| − g | exceeds this fraction of g")
     tilt_floor: float = param(math.radians(0.2), lo=0.0, hi=0.2, unit="rad", doc="unmodelled tilt error in the reported σ")
+    lean_per_accel: float = param(0.2, lo=0.0, hi=2.0, doc="reported manoeuvre lean as a fraction of a_horizontal/g")
 
 
 class Ahrs:
@@ -93,7 +101,10 @@ class Ahrs:
         # Steady-state σ of a first-order complementary filter with gain k: measurement noise passes as k N²/2,
         # gyro noise integrates as N_g²/(2k); an accelerometer bias b tilts the estimate by b/g, unobservably.
         var_tilt = cfg.kp_acc * (na / gravity) ** 2 / 2 + ng**2 / (2 * cfg.kp_acc) + (imu.accel_bias / gravity) ** 2
-        self._tilt_sigma = math.sqrt(var_tilt + cfg.tilt_floor**2)
+        self._var_tilt0 = var_tilt + cfg.tilt_floor**2
+        self._tilt_sigma = math.sqrt(self._var_tilt0)
+        self._a_env = 0.0  # peak-held horizontal manoeuvre acceleration (m/s²) for the reported σ
+        self._decay_dt, self._decay = 0.0, 1.0  # its release factor exp(−k_p dt), for the last dt
         # Heading σ of the same complementary filter on the compass (k N²/2) and the gyro (N_g²/2k).
         self._yaw_sigma = math.sqrt(cfg.kp_heading * compass_noise**2 / 2 + ng**2 / (2 * cfg.kp_heading))
 
@@ -125,13 +136,14 @@ class Ahrs:
         self.omega_b = [gx, gy, gz]
         self._t = t
 
-    def correct(self, f_b: Sequence[float], dt: float, a_w: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+    def correct(self, f_b: Sequence[float], dt: float, a_w: Sequence[float] | None = None) -> None:
         """Mahony correction from the mean specific force (m/s², body) over the last ``dt`` (s) and the last compass
         error. The correction rate it sets is applied by the following gyro updates: the correction's bandwidth
         (k_p ≈ 0.5 rad/s) is far below this rate, so it need not run on every gyro sample.
 
         ``a_w`` is the vehicle's acceleration (m/s², NED) from the navigation filter: subtracting it leaves gravity
         alone in the measurement, f_b − R_bw a_w = −R_bw g_w, so manoeuvres do not pull the tilt toward the thrust.
+        None: no compensation (the tilt then leans toward the acceleration by a_h/g, and the reported σ says so).
         """
         cfg = self.cfg
         w, x, y, z = self.q_wb
@@ -139,11 +151,22 @@ class Ahrs:
         # World down in body axes, d = R_wbᵀ (0, 0, 1): the third row of R(q).
         dx, dy, dz = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
         # R_bw a_w, with R_bw = R(q)ᵀ
-        awx, awy, awz = a_w
+        awx, awy, awz = (0.0, 0.0, 0.0) if a_w is None else a_w
         fx = f_b[0] - ((1 - 2 * (y * y + z * z)) * awx + 2 * (x * y + w * z) * awy + dx * awz)
         fy = f_b[1] - (2 * (x * y - w * z) * awx + (1 - 2 * (x * x + z * z)) * awy + dy * awz)
         fz = f_b[2] - (2 * (x * z + w * y) * awx + 2 * (y * z - w * x) * awy + dz * awz)
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
+        # Reported σ: the static part ⊕ the manoeuvre lean, from the horizontal part of R_wb f_b (the horizontal
+        # acceleration, since gravity has none), peak-held and released with the correction's time constant 1/k_p.
+        f0, f1, f2 = f_b[0], f_b[1], f_b[2]
+        a_h = math.hypot((1 - 2 * (y * y + z * z)) * f0 + 2 * (x * y - w * z) * f1 + 2 * (x * z + w * y) * f2,
+                         2 * (x * y + w * z) * f0 + (1 - 2 * (x * x + z * z)) * f1 + 2 * (y * z - w * x) * f2)
+        if dt != self._decay_dt:
+            self._decay_dt, self._decay = dt, math.exp(-cfg.kp_acc * dt)
+        env = self._a_env * self._decay
+        self._a_env = env = a_h if a_h > env else env
+        lean = (cfg.lean_per_accel if a_w is not None else 1.0) * env / self.g
+        self._tilt_sigma = math.sqrt(self._var_tilt0 + lean * lean)
         ex = ey = ez = 0.0
         if fn > 1e-6 and abs(fn - self.g) < cfg.accel_gate * self.g:
             # Estimated "up" in body axes: u = R_wbᵀ (0, 0, −1) = −d; the compensated specific force points up.

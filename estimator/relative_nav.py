@@ -17,10 +17,14 @@ Why this design:
 - The AHRS supplies the attitude, so the filter is linear in the error state and uses ``filterpy.kalman.KalmanFilter``
   for the covariance propagation and the Joseph-form update (an error-state filter: the nominal state is propagated
   nonlinearly, the filterpy error state is injected into it and reset to zero after every update).
-- The AHRS's tilt and yaw errors are modelled as first-order Gauss–Markov processes whose steady-state σ is what the
-  AHRS reports (``tilt_sigma``, ``yaw_sigma``) plus, in quadrature, what it does not report (config): a tilt error of
-  1° is a 0.17 m/s² horizontal acceleration error, far above the accelerometer noise, so ignoring it makes the
-  filter overconfident, and the project's Mahony AHRS leans by ≈ a/g in manoeuvres while reporting ≈ 0.4°.
+- The AHRS's tilt and yaw errors are modelled as first-order Gauss–Markov processes whose σ is what the AHRS
+  reports (``tilt_sigma``, ``yaw_sigma``) plus, in quadrature, what it does not report (config): a tilt error of
+  1° is a 0.17 m/s² horizontal acceleration error, far above the accelerometer noise. The reported tilt σ grows in
+  manoeuvres (the Mahony AHRS leans toward the acceleration its compensation misses, `estimator.ahrs`), and the
+  tilt state's variance follows it at once: Var θ_k = φ² σ_{k−1}² + Q_k = σ_k², i.e. Q_k = σ_k² − φ² σ_{k−1}²
+  while σ rises, and the stationary Q = σ² (1 − φ²) while it falls. A constant σ large enough for the hard
+  manoeuvres (3° was used) let the tilt wander ~2° a second in calm flight, where the AHRS error moves ~0.3°: the
+  filter was then overconfident at long range and conservative near the ground.
 - Vision measures the body position p_pad_cam − R_pad_b lever_b and, through R_pad_b = R_pad_cam R_bcᵀ, the attitude
   correction θ (its z component is the relative yaw); the solver's [δθ, δp] covariance is mapped onto both.
 - A gravity-aided fix (`vision.pose.gravity_aided`) took the AHRS tilt as a prior, so its error carries the AHRS
@@ -80,12 +84,15 @@ class RelNavConfig:
         accel_noise: accelerometer white-noise density (m/s²/√Hz).
         accel_bias_sigma0: initial 1-σ accelerometer bias per axis (m/s²).
         accel_bias_walk: accelerometer bias random walk (m/s³/√Hz).
-        tilt_tau_s: correlation time of the AHRS roll/pitch error (s). A complementary-filter AHRS leans toward the
-            manoeuvre acceleration (error ≈ a_horizontal / g, low-passed), so the error varies as fast as the flight.
+        tilt_tau_s: correlation time of the AHRS roll/pitch error (s). Its variance follows the AHRS's reported σ
+            at once (see the module docstring), so this sets only how fast the error wanders in steady flight:
+            measured on the closed-loop landings, the Mahony AHRS's tilt error changes by ≈ 0.3° in 1 s in calm
+            descent and keeps about half its variance over 5 s.
         yaw_tau_s: correlation time of the AHRS heading error (s).
         ahrs_tilt_extra_sigma: roll/pitch error the AHRS does not report, added in quadrature to
-            ``AttitudeEstimate.tilt_sigma`` (rad). The project's Mahony AHRS reports ≈ 0.4° but leans by ≈ a/g in
-            manoeuvres (2–3° at 0.4 m/s², ~12° at 3 m/s²); trusting its σ gets most vision fixes gated out.
+            ``AttitudeEstimate.tilt_sigma`` (rad). The project's Mahony AHRS reports its manoeuvre lean
+            (``AhrsConfig.lean_per_accel``); this covers the rest (in the vision phase of a turbulent landing its
+            tilt error is ≈ 0.3–0.5° RMS, against a reported σ of ≈ 0.35° static plus the lean term).
         ahrs_yaw_extra_sigma: heading error the AHRS does not report (rad), added in quadrature to
             ``AttitudeEstimate.yaw_sigma``: the compass's constant offset (``CompassConfig.bias``, 2°).
         gps_noise_h: GPS horizontal white noise 1-σ (m).
@@ -121,9 +128,9 @@ class RelNavConfig:
     accel_noise: float = 0.01
     accel_bias_sigma0: float = 0.05
     accel_bias_walk: float = 1.0e-4
-    tilt_tau_s: float = 5.0
+    tilt_tau_s: float = 20.0
     yaw_tau_s: float = 120.0
-    ahrs_tilt_extra_sigma: float = math.radians(3.0)
+    ahrs_tilt_extra_sigma: float = math.radians(0.5)
     ahrs_yaw_extra_sigma: float = math.radians(2.5)
     gps_noise_h: float = 0.15
     gps_noise_v: float = 0.3
@@ -447,7 +454,7 @@ class RelativeNavFilter:
         self._bearing_count = 0
         self._trans_key: float | None = None
         self._trans = (np.eye(self.N), np.zeros((self.N, self.N)), 1.0, 1.0)  # F0, Q0, φ_tilt, φ_yaw
-        self._q_key: tuple[tuple[float, float], float | None] | None = None
+        self._q_key: tuple[tuple[float, float], float, float | None] | None = None
         self._Q = self._trans[1]
 
     # ------------------------------------------------------------------ public API
@@ -683,7 +690,7 @@ class RelativeNavFilter:
     def _predict(self, imu: ImuSample, att: AttitudeEstimate) -> None:
         """One IMU step of the nominal state and of the error covariance (filterpy predict)."""
         dt = float(imu.t) - self._t
-        self._att = att
+        att_prev, self._att = self._att, att
         if dt <= 0.0:
             return
         x = self._x
@@ -695,12 +702,16 @@ class RelativeNavFilter:
         F0, Q0, phi_t, phi_y = self._transition(dt)
         x[9:15] *= F0.diagonal()[9:15]  # θ ← φ θ, d ← φ_d d (Gauss–Markov mean decay)
         sig = self._ahrs_sigmas(att)
-        if self._q_key != (sig, self._trans_key):  # neither dt nor the AHRS σ change often: reuse Q then
+        ts0 = self._ahrs_sigmas(att_prev)[0]
+        key = (sig, ts0, self._trans_key)
+        if self._q_key != key:  # neither dt nor the AHRS σ change often: reuse Q then
             ts, ys = sig
             Q = Q0.copy()
-            Q[9, 9] = Q[10, 10] = ts * ts * (1.0 - phi_t * phi_t)  # Gauss–Markov, steady-state σ: Q = σ² (1 − φ²)
+            # Gauss–Markov whose variance follows the AHRS's σ: Var θ_k = φ² σ_{k−1}² + Q = σ_k², so a manoeuvre's
+            # larger σ is taken at once; a falling σ decays at the stationary rate Q = σ² (1 − φ²).
+            Q[9, 9] = Q[10, 10] = max(ts * ts - phi_t * phi_t * ts0 * ts0, ts * ts * (1.0 - phi_t * phi_t))
             Q[11, 11] = ys * ys * (1.0 - phi_y * phi_y)
-            self._q_key, self._Q = (sig, self._trans_key), Q
+            self._q_key, self._Q = key, Q
         Q = self._Q
 
         # Error dynamics, first order in dt: δv' = −R_lb δb − [a_f]× δθ, δp' = δv.

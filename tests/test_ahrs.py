@@ -52,3 +52,56 @@ def test_reported_tilt_sigma_covers_the_stationary_error():
         errs.append(phi[:2])
     est = ahrs.estimate()
     assert np.abs(errs).max() < 3 * est.tilt_sigma
+
+
+def _accelerating(a_north: float, seconds: float, compensate: bool, seed: int = 0) -> tuple[list[float], list[float]]:
+    """An AHRS on a vehicle that pitches down over 0.5 s to accelerate north at ``a_north`` (m/s²), holds it for
+    ``seconds`` (s), pitches back over 0.5 s and hovers 6 s. Returns the pitch error and the reported tilt σ (rad)
+    at each correction (50 a second)."""
+    g = 9.81
+    imu_cfg = ImuConfig()
+    imu = Imu(imu_cfg, np.random.default_rng(seed))
+    ahrs = Ahrs(AhrsConfig(), imu_cfg, math.radians(1.0), gravity=g)
+    dt, acc, err, sig = 1.0 / imu_cfg.rate_hz, np.zeros(3), [], []
+    th_a = -math.atan2(a_north, g)  # nose down: thrust along −z_b gives f_w = (a, 0, −g)
+    for k in range(int((seconds + 7.0) / dt)):
+        t = (k + 1) * dt
+        ramp = min(t / 0.5, 1.0) - min(max(t - 0.5 - seconds, 0.0) / 0.5, 1.0)  # 0 → 1 → 0
+        rate = (th_a / 0.5) * ((t <= 0.5) - (0.5 + seconds < t <= 1.0 + seconds))  # pitch rate q (rad/s)
+        pitch = th_a * ramp
+        a = g * math.tan(-pitch)
+        R = quat_to_dcm(euler_to_quat(0.0, pitch, 0.0))
+        s = imu.sample(t, tuple(R.T @ np.array([a, 0.0, -g])), (0.0, rate, 0.0))
+        ahrs.update_imu(t, s.omega_b, dt)
+        acc += s.f_b
+        if k % 4 == 3:
+            ahrs.update_heading(0.0)
+            ahrs.correct(acc / 4, 4 * dt, (a, 0.0, 0.0) if compensate else None)
+            acc[:] = 0
+            err.append(abs(attitude_error(R, quat_to_dcm(np.array(ahrs.q_wb)))[1][1]))
+            sig.append(ahrs.estimate().tilt_sigma)
+    return err, sig
+
+
+def test_reported_tilt_sigma_covers_the_lean_of_an_uncompensated_manoeuvre():
+    # Without the manoeuvre compensation the filter aligns with the specific force: after 6 s (3/k_p) at 2 m/s² it
+    # leans by atan(a/g) = 11.5° (its PI correction overshoots by ~10 %), and the reported σ says a_h/g = 11.7°
+    # instead of the static 0.45°. The peak-hold takes the accelerometer noise's peaks too (σ 0.07 m/s² per
+    # 20 ms sample): up to 3 of those, 0.2 m/s².
+    err, sig = _accelerating(2.0, 6.0, compensate=False)
+    static = sig[0]
+    assert math.radians(10.5) < max(err) < 1.15 * max(sig)
+    assert math.hypot(static, 2.0 / 9.81) < max(sig) < math.hypot(static, 2.2 / 9.81)
+    # Level again, the lean decays with the correction's time constant 1/k_p = 2 s, and so does the reported σ (the
+    # lean itself shows as a horizontal specific force in the filter's own axes, so σ follows what is left of it).
+    k = int((7.0 + 4.0) * 50)  # 4 s into the hover
+    assert err[k] < sig[k] < 0.25 * max(sig)
+
+
+def test_compensated_manoeuvre_reports_a_fraction_of_the_lean():
+    # With the exact acceleration subtracted the filter does not lean at all; it still reports lean_per_accel a_h/g
+    # (0.2 · 11.7° = 2.3°), because in flight the compensation lags the manoeuvre.
+    err, sig = _accelerating(2.0, 6.0, compensate=True)
+    assert max(err) < math.radians(0.5)
+    k = AhrsConfig().lean_per_accel
+    assert math.hypot(sig[0], k * 2.0 / 9.81) < max(sig) < math.hypot(sig[0], k * 2.3 / 9.81)

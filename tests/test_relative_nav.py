@@ -263,13 +263,14 @@ def test_bad_config_is_refused_with_the_field_named(kwargs: dict, field: str) ->
 
 
 def test_project_ahrs_with_unreported_errors_budgeted() -> None:
-    # The project's Mahony AHRS on the simulated IMU and compass, on the fast trajectory (up to 2.9 m/s²): it leans
-    # toward the acceleration (≈ a/g, up to ~14°) and keeps the compass offset (σ 2°) while reporting 0.2° / 0.4°.
+    # The project's Mahony AHRS on the simulated IMU and compass, on the fast trajectory (up to 2.9 m/s²), without
+    # its manoeuvre compensation: it leans toward the acceleration (≈ a/g, up to ~14°), and reports that lean, and
+    # keeps the compass offset (σ 2°) while reporting a 0.4° heading σ.
     syn = replace(SYN, mahony=True, amp_xy=(8.0, 6.0), omega_xy=(0.6, 0.5))
     steps = generate(syn, SEED)
     th = np.array([s.x_true[9:11] for s in steps])
     assert np.abs(th).max() > math.radians(5.0)  # the AHRS really is that wrong here
-    good = run_filter(steps, syn, every=10)  # defaults: 3° tilt, 2.5° heading unreported error, τ_tilt = 5 s
+    good = run_filter(steps, syn, every=10)  # defaults: 0.5° tilt, 2.5° heading unreported error
     acc = [a for _, a in good.accepted]
     assert len(acc) - sum(acc) <= 3 and good.est[-1].resets == 0
     late = good.t >= 5.0
@@ -277,8 +278,8 @@ def test_project_ahrs_with_unreported_errors_budgeted() -> None:
     rms_raw = math.sqrt(np.mean(np.sum(raw[:, :2] ** 2, axis=1)))
     rms_good = math.sqrt(np.mean(np.sum(good.err[late, :2] ** 2, axis=1)))
     assert rms_good < 0.5 * rms_raw, (rms_good, rms_raw)  # as in the convergence test
-    # Trusting the reported σ instead makes the tilt look certain, the fixes disagree with it and get gated out:
-    # only the reset after a rejection streak gets the filter back.
+    # Trusting the reported σ alone (nothing unreported: the compass offset then looks certain) gets the fixes
+    # gated out: only the reset after a rejection streak gets the filter back.
     trusting = run_filter(steps, syn, RelNavConfig(ahrs_tilt_extra_sigma=0.0, ahrs_yaw_extra_sigma=0.0), every=10)
     assert trusting.est[-1].resets >= 1
 
@@ -428,3 +429,35 @@ def test_bearings_are_not_used_above_their_height_or_outside_vision_mode(low_ste
         if s.gps is not None:
             gps_only.update_gps(s.gps)
     assert gps_only.mode == "gps" and not gps_only.update_bearings(replace(pix, t_capture=low_steps[99].t)).accepted
+
+
+def _tilt_variance_after(sigmas: list[float], dt: float = 0.005) -> list[float]:
+    """The tilt state's variance (rad²) after each IMU step of a GPS-started filter fed AHRS tilt σ ``sigmas``."""
+    from estimator.ahrs import AttitudeEstimate
+    from vehicle.sensors import GpsSample, ImuSample
+
+    cfg = RelNavConfig()
+    f = RelativeNavFilter(cfg, np.zeros(3), 0.0)
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    f.predict_imu(ImuSample(0.0, (0.0, 0.0, -9.80665), (0.0, 0.0, 0.0)), AttitudeEstimate(0.0, q, np.zeros(3), sigmas[0], 0.01))
+    f.update_gps(GpsSample(0.0, np.array([0.0, 0.0, -10.0]), np.zeros(3), 0.6, 0.05))
+    out = []
+    for k, s in enumerate(sigmas, start=1):
+        att = AttitudeEstimate(k * dt, q, np.zeros(3), s, 0.01)
+        f.predict_imu(ImuSample(k * dt, (0.0, 0.0, -9.80665), (0.0, 0.0, 0.0)), att)
+        out.append(float(f.state[1][9, 9]))
+    return out
+
+
+def test_tilt_variance_follows_a_rising_ahrs_sigma_at_once_and_a_falling_one_slowly():
+    # Var θ_k = φ² Var θ_{k−1} + Q_k: while σ rises Q_k = σ_k² − φ² σ_{k−1}², so an unobserved tilt state's variance
+    # equals the AHRS's σ² (⊕ the unreported part) on the step it rises; when σ falls, P relaxes over τ_tilt.
+    extra = RelNavConfig().ahrs_tilt_extra_sigma
+    tau = RelNavConfig().tilt_tau_s
+    lo, hi = math.radians(0.45), math.radians(3.0)
+    var = _tilt_variance_after([lo] * 200 + [hi] * 200 + [lo] * 2000)
+    assert var[199] == pytest.approx(lo**2 + extra**2, rel=1e-6)
+    assert var[200] == pytest.approx(hi**2 + extra**2, rel=1e-6)  # at once
+    # 10 s after σ fell back, P has covered 1 − e^(−2·10/τ) of the way down (stationary Q = σ²(1 − φ²))
+    frac = math.exp(-2 * 2000 * 0.005 / tau)
+    assert var[-1] == pytest.approx(lo**2 + extra**2 + frac * (hi**2 - lo**2), rel=1e-3)
