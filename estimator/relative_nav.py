@@ -704,7 +704,7 @@ class RelativeNavFilter:
         sig = self._ahrs_sigmas(att)
         ts0 = self._ahrs_sigmas(att_prev)[0]
         key = (sig, ts0, self._trans_key)
-        if self._q_key != key:  # neither dt nor the AHRS σ change often: reuse Q then
+        if self._q_key != key:  # dt is fixed and the AHRS σ changes at its correction rate: reuse Q in between
             ts, ys = sig
             Q = Q0.copy()
             # Gauss–Markov whose variance follows the AHRS's σ: Var θ_k = φ² σ_{k−1}² + Q = σ_k², so a manoeuvre's
