@@ -148,19 +148,20 @@ class Ahrs:
         cfg = self.cfg
         w, x, y, z = self.q_wb
         bx, by, bz = self._b
-        # World down in body axes, d = R_wbᵀ (0, 0, 1): the third row of R(q).
+        # R_wb = R(q): its first two rows r0, r1 and, world down in body axes, d = R_wbᵀ (0, 0, 1), its third.
+        r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+        r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
         dx, dy, dz = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
-        # R_bw a_w, with R_bw = R(q)ᵀ
+        # f_b − R_bw a_w, with R_bw = R(q)ᵀ
         awx, awy, awz = (0.0, 0.0, 0.0) if a_w is None else a_w
-        fx = f_b[0] - ((1 - 2 * (y * y + z * z)) * awx + 2 * (x * y + w * z) * awy + dx * awz)
-        fy = f_b[1] - (2 * (x * y - w * z) * awx + (1 - 2 * (x * x + z * z)) * awy + dy * awz)
-        fz = f_b[2] - (2 * (x * z + w * y) * awx + 2 * (y * z - w * x) * awy + dz * awz)
+        f0, f1, f2 = f_b[0], f_b[1], f_b[2]
+        fx = f0 - (r00 * awx + r10 * awy + dx * awz)
+        fy = f1 - (r01 * awx + r11 * awy + dy * awz)
+        fz = f2 - (r02 * awx + r12 * awy + dz * awz)
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
         # Reported σ: the static part ⊕ the manoeuvre lean, from the horizontal part of R_wb f_b (the horizontal
         # acceleration, since gravity has none), peak-held and released with the correction's time constant 1/k_p.
-        f0, f1, f2 = f_b[0], f_b[1], f_b[2]
-        a_h = math.hypot((1 - 2 * (y * y + z * z)) * f0 + 2 * (x * y - w * z) * f1 + 2 * (x * z + w * y) * f2,
-                         2 * (x * y + w * z) * f0 + (1 - 2 * (x * x + z * z)) * f1 + 2 * (y * z - w * x) * f2)
+        a_h = math.hypot(r00 * f0 + r01 * f1 + r02 * f2, r10 * f0 + r11 * f1 + r12 * f2)
         if dt != self._decay_dt:
             self._decay_dt, self._decay = dt, math.exp(-cfg.kp_acc * dt)
         env = self._a_env * self._decay

@@ -15,9 +15,11 @@ import pytest
 from relnav_synthetic import RunResult, Step, SynthConfig, generate, marker_view, nees_study, run_filter, vision_cov
 from scipy.stats import chi2
 
+from estimator.ahrs import AttitudeEstimate
 from estimator.relative_nav import MarkerPixels, RelativeNavFilter, RelNavConfig, VisionFix, marker_pixel_model
 from scenarios.errors import ConfigError
 from vehicle.frames import R_BC_DOWN, rot_z, so3_exp
+from vehicle.sensors import GpsSample, ImuSample
 
 SYN = SynthConfig()
 SEED = 7
@@ -433,9 +435,6 @@ def test_bearings_are_not_used_above_their_height_or_outside_vision_mode(low_ste
 
 def _tilt_variance_after(sigmas: list[float], dt: float = 0.005) -> list[float]:
     """The tilt state's variance (rad²) after each IMU step of a GPS-started filter fed AHRS tilt σ ``sigmas``."""
-    from estimator.ahrs import AttitudeEstimate
-    from vehicle.sensors import GpsSample, ImuSample
-
     cfg = RelNavConfig()
     f = RelativeNavFilter(cfg, np.zeros(3), 0.0)
     q = np.array([1.0, 0.0, 0.0, 0.0])
