@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehicle.sensors import GpsSample
+from landsim.core.messages import GpsSample
 
 
 @dataclass(frozen=True, slots=True)

@@ -60,20 +60,16 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
-from estimator.ahrs import AttitudeEstimate
-from scenarios.errors import ConfigError
-from vehicle.frames import R_BC_DOWN, quat_to_dcm, rot_z, skew, so3_log
-from vehicle.sensors import GpsSample, ImuSample
-from vehicle.state import G0
-from vision.pose import projection_jacobian
-
-NavMode = Literal["gps", "vision"]
+from landsim.core.camera import projection_jacobian
+from landsim.core.errors import ConfigError
+from landsim.core.frames import G0, R_BC_DOWN
+from landsim.core.messages import AttitudeEstimate, GpsSample, ImuSample, MarkerPixels, NavEstimate, NavMode, VisionFix
+from landsim.core.rotations import quat_to_dcm, rot_z, skew, so3_log
 
 
 @dataclass(frozen=True, slots=True)
@@ -199,55 +195,6 @@ class RelNavConfig:
                 )
 
 
-@dataclass(frozen=True, slots=True)
-class VisionFix:
-    """One pose-solver fix, converted by the caller from ``vision.pose.PoseSolution``.
-
-    Attributes:
-        t_capture: time the image was exposed (s); earlier than its arrival by the vision latency.
-        R_pad_cam: camera→pad rotation (3, 3).
-        p_pad_cam: camera origin in the pad frame (m), shape (3,).
-        cov: (6, 6) covariance of [δθ (rad), δp (m)] with R_true = exp([δθ]×) R_est and p_true = p_est + δp,
-            both in the pad frame.
-        tilt_prior_info: (2, 2) information C_g⁻¹ (rad⁻²) of the AHRS tilt prior the solver used
-            (``PoseSolution.tilt_info``), None when the solve had no prior. The prior's error is the filter's own
-            AHRS-tilt state, so with it the filter models that part of the fix's error through θ instead of as
-            white noise (see ``RelativeNavFilter._vision_model``).
-    """
-
-    t_capture: float
-    R_pad_cam: np.ndarray
-    p_pad_cam: np.ndarray
-    cov: np.ndarray
-    tilt_prior_info: np.ndarray | None = None
-
-    @classmethod
-    def from_arrival(
-        cls, t_arrival: float, latency_s: float, R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, cov: np.ndarray,
-        tilt_prior_info: np.ndarray | None = None,
-    ) -> VisionFix:
-        """A fix whose capture time is known only as arrival time (s) minus latency (s, ``cfg.vision_latency_s``)."""
-        return cls(float(t_arrival) - float(latency_s), R_pad_cam, p_pad_cam, cov, tilt_prior_info)
-
-
-@dataclass(frozen=True, eq=False)
-class MarkerPixels:
-    """The unlabelled blob centres of one camera frame, for a marker-bearing update (`RelativeNavFilter.update_bearings`).
-
-    Handed over when the vision stage has no pose for the frame (``vision.pipeline.VisionOutput.points_px``); the
-    filter itself says which blob is which marker.
-
-    Attributes:
-        t_capture: mid-exposure time of the frame (s); earlier than its arrival by the vision latency.
-        px: (N, 2) undistorted (pinhole, intrinsics ``MarkerView.K``) pixel coordinates (px), any order; N may be 0.
-        sigma_px: 1-σ noise of each pixel coordinate (px), white and independent between blobs.
-    """
-
-    t_capture: float
-    px: np.ndarray
-    sigma_px: float
-
-
 @dataclass(frozen=True, eq=False)
 class MarkerView:
     """What the filter needs to predict where the target pad's markers appear in an image (marker-bearing updates).
@@ -281,75 +228,6 @@ class BearingResult:
     associated: int
     nis: float
     accepted: bool
-
-
-@dataclass(frozen=True, slots=True)
-class NavEstimate:
-    """Relative-navigation output.
-
-    Attributes:
-        t: time of the estimate (s).
-        p_l: body position in the pad frame (m), shape (3,); z is down, so the height above the pad is −p_l[2].
-        v_l: body velocity in the pad frame (m/s), shape (3,).
-        P_pos: position covariance (m²), (3, 3).
-        P_vel: velocity covariance (m²/s²), (3, 3).
-        yaw_rel: body heading relative to the pad frame (rad), (−π, π].
-        yaw_sigma: 1-σ of the relative heading (rad).
-        R_l_b: corrected body→pad rotation (3, 3).
-        mode: ``"gps"`` before the hand-over (or after losing vision), ``"vision"`` after it.
-        b_acc: accelerometer bias estimate, body frame (m/s²), shape (3,).
-        gps_drift_w: GPS drift estimate, world NED (m), shape (3,).
-        nis_last: NIS of the last vision fix (nan before any).
-        accepted_last: whether the last vision fix passed the NIS gate.
-        handover_t: time of the last GPS→vision hand-over (s), None before it.
-        t_last_vision: capture time of the last accepted vision fix (s), None before it.
-        resets: number of vision resets so far (see ``RelNavConfig.reset_after_rejects``).
-        bearing_updates: number of accepted marker-bearing updates so far (`RelativeNavFilter.update_bearings`).
-        p_w_pad: surveyed pad centre in world NED (m), shape (3,).
-        pad_yaw: pad yaw (rad).
-    """
-
-    t: float
-    p_l: np.ndarray
-    v_l: np.ndarray
-    P_pos: np.ndarray
-    P_vel: np.ndarray
-    yaw_rel: float
-    yaw_sigma: float
-    R_l_b: np.ndarray
-    mode: NavMode
-    b_acc: np.ndarray
-    gps_drift_w: np.ndarray
-    nis_last: float
-    accepted_last: bool
-    handover_t: float | None
-    t_last_vision: float | None
-    resets: int
-    p_w_pad: np.ndarray
-    pad_yaw: float
-    bearing_updates: int = 0
-
-    @property
-    def height_m(self) -> float:
-        """Estimated height above the pad surface (m, up positive)."""
-        return -float(self.p_l[2])
-
-    @property
-    def sigma_pos_m(self) -> float:
-        """1-σ position uncertainty along the worst direction, √λ_max(P_pos) (m); nan for a non-finite P_pos."""
-        if not np.all(np.isfinite(self.P_pos)):
-            return math.nan
-        return math.sqrt(max(float(np.linalg.eigvalsh(self.P_pos)[-1]), 0.0))
-
-    @property
-    def p_w(self) -> np.ndarray:
-        """Body position in world NED (m): p_w = p_w_pad + R_w_l p_l."""
-        return self.p_w_pad + rot_z(self.pad_yaw) @ self.p_l
-
-    @property
-    def v_w(self) -> np.ndarray:
-        """Body velocity in world NED (m/s): v_w = R_w_l v_l."""
-        return rot_z(self.pad_yaw) @ self.v_l
 
 
 @dataclass(slots=True)

@@ -12,8 +12,8 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
-from scenarios.model import GuidanceConfig
-from vehicle.flight_control import Setpoint
+from landsim.core.messages import Setpoint
+from landsim.scenarios.model import GuidanceConfig
 
 
 class Phase(StrEnum):

@@ -17,8 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from estimator.relative_nav import NavEstimate
-from scenarios.errors import ConfigError
+from landsim.core.errors import ConfigError
+from landsim.core.messages import NavEstimate
 
 
 @dataclass(frozen=True, slots=True)

@@ -9,14 +9,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from scenarios.errors import ConfigError
-from scenarios.model import Scenario
-from scenarios.schema import build
-from vehicle.airframe import airframe_names
+from landsim.airframes.airframe import airframe_names
+from landsim.core.config import build
+from landsim.core.errors import ConfigError
+from landsim.scenarios.model import Scenario
 
 if TYPE_CHECKING:
-    from vision.camera import CameraModel
-    from vision.pad import PlacedPad
+    from landsim.core.camera import CameraModel
+    from landsim.pads.pad import PlacedPad
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "builtin"
 
@@ -143,7 +143,7 @@ def check(sc: Scenario) -> None:
 
 def pad_file(sc: Scenario, i: int) -> Path:
     """The pad TOML of pad ``i``: a built-in name or a path relative to the scenario file."""
-    from vision.pad import default_pad_path
+    from landsim.pads.pad import default_pad_path
 
     pad = sc.pads[i]
     builtin = default_pad_path().parent / f"{pad.file}.toml"
@@ -165,7 +165,7 @@ def pad_file(sc: Scenario, i: int) -> Path:
 def camera_model(sc: Scenario) -> CameraModel:
     """The camera of ``[camera]``: intrinsics from the resolution and HFOV, distortion, the downward mount
     ``R_BC_DOWN``, the lever arm, rate and exposure."""
-    from vision.camera import CameraModel
+    from landsim.core.camera import CameraModel
 
     c = sc.camera
     return CameraModel.from_fov(c.width, c.height, c.hfov_deg, dist=np.array(c.distortion, float),
@@ -175,7 +175,7 @@ def camera_model(sc: Scenario) -> CameraModel:
 def load_pads(sc: Scenario, camera_rate_hz: float | None = None) -> list[tuple[PlacedPad, bool]]:
     """Every pad of the scenario loaded and placed in the world, with its target flag. ``camera_rate_hz`` adds the
     pad files' Nyquist check against the camera."""
-    from vision.pad import PlacedPad, load_pad
+    from landsim.pads.pad import PlacedPad, load_pad
 
     out = []
     for i, p in enumerate(sc.pads):

@@ -8,11 +8,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from estimator.ahrs import AhrsConfig
-from estimator.relative_nav import RelNavConfig
-from scenarios.schema import param
-from vehicle.jsbsim_vehicle import WindConfig
-from vehicle.sensors import CompassConfig, GpsConfig, ImuConfig
+from landsim.core.config import param
+from landsim.estimator.ahrs import AhrsConfig
+from landsim.estimator.relative_nav import RelNavConfig
+from landsim.sensors.navigation import CompassConfig, GpsConfig, ImuConfig
+from landsim.vehicle.jsbsim_vehicle import WindConfig
 
 
 @dataclass(frozen=True)

@@ -7,8 +7,8 @@ from __future__ import annotations
 import dataclasses
 import typing
 
-from scenarios.model import KinematicConfig, Scenario, WaypointConfig
-from scenarios.schema import describe
+from landsim.core.config import describe
+from landsim.scenarios.model import KinematicConfig, Scenario, WaypointConfig
 
 _INTRO = """# Scenario files
 

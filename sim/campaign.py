@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.stats import chi2
 
-from scenarios.loader import load_scenario
+from landsim.scenarios.loader import load_scenario
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ class CampaignStats:
 
 
 def _run_one(args: tuple[str, int]) -> TrialRecord:
-    from sim.loop import run_trial
+    from landsim.sim.loop import run_trial
 
     name, seed = args
     res = run_trial(load_scenario(name, seed=seed))

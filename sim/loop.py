@@ -20,10 +20,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimator.ahrs import Ahrs, AttitudeEstimate
-from estimator.gps_nav import GpsNav, GpsNavConfig
-from estimator.relative_nav import MarkerPixels, MarkerView, RelativeNavFilter, VisionFix
-from guidance.state_machine import (
+from landsim.airframes.airframe import load_airframe
+from landsim.control.flight_control import FlightController, Limits
+from landsim.control.tuning import design_gains
+from landsim.core.messages import AttitudeEstimate, ImuSample, MarkerPixels, VisionFix
+from landsim.core.rotations import quat_to_euler, rot_z
+from landsim.estimator.ahrs import Ahrs
+from landsim.estimator.gps_nav import GpsNav, GpsNavConfig
+from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter
+from landsim.guidance.state_machine import (
     GpsLandingGuidance,
     GuidanceInput,
     HoldGuidance,
@@ -32,20 +37,16 @@ from guidance.state_machine import (
     VisionGuidanceInput,
     VisionLandingGuidance,
 )
-from guidance.validity import ValidityConfig, validity
-from scenarios.loader import camera_model, load_pads
-from scenarios.model import Scenario
-from sim.scoring import Scorer, Summary
-from vehicle.airframe import load_airframe
-from vehicle.flight_control import FlightController, Limits
-from vehicle.frames import quat_to_euler, rot_z
-from vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
-from vehicle.kinematic import KinematicVehicle, Waypoint
-from vehicle.sensors import Compass, Gps, Imu, ImuSample
-from vehicle.tuning import design_gains
-from vision.camera import ExtraLight, GeometricCamera, RasterCamera
-from vision.pad import PlacedPad
-from vision.pipeline import VisionOutput, VisionPipeline
+from landsim.guidance.validity import ValidityConfig, validity
+from landsim.pads.pad import PlacedPad
+from landsim.scenarios.loader import camera_model, load_pads
+from landsim.scenarios.model import Scenario
+from landsim.sensors.camera import ExtraLight, GeometricCamera, RasterCamera
+from landsim.sensors.navigation import Compass, Gps, Imu
+from landsim.sim.scoring import Scorer, Summary
+from landsim.vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
+from landsim.vehicle.kinematic import KinematicVehicle, Waypoint
+from landsim.vision.pipeline import VisionOutput, VisionPipeline
 
 
 def component_rng(seed: int, name: str) -> np.random.Generator:

@@ -6,12 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from scenarios.errors import ConfigError
-from scenarios.loader import camera_model, load_pads
-from scenarios.model import Scenario
-from sim.plots import TrialTrace, write_plots
-from sim.recording import PadScene, TrialRecorder, ViewerUnavailableError, recorder_for_run
-from vision.pad import PlacedPad
+from landsim.core.errors import ConfigError
+from landsim.pads.pad import PlacedPad
+from landsim.scenarios.loader import camera_model, load_pads
+from landsim.scenarios.model import Scenario
+from landsim.sim.plots import TrialTrace, write_plots
+from landsim.sim.recording import PadScene, TrialRecorder, ViewerUnavailableError, recorder_for_run
 
 
 def pad_scene(pad: PlacedPad, is_target: bool) -> PadScene:

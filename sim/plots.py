@@ -9,15 +9,15 @@ views show height (−z) up.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from scenarios.errors import ConfigError
+from landsim.core.errors import ConfigError
 
 _TRUE = "#1f5fd6"
 _EST = "#f08c00"
@@ -69,7 +69,7 @@ class TrialTrace:
         """Trace from pose columns (quaternions (N, 4) [w,x,y,z]); the attitude error is computed here."""
         att = None
         if q_wb_est is not None:
-            from sim.recording import attitude_error_deg  # vectorised SPEC §1 attitude error
+            from landsim.sim.recording import attitude_error_deg  # vectorised SPEC §1 attitude error
 
             q_t, q_e = np.asarray(q_wb_true, float), np.asarray(q_wb_est, float)
             att = np.full(len(t), np.nan)

@@ -25,19 +25,18 @@ import sys
 import time
 import uuid
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 
 import numpy as np
-
-from vehicle.frames import quat_mul
 import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
-from scenarios.errors import ConfigError
-from vision.camera import CameraModel
+from landsim.core.camera import CameraModel
+from landsim.core.errors import ConfigError
+from landsim.core.rotations import quat_mul
 
 #: Timeline of simulation time (Rerun duration timeline, seconds).
 SIM_TIME = "sim_time"

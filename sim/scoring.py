@@ -10,12 +10,12 @@ from typing import Any
 
 import numpy as np
 
-from guidance.state_machine import StateMachine
-from scenarios.loader import load_pads
-from scenarios.model import Scenario
-from vehicle.airframe import Airframe
-from vehicle.frames import quat_to_dcm
-from vision.pad import PlacedPad
+from landsim.airframes.airframe import Airframe
+from landsim.core.rotations import quat_to_dcm
+from landsim.guidance.state_machine import StateMachine
+from landsim.pads.pad import PlacedPad
+from landsim.scenarios.loader import load_pads
+from landsim.scenarios.model import Scenario
 
 #: Summary fields that measure the machine, not the trial; determinism compares everything else.
 TIMING_FIELDS = ("wall_time_s", "realtime_factor")

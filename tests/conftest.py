@@ -6,10 +6,9 @@ import tomllib
 
 import pytest
 
-from scenarios.loader import check
-from scenarios.model import Scenario
-from scenarios.schema import build
-
+from landsim.core.config import build
+from landsim.scenarios.loader import check
+from landsim.scenarios.model import Scenario
 
 #: A short led-landing (20 m out at 20 m, still air, geometric camera; about 3 s per trial). ``{compensate}`` sets
 #: the filter's latency compensation.

@@ -28,13 +28,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2
 
-from estimator.ahrs import Ahrs, AhrsConfig, AttitudeEstimate
-from estimator.relative_nav import MarkerPixels, MarkerView, NavEstimate, RelativeNavFilter, RelNavConfig, VisionFix
-from vehicle.frames import R_BC_DOWN, quat_mul, quat_to_dcm, rot_z, skew, so3_exp, so3_log
-from vehicle.sensors import Compass, CompassConfig, Gps, GpsConfig, GpsSample, Imu, ImuConfig, ImuSample
-from vehicle.state import G0, VehicleState
-from vision.camera import CameraModel
-from vision.pose import project
+from landsim.core.camera import CameraModel, project
+from landsim.core.frames import G0, R_BC_DOWN
+from landsim.core.messages import AttitudeEstimate, GpsSample, ImuSample, MarkerPixels, NavEstimate, VisionFix
+from landsim.core.rotations import quat_mul, quat_to_dcm, rot_z, skew, so3_exp, so3_log
+from landsim.estimator.ahrs import Ahrs, AhrsConfig
+from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter, RelNavConfig
+from landsim.sensors.navigation import Compass, CompassConfig, Gps, GpsConfig, Imu, ImuConfig
+from landsim.vehicle.state import VehicleState
 
 #: The synthetic marker camera: 1024×768 px, 90° horizontal field of view, no distortion.
 CAMERA = CameraModel.from_fov()

@@ -2,9 +2,9 @@ import math
 
 import numpy as np
 
-from estimator.ahrs import Ahrs, AhrsConfig
-from vehicle.frames import attitude_error, euler_to_quat, quat_to_dcm
-from vehicle.sensors import Imu, ImuConfig
+from landsim.core.rotations import attitude_error, euler_to_quat, quat_to_dcm
+from landsim.estimator.ahrs import Ahrs, AhrsConfig
+from landsim.sensors.navigation import Imu, ImuConfig
 
 
 def _run(true_rpy, init_rpy, seconds, imu_cfg=ImuConfig(), seed=0, yaw_meas=None):

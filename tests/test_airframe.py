@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from scenarios.errors import ConfigError
-from vehicle.airframe import airframe_names, hover_command, load_airframe
+from landsim.airframes.airframe import airframe_names, hover_command, load_airframe
+from landsim.core.errors import ConfigError
 
 
 def test_both_airframes_ship():

@@ -6,11 +6,12 @@ import math
 import numpy as np
 import pytest
 
-from vehicle.frames import euler_to_quat
-from vehicle.state import VehicleState
-from vision.blobs import detect_blobs, estimate_background
-from vision.camera import CameraModel, RasterCamera
-from vision.pad import PlacedPad, load_default_pad
+from landsim.core.camera import CameraModel
+from landsim.core.rotations import euler_to_quat
+from landsim.pads.pad import PlacedPad, load_default_pad
+from landsim.sensors.camera import RasterCamera
+from landsim.vehicle.state import VehicleState
+from landsim.vision.blobs import detect_blobs, estimate_background
 
 
 def state(p, rpy=(0.0, 0.0, 0.0), t=0.1) -> VehicleState:

@@ -7,10 +7,12 @@ import cv2
 import numpy as np
 import pytest
 
-from vehicle.frames import R_BC_DOWN, euler_to_quat
-from vehicle.state import VehicleState
-from vision.camera import CameraModel, ExtraLight, GeometricCamera, RasterCamera
-from vision.pad import PlacedPad, load_default_pad
+from landsim.core.camera import CameraModel
+from landsim.core.frames import R_BC_DOWN
+from landsim.core.rotations import euler_to_quat
+from landsim.pads.pad import PlacedPad, load_default_pad
+from landsim.sensors.camera import ExtraLight, GeometricCamera, RasterCamera
+from landsim.vehicle.state import VehicleState
 
 
 def state(p, rpy=(0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0), t=0.0, omega=(0.0, 0.0, 0.0)) -> VehicleState:
@@ -53,7 +55,7 @@ def test_projection_matches_opencv_with_distortion():
 def test_mount_and_lever_arm(cam):
     # Level, heading north, 20 m up: the camera looks straight down and image-up points north.
     s = state([0.0, 0.0, -20.0])
-    R_w_c, p_w_c = cam.camera_pose(s)
+    R_w_c, p_w_c = cam.camera_pose(s.R_wb, s.p_w)
     np.testing.assert_allclose(R_w_c @ [0, 0, 1], [0, 0, 1], atol=1e-15)  # optical axis = down
     np.testing.assert_allclose(R_w_c @ [0, -1, 0], [1, 0, 0], atol=1e-15)  # image up = north
     np.testing.assert_allclose(R_w_c @ [1, 0, 0], [0, 1, 0], atol=1e-15)  # image right = east
@@ -61,7 +63,7 @@ def test_mount_and_lever_arm(cam):
     np.testing.assert_allclose(px, [[511.5, 383.5 - 512 * 5 / 20], [511.5 + 512 * 5 / 20, 383.5]])
     # Lever arm 0.2 m forward with a 90° heading: the camera sits 0.2 m east of the body reference point.
     cam2 = CameraModel.from_fov(lever_b=np.array([0.2, 0.0, 0.0]))
-    _, p = cam2.camera_pose(state([0.0, 0.0, -20.0], rpy=(0.0, 0.0, math.pi / 2)))
+    _, p = cam2.camera_pose(*_pose(state([0.0, 0.0, -20.0], rpy=(0.0, 0.0, math.pi / 2))))
     np.testing.assert_allclose(p, [0.0, 0.2, -20.0], atol=1e-12)
 
 
@@ -193,3 +195,8 @@ def test_raster_deterministic(cam, pad):
     b = RasterCamera(cam, np.random.default_rng(9)).capture(s, [pad], 0).image
     c = RasterCamera(cam, np.random.default_rng(10)).capture(s, [pad], 0).image
     assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+def _pose(s):  # noqa: ANN001, ANN202
+    """(R_wb, p_w) of a vehicle state."""
+    return s.R_wb, s.p_w

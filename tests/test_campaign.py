@@ -9,10 +9,9 @@ import pytest
 from conftest import SHORT_LED_LANDING
 from scipy.stats import chi2
 
-from scenarios.errors import ConfigError
-from sim.campaign import TrialRecord, nees_band, nees_fraction, run_campaign, stats, to_json, trial_rows
-from sim.scoring import TIMING_FIELDS
-
+from landsim.core.errors import ConfigError
+from landsim.sim.campaign import TrialRecord, nees_band, nees_fraction, run_campaign, stats, to_json, trial_rows
+from landsim.sim.scoring import TIMING_FIELDS
 
 SEED0 = 500
 

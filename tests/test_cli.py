@@ -1,9 +1,9 @@
-"""The `landsim` command: outputs, exit statuses and messages (in-process, through `sim.cli.main`)."""
+"""The `landsim` command: outputs, exit statuses and messages (in-process, through `landsim.cli.main`)."""
 import json
 
 import pytest
 
-from sim.cli import main
+from landsim.cli import main
 
 
 def test_run_writes_summary_recording_and_plots(tmp_path, capsys):

@@ -6,13 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from vehicle.frames import euler_to_quat
-from vehicle.state import VehicleState
-from vision.blobs import detect_blobs
-from vision.camera import CameraModel, GeometricCamera, RasterCamera
-from vision.detection import Detected, Invalid, collinear_sets, detect_pad, detect_pads
-from vision.identification import identify_active_markers
-from vision.pad import PlacedPad, cross2, decoy_pad_path, load_default_pad, load_pad, pad_from_dict
+from landsim.core.camera import CameraModel
+from landsim.core.rotations import euler_to_quat
+from landsim.pads.pad import PlacedPad, cross2, decoy_pad_path, load_default_pad, load_pad, pad_from_dict
+from landsim.sensors.camera import GeometricCamera, RasterCamera
+from landsim.vehicle.state import VehicleState
+from landsim.vision.blobs import detect_blobs
+from landsim.vision.detection import Detected, Invalid, collinear_sets, detect_pad, detect_pads
+from landsim.vision.identification import identify_active_markers
 
 
 def state(p, rpy=(0.0, 0.0, 0.0), t=0.1) -> VehicleState:
@@ -165,7 +166,7 @@ def test_failure_cross_ratio_of_another_layout(model, cam):
     import copy
     import tomllib
 
-    from vision.pad import default_pad_path
+    from landsim.pads.pad import default_pad_path
     with open(default_pad_path(), "rb") as fh:
         doc = tomllib.load(fh)
     doc = copy.deepcopy(doc)

@@ -4,12 +4,13 @@ import math
 import numpy as np
 import pytest
 
-from guidance.state_machine import HoldGuidance
-from sim.loop import Trial
-from vehicle.airframe import load_airframe
-from vehicle.flight_control import FlightController, Limits, Setpoint, _attitude_from_thrust
-from vehicle.frames import quat_to_dcm
-from vehicle.tuning import design_gains
+from landsim.airframes.airframe import load_airframe
+from landsim.control.flight_control import FlightController, Limits, _attitude_from_thrust
+from landsim.control.tuning import design_gains
+from landsim.core.messages import Setpoint
+from landsim.core.rotations import quat_to_dcm
+from landsim.guidance.state_machine import HoldGuidance
+from landsim.sim.loop import Trial
 
 STILL_AIR_HOVER = """
 [scenario]
@@ -67,7 +68,7 @@ def test_hover_mix_is_equal_rotors_at_hover_command():
     c, af = _controller()
     c.update_outer((0, 0, -10), (0, 0, 0), (1, 0, 0, 0), Setpoint("position", (0, 0, -10)), 0.02)
     u = c.update_inner((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.005)
-    from vehicle.airframe import hover_command
+    from landsim.airframes.airframe import hover_command
 
     np.testing.assert_allclose(u, hover_command(af, 9.81), rtol=1e-9)
 

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from vehicle.frames import (
+from landsim.core.rotations import (
     attitude_error,
     dcm_to_quat,
     euler_to_dcm,

@@ -2,8 +2,8 @@ import math
 
 import numpy as np
 
-from estimator.gps_nav import GpsNav, GpsNavConfig
-from vehicle.sensors import GpsSample
+from landsim.core.messages import GpsSample
+from landsim.estimator.gps_nav import GpsNav, GpsNavConfig
 
 
 def test_tracks_an_accelerating_vehicle_with_white_gps_noise():

@@ -4,13 +4,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vehicle.frames import euler_to_quat
-from vehicle.state import VehicleState
-from vision.camera import CameraModel, GeometricCamera
-from vision.detection import Detected, Invalid, detect_pad
-from vision.identification import (INVALID, INVISIBLE, VISIBLE, PadIdentifier, identify_active_markers,
-                                   identify_pad, measure_blink)
-from vision.pad import BlinkCode, PlacedPad, blink_on_fraction, decoy_pad_path, load_default_pad, load_pad
+from landsim.core.camera import CameraModel
+from landsim.core.rotations import euler_to_quat
+from landsim.pads.pad import BlinkCode, PlacedPad, blink_on_fraction, decoy_pad_path, load_default_pad, load_pad
+from landsim.sensors.camera import GeometricCamera
+from landsim.vehicle.state import VehicleState
+from landsim.vision.detection import Detected, Invalid, detect_pad
+from landsim.vision.identification import (
+    INVALID,
+    INVISIBLE,
+    VISIBLE,
+    PadIdentifier,
+    identify_active_markers,
+    identify_pad,
+    measure_blink,
+)
 
 FS = 10.0
 
@@ -180,8 +188,8 @@ def test_identification_lost_when_codes_change(model, decoy, cam):
 
 def test_raster_pipeline_identifies_target(model, cam):
     """Rendered frames → OpenCV blobs → detection → identification, hovering at 12 m."""
-    from vision.blobs import detect_blobs
-    from vision.camera import RasterCamera
+    from landsim.sensors.camera import RasterCamera
+    from landsim.vision.blobs import detect_blobs
 
     rc = RasterCamera(cam, np.random.default_rng(20))
     pad = PlacedPad("t", model, np.zeros(3), -0.6, clock_offset_s=0.33)

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from vehicle.frames import euler_to_quat, quat_to_dcm
-from vehicle.jsbsim_vehicle import FT, InitialState, JsbsimVehicle, WindConfig
+from landsim.core.rotations import euler_to_quat, quat_to_dcm
+from landsim.vehicle.jsbsim_vehicle import FT, InitialState, JsbsimVehicle, WindConfig
 
 DT = 1.0 / 400
 

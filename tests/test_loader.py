@@ -1,7 +1,7 @@
 import pytest
 
-from scenarios.errors import ConfigError
-from scenarios.loader import builtin_descriptions, builtin_names, load_scenario
+from landsim.core.errors import ConfigError
+from landsim.scenarios.loader import builtin_descriptions, builtin_names, load_scenario
 
 
 def test_builtins_load_and_describe_themselves():
@@ -33,7 +33,7 @@ def test_toml_syntax_error_names_the_file(tmp_path):
 
 
 def test_relative_pad_file_resolves_next_to_the_scenario(tmp_path):
-    from vision.pad import default_pad_path
+    from landsim.pads.pad import default_pad_path
 
     (tmp_path / "mypad.toml").write_text(default_pad_path().read_text())
     p = tmp_path / "s.toml"

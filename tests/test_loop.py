@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from scenarios.loader import load_scenario
-from sim.loop import Trial, component_rng, run_trial
-from vehicle.sensors import GpsConfig
+from landsim.scenarios.loader import load_scenario
+from landsim.sensors.navigation import GpsConfig
+from landsim.sim.loop import Trial, component_rng, run_trial
 
 
 @pytest.fixture(scope="module")

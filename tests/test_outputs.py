@@ -18,17 +18,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimator.gps_nav import GpsNav
-from guidance.state_machine import Phase
-from scenarios.errors import ConfigError
-from scenarios.loader import camera_model, load_pads, load_scenario
-from scenarios.model import Scenario
-from sim.cli import main
-from sim.loop import PHASE_INDEX, Trial
-from sim.outputs import open_recorder, pad_scene
-from sim.recording import (
+from landsim.airframes.airframe import hover_command, load_airframe
+from landsim.cli import main
+from landsim.core.errors import ConfigError
+from landsim.core.frames import R_BC_DOWN
+from landsim.core.messages import Setpoint
+from landsim.estimator.gps_nav import GpsNav
+from landsim.guidance.state_machine import Phase
+from landsim.scenarios.loader import camera_model, load_pads, load_scenario
+from landsim.scenarios.model import Scenario
+from landsim.sensors.navigation import Imu
+from landsim.sim.loop import PHASE_INDEX, Trial
+from landsim.sim.outputs import open_recorder, pad_scene
+from landsim.sim.recording import (
     CAMERA,
-    CAMERA_DETECTIONS as DETECTIONS,
     CAMERA_FRAME,
     TRIAL_RRD,
     RecordingSummary,
@@ -38,10 +41,7 @@ from sim.recording import (
     read_scalars,
     read_static,
 )
-from vehicle.airframe import hover_command, load_airframe
-from vehicle.flight_control import Setpoint
-from vehicle.frames import R_BC_DOWN
-from vehicle.sensors import Imu
+from landsim.sim.recording import CAMERA_DETECTIONS as DETECTIONS
 
 REPO = Path(__file__).resolve().parents[1]
 G = 9.80665

@@ -8,9 +8,16 @@ import tomllib
 import numpy as np
 import pytest
 
-from scenarios.errors import ConfigError
-from vision.pad import (PlacedPad, blink_on_fraction, decoy_pad_path, default_pad_path, load_default_pad, load_pad,
-                        pad_from_dict)
+from landsim.core.errors import ConfigError
+from landsim.pads.pad import (
+    PlacedPad,
+    blink_on_fraction,
+    decoy_pad_path,
+    default_pad_path,
+    load_default_pad,
+    load_pad,
+    pad_from_dict,
+)
 
 
 @pytest.fixture(scope="module")

@@ -15,14 +15,15 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from estimator.ahrs import AttitudeEstimate
-from vehicle.frames import dcm_to_quat, euler_to_quat, so3_exp
-from vehicle.state import VehicleState
-from vision.blobs import detect_blobs
-from vision.camera import CameraModel, GeometricCamera, RasterCamera
-from vision.pad import PlacedPad, load_default_pad
-from vision.pipeline import TRACK_MIN_MARKERS, VisionPipeline
-from vision.pose import nees
+from landsim.core.camera import CameraModel
+from landsim.core.messages import AttitudeEstimate
+from landsim.core.rotations import dcm_to_quat, euler_to_quat, so3_exp
+from landsim.pads.pad import PlacedPad, load_default_pad
+from landsim.sensors.camera import GeometricCamera, RasterCamera
+from landsim.vehicle.state import VehicleState
+from landsim.vision.blobs import detect_blobs
+from landsim.vision.pipeline import TRACK_MIN_MARKERS, VisionPipeline
+from landsim.vision.pose import nees
 
 SIGMA_PX = 0.5  # SPEC §3 blob-centre noise σ of the geometric camera, also what the pipeline assumes
 TILT_SIGMA = 0.01  # AHRS 1-σ roll/pitch error (rad) reported with the attitude, and drawn into it
@@ -43,7 +44,7 @@ def _ahrs(s: VehicleState, rng: np.random.Generator) -> AttitudeEstimate:
 
 def _truth_pose(cm: CameraModel, s: VehicleState, pad: PlacedPad) -> tuple[np.ndarray, np.ndarray]:
     """True camera pose in the pad frame (for scoring): R_pad_cam = R_l_w R_w_c, p = R_l_w (p_w_c − p_pad)."""
-    R_w_c, p_w_c = cm.camera_pose(s)
+    R_w_c, p_w_c = cm.camera_pose(s.R_wb, s.p_w)
     R_l_w = pad.R_w_l.T
     return R_l_w @ R_w_c, R_l_w @ (p_w_c - pad.p_w)
 

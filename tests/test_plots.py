@@ -7,9 +7,9 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from scenarios.errors import ConfigError
-from sim.plots import TrialTrace, write_plots
-from vehicle.kinematic import KinematicVehicle, Waypoint
+from landsim.core.errors import ConfigError
+from landsim.sim.plots import TrialTrace, write_plots
+from landsim.vehicle.kinematic import KinematicVehicle, Waypoint
 
 PAD_SIZE_M = 6.0  # SPEC §2: 4a, a = 1.5 m
 GPS_SIGMA_M = 0.5  # synthetic estimate noise per axis (m)
@@ -79,7 +79,7 @@ def test_trace_shape_mismatch_is_a_clear_error() -> None:
 
 
 def test_from_poses_computes_the_attitude_error() -> None:
-    from vehicle.frames import euler_to_quat
+    from landsim.core.rotations import euler_to_quat
 
     t = np.arange(4.0)
     p = np.zeros((4, 3))

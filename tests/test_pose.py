@@ -13,8 +13,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from vehicle.frames import R_BC_DOWN, euler_to_dcm, so3_exp
-from vision.pose import (
+from landsim.core.camera import project, projection_jacobian
+from landsim.core.frames import R_BC_DOWN
+from landsim.core.rotations import euler_to_dcm, so3_exp
+from landsim.vision.pose import (
     SOLVERS,
     PoseInputError,
     TiltPrior,
@@ -26,8 +28,6 @@ from vision.pose import (
     modified_four_point_all,
     nees,
     pose_error,
-    project,
-    projection_jacobian,
     refine_lm,
 )
 

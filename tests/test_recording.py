@@ -12,12 +12,14 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from scenarios.errors import ConfigError
-from sim.recording import (
+from landsim.core.camera import CameraModel
+from landsim.core.errors import ConfigError
+from landsim.core.rotations import attitude_error, euler_to_quat, quat_to_dcm
+from landsim.sim.recording import (
+    STANDARD_GROUPS,
     PadScene,
     TrialRecorder,
     ViewerUnavailableError,
-    STANDARD_GROUPS,
     attitude_error_deg,
     blueprint_views,
     covariance_ellipsoids,
@@ -30,8 +32,6 @@ from sim.recording import (
     recorder_for_run,
     replay,
 )
-from vehicle.frames import attitude_error, euler_to_quat, quat_to_dcm
-from vision.camera import CameraModel
 
 RATE_HZ = 200.0
 CAM_HZ = 10.0
@@ -278,7 +278,7 @@ def test_real_sigint_to_a_running_trial(tmp_path: Path) -> None:
         f"""
         import signal, sys, time, numpy as np
         from pathlib import Path
-        from sim.recording import TrialRecorder
+        from landsim.sim.recording import TrialRecorder
         # A job started in the background (CI, nohup) inherits SIGINT as ignored; Ctrl-C means KeyboardInterrupt.
         signal.signal(signal.SIGINT, signal.default_int_handler)
         with TrialRecorder(Path({str(path)!r}), recording_name="sigint", flush_every=1000) as rec:
@@ -307,7 +307,7 @@ def test_hard_kill_leaves_a_readable_file_without_footer(tmp_path: Path) -> None
         f"""
         import time, numpy as np
         from pathlib import Path
-        from sim.recording import TrialRecorder
+        from landsim.sim.recording import TrialRecorder
         rec = TrialRecorder(Path({str(path)!r}), recording_name="killed", flush_every=1000)
         for i in range(1500):
             rec.log_vehicle(i / 200.0, np.array([i, 0.0, -10.0]), np.array([1.0, 0, 0, 0]))

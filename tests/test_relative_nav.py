@@ -15,11 +15,11 @@ import pytest
 from relnav_synthetic import RunResult, Step, SynthConfig, generate, marker_view, nees_study, run_filter, vision_cov
 from scipy.stats import chi2
 
-from estimator.ahrs import AttitudeEstimate
-from estimator.relative_nav import MarkerPixels, RelativeNavFilter, RelNavConfig, VisionFix, marker_pixel_model
-from scenarios.errors import ConfigError
-from vehicle.frames import R_BC_DOWN, rot_z, so3_exp
-from vehicle.sensors import GpsSample, ImuSample
+from landsim.core.errors import ConfigError
+from landsim.core.frames import R_BC_DOWN
+from landsim.core.messages import AttitudeEstimate, GpsSample, ImuSample, MarkerPixels, VisionFix
+from landsim.core.rotations import rot_z, so3_exp
+from landsim.estimator.relative_nav import RelativeNavFilter, RelNavConfig, marker_pixel_model
 
 SYN = SynthConfig()
 SEED = 7
@@ -198,8 +198,9 @@ def test_gravity_aided_measurement_model_matches_the_solver() -> None:
     # The real solver, noise-free pixels, an AHRS off by θ (pad frame): the fix then differs from the truth only by
     # the prior's share, which the filter's model predicts as G θ_xy (z = [p_body; θ] + G θ_xy, _vision_model). The
     # remainder is second order in θ (|θ|² h ≈ (0.02 rad)² · 25 m = 1 cm at most): bound 3 % of G θ_xy + |θ|² h.
-    from vehicle.frames import euler_to_dcm, so3_exp, so3_log
-    from vision.pose import TiltPrior, gravity_aided, project
+    from landsim.core.camera import project
+    from landsim.core.rotations import euler_to_dcm, so3_exp, so3_log
+    from landsim.vision.pose import TiltPrior, gravity_aided
 
     a = 1.5
     pts = np.array([[a * x, a * y, 0.0] for x, y in ((0, 0), (2, -2), (2, 2), (-2, 2), (-2, -2), (-1, 1), (-1, -1))])

@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from vehicle.frames import so3_exp
-from vision.pose import crlb, project
-from vision.reproduce import (
+from landsim.core.camera import project
+from landsim.core.rotations import so3_exp
+from landsim.studies.led_paper import (
     CRUISE_HEIGHT_M,
     PITCH_POSE_DEG,
     PITCH_RECOGNITION_DEG,
@@ -25,6 +25,7 @@ from vision.reproduce import (
     run_led_paper,
     t_cam_cov,
 )
+from landsim.vision.pose import crlb
 
 HALF_V = math.atan(384.0 / 512.0)  # half the along-track field of view (rad)
 
@@ -37,7 +38,7 @@ def test_paper_trajectory_and_pitch_sign() -> None:
     assert np.allclose(v.state_at(25.0).p_w, [0.0, 0.0, 0.0])
     assert np.allclose(v.state_at(5.0).v_w, [5.0, 0.0, 2.0])
     # +pitch tilts the camera's optical axis toward the direction of flight (north).
-    R_w_c, _ = Setup.paper().camera.camera_pose(v.state_at(3.0))
+    R_w_c, _ = Setup.paper().camera.camera_pose(*_pose(v.state_at(3.0)))
     axis = R_w_c[:, 2]
     assert axis[0] > 0 and math.isclose(math.degrees(math.atan2(axis[0], axis[2])), 15.0, abs_tol=1e-9)
     s = hover_state(20.0, 1.0)
@@ -134,3 +135,8 @@ def test_t_cam_cov_matches_the_bound_in_camera_coordinates() -> None:
     J = np.column_stack([(pixels(x0 + h * d) - pixels(x0 - h * d)) / (2 * h) for d in np.eye(6)])
     direct = s**2 * np.linalg.inv(J.T @ J)[3:, 3:]
     assert np.allclose(t_cam_cov(R, p, crlb(R, p, pts, K, s)), direct, rtol=1e-5, atol=1e-12)
+
+
+def _pose(s):  # noqa: ANN001, ANN202
+    """(R_wb, p_w) of a vehicle state."""
+    return s.R_wb, s.p_w

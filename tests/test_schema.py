@@ -1,8 +1,8 @@
 """Each kind of bad input gives its own clear message naming the field."""
 import pytest
-
-from scenarios.errors import ConfigError
 from conftest import scenario_from_toml
+
+from landsim.core.errors import ConfigError
 
 BASE = """
 [scenario]
@@ -51,14 +51,14 @@ def test_good_scenario_converts_units_and_types():
 def test_docs_reference_is_current():
     from pathlib import Path
 
-    from scenarios.reference import render
+    from landsim.scenarios.reference import render
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
     assert doc.read_text() == render(), "regenerate with: python -m scenarios.reference > docs/scenarios.md"
 
 
 def test_attribute_docs_read_the_attributes_section() -> None:
-    from scenarios.schema import attribute_docs
+    from landsim.core.config import attribute_docs
 
     class Cfg:
         """A config.

@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from guidance.state_machine import HoldGuidance, Phase
-from scenarios.loader import load_scenario
-from sim.scoring import Scorer, Touchdown
-from vehicle.airframe import load_airframe
+from landsim.airframes.airframe import load_airframe
+from landsim.guidance.state_machine import HoldGuidance, Phase
+from landsim.scenarios.loader import load_scenario
+from landsim.sim.scoring import Scorer, Touchdown
 
 
 class _Trace:

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from vehicle.sensors import Compass, CompassConfig, Gps, GpsConfig, Imu, ImuConfig
-from vehicle.state import VehicleState
+from landsim.sensors.navigation import Compass, CompassConfig, Gps, GpsConfig, Imu, ImuConfig
+from landsim.vehicle.state import VehicleState
 
 
 def _rest_state(t=0.0):

@@ -1,11 +1,12 @@
 """Tracking and identifying the target among look-alike pads, on frames from the real geometric camera."""
 import numpy as np
 
-from vehicle.frames import euler_to_quat
-from vehicle.state import VehicleState
-from vision.camera import CameraModel, GeometricCamera
-from vision.pad import PlacedPad, decoy_pad_path, load_default_pad, load_pad
-from vision.tracker import PadTracker
+from landsim.core.camera import CameraModel
+from landsim.core.rotations import euler_to_quat
+from landsim.pads.pad import PlacedPad, decoy_pad_path, load_default_pad, load_pad
+from landsim.sensors.camera import GeometricCamera
+from landsim.vehicle.state import VehicleState
+from landsim.vision.tracker import PadTracker
 
 
 def _state(t, p):
@@ -26,7 +27,7 @@ def test_target_identified_and_decoy_rejected_with_both_in_view():
     assert len(out.tracks) == 2
     assert out.target_identified and out.target is not None
     # The identified track is the real target: its centre marker projects where the target's D does.
-    R_w_c, p_w_c = cam_model.camera_pose(_state(0.0, (0.0, 6.0, -30.0)))
+    R_w_c, p_w_c = cam_model.camera_pose(*_pose(_state(0.0, (0.0, 6.0, -30.0))))
     d_px = cam_model.project(cam_model.world_to_camera(R_w_c, p_w_c, np.zeros((1, 3))))[0]
     assert np.hypot(*(out.target.center_px - d_px)) < 3.0  # within 6 σ of the pixel noise
     decoy_track = next(s for s in out.tracks if not s.identified)
@@ -45,3 +46,8 @@ def test_decoy_alone_never_becomes_the_target():
         out = tracker.update(cam_model.undistort_px(frame.points_px), k)
         assert not out.target_identified
     assert out.any_detected and out.tracks[0].rejected
+
+
+def _pose(s):  # noqa: ANN001, ANN202
+    """(R_wb, p_w) of a vehicle state."""
+    return s.R_wb, s.p_w

@@ -1,8 +1,8 @@
-import control
 import numpy as np
 import pytest
 
-from vehicle.tuning import design_gains
+import control
+from landsim.control.tuning import design_gains
 
 
 @pytest.mark.parametrize("airframe", ["quad_x", "hexa_x"])
@@ -17,7 +17,7 @@ def test_every_loop_meets_the_margin_targets(airframe):
 def test_rate_gain_puts_the_crossover_where_designed():
     # Cross-check the design by rebuilding the rate loop independently: |C P(jω_c)| = 1 at ω_c.
     d = design_gains("quad_x", 200.0)
-    from vehicle.airframe import load_airframe
+    from landsim.airframes.airframe import load_airframe
 
     af = load_airframe("quad_x")
     rate = d.loops[0]

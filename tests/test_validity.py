@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from relnav_synthetic import SynthConfig, generate, run_filter
 
-from estimator.relative_nav import NavEstimate
-from guidance.validity import ValidityConfig, ValidityFlags, validity
-from scenarios.errors import ConfigError
+from landsim.core.errors import ConfigError
+from landsim.core.messages import NavEstimate
+from landsim.guidance.validity import ValidityConfig, ValidityFlags, validity
 
 
 def _est(h: float, P_pos: np.ndarray) -> NavEstimate:

@@ -3,11 +3,14 @@ pad-relative filter and the landing state machine close the loop. Each trial tak
 from __future__ import annotations
 
 import pytest
+from conftest import (  # the function behind the make_scenario fixture (module-scoped use)
+    SHORT_LED_LANDING,
+    scenario_from_toml,
+)
 
-from conftest import SHORT_LED_LANDING, scenario_from_toml  # the function behind the make_scenario fixture (module-scoped use)
-from guidance.state_machine import Phase
-from scenarios.loader import load_scenario
-from sim.loop import Trial, TrialResult, run_trial
+from landsim.guidance.state_machine import Phase
+from landsim.scenarios.loader import load_scenario
+from landsim.sim.loop import Trial, TrialResult, run_trial
 
 # led-landing shortened: 20 m from the pad at 20 m instead of 50 m at 30 m; everything else is the built-in's
 # (still air, geometric camera 1024×768, 90°, 10 fps, σ 0.5 px, 50 ms vision latency, gravity-aided solver).

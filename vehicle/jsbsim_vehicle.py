@@ -14,10 +14,10 @@ from typing import Literal
 import jsbsim
 import numpy as np
 
-from scenarios.schema import param
-from vehicle.airframe import JSBSIM_ROOT, Airframe, hover_command, load_airframe
-from vehicle.frames import euler_to_quat_tuple, wrap_pi
-from vehicle.state import VehicleState
+from landsim.airframes.airframe import JSBSIM_ROOT, Airframe, hover_command, load_airframe
+from landsim.core.config import param
+from landsim.core.rotations import euler_to_quat_tuple, wrap_pi
+from landsim.vehicle.state import VehicleState
 
 FT = 0.3048  # m per ft
 LBF = 4.4482216152605  # N per lbf

@@ -9,8 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehicle.frames import euler_to_quat, quat_to_dcm, quat_to_euler
-from vehicle.state import G0, VehicleState
+from landsim.core.frames import G0
+from landsim.core.rotations import euler_to_quat, quat_to_dcm, quat_to_euler
+from landsim.vehicle.state import VehicleState
 
 
 @dataclass(frozen=True, slots=True)

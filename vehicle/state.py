@@ -9,10 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehicle.frames import quat_to_dcm
-
-#: Standard gravity (m/s²). JSBSim itself applies WGS84 gravity, so hover thrust is calibrated, not derived from this.
-G0 = 9.80665
+from landsim.core.rotations import quat_to_dcm
 
 
 @dataclass(frozen=True, slots=True)

@@ -31,7 +31,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from vision.pad import PadModel, cross2
+from landsim.pads.pad import PadModel, cross2
 
 #: Collinearity and cross-ratio tolerance in noise σ: a 4σ Gaussian gate rejects a true marker with probability
 #: 6e-5 per test.

@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision.detection import K_SIGMA, Detected, Invalid
-from vision.pad import PadModel, identity_code
+from landsim.pads.pad import PadModel, identity_code
+from landsim.vision.detection import K_SIGMA, Detected, Invalid
 
 VISIBLE = 1
 INVISIBLE = 0

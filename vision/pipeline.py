@@ -11,13 +11,14 @@ from typing import Literal
 
 import numpy as np
 
-from estimator.ahrs import AttitudeEstimate
-from vehicle.frames import quat_to_dcm
-from vision.blobs import detect_blobs
-from vision.camera import CameraFrame, CameraModel, SensorFrame
-from vision.pad import PadModel
-from vision.pose import PoseSolution, TiltPrior, gravity_aided, refine_lm
-from vision.tracker import PadTracker, TrackerOutput
+from landsim.core.camera import CameraModel
+from landsim.core.messages import AttitudeEstimate, SensorFrame
+from landsim.core.rotations import quat_to_dcm
+from landsim.pads.pad import PadModel
+from landsim.sensors.camera import CameraFrame
+from landsim.vision.blobs import detect_blobs
+from landsim.vision.pose import PoseSolution, TiltPrior, gravity_aided, refine_lm
+from landsim.vision.tracker import PadTracker, TrackerOutput
 
 PoseSolverName = Literal["refine_lm", "gravity_aided"]
 

@@ -32,7 +32,9 @@ from typing import Callable, Protocol, Sequence
 import cv2
 import numpy as np
 
-from vehicle.frames import R_BC_DOWN, so3_exp, so3_log
+from landsim.core.camera import projection_jacobian
+from landsim.core.frames import R_BC_DOWN
+from landsim.core.rotations import SKEW_MAP, so3_exp, so3_log
 
 #: Plane normal of the pad surface in the pad frame (and in the auxiliary frame l'): z down (paper Eq. 2).
 _N = np.array([0.0, 0.0, 1.0])
@@ -43,10 +45,6 @@ FOUR_POINT_NAMES = ("A", "C", "E", "G")
 _FD_STEP_PX = 1e-3
 
 
-#: (3, 9) map from a vector m to the entries of [m]×, row-major: [m]×[j, l] = Σ_q _SKEW_MAP[q, 3j + l] m_q.
-_SKEW_MAP = np.array(
-    [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]], dtype=float
-)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -135,42 +133,8 @@ class PoseSolver(Protocol):
 
 
 # ----------------------------------------------------------------------------------------------------------------
-# Projection, Jacobian, errors
+# Pose errors and bounds
 # ----------------------------------------------------------------------------------------------------------------
-
-
-def project(R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """Pixel projections (N, 2) of pad points ``pts_l`` (N, 3) for a camera pose (paper Eq. 7–8, 10)."""
-    xc = (pts_l - p_pad_cam) @ R_pad_cam  # rows: r_s^c = R_cl (r_s^l − r_oc^l)
-    uvw = xc @ K.T
-    return uvw[:, :2] / uvw[:, 2:3]
-
-
-def projection_jacobian(
-    R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, pts_l: np.ndarray, K: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Projections (N, 2) and their Jacobian (2N, 6) with respect to ``[δθ, δp]`` (module convention).
-
-    With ``R = exp([δθ]×) R₀`` and ``p = p₀ + δp``: ``x_c = R₀ᵀ(X − p₀) + R₀ᵀ[X − p₀]× δθ − R₀ᵀ δp``.
-    Rows are ordered ``u₀, v₀, u₁, v₁, …``. Written as a dozen whole-array operations: this runs in every
-    Levenberg–Marquardt iteration, and numpy's per-call overhead, not the arithmetic, is the cost for 10 points.
-    """
-    d = pts_l - p_pad_cam  # (N,3) pad-frame vectors camera → marker
-    xc = d @ R_pad_cam  # (N,3) camera frame
-    (fx, s, cx), (_, fy, cy), _ = K.tolist()
-    iz = 1.0 / xc[:, 2:3]  # (N,1)
-    nrm = xc[:, :2] * iz  # (N,2) normalised image coordinates (x/z, y/z)
-    # w = (fx x/z + s y/z, fy y/z): the pixel offsets from the principal point, (N,2)
-    w = nrm @ np.array([[fx, 0.0], [s, fy]])
-    uv = w + (cx, cy)
-    # ∂(u,v)/∂x_c (paper Eq. 8 differentiated) = (1/z) [[fx, s, −w_u], [0, fy, −w_v]]; times R₀ᵀ it is
-    # (1/z) (C − w ⊗ R₀[:, 2]) with C = [[fx, s, 0], [0, fy, 0]] R₀ᵀ (pad-frame row vectors, (N,2,3))
-    Rt = R_pad_cam.T
-    C = np.array([[fx, s, 0.0], [0.0, fy, 0.0]]) @ Rt
-    JpR = (C - w[:, :, None] * Rt[2]) * iz[:, :, None]
-    # ∂x_c/∂δθ = R₀ᵀ [d]×, ∂x_c/∂δp = −R₀ᵀ; a row vector a times [d]× is (a × d)ᵀ: one batched product with [d]×
-    J = np.concatenate([JpR @ (d @ _SKEW_MAP).reshape(-1, 3, 3), -JpR], axis=2)  # (N,2,6)
-    return uv, J.reshape(-1, 6)
 
 
 def pose_error(R_true: np.ndarray, p_true: np.ndarray, R_est: np.ndarray, p_est: np.ndarray) -> np.ndarray:
@@ -390,7 +354,7 @@ def _dlt(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tuple[np.ndarr
     m = cv2.convertPointsToHomogeneous(cv2.undistortPoints(pts_px.reshape(n, 1, 2), K, None)).reshape(n, 3)
     r = pts_l.copy()
     r[:, 2] = 1.0  # Eq. 3
-    S = (m @ _SKEW_MAP).reshape(n, 3, 3)  # [m_i]×
+    S = (m @ SKEW_MAP).reshape(n, 3, 3)  # [m_i]×
     A = (S[:, :, None, :] * r[:, None, :, None]).reshape(3 * n, 9)  # Eq. 21–22: a_i = r_iᵀ ⊗ [m_i]×
     _, _, vt = cv2.SVDecomp(A)
     return m, r, vt[8].reshape(3, 3).T  # Eq. 23: ninth right singular vector, unstacked column-wise

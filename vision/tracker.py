@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision.detection import Detected, Invalid, detect_pads
-from vision.identification import IdentificationStatus, PadIdentifier
-from vision.pad import PadModel
+from landsim.pads.pad import PadModel
+from landsim.vision.detection import Detected, Invalid, detect_pads
+from landsim.vision.identification import IdentificationStatus, PadIdentifier
 
 
 @dataclass(frozen=True)

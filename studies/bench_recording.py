@@ -14,11 +14,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from scenarios.loader import load_scenario
-from sim.bench import BenchRow
-from sim.loop import Trial
-from sim.outputs import open_recorder
-from sim.recording import TRIAL_RRD
+from landsim.scenarios.loader import load_scenario
+from landsim.sim.loop import Trial
+from landsim.sim.outputs import open_recorder
+from landsim.sim.recording import TRIAL_RRD
+from landsim.studies.bench import BenchRow
 
 #: Scenarios whose trials are timed: the GPS landing (no camera) and the vision landing with the geometric camera.
 BENCH_SCENARIO = "gps-landing"

@@ -12,8 +12,8 @@ from typing import Callable
 
 import numpy as np
 
-from vehicle.frames import euler_to_quat
-from vehicle.state import VehicleState
+from landsim.core.rotations import euler_to_quat
+from landsim.vehicle.state import VehicleState
 
 
 @dataclass(frozen=True)
@@ -66,11 +66,12 @@ def bench_frontend(quick: bool = False) -> list[BenchRow]:
     frame; blob centroid RMS error (px per axis) and mean predicted σ by height; detection rate with 20 spurious
     blobs per frame.
     """
-    from vision.blobs import detect_blobs
-    from vision.camera import CameraModel, GeometricCamera, RasterCamera
-    from vision.detection import Detected, detect_pad
-    from vision.identification import PadIdentifier
-    from vision.pad import PlacedPad, load_default_pad
+    from landsim.core.camera import CameraModel
+    from landsim.pads.pad import PlacedPad, load_default_pad
+    from landsim.sensors.camera import GeometricCamera, RasterCamera
+    from landsim.vision.blobs import detect_blobs
+    from landsim.vision.detection import Detected, detect_pad
+    from landsim.vision.identification import PadIdentifier
 
     n = 50 if quick else 300
     rows: list[BenchRow] = []

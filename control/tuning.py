@@ -23,12 +23,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 
-import control
 import numpy as np
 
-from vehicle.airframe import load_airframe
-from vehicle.flight_control import Gains
-
+import control
+from landsim.airframes.airframe import load_airframe
+from landsim.control.flight_control import Gains
 
 #: Derivative filter of the rate loop: ω_f = N / τ_m.
 RATE_D_FILTER_N = 5.0

@@ -10,11 +10,11 @@ import pstats
 import time
 from dataclasses import asdict
 
-from scenarios.loader import load_scenario
-from sim.loop import Trial
-from vehicle.airframe import hover_command
-from vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
-from vision.bench import BenchRow
+from landsim.airframes.airframe import hover_command
+from landsim.scenarios.loader import load_scenario
+from landsim.sim.loop import Trial
+from landsim.studies.bench_vision import BenchRow
+from landsim.vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
 
 
 def bare_jsbsim_rtf(airframe: str, physics_hz: float, sim_seconds: float, wind=None) -> float:  # noqa: ANN001
@@ -74,9 +74,9 @@ def rows_to_json(rows: list[BenchRow]) -> list[dict]:
 def run_all(quick: bool = False) -> list[BenchRow]:
     """Every benchmark section, in one process."""
     rows = bench_core(repeats=1 if quick else 3)
-    from sim.bench_recording import bench_recording
-    from vision.bench import bench_frontend
-    from vision.bench_pose import bench_pose
+    from landsim.studies.bench_pose import bench_pose
+    from landsim.studies.bench_recording import bench_recording
+    from landsim.studies.bench_vision import bench_frontend
 
     rows += bench_frontend(quick=quick)
     rows += bench_pose(quick=quick)

@@ -35,15 +35,16 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from vehicle.frames import attitude_error, skew, so3_exp
-from vehicle.kinematic import KinematicVehicle, Waypoint
-from vehicle.state import VehicleState
-from vision.blobs import detect_blobs
-from vision.camera import CameraModel, GeometricCamera, RasterCamera
-from vision.detection import Detected, detect_pad
-from vision.identification import VISIBLE, PadIdentifier, identify_active_markers
-from vision.pad import PadModel, PlacedPad, load_default_pad
-from vision.pose import SOLVERS, PoseInputError, PoseSolution, TiltPrior, crlb, pose_error
+from landsim.core.camera import CameraModel
+from landsim.core.rotations import attitude_error, skew, so3_exp
+from landsim.pads.pad import PadModel, PlacedPad, load_default_pad
+from landsim.sensors.camera import GeometricCamera, RasterCamera
+from landsim.vehicle.kinematic import KinematicVehicle, Waypoint
+from landsim.vehicle.state import VehicleState
+from landsim.vision.blobs import detect_blobs
+from landsim.vision.detection import Detected, detect_pad
+from landsim.vision.identification import VISIBLE, PadIdentifier, identify_active_markers
+from landsim.vision.pose import SOLVERS, PoseInputError, PoseSolution, TiltPrior, crlb, pose_error
 
 #: SPEC §3 numbers.
 SIGMA_PX = 0.5
@@ -126,7 +127,7 @@ class Setup:
 
     def truth_pose(self, state: VehicleState) -> tuple[np.ndarray, np.ndarray]:
         """True (R_pad_cam, p_pad_cam) of a vehicle state. Scoring only."""
-        R_w_c, p_w_c = self.camera.camera_pose(state)
+        R_w_c, p_w_c = self.camera.camera_pose(state.R_wb, state.p_w)
         R_w_l = self.placed.R_w_l
         return R_w_l.T @ R_w_c, R_w_l.T @ (p_w_c - np.asarray(self.placed.p_w, float))
 

@@ -15,122 +15,17 @@ logging only; the estimator must read ``points_px`` / ``image`` and nothing else
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 from scipy.special import erfc
 
-from vehicle.frames import R_BC_DOWN, so3_exp
-from vehicle.state import VehicleState
-from vision.pad import BlinkCode, PlacedPad, blink_on_fraction
-
-
-@dataclass(frozen=True, eq=False)
-class CameraModel:
-    """Pinhole camera with optional radial-tangential (OpenCV / Brown) distortion and its mount on the vehicle.
-
-    Attributes:
-        width, height: image size (px).
-        fx, fy: focal lengths (px).
-        cx, cy: principal point (px, OpenCV convention: pixel centres at integers).
-        dist: distortion coefficients (k1, k2, p1, p2, k3), shape (5,); zeros = ideal pinhole.
-        R_bc: camera → body rotation (3×3), default the LED paper's downward mount ``R_BC_DOWN``.
-        lever_b: camera optical centre in the body frame (m), shape (3,).
-        rate_hz: frame rate (Hz).
-        exposure_s: exposure time (s).
-    """
-
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    dist: np.ndarray = field(default_factory=lambda: np.zeros(5))
-    R_bc: np.ndarray = field(default_factory=lambda: R_BC_DOWN.copy())
-    lever_b: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    rate_hz: float = 10.0
-    exposure_s: float = 0.01
-
-    @classmethod
-    def from_fov(cls, width: int = 1024, height: int = 768, hfov_deg: float = 90.0, **kw) -> "CameraModel":
-        """Intrinsics from resolution and horizontal field of view (deg): fx = fy = (W/2)/tan(HFOV/2).
-
-        Extra keyword arguments (dist, R_bc, lever_b, rate_hz, exposure_s) go to the constructor.
-        """
-        f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
-        return cls(width, height, f, f, (width - 1) / 2.0, (height - 1) / 2.0, **kw)
-
-    @property
-    def K(self) -> np.ndarray:
-        """Intrinsic matrix (3×3), LED paper Eq. 10."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
-
-    @property
-    def has_distortion(self) -> bool:
-        """True when any distortion coefficient is non-zero."""
-        return bool(np.any(self.dist != 0))
-
-    def frame_time(self, index: int) -> float:
-        """Mid-exposure time (s) of frame ``index``: index / rate_hz."""
-        return index / self.rate_hz
-
-    def camera_pose(self, state: VehicleState) -> tuple[np.ndarray, np.ndarray]:
-        """Camera pose in the world: ``R_w_c = R_wb R_bc`` and ``p_w_c = p_w + R_wb lever_b`` (paper Eq. 1)."""
-        R_wb = state.R_wb
-        return R_wb @ self.R_bc, np.asarray(state.p_w, float) + R_wb @ self.lever_b
-
-    @staticmethod
-    def world_to_camera(R_w_c: np.ndarray, p_w_c: np.ndarray, p_w: np.ndarray) -> np.ndarray:
-        """World points (N, 3) → camera frame (N, 3): ``p_c = R_w_cᵀ (p_w − p_w_c)``."""
-        return (np.asarray(p_w, float) - p_w_c) @ R_w_c
-
-    def project(self, p_c: np.ndarray) -> np.ndarray:
-        """Project camera-frame points (N, 3) (m) to pixels (N, 2), distortion included (paper Eq. 8).
-
-        Points with z ≤ 0 (behind the camera) give NaN.
-        """
-        p_c = np.atleast_2d(np.asarray(p_c, float))
-        z = p_c[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x = np.where(z > 0, p_c[:, 0] / z, np.nan)
-            y = np.where(z > 0, p_c[:, 1] / z, np.nan)
-        if self.has_distortion:
-            x, y = self._distort(x, y)
-        return np.column_stack([self.fx * x + self.cx, self.fy * y + self.cy])
-
-    def _distort(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        k1, k2, p1, p2, k3 = self.dist
-        r2 = x * x + y * y
-        radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-        return xd, yd
-
-    def undistort_px(self, px: np.ndarray) -> np.ndarray:
-        """Distorted pixels (N, 2) → ideal pinhole pixels (N, 2) with the same K (identity without distortion).
-
-        Detection and pose solvers work on these, because distortion bends the lines the invariants rely on.
-        """
-        px = np.atleast_2d(np.asarray(px, float))
-        if not self.has_distortion or len(px) == 0:
-            return px.copy()
-        import cv2
-
-        out = cv2.undistortPoints(px.reshape(-1, 1, 2), self.K, self.dist, P=self.K)
-        return out.reshape(-1, 2)
-
-    def disc_radius_px(self, diameter_m: np.ndarray, z_c: np.ndarray) -> np.ndarray:
-        """Image radius (px) of a light of ``diameter_m`` at depth ``z_c`` (m): fx·(d/2)/z."""
-        return self.fx * 0.5 * np.asarray(diameter_m, float) / np.asarray(z_c, float)
-
-    def disc_inside(self, px: np.ndarray, r_px: np.ndarray) -> np.ndarray:
-        """True where the whole image disc of radius ``r_px`` around ``px`` (N, 2) lies inside the frame."""
-        u, v = px[:, 0], px[:, 1]
-        with np.errstate(invalid="ignore"):
-            return ((u - r_px >= -0.5) & (u + r_px <= self.width - 0.5)
-                    & (v - r_px >= -0.5) & (v + r_px <= self.height - 0.5))
+from landsim.core.camera import CameraModel
+from landsim.core.messages import SensorFrame
+from landsim.core.rotations import so3_exp
+from landsim.pads.pad import BlinkCode, PlacedPad, blink_on_fraction
+from landsim.vehicle.state import VehicleState
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,23 +48,6 @@ class FrameTruth:
     lit_fraction: np.ndarray
     visible: np.ndarray
     extra: np.ndarray
-
-
-@dataclass(frozen=True, eq=False)
-class SensorFrame:
-    """What the onboard vision stage receives of a frame: the pixels and their time, no truth.
-
-    Attributes:
-        t: mid-exposure time (s).
-        index: frame number.
-        points_px: geometric mode: the noisy marker centres (N, 2), distorted pixels; raster mode: None.
-        image: raster mode: greyscale frame (H, W) uint8; geometric mode: None.
-    """
-
-    t: float
-    index: int
-    points_px: np.ndarray | None
-    image: np.ndarray | None
 
 
 @dataclass(frozen=True, eq=False)
@@ -280,7 +158,7 @@ class GeometricCamera:
         """Capture frame ``index`` with the vehicle at ``state`` (mid-exposure)."""
         m = self.model
         t0, t1 = _exposure(m, state)
-        R_w_c, p_w_c = m.camera_pose(state)
+        R_w_c, p_w_c = m.camera_pose(state.R_wb, state.p_w)
         pw, pi, mi, lit, dia, _ = _pad_lights(pads, t0, t1)
         if self.led_diameter_m is not None:
             dia = np.full_like(dia, self.led_diameter_m)
@@ -368,7 +246,7 @@ class RasterCamera:
         """Camera poses at n instants spread over the exposure (mid-exposure pose when n == 1)."""
         m = self.model
         if n == 1:
-            return [m.camera_pose(state)]
+            return [m.camera_pose(state.R_wb, state.p_w)]
         e = m.exposure_s
         R_wb, p = state.R_wb, np.asarray(state.p_w, float)
         out = []
@@ -393,7 +271,7 @@ class RasterCamera:
         """
         m = self.model
         t0, t1 = _exposure(m, state)
-        R_w_c, p_w_c = m.camera_pose(state)
+        R_w_c, p_w_c = m.camera_pose(state.R_wb, state.p_w)
         pw, pi, mi, lit, dia, inten = _pad_lights(pads, t0, t1)
         extra = np.zeros(len(pw), bool)
         if self.extra_lights:

@@ -12,7 +12,7 @@ import sys
 import traceback
 from pathlib import Path
 
-from scenarios.errors import ConfigError
+from landsim.core.errors import ConfigError
 
 EXIT_OK, EXIT_FAULT, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -124,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from scenarios.loader import load_scenario
+    from landsim.scenarios.loader import load_scenario
 
     sc = load_scenario(args.scenario, seed=args.seed)  # ConfigError → status 2, before anything is written
     out: Path = args.out or Path("runs") / f"{sc.scenario.name}-seed{sc.scenario.seed}"
@@ -152,7 +152,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     summary = result.summary.to_dict()
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if args.plots:
-        from sim.outputs import write_trial_plots
+        from landsim.sim.outputs import write_trial_plots
 
         write_trial_plots(out, sc, result)
     if not args.quiet:
@@ -167,8 +167,8 @@ def _raise_interrupt(signum: int, frame) -> None:  # noqa: ANN001
 def _fly(sc, out: Path, args: argparse.Namespace, console, show: bool):  # noqa: ANN001, ANN202
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from sim.loop import Trial
-    from sim.outputs import open_recorder
+    from landsim.sim.loop import Trial
+    from landsim.sim.outputs import open_recorder
 
     with open_recorder(sc, out, rrd=not args.no_rrd, viewer=args.viewer) as rec:
         trial = Trial(sc, rec)
@@ -215,7 +215,7 @@ def _print_summary(s: dict, out: Path) -> None:
 
 # -- other commands ------------------------------------------------------------------------------------------------------
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from scenarios.loader import builtin_descriptions
+    from landsim.scenarios.loader import builtin_descriptions
 
     rows = builtin_descriptions()
     w = max(len(n) for n, _ in rows)
@@ -228,8 +228,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from vehicle.airframe import load_airframe
-    from vehicle.tuning import design_gains
+    from landsim.airframes.airframe import load_airframe
+    from landsim.control.tuning import design_gains
 
     load_airframe(args.airframe)  # ConfigError for an unknown name
     if not 50.0 <= args.rate <= 2000.0:
@@ -248,7 +248,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from sim.bench import print_rows, profile_core, run_all, rows_to_json
+    from landsim.studies.bench import print_rows, profile_core, rows_to_json, run_all
 
     rows = run_all(quick=args.quick)
     print_rows(rows)
@@ -265,7 +265,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     from rich.progress import Progress
     from rich.table import Table
 
-    from sim.campaign import NEES_TRIALS, run_campaign, stats, to_json, trial_rows
+    from landsim.sim.campaign import NEES_TRIALS, run_campaign, stats, to_json, trial_rows
 
     console = Console(stderr=True)
     with Progress(console=console, transient=True, disable=not console.is_terminal) as prog:
@@ -297,7 +297,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from vision.reproduce import run_led_paper
+    from landsim.studies.led_paper import run_led_paper
 
     report = run_led_paper(args.out, seed=args.seed, frames_per_range=args.frames,
                            progress=lambda msg, frac: print(f"[{frac:4.0%}] {msg}", file=sys.stderr))
@@ -306,7 +306,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from sim.recording import replay
+    from landsim.sim.recording import replay
 
     return replay(args.file)
 

@@ -13,35 +13,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
-from vehicle.airframe import Airframe
+from landsim.airframes.airframe import Airframe
+from landsim.core.messages import Setpoint
 
 _sqrt = math.sqrt
 
-SetpointMode = Literal["position", "velocity", "land", "disarm"]
-
-
-@dataclass(frozen=True, slots=True)
-class Setpoint:
-    """What guidance asks of the flight controller.
-
-    Attributes:
-        mode: "position" (track p_w with v_w as feed-forward), "velocity" (track v_w; hold is a zero velocity or a
-            position setpoint), "land" (hold the horizontal position p_w, descend at v_w[2] m/s), "disarm" (rotors off).
-        p_w: position setpoint NED (m).
-        v_w: velocity setpoint or feed-forward NED (m/s).
-        yaw: heading setpoint (rad).
-        max_speed_xy: horizontal speed cap of this setpoint (m/s), below the controller's own limit; None: no cap.
-    """
-
-    mode: SetpointMode
-    p_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    v_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    yaw: float = 0.0
-    max_speed_xy: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -287,7 +266,7 @@ def _attitude_from_thrust(fx: float, fy: float, fz: float, yaw: float) -> list[f
     if tr > 0:
         s = 2.0 * math.sqrt(tr + 1.0)
         return [0.25 * s, (yz - zy) / s, (zx - xz) / s, (xy - yx) / s]
-    from vehicle.frames import dcm_to_quat
+    from landsim.core.rotations import dcm_to_quat
 
     R = np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
     return dcm_to_quat(R).tolist()

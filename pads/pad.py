@@ -30,8 +30,8 @@ from typing import Sequence
 
 import numpy as np
 
-from scenarios.errors import ConfigError
-from vehicle.frames import rot_z
+from landsim.core.errors import ConfigError
+from landsim.core.rotations import rot_z
 
 ROLE_FINDER = "finder"
 ROLE_ACTIVE = "active"
@@ -252,12 +252,12 @@ class PlacedPad:
 
 def default_pad_path() -> Path:
     """Path of the default pad file (SPEC §2, a = 1.5 m)."""
-    return Path(str(resources.files("vision") / "pads" / "led_default.toml"))
+    return Path(str(resources.files("landsim.pads") / "builtin" / "led_default.toml"))
 
 
 def decoy_pad_path() -> Path:
     """Path of the decoy pad file: the default finder layout with other blink codes."""
-    return Path(str(resources.files("vision") / "pads" / "led_decoy.toml"))
+    return Path(str(resources.files("landsim.pads") / "builtin" / "led_decoy.toml"))
 
 
 def load_default_pad(camera_rate_hz: float | None = 10.0) -> PadModel:

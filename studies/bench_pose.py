@@ -19,10 +19,12 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from vehicle.frames import R_BC_DOWN, euler_to_dcm
-from vision.bench import BenchRow
-from vision.pad import load_default_pad
-from vision.pose import SOLVERS, TiltPrior, _four_point_one, project
+from landsim.core.camera import project
+from landsim.core.frames import R_BC_DOWN
+from landsim.core.rotations import euler_to_dcm
+from landsim.pads.pad import load_default_pad
+from landsim.studies.bench_vision import BenchRow
+from landsim.vision.pose import SOLVERS, TiltPrior, _four_point_one
 
 SECTION = "pose"
 #: Issue 3: the modified four-point solver's full call takes at most this many times a bare IPPE call.

@@ -15,7 +15,7 @@ import types
 import typing
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
-from scenarios.errors import ConfigError
+from landsim.core.errors import ConfigError
 
 
 def param(default: Any = dataclasses.MISSING, *, lo: float | None = None, hi: float | None = None, unit: str = "", doc: str = "") -> Any:

@@ -1,4 +1,4 @@
-"""Rotations and frame helpers shared by every package (SPEC §1).
+"""Rotations on the hot path, in scalar floats and small numpy arrays (docs/frames.md).
 
 Conventions
 -----------
@@ -6,16 +6,15 @@ Conventions
 - ``q_wb`` rotates body-frame vectors into the world (NED) frame: ``v_w = R(q_wb) @ v_b``.
 - Euler angles are aerospace ZYX (yaw ψ, pitch θ, roll φ), in radians.
 - A matrix named ``R_a_b`` turns b-frame vectors into a-frame vectors.
+
+Batch work over many rotations (recording, studies) uses ``scipy.spatial.transform.Rotation`` instead; the functions
+here serve the per-step paths, where one scipy call costs more than the arithmetic.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
-
-#: Camera mount of the LED paper (6.1.2): camera x right, y down, z along the optical axis.
-#: With the body level the camera looks straight down and image-up points forward.
-R_BC_DOWN = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
 def quat_to_dcm(q: np.ndarray) -> np.ndarray:
@@ -101,6 +100,13 @@ def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     )
 
 
+#: (3, 9) map from a vector m to the entries of [m]×, row-major: [m]×[j, l] = Σ_q SKEW_MAP[q, 3j + l] m_q, so that
+#: ``(m @ SKEW_MAP).reshape(-1, 3, 3)`` is the stack of [m_i]× of the rows of m (N, 3).
+SKEW_MAP = np.array(
+    [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]], dtype=float
+)
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrix [v]× with [v]× u = v × u."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
@@ -139,5 +145,5 @@ def attitude_error(R_true: np.ndarray, R_est: np.ndarray) -> tuple[float, np.nda
 
 
 def wrap_pi(a: float) -> float:
-    """Angle wrapped to (−π, π]."""
+    """Angle (rad) wrapped to [−π, π): π itself maps to −π."""
     return (a + math.pi) % (2 * math.pi) - math.pi

@@ -11,45 +11,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
-from scenarios.schema import param
-from vehicle.state import VehicleState
-
-
-class ImuSample(NamedTuple):
-    """One IMU sample (an immutable typed record; a NamedTuple because one is made at the IMU rate).
-
-    Attributes:
-        t: sample time (s).
-        f_b: measured specific force, body FRD (m/s²), length 3 (`np.asarray` it where an array is needed).
-        omega_b: measured body rates (rad/s), length 3.
-    """
-
-    t: float
-    f_b: tuple[float, float, float]
-    omega_b: tuple[float, float, float]
-
-
-@dataclass(frozen=True, slots=True)
-class GpsSample:
-    """One GPS fix in the local NED frame.
-
-    Attributes:
-        t: fix time (s).
-        p_w: position (m), shape (3,).
-        v_w: velocity (m/s), shape (3,).
-        sigma_p: reported 1-σ horizontal position accuracy (m).
-        sigma_v: reported 1-σ velocity accuracy (m/s).
-    """
-
-    t: float
-    p_w: np.ndarray
-    v_w: np.ndarray
-    sigma_p: float
-    sigma_v: float
+from landsim.core.config import param
+from landsim.core.messages import GpsSample, HeadingSample, ImuSample
+from landsim.vehicle.state import VehicleState
 
 
 @dataclass(frozen=True, slots=True)
@@ -227,14 +194,6 @@ class Gps:
         p = np.array((p0 + d0 + n0 * w3, p1 + d1 + n1 * w4, p2 + d2 + n2 * w5))
         v = np.array((v0 + vn * w6, v1 + vn * w7, v2 + vn * w8))
         return GpsSample(truth.t, p, v, self._sigma_p, vn)
-
-
-class HeadingSample(NamedTuple):
-    """One compass heading: time (s) and magnetic heading converted to true north (rad). A NamedTuple, like
-    `ImuSample`: one is made at the compass rate, and a frozen dataclass's __init__ costs several times more."""
-
-    t: float
-    yaw: float
 
 
 @dataclass(frozen=True, slots=True)

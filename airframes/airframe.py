@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenarios.errors import ConfigError
+from landsim.core.errors import ConfigError
 
 #: JSBSim root directory holding `aircraft/`.
 JSBSIM_ROOT = Path(__file__).resolve().parent
