@@ -1,8 +1,10 @@
-"""Typed TOML → frozen-dataclass conversion with strict validation.
+"""The one validation system: typed TOML → frozen-dataclass conversion with strict checks.
 
-Every config section is a frozen dataclass whose fields carry their range and unit (`param`). `build` turns a TOML
-table into that dataclass and raises `ConfigError` naming the file, the dotted field, the problem and the fix for:
-unknown keys, missing required keys, wrong types, wrong array lengths, values out of range and unknown choices.
+Every config section is a frozen dataclass owned by its component, whose fields carry their range and unit
+(`param`). `build` turns a TOML table into that dataclass and raises `ConfigError` naming the file, the dotted field,
+the problem and the fix for: unknown keys, missing required keys, wrong types, wrong array lengths, values out of
+range and unknown choices. A section with rules across its fields defines ``cross_check(self)``, which raises
+`ConfigError` with the field; `build` runs it after the ranges and adds the file and the section.
 """
 from __future__ import annotations
 
@@ -47,7 +49,14 @@ def build(cls: type, table: Any, path: str, prefix: str) -> Any:
                 raise ConfigError(f"is required but missing. Add `{name} = ...` to [{prefix}].", path=path, field=dotted)
             continue
         kwargs[name] = _convert(hints[name], table[name], path, dotted, f.metadata)
-    return cls(**kwargs)
+    obj = cls(**kwargs)
+    check = getattr(obj, "cross_check", None)
+    if check is not None:
+        try:
+            check()
+        except ConfigError as e:
+            raise ConfigError(e.message, path=path, field=_join(prefix, e.field or "")) from None
+    return obj
 
 
 def describe(cls: type, prefix: str) -> list[tuple[str, str, str, str]]:

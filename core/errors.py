@@ -15,5 +15,6 @@ class ConfigError(ValueError):
         if field:
             where += f"field '{field}': "
         super().__init__(where + message)
+        self.message = message
         self.path = path
         self.field = field

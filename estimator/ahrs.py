@@ -10,7 +10,21 @@ import numpy as np
 from landsim.core.config import param
 from landsim.core.messages import AttitudeEstimate
 from landsim.core.rotations import euler_to_quat
-from landsim.sensors.navigation import ImuConfig
+
+
+@dataclass(frozen=True, slots=True)
+class ImuNoise:
+    """What the AHRS believes of its IMU (the datasheet figures it was configured with), for its reported σ.
+
+    Attributes:
+        accel_noise: accelerometer white noise density (m/s²/√Hz).
+        gyro_noise: gyro white noise density (rad/s/√Hz).
+        accel_bias: 1-σ accelerometer bias per axis (m/s²).
+    """
+
+    accel_noise: float
+    gyro_noise: float
+    accel_bias: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,7 +65,7 @@ class Ahrs:
 
     Args:
         cfg: gains.
-        imu: the IMU's datasheet error model (noise densities, accelerometer bias), used for the reported σ.
+        imu: the IMU's error model as configured onboard, used for the reported σ.
         compass_noise: compass white noise σ (rad), used for the reported yaw σ.
         q0: initial attitude guess ``[w, x, y, z]``.
         gravity: local gravity (m/s²).
@@ -64,7 +78,7 @@ class Ahrs:
     def __init__(
         self,
         cfg: AhrsConfig,
-        imu: ImuConfig,
+        imu: ImuNoise,
         compass_noise: float,
         q0: np.ndarray | None = None,
         gravity: float = 9.80665,

@@ -66,6 +66,7 @@ from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
 from landsim.core.camera import projection_jacobian
+from landsim.core.config import param
 from landsim.core.errors import ConfigError
 from landsim.core.frames import G0, R_BC_DOWN
 from landsim.core.messages import AttitudeEstimate, GpsSample, ImuSample, MarkerPixels, NavEstimate, NavMode, VisionFix
@@ -105,8 +106,8 @@ class RelNavConfig:
             independent information (set False); with it the filter models the repeated part (`_vision_model`) and
             the rows are valid, so False only drops information.
         nis_gate_prob: χ² probability of the NIS gate (a measurement with NIS above the quantile is rejected).
-        vision_latency_s: expected vision latency, capture to arrival (s); used by `VisionFix.from_arrival` when the
-            caller knows only the arrival time. The history must hold at least twice it.
+        vision_latency_s: expected vision latency, capture to arrival (s); the loop sets it from the camera's.
+            The history must hold at least twice it.
         history_s: length of the state history (s); must exceed the largest measurement latency.
         compensate_latency: fuse vision at its capture time (True) or, as the classic bug does, at arrival (False).
         vision_timeout_s: time without an accepted vision fix after which the mode falls back to ``"gps"`` (s).
@@ -121,78 +122,39 @@ class RelNavConfig:
             marker takes a blob only when exactly one blob lies inside its gate and no other marker claims it.
     """
 
-    accel_noise: float = 0.01
-    accel_bias_sigma0: float = 0.05
-    accel_bias_walk: float = 1.0e-4
-    tilt_tau_s: float = 20.0
-    yaw_tau_s: float = 120.0
-    ahrs_tilt_extra_sigma: float = math.radians(0.5)
-    ahrs_yaw_extra_sigma: float = math.radians(2.5)
-    gps_noise_h: float = 0.15
-    gps_noise_v: float = 0.3
-    gps_drift_h: float = 0.6
-    gps_drift_v: float = 1.0
-    gps_drift_tau_s: float = 60.0
-    gps_position_in_vision_mode: bool = True
-    init_vel_sigma: float = 2.0
-    vision_cov_scale: float = 1.0
-    vision_tilt_update: bool = True
-    nis_gate_prob: float = 0.999
-    vision_latency_s: float = 0.05
-    history_s: float = 0.5
-    compensate_latency: bool = True
-    vision_timeout_s: float = 2.0
-    reset_after_rejects: int = 10
-    bearing_below_m: float = 6.0
-    bearing_gate_prob: float = 0.999
+    accel_noise: float = param(0.01, lo=1e-6, hi=1.0, unit="m/s²/√Hz")
+    accel_bias_sigma0: float = param(0.05, lo=1e-6, hi=2.0, unit="m/s²")
+    accel_bias_walk: float = param(1.0e-4, lo=1e-9, hi=0.1, unit="m/s³/√Hz")
+    tilt_tau_s: float = param(20.0, lo=0.1, hi=3600.0, unit="s")
+    yaw_tau_s: float = param(120.0, lo=0.1, hi=3600.0, unit="s")
+    ahrs_tilt_extra_sigma: float = param(math.radians(0.5), lo=0.0, hi=0.2, unit="rad")
+    ahrs_yaw_extra_sigma: float = param(math.radians(2.5), lo=0.0, hi=0.5, unit="rad")
+    gps_noise_h: float = param(0.15, lo=1e-3, hi=20.0, unit="m")
+    gps_noise_v: float = param(0.3, lo=1e-3, hi=20.0, unit="m")
+    gps_drift_h: float = param(0.6, lo=1e-3, hi=20.0, unit="m")
+    gps_drift_v: float = param(1.0, lo=1e-3, hi=20.0, unit="m")
+    gps_drift_tau_s: float = param(60.0, lo=1.0, hi=3600.0, unit="s")
+    gps_position_in_vision_mode: bool = param(True)
+    init_vel_sigma: float = param(2.0, lo=1e-3, hi=30.0, unit="m/s")
+    vision_cov_scale: float = param(1.0, lo=0.01, hi=100.0)
+    vision_tilt_update: bool = param(True)
+    nis_gate_prob: float = param(0.999, lo=0.51, hi=0.999999)
+    vision_latency_s: float = param(0.05, lo=0.0, hi=0.25, unit="s")
+    history_s: float = param(0.5, lo=0.05, hi=10.0, unit="s")
+    compensate_latency: bool = param(True)
+    vision_timeout_s: float = param(2.0, lo=0.1, hi=60.0, unit="s")
+    reset_after_rejects: int = param(10, lo=0, hi=1000)
+    bearing_below_m: float = param(6.0, lo=0.0, hi=100.0, unit="m")
+    bearing_gate_prob: float = param(0.999, lo=0.51, hi=0.999999)
 
-    def __post_init__(self) -> None:
-        positive = (
-            "accel_noise", "accel_bias_sigma0", "accel_bias_walk", "tilt_tau_s", "yaw_tau_s", "gps_noise_h",
-            "gps_noise_v", "gps_drift_h", "gps_drift_v", "gps_drift_tau_s", "init_vel_sigma", "vision_cov_scale",
-            "history_s", "vision_timeout_s",
-        )
-        for name in positive:
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(
-                    f"relative-navigation setting must be a positive finite number, got {v!r}; "
-                    f"set it to a positive value in SI units (see RelNavConfig's docstring).",
-                    field=name,
-                )
-        for name in ("ahrs_tilt_extra_sigma", "ahrs_yaw_extra_sigma"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ConfigError(
-                    f"unreported AHRS error must be a finite angle ≥ 0 rad, got {v!r}; use 0 to trust the AHRS's σ.",
-                    field=name,
-                )
-        if not (isinstance(self.bearing_below_m, (int, float)) and math.isfinite(self.bearing_below_m)
-                and self.bearing_below_m >= 0):
+    def cross_check(self) -> None:
+        """Checks across fields (`landsim.core.config.build` runs them after the ranges)."""
+        if self.vision_latency_s > self.history_s / 2:
             raise ConfigError(
-                f"bearing_below_m must be a finite height ≥ 0 m, got {self.bearing_below_m!r}; 0 disables the "
-                "marker-bearing updates.",
-                field="bearing_below_m",
-            )
-        if not (isinstance(self.reset_after_rejects, int) and self.reset_after_rejects >= 0):
-            raise ConfigError(
-                f"reset_after_rejects must be an integer ≥ 0, got {self.reset_after_rejects!r}; 0 disables the reset.",
-                field="reset_after_rejects",
-            )
-        if not (isinstance(self.vision_latency_s, (int, float)) and 0 <= self.vision_latency_s <= self.history_s / 2):
-            raise ConfigError(
-                f"vision latency {self.vision_latency_s!r} s must be ≥ 0 and at most half the state history "
-                f"({self.history_s} s), or late fixes cannot be placed; raise history_s or fix the latency.",
+                f"vision latency {self.vision_latency_s} s must be at most half the state history "
+                f"({self.history_s} s), or late fixes cannot be placed; raise history_s or lower the latency.",
                 field="vision_latency_s",
             )
-        for name in ("nis_gate_prob", "bearing_gate_prob"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0.5 < v < 1.0):
-                raise ConfigError(
-                    f"gate probability must lie in (0.5, 1), got {v!r}; "
-                    "typical values are 0.99–0.9999 (higher rejects fewer measurements).",
-                    field=name,
-                )
 
 
 @dataclass(frozen=True, eq=False)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from landsim.core.messages import Setpoint
-from landsim.scenarios.model import GuidanceConfig
+from landsim.guidance.config import GuidanceConfig
 
 
 class Phase(StrEnum):

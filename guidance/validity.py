@@ -14,34 +14,10 @@ Two flags, both to be logged every guidance step:
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-from landsim.core.errors import ConfigError
 from landsim.core.messages import NavEstimate
-
-
-@dataclass(frozen=True, slots=True)
-class ValidityConfig:
-    """Thresholds of the validity flags.
-
-    Attributes:
-        h_th_m: Eq. (41) height threshold above the pad (m): the pose is valid at or below it.
-        sigma_max_m: largest acceptable 1-σ position uncertainty along any direction (m).
-    """
-
-    h_th_m: float
-    sigma_max_m: float
-
-    def __post_init__(self) -> None:
-        for name in ("h_th_m", "sigma_max_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(
-                    f"validity threshold must be a positive finite number of metres, got {v!r}; set it in the "
-                    "scenario's guidance section (e.g. h_th_m = 30.0, sigma_max_m = 0.3).",
-                    field=name,
-                )
+from landsim.guidance.config import GuidanceConfig
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,8 +39,9 @@ class ValidityFlags:
     sigma_pos_m: float
 
 
-def validity(est: NavEstimate, cfg: ValidityConfig) -> ValidityFlags:
-    """Both validity flags of one navigation estimate (pure: no state, estimate only)."""
+def validity(est: NavEstimate, cfg: GuidanceConfig) -> ValidityFlags:
+    """Both validity flags of one navigation estimate (pure: no state, estimate only), with the thresholds
+    ``cfg.h_th_m`` and ``cfg.sigma_max_m``."""
     h = est.height_m
     sigma = est.sigma_pos_m
     height_ok = bool(h <= cfg.h_th_m)  # Eq. (41): isValid = 1 if h_avl ≤ h_th

@@ -306,7 +306,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from landsim.sim.recording import replay
+    from landsim.sim.rrd_read import replay
 
     return replay(args.file)
 

@@ -64,15 +64,7 @@ def load_scenario(name_or_path: str, seed: int | None = None) -> Scenario:
         raise ConfigError("unknown key 'source' (it is set by landsim).", path=src, field="source")
     if "scenario" not in doc:
         raise ConfigError("is required but missing. Add a [scenario] table with at least `name = ...`.", path=src, field="scenario")
-    try:
-        sc: Scenario = build(Scenario, doc, src, "")
-    except ConfigError as e:
-        if e.path is not None:
-            raise
-        # A section's own checks (e.g. RelNavConfig.__post_init__) know the field but not the file or the section.
-        section = next((k for k in ("relnav", "guidance", "camera") if isinstance(doc.get(k), dict) and e.field in doc[k]), None)
-        raise ConfigError(str(e), path=src) if section is None else ConfigError(
-            str(e).split(": ", 1)[-1], path=src, field=f"{section}.{e.field}") from None
+    sc: Scenario = build(Scenario, doc, src, "")
     if seed is not None:
         sc = dataclasses.replace(sc, scenario=dataclasses.replace(sc.scenario, seed=seed))
     sc = dataclasses.replace(sc, source=src)

@@ -25,7 +25,7 @@ from landsim.control.flight_control import FlightController, Limits
 from landsim.control.tuning import design_gains
 from landsim.core.messages import AttitudeEstimate, ImuSample, MarkerPixels, VisionFix
 from landsim.core.rotations import quat_to_euler, rot_z
-from landsim.estimator.ahrs import Ahrs
+from landsim.estimator.ahrs import Ahrs, ImuNoise
 from landsim.estimator.gps_nav import GpsNav, GpsNavConfig
 from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter
 from landsim.guidance.state_machine import (
@@ -37,7 +37,7 @@ from landsim.guidance.state_machine import (
     VisionGuidanceInput,
     VisionLandingGuidance,
 )
-from landsim.guidance.validity import ValidityConfig, validity
+from landsim.guidance.validity import validity
 from landsim.pads.pad import PlacedPad
 from landsim.scenarios.loader import camera_model, load_pads
 from landsim.scenarios.model import Scenario
@@ -181,7 +181,7 @@ class Trial:
         imu0 = self.imu.sample(0.0, self.vehicle.specific_force(), self.vehicle.body_rates())
         fix0 = self.gps.sample(truth0)
         head0 = self.compass.sample(0.0, quat_to_euler(truth0.q_wb)[2])
-        self.ahrs = Ahrs(sc.ahrs, sc.imu, sc.compass.noise, gravity=g)
+        self.ahrs = Ahrs(sc.ahrs, ImuNoise(sc.imu.accel_noise, sc.imu.gyro_noise, sc.imu.accel_bias), sc.compass.noise, gravity=g)
         self.ahrs.initialise(imu0.f_b, head0.yaw)
         # The filter's GPS noise is the receiver's white noise plus 0.1 m for the part of the drift that varies within
         # its correlation window (the slow drift itself is not observable: it passes into the estimate); the velocity
@@ -207,7 +207,6 @@ class Trial:
         else:
             assert pad is not None
             self.guidance = GpsLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0, p_est0)
-        self.validity_cfg = ValidityConfig(sc.guidance.h_th_m, sc.guidance.sigma_max_m)
         self.scorer = Scorer(sc, af, self.pads)
         self.n_rotors = af.n_rotors
 
@@ -393,7 +392,7 @@ class Trial:
             p_nav, v_nav = est.p_w.tolist(), est.v_w.tolist()
             R = rot_z(est.pad_yaw)
             p_var = np.diag(R @ est.P_pos @ R.T).tolist()
-            f = validity(est, self.validity_cfg)
+            f = validity(est, self.sc.guidance)
             vis = est.mode == "vision"
             # Truth for scoring only: the pad-relative position error and its NEES εᵀ P⁻¹ ε (3 dof).
             p_l_true = self.target_pad.R_w_l.T @ (np.array(truth[:3]) - self.target_pad.p_w)
@@ -432,7 +431,7 @@ class Trial:
         valid = False
         if relnav is not None and relnav.initialized:
             est = relnav.estimate()
-            valid = validity(est, self.validity_cfg).valid
+            valid = validity(est, self.sc.guidance).valid
             if est.mode == "vision":
                 p_l = tuple(est.p_l.tolist())
         return VisionGuidanceInput(t, p, v, thrust_ratio, p_l, st.candidate_seen_t, st.target_seen_t, st.identified, valid)

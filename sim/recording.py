@@ -1,26 +1,19 @@
-"""Rerun recording of one trial (issue 5): 3-D world, camera view, time series and a text log in one ``.rrd``.
+"""Rerun recording of one trial: 3-D world, camera view, time series and a text log in one ``.rrd``.
 
-The closed loop (``sim.loop.Trial``) hands its trace to a :class:`TrialRecorder` as columns
+The closed loop (``landsim.sim.loop.Trial``) hands its trace to a :class:`TrialRecorder` as columns
 (``log_vehicle_batch``, ``log_scalars_batch``, ``log_rotors_batch``) every ``RECORD_CHUNK_ROWS`` rows and in its
-``finally``, and its guidance transitions to ``log_event``; ``sim.outputs.open_recorder`` opens it with the
-scene. Loops without their own trace use the per-sample methods (``log_vehicle``, ``log_scalars``,
-``log_rotors``, ``log_camera_frame``), buffered in preallocated numpy arrays and sent with ``rr.send_columns``
-every ``flush_every`` rows and in :meth:`TrialRecorder.close`, because one ``rr.log`` costs about 80 µs.
-Camera frames and events are rare (≤ 10 Hz) and logged directly.
+``finally``, its camera frames to ``log_camera_frame`` (buffered, sent as columns) and its guidance transitions to
+``log_event``; ``landsim.sim.outputs.open_recorder`` opens it with the scene. Reading a recording back is
+``landsim.sim.rrd_read``; the recording's cost in the loop is measured by ``landsim.studies.bench_recording``.
 
 Every entity path, archetype, timeline and rate is listed in ``docs/rerun.md``. Timelines: ``sim_time``
 (duration, s) on everything temporal, and ``camera_frame`` (sequence) on the camera view.
-
-Run ``python -m sim.recording --seconds 60`` for the per-call costs on synthetic data; the overhead in the real
-loop is measured by ``sim.bench_recording.bench_recording``.
 """
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import shutil
-import subprocess
 import sys
 import time
 import uuid
@@ -33,10 +26,10 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
+from scipy.spatial.transform import Rotation
 
 from landsim.core.camera import CameraModel
 from landsim.core.errors import ConfigError
-from landsim.core.rotations import quat_mul
 
 #: Timeline of simulation time (Rerun duration timeline, seconds).
 SIM_TIME = "sim_time"
@@ -72,9 +65,6 @@ _ACTIVE_OFF = (70, 60, 20)
 _ROTOR_COLORS = ((230, 60, 60), (60, 180, 60), (60, 110, 230), (200, 120, 0), (150, 60, 200), (0, 160, 160))
 _AXIS_COLORS = {"x": (230, 60, 60), "y": (60, 180, 60), "z": (60, 110, 230), "norm": (20, 20, 20)}
 
-# Vehicle buffer row layout: t | p_true (3) | q_true (4, wxyz) | p_est (3) | q_est (4) | P_pos (9).
-_C_T, _C_PT, _C_QT, _C_PE, _C_QE, _C_P = 0, slice(1, 4), slice(4, 8), slice(8, 11), slice(11, 15), slice(15, 24)
-_VEH_COLS = 24
 
 
 class ViewerUnavailableError(RuntimeError):
@@ -158,56 +148,14 @@ def _xyzw(q_wxyz: np.ndarray) -> np.ndarray:
 
 def quat_to_euler_deg(q_wxyz: np.ndarray) -> np.ndarray:
     """ZYX Euler angles (roll, pitch, yaw) in degrees of quaternions (N, 4) [w, x, y, z] → (N, 3)."""
-    w, x, y, z = q_wxyz[:, 0], q_wxyz[:, 1], q_wxyz[:, 2], q_wxyz[:, 3]
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.degrees(np.stack([roll, pitch, yaw], axis=1))
+    return Rotation.from_quat(q_wxyz, scalar_first=True).as_euler("ZYX", degrees=True)[:, ::-1]
 
 
 def attitude_error_deg(q_true: np.ndarray, q_est: np.ndarray) -> np.ndarray:
-    """SPEC §1 attitude error, vectorised: rotation vector of R_trueᵀ R_est in degrees, (N, 4) ×2 → (N, 3)."""
-    q_err = quat_mul((q_true * np.array([1.0, -1.0, -1.0, -1.0])).T, q_est.T).T  # q_err = q_true* ⊗ q_est
-    q_err *= np.where(q_err[:, :1] < 0, -1.0, 1.0)  # same rotation, angle in [0, π]
-    v = q_err[:, 1:]
-    s = np.linalg.norm(v, axis=1)
-    angle = 2.0 * np.arctan2(s, q_err[:, 0])  # θ = 2 atan2(|v|, w)
-    # φ = θ v/|v|; for tiny angles θ/|v| → 2 (avoid 0/0).
-    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)
-    return np.degrees(v * scale[:, None])
-
-
-def dcm_to_quat_xyzw_batch(R: np.ndarray) -> np.ndarray:
-    """Quaternions [x, y, z, w] (N, 4) of rotation matrices (N, 3, 3), vectorised Shepperd's method."""
-    m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
-    # Pick, per row, the largest of 4w², 4x², 4y², 4z² (∝ 1+tr, 1+2m00−tr, …) to divide by, for stability.
-    tr = m00 + m11 + m22
-    cand = np.stack([tr, 2 * m00 - tr, 2 * m11 - tr, 2 * m22 - tr], axis=1)
-    case = np.argmax(cand, axis=1)
-    q = np.empty((len(R), 4))  # wxyz
-    for c in range(4):
-        sel = case == c
-        if not sel.any():
-            continue
-        r = R[sel]
-        if c == 0:
-            s = 2.0 * np.sqrt(1.0 + r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2])
-            q[sel] = np.column_stack([0.25 * s, (r[:, 2, 1] - r[:, 1, 2]) / s, (r[:, 0, 2] - r[:, 2, 0]) / s,
-                                      (r[:, 1, 0] - r[:, 0, 1]) / s])
-        elif c == 1:
-            s = 2.0 * np.sqrt(1.0 + r[:, 0, 0] - r[:, 1, 1] - r[:, 2, 2])
-            q[sel] = np.column_stack([(r[:, 2, 1] - r[:, 1, 2]) / s, 0.25 * s, (r[:, 0, 1] + r[:, 1, 0]) / s,
-                                      (r[:, 0, 2] + r[:, 2, 0]) / s])
-        elif c == 2:
-            s = 2.0 * np.sqrt(1.0 + r[:, 1, 1] - r[:, 0, 0] - r[:, 2, 2])
-            q[sel] = np.column_stack([(r[:, 0, 2] - r[:, 2, 0]) / s, (r[:, 0, 1] + r[:, 1, 0]) / s, 0.25 * s,
-                                      (r[:, 1, 2] + r[:, 2, 1]) / s])
-        else:
-            s = 2.0 * np.sqrt(1.0 + r[:, 2, 2] - r[:, 0, 0] - r[:, 1, 1])
-            q[sel] = np.column_stack([(r[:, 1, 0] - r[:, 0, 1]) / s, (r[:, 0, 2] + r[:, 2, 0]) / s,
-                                      (r[:, 1, 2] + r[:, 2, 1]) / s, 0.25 * s])
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return q[:, [1, 2, 3, 0]]
+    """The attitude error of docs/frames.md, vectorised: rotation vector of R_trueᵀ R_est in degrees,
+    (N, 4) ×2 → (N, 3)."""
+    R_true, R_est = Rotation.from_quat(q_true, scalar_first=True), Rotation.from_quat(q_est, scalar_first=True)
+    return (R_true.inv() * R_est).as_rotvec(degrees=True)
 
 
 def covariance_ellipsoids(P: np.ndarray, n_sigma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -217,7 +165,7 @@ def covariance_ellipsoids(P: np.ndarray, n_sigma: float) -> tuple[np.ndarray, np
     # A reflection is not a rotation: flip the last axis where det(V) = -1 (the ellipsoid is symmetric).
     eigvec[:, :, 2] *= np.sign(np.linalg.det(eigvec))[:, None]
     half = n_sigma * np.sqrt(np.clip(eigval, 0.0, None))
-    return half, dcm_to_quat_xyzw_batch(eigvec)
+    return half, Rotation.from_matrix(eigvec).as_quat()  # [x, y, z, w], Rerun's order
 
 
 def pad_outline_w(p_w: np.ndarray, yaw_rad: float, size_m: float) -> np.ndarray:
@@ -319,8 +267,8 @@ class TrialRecorder:
             application_id: Rerun application id (blueprints are per application).
             recording_name: shown in the viewer's recording list (e.g. the scenario name and seed).
             spawn_viewer: also stream live to a spawned viewer; raises ViewerUnavailableError if none can start.
-            flush_every: buffered rows per signal before they are sent as columns (≥ 1); default 2000
-                (10 s at 200 Hz) for a file, 200 with a live viewer so that it lags by about 1 s only.
+            flush_every: camera frames buffered before they are sent as columns (≥ 1); default 2000 for a file,
+                200 with a live viewer so that it lags by little.
             n_sigma: scale of the covariance ellipsoid and of the ±σ bands on the error plots.
             jpeg_quality: JPEG quality (1–100) of camera frames, or None to store raw pixels.
             trail_step_s: spacing in time of the trajectory trail points (s).
@@ -346,12 +294,6 @@ class TrialRecorder:
         self._live = bool(spawn_viewer)
         #: Wall time spent in flush() so far (s): the bulk of the logging cost, for the trial's timing report.
         self.flush_seconds = 0.0
-        self._veh = np.full((self.flush_every, _VEH_COLS), np.nan)
-        self._n_veh = 0
-        self._srows: dict[tuple[str, ...], list[tuple[float, ...]]] = {}
-        self._n_scalar_calls = 0
-        self._rot: np.ndarray | None = None
-        self._n_rot = 0
         self._cam: list[tuple[float, int, np.ndarray, list[str]]] = []
         self._lit: dict[str, list[tuple[float, int, np.ndarray]]] = {}
         self._n_cam = 0
@@ -462,60 +404,6 @@ class TrialRecorder:
         return cols
 
     # ------------------------------------------------------------------ buffered, log rate
-    def log_vehicle(
-        self,
-        t: float,
-        p_w_true: np.ndarray,
-        q_wb_true: np.ndarray,
-        p_w_est: np.ndarray | None = None,
-        q_wb_est: np.ndarray | None = None,
-        P_pos: np.ndarray | None = None,
-    ) -> None:
-        """Buffer one pose sample: t (s), positions NED (3,) m, quaternions [w,x,y,z] (4,), P_pos (3,3) m²."""
-        if self._closed:
-            return
-        row = self._veh[self._n_veh]
-        row[_C_T] = t
-        row[_C_PT] = p_w_true
-        row[_C_QT] = q_wb_true
-        # Missing estimates stay NaN (the buffer is refilled with NaN after every flush).
-        if p_w_est is not None:
-            row[_C_PE] = p_w_est
-        if q_wb_est is not None:
-            row[_C_QE] = q_wb_est
-        if P_pos is not None:
-            row[_C_P] = np.ravel(P_pos)
-        self._n_veh += 1
-        if self._n_veh >= self.flush_every:
-            self.flush()
-
-    def log_scalars(self, t: float, values: Mapping[str, float]) -> None:
-        """Buffer scalar samples at t (s); key ``"group/name"`` becomes the series ``plots/group/name``."""
-        if self._closed:
-            return
-        # One row per call, grouped by key set: ~1 µs instead of one list append per key.
-        keys = tuple(values)
-        rows = self._srows.get(keys)
-        if rows is None:
-            rows = self._srows[keys] = []
-        rows.append((t, *values.values()))
-        self._n_scalar_calls += 1
-        if self._n_scalar_calls >= self.flush_every:
-            self.flush()
-
-    def log_rotors(self, t: float, cmd: np.ndarray) -> None:
-        """Buffer rotor commands (n_rotors,) (normalised 0–1) at t (s): one line per rotor in ``plots/rotors/cmd``."""
-        if self._closed:
-            return
-        if self._rot is None:
-            self._rot = np.full((self.flush_every, 1 + len(cmd)), np.nan)
-        row = self._rot[self._n_rot]
-        row[0] = t
-        row[1:] = cmd
-        self._n_rot += 1
-        if self._n_rot >= self.flush_every:
-            self.flush()
-
     def log_vehicle_batch(
         self,
         t: np.ndarray,
@@ -531,22 +419,15 @@ class TrialRecorder:
         if self._closed:
             return
         t0 = time.perf_counter()
-        self._send_buffers()  # keep time order with rows buffered by log_vehicle
         t = np.asarray(t, dtype=float)
         n = len(t)
         if n == 0:
             return
-        b = np.full((n, _VEH_COLS), np.nan)
-        b[:, _C_T] = t
-        b[:, _C_PT] = p_w_true
-        b[:, _C_QT] = q_wb_true
-        if p_w_est is not None:
-            b[:, _C_PE] = p_w_est
-        if q_wb_est is not None:
-            b[:, _C_QE] = q_wb_est
-        if P_pos is not None:
-            b[:, _C_P] = np.reshape(P_pos, (n, 9))
-        self._flush_vehicle(b)
+        nan = np.full((n, 3), np.nan)
+        self._send_vehicle(t, np.asarray(p_w_true, float), np.asarray(q_wb_true, float),
+                           nan if p_w_est is None else np.asarray(p_w_est, float),
+                           np.full((n, 4), np.nan) if q_wb_est is None else np.asarray(q_wb_est, float),
+                           np.full((n, 3, 3), np.nan) if P_pos is None else np.reshape(P_pos, (n, 3, 3)))
         self._send_pending()
         self.flush_seconds += time.perf_counter() - t0
 
@@ -555,7 +436,6 @@ class TrialRecorder:
         if self._closed:
             return
         t0 = time.perf_counter()
-        self._send_buffers()  # keep time order with rows buffered by log_scalars
         t = np.asarray(t, dtype=float)
         for key, v in values.items():
             v = np.asarray(v, dtype=float)
@@ -570,7 +450,6 @@ class TrialRecorder:
         if self._closed:
             return
         t0 = time.perf_counter()
-        self._send_buffers()  # keep time order with rows buffered by log_rotors
         t = np.asarray(t, dtype=float)
         cmd = np.asarray(cmd, dtype=float).reshape(len(t), -1)
         self._send_rotors(t, cmd)
@@ -705,31 +584,7 @@ class TrialRecorder:
         self.flush_seconds += time.perf_counter() - t0
 
     def _send_buffers(self) -> None:
-        """Send what log_vehicle / log_scalars / log_rotors / log_camera_frame have buffered (no-op when empty).
-
-        The batch methods call this (not flush) to keep time order: a ``rec.flush`` costs ~2 ms even with
-        nothing to send, and Rerun's batcher thread writes sent chunks to the file on its own tick."""
-        if self._n_veh:
-            self._flush_vehicle(self._veh[: self._n_veh].copy())
-            self._veh.fill(np.nan)
-            self._n_veh = 0
-        if self._n_rot and self._rot is not None:
-            r = self._rot[: self._n_rot]
-            self._send_rotors(r[:, 0], r[:, 1:])
-            self._n_rot = 0
-        if self._n_scalar_calls:
-            series: dict[str, list[np.ndarray]] = {}
-            for keys, rows in self._srows.items():
-                a = np.array(rows, dtype=float)  # (n, 1 + k): t, then one column per key
-                for j, key in enumerate(keys):
-                    series.setdefault(key, []).append(a[:, [0, 1 + j]])
-            for key, parts in series.items():
-                tv = np.concatenate(parts) if len(parts) > 1 else parts[0]
-                if len(parts) > 1:  # a key logged with different key sets: restore time order
-                    tv = tv[np.argsort(tv[:, 0], kind="stable")]
-                self._send_series(key, tv[:, 0], tv[:, 1])
-            self._srows.clear()
-            self._n_scalar_calls = 0
+        """Send the camera frames buffered by log_camera_frame (no-op when empty) and the queued series."""
         if self._n_cam:
             self._flush_camera()
         self._send_pending()
@@ -798,12 +653,10 @@ class TrialRecorder:
             self.rec.send_record_batch(pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields)), index=SIM_TIME)
         self._pending.clear()
 
-    def _flush_vehicle(self, b: np.ndarray) -> None:
-        """Poses, covariance ellipsoids, trails and the derived plots of n buffered rows (n, 24)."""
+    def _send_vehicle(self, t: np.ndarray, p_t: np.ndarray, q_t: np.ndarray, p_e: np.ndarray, q_e: np.ndarray,
+                      P: np.ndarray) -> None:
+        """Poses, covariance ellipsoids, trails and the derived plots of n rows (shapes as `log_vehicle_batch`)."""
         rec = self.rec
-        t = b[:, _C_T]
-        p_t, q_t, p_e, q_e = b[:, _C_PT], b[:, _C_QT], b[:, _C_PE], b[:, _C_QE]
-        P = b[:, _C_P].reshape(-1, 3, 3)
         tc = [_time_col(t)]
         rec.send_columns(
             VEHICLE_TRUE, indexes=tc, columns=rr.Transform3D.columns(translation=p_t, quaternion=_xyzw(q_t))
@@ -932,257 +785,3 @@ class TrialRecorder:
     ) -> None:
         """Close on any exit, including exceptions and KeyboardInterrupt; never swallows them."""
         self.close()
-
-
-# ---------------------------------------------------------------------- reading back and replay
-@dataclass(frozen=True)
-class RecordingSummary:
-    """What an .rrd holds, for tests and checks.
-
-    Attributes:
-        application_id: the recording's application id.
-        entity_paths: every entity path with data (without the leading '/'; Rerun's ``__properties`` excluded).
-        rows: (entity path, timeline) → number of rows; static rows count under the timeline ``"static"``.
-        has_blueprint: the file also holds a blueprint store.
-    """
-
-    application_id: str
-    entity_paths: frozenset[str]
-    rows: Mapping[tuple[str, str], int]
-    has_blueprint: bool
-
-
-def _open_reader(path: Path):  # -> rerun.chunk.RrdReader
-    """RrdReader on ``path``, or ConfigError naming the file if it is missing or not an .rrd."""
-    from rerun.chunk import RrdReader
-
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError("no such recording file; give the path of a trial.rrd written by 'landsim run'.", path=str(p))
-    try:
-        import warnings
-
-        with warnings.catch_warnings():  # an .rrd cut off by a hard kill has no footer; stream() still reads it
-            warnings.simplefilter("ignore")
-            reader = RrdReader(p)
-            if not reader.recordings():
-                raise ValueError("no recording store in the file")
-    except Exception as e:
-        if isinstance(e, ConfigError):
-            raise
-        raise ConfigError(
-            f"not a readable Rerun recording ({e}); give a .rrd written by 'landsim run' with rerun-sdk 0.41.",
-            path=str(p),
-        ) from e
-    return reader
-
-
-def read_back(path: Path) -> RecordingSummary:
-    """Entity paths and rows per (entity, timeline) of an .rrd (works on files without a footer too)."""
-    reader = _open_reader(path)
-    rows: dict[tuple[str, str], int] = {}
-    paths: set[str] = set()
-    for ch in reader.stream().to_chunks():
-        ep = ch.entity_path.lstrip("/")
-        if ep.startswith("__"):
-            continue
-        paths.add(ep)
-        for tl in ch.timeline_names if not ch.is_static else ["static"]:
-            rows[(ep, tl)] = rows.get((ep, tl), 0) + ch.num_rows
-    return RecordingSummary(
-        application_id=reader.recordings()[0].application_id,
-        entity_paths=frozenset(paths),
-        rows=rows,
-        has_blueprint=bool(reader.blueprints()),
-    )
-
-
-def read_column(path: Path, entity: str, component: str, timeline: str = SIM_TIME) -> tuple[np.ndarray, list]:
-    """Times (s, or frame index for sequence timelines) and values of one component, sorted by time.
-
-    ``component`` is Rerun's column name, e.g. ``"Scalars:scalars"`` or ``"Transform3D:translation"``;
-    values come back as Python lists per row (one list per row, as Rerun stores batches).
-    """
-    reader = _open_reader(path)
-    target = "/" + entity.lstrip("/")
-    ts: list[np.ndarray] = []
-    vals: list = []
-    for ch in reader.stream().to_chunks():
-        if ch.entity_path != target or ch.is_static:
-            continue
-        rb = ch.to_record_batch()
-        if component not in rb.schema.names or timeline not in rb.schema.names:
-            continue
-        tcol = rb.column(timeline)
-        tv = tcol.cast("int64").to_numpy(zero_copy_only=False)
-        ts.append(tv * 1e-9 if str(tcol.type).startswith("duration") else tv.astype(float))
-        vals.extend(rb.column(component).to_pylist())
-    if not ts:
-        return np.zeros(0), []
-    t = np.concatenate(ts)
-    order = np.argsort(t, kind="stable")
-    return t[order], [vals[i] for i in order]
-
-
-def read_scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
-    """Times (s), shape (n,), and values, shape (n, k), of a scalar entity such as ``plots/pos_error/error``."""
-    t, v = read_column(path, entity, "Scalars:scalars")
-    return t, np.array(v, dtype=float).reshape(len(t), -1)
-
-
-def read_static(path: Path, entity: str, component: str) -> list:
-    """Values of one static component (one list per row; the last static row is what the viewer shows), e.g.
-    ``read_static(f, "world/pads/pad/markers", "Points3D:positions")[-1]``; [] if the entity has none."""
-    reader = _open_reader(path)
-    target = "/" + entity.lstrip("/")
-    vals: list = []
-    for ch in reader.stream().to_chunks():
-        if ch.entity_path != target or not ch.is_static:
-            continue
-        rb = ch.to_record_batch()
-        if component in rb.schema.names:
-            vals.extend(rb.column(component).to_pylist())
-    return vals
-
-
-def is_finalised(path: Path) -> bool:
-    """True if the .rrd was closed properly: it has its footer (manifest), so ``RrdReader(path).store()`` works.
-
-    A file cut off by a hard kill has no footer; ``read_back`` still reads what it holds."""
-    import warnings
-
-    from rerun.chunk import RrdReader
-
-    try:
-        with warnings.catch_warnings():
-            # rerun warns "RRD file has no footer/manifest" and falls back to a scan: that is the unfinished file.
-            warnings.filterwarnings("error", message=".*no footer")
-            reader = RrdReader(Path(path))
-            return bool(reader.recordings()) and reader.store() is not None
-    except Exception:
-        return False
-
-
-def blueprint_views(path: Path) -> list[tuple[str, str]]:
-    """(view class, origin) of every view in the .rrd's blueprint stores, e.g. ``("3D", "world")``."""
-    reader = _open_reader(path)
-    views: list[tuple[str, str]] = []
-    for store in reader.blueprints():
-        for ch in reader.stream(store=store).to_chunks():
-            rb = ch.to_record_batch()
-            names = rb.schema.names
-            if "ViewBlueprint:class_identifier" not in names or "ViewBlueprint:space_origin" not in names:
-                continue
-            for cls, origin in zip(rb.column("ViewBlueprint:class_identifier").to_pylist(),
-                                   rb.column("ViewBlueprint:space_origin").to_pylist()):
-                views.append((cls[0], origin[0]))
-    return views
-
-
-def replay(path: Path) -> int:
-    """Open a recording in the Rerun viewer; exit code 0, or 2 with a clear message on stderr."""
-    try:
-        _open_reader(Path(path))
-        exe = check_viewer_available()
-    except (ConfigError, ViewerUnavailableError) as e:
-        print(f"landsim replay: {e}", file=sys.stderr)
-        return 2
-    try:
-        proc = subprocess.Popen([exe, str(path)], env={**os.environ, "RERUN_APP_ONLY": "true"})
-    except OSError as e:
-        print(f"landsim replay: cannot start the Rerun viewer '{exe}': {e}", file=sys.stderr)
-        return 2
-    try:  # a viewer that cannot open a window dies at once: report it instead of returning 0
-        rc = proc.wait(timeout=3.0)
-    except subprocess.TimeoutExpired:
-        return 0
-    if rc != 0:
-        print(f"landsim replay: the Rerun viewer exited with status {rc}; open {path} with 'rerun {path}' "
-              "on a machine with a display.", file=sys.stderr)
-        return 2
-    return 0
-
-
-# ---------------------------------------------------------------------- benchmark
-def benchmark(
-    seconds: float = 60.0, rate_hz: float = 200.0, camera_hz: float = 10.0, out: Path | None = None
-) -> dict[str, float]:
-    """Logging cost of a synthetic geometric-mode trial against the same loop without logging.
-
-    Per control step: one ``log_vehicle`` (true + estimated pose + P_pos) and one ``log_scalars`` with 8 keys
-    (case "vehicle+scalars"); the "full" case adds ``log_rotors`` (4) and, per camera frame, 10 labelled points
-    and the blink states of one pad. Times are µs per control step including the amortised flushes.
-    """
-    import tempfile
-
-    rng = np.random.default_rng(0)
-    n = int(seconds * rate_hz)
-    t = np.arange(n) / rate_hz
-    p = np.column_stack([50 - 5 * np.minimum(t, 10), np.zeros(n), -30 + 2 * np.clip(t - 10, 0, 15)])
-    q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
-    p_est = p + rng.normal(0, 0.1, (n, 3))
-    P = np.diag([0.04, 0.04, 0.09])
-    cmd = np.full(4, 0.5)
-    cam_every = int(rate_hz / camera_hz)
-    pts = rng.uniform(0, 1000, (10, 2))
-    names = list("ABCDEFGXYZ")
-    pad = PadScene("pad0", True, np.zeros(3), 0.0, 6.0, tuple(names), ("finder",) * 7 + ("active",) * 3,
-                   rng.normal(0, 2, (10, 3)))
-    lit = np.ones(10, bool)
-    tmp_dir = tempfile.TemporaryDirectory() if out is None else None
-    tmp = Path(tmp_dir.name) if tmp_dir is not None else Path(out)  # type: ignore[arg-type]
-
-    def loop(rec: TrialRecorder | None, full: bool) -> float:
-        """The synthetic loop; returns its wall time (s)."""
-        t0 = time.perf_counter()
-        for i in range(n):
-            ti = float(t[i])
-            vals = {"filter/nis": 1.0, "filter/nees": 3.0, "flags/pose_valid": 1.0, "guidance/phase": 2.0,
-                    "wind/north": 0.5, "wind/east": 0.1, "wind/down": 0.0, "flags/identified": 1.0}
-            if rec is not None:
-                rec.log_vehicle(ti, p[i], q[i], p_est[i], q[i], P)
-                rec.log_scalars(ti, vals)
-                if full:
-                    rec.log_rotors(ti, cmd)
-                    if i % cam_every == 0:
-                        rec.log_camera_frame(ti, i // cam_every, points_px=pts, labels=names,
-                                             marker_states={"pad0": lit})
-        return time.perf_counter() - t0
-
-    res: dict[str, float] = {"steps": n}
-    base = loop(None, False)
-    res["us_per_step_no_logging"] = 1e6 * base / n
-    for case, full in (("vehicle+scalars", False), ("full", True)):
-        f = tmp / f"bench_{case.replace('+', '_')}.rrd"
-        t0 = time.perf_counter()
-        rec = TrialRecorder(f, recording_name=f"benchmark {case}")
-        rec.log_scene([pad], None)
-        t_open = time.perf_counter() - t0
-        logged = loop(rec, full)
-        t0 = time.perf_counter()
-        rec.close()
-        t_close = time.perf_counter() - t0
-        res[f"{case}: us_logging_per_step"] = 1e6 * (logged - base) / n
-        res[f"{case}: us_in_flush_per_step"] = 1e6 * rec.flush_seconds / n
-        res[f"{case}: open+close_s"] = t_open + t_close
-        res[f"{case}: logging_total_s"] = (logged - base) + t_open + t_close
-        res[f"{case}: rrd_MB_per_sim_minute"] = f.stat().st_size / 1e6 / (seconds / 60.0)
-    if tmp_dir is not None:
-        tmp_dir.cleanup()
-    return res
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m sim.recording [--seconds S]``: print the logging benchmark."""
-    ap = argparse.ArgumentParser(description=main.__doc__)
-    ap.add_argument("--seconds", type=float, default=60.0, help="simulated trial length (s)")
-    ap.add_argument("--rate", type=float, default=200.0, help="control rate (Hz)")
-    args = ap.parse_args(argv)
-    res = benchmark(args.seconds, args.rate)
-    for k, v in res.items():
-        print(f"{k:40s} {v:12.3f}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -24,7 +24,9 @@ from landsim.core.frames import R_BC_DOWN
 from landsim.core.rotations import euler_to_dcm
 from landsim.pads.pad import load_default_pad
 from landsim.studies.bench_vision import BenchRow
-from landsim.vision.pose import SOLVERS, TiltPrior, _four_point_one
+from landsim.vision.four_point import _four_point_one
+from landsim.vision.pose import TiltPrior
+from landsim.vision.refine import SOLVERS
 
 SECTION = "pose"
 #: Issue 3: the modified four-point solver's full call takes at most this many times a bare IPPE call.

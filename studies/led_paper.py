@@ -44,7 +44,8 @@ from landsim.vehicle.state import VehicleState
 from landsim.vision.blobs import detect_blobs
 from landsim.vision.detection import Detected, detect_pad
 from landsim.vision.identification import VISIBLE, PadIdentifier, identify_active_markers
-from landsim.vision.pose import SOLVERS, PoseInputError, PoseSolution, TiltPrior, crlb, pose_error
+from landsim.vision.pose import PoseInputError, PoseSolution, TiltPrior, crlb, pose_error
+from landsim.vision.refine import SOLVERS
 
 #: SPEC §3 numbers.
 SIGMA_PX = 0.5

@@ -32,7 +32,7 @@ from landsim.core.camera import CameraModel, project
 from landsim.core.frames import G0, R_BC_DOWN
 from landsim.core.messages import AttitudeEstimate, GpsSample, ImuSample, MarkerPixels, NavEstimate, VisionFix
 from landsim.core.rotations import quat_mul, quat_to_dcm, rot_z, skew, so3_exp, so3_log
-from landsim.estimator.ahrs import Ahrs, AhrsConfig
+from landsim.estimator.ahrs import Ahrs, AhrsConfig, ImuNoise
 from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter, RelNavConfig
 from landsim.sensors.navigation import Compass, CompassConfig, Gps, GpsConfig, Imu, ImuConfig
 from landsim.vehicle.state import VehicleState
@@ -194,7 +194,7 @@ def generate(cfg: SynthConfig, seed: int) -> list[Step]:
     if cfg.mahony:
         ccfg = CompassConfig()
         compass = Compass(ccfg, np.random.default_rng(ss.spawn(1)[0]))
-        mahony = Ahrs(AhrsConfig(), cfg.imu, ccfg.noise, gravity=G0)
+        mahony = Ahrs(AhrsConfig(), believed_noise(cfg.imu), ccfg.noise, gravity=G0)
         yaws = np.arctan2(2 * (q_wb[:, 0] * q_wb[:, 3] + q_wb[:, 1] * q_wb[:, 2]),
                           1 - 2 * (q_wb[:, 2] ** 2 + q_wb[:, 3] ** 2))
         compass_every = int(round(cfg.imu_rate_hz / ccfg.rate_hz))
@@ -410,3 +410,8 @@ if __name__ == "__main__":
     print(f"{a.trials} trials x {a.duration:g} s: average NEES inside [{lo:.2f}, {hi:.2f}] for {100 * frac:.1f} % of "
           f"the time (mean {mean:.2f}, 15 dof)")
     print(f"filter: {benchmark_filter_step(syn):.0f} µs per IMU step")
+
+
+def believed_noise(imu_cfg: ImuConfig) -> ImuNoise:
+    """The AHRS's onboard belief of the IMU: here the true model's figures."""
+    return ImuNoise(imu_cfg.accel_noise, imu_cfg.gyro_noise, imu_cfg.accel_bias)

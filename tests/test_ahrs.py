@@ -3,7 +3,7 @@ import math
 import numpy as np
 
 from landsim.core.rotations import attitude_error, euler_to_quat, quat_to_dcm
-from landsim.estimator.ahrs import Ahrs, AhrsConfig
+from landsim.estimator.ahrs import Ahrs, AhrsConfig, ImuNoise
 from landsim.sensors.navigation import Imu, ImuConfig
 
 
@@ -12,7 +12,7 @@ def _run(true_rpy, init_rpy, seconds, imu_cfg=ImuConfig(), seed=0, yaw_meas=None
     R = quat_to_dcm(euler_to_quat(*true_rpy))
     f_true = tuple(R.T @ np.array([0.0, 0.0, -g]))
     imu = Imu(imu_cfg, np.random.default_rng(seed))
-    ahrs = Ahrs(AhrsConfig(), imu_cfg, math.radians(1.0), q0=euler_to_quat(*init_rpy), gravity=g)
+    ahrs = Ahrs(AhrsConfig(), believed_noise(imu_cfg), math.radians(1.0), q0=euler_to_quat(*init_rpy), gravity=g)
     dt = 1.0 / imu_cfg.rate_hz
     acc = np.zeros(3)
     for k in range(int(seconds / dt)):
@@ -37,7 +37,7 @@ def test_converges_from_a_wrong_start_and_learns_the_gyro_bias():
 def test_initialise_levels_from_one_sample():
     g = 9.81
     R = quat_to_dcm(euler_to_quat(0.1, -0.2, 0.0))
-    ahrs = Ahrs(AhrsConfig(), ImuConfig(), 0.02, gravity=g)
+    ahrs = Ahrs(AhrsConfig(), believed_noise(ImuConfig()), 0.02, gravity=g)
     ahrs.initialise(R.T @ np.array([0, 0, -g]), 0.0)
     ang, _ = attitude_error(R, quat_to_dcm(np.array(ahrs.q_wb)))
     assert ang < 1e-9
@@ -61,7 +61,7 @@ def _accelerating(a_north: float, seconds: float, compensate: bool, seed: int = 
     g = 9.81
     imu_cfg = ImuConfig()
     imu = Imu(imu_cfg, np.random.default_rng(seed))
-    ahrs = Ahrs(AhrsConfig(), imu_cfg, math.radians(1.0), gravity=g)
+    ahrs = Ahrs(AhrsConfig(), believed_noise(imu_cfg), math.radians(1.0), gravity=g)
     dt, acc, err, sig = 1.0 / imu_cfg.rate_hz, np.zeros(3), [], []
     th_a = -math.atan2(a_north, g)  # nose down: thrust along −z_b gives f_w = (a, 0, −g)
     for k in range(int((seconds + 7.0) / dt)):
@@ -105,3 +105,8 @@ def test_compensated_manoeuvre_reports_a_fraction_of_the_lean():
     assert max(err) < math.radians(0.5)
     k = AhrsConfig().lean_per_accel
     assert math.hypot(sig[0], k * 2.0 / 9.81) < max(sig) < math.hypot(sig[0], k * 2.3 / 9.81)
+
+
+def believed_noise(imu_cfg: ImuConfig) -> ImuNoise:
+    """The AHRS's onboard belief of the IMU: here the true model's figures."""
+    return ImuNoise(imu_cfg.accel_noise, imu_cfg.gyro_noise, imu_cfg.accel_bias)

@@ -1,5 +1,5 @@
 """Tests of sim/outputs.py with the real closed loop: the recording of a real `landsim run gps-landing` read back with
-rerun.chunk.RrdReader (through sim.recording.read_back / read_column / read_scalars / read_static) and checked
+rerun.chunk.RrdReader (through landsim.sim.rrd_read.read_back / read_column / read_scalars / read_static) and checked
 against the trial's summary.json; the .rrd after a normal end, an abort, a crash inside the loop and Ctrl-C;
 `--viewer` and `landsim replay` on a machine without a display; and the PNG plots.
 
@@ -30,18 +30,9 @@ from landsim.scenarios.model import Scenario
 from landsim.sensors.navigation import Imu
 from landsim.sim.loop import PHASE_INDEX, Trial
 from landsim.sim.outputs import open_recorder, pad_scene
-from landsim.sim.recording import (
-    CAMERA,
-    CAMERA_FRAME,
-    TRIAL_RRD,
-    RecordingSummary,
-    is_finalised,
-    read_back,
-    read_column,
-    read_scalars,
-    read_static,
-)
+from landsim.sim.recording import CAMERA, CAMERA_FRAME, TRIAL_RRD
 from landsim.sim.recording import CAMERA_DETECTIONS as DETECTIONS
+from landsim.sim.rrd_read import RecordingSummary, is_finalised, read_back, read_column, read_scalars, read_static
 
 REPO = Path(__file__).resolve().parents[1]
 G = 9.80665

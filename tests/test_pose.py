@@ -16,20 +16,9 @@ from scipy import stats
 from landsim.core.camera import project, projection_jacobian
 from landsim.core.frames import R_BC_DOWN
 from landsim.core.rotations import euler_to_dcm, so3_exp
-from landsim.vision.pose import (
-    SOLVERS,
-    PoseInputError,
-    TiltPrior,
-    _four_point_core,
-    _four_point_one,
-    crlb,
-    gravity_aided,
-    modified_four_point,
-    modified_four_point_all,
-    nees,
-    pose_error,
-    refine_lm,
-)
+from landsim.vision.four_point import _four_point_core, _four_point_one, modified_four_point, modified_four_point_all
+from landsim.vision.pose import PoseInputError, TiltPrior, crlb, nees, pose_error
+from landsim.vision.refine import SOLVERS, gravity_aided, refine_lm
 
 A_M = 1.5
 LAYOUT = {"D": (0, 0), "A": (2, -2), "E": (2, 2), "C": (-2, 2), "G": (-2, -2), "B": (-1, 1), "F": (-1, -1),

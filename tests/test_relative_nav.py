@@ -15,6 +15,7 @@ import pytest
 from relnav_synthetic import RunResult, Step, SynthConfig, generate, marker_view, nees_study, run_filter, vision_cov
 from scipy.stats import chi2
 
+from landsim.core.config import build
 from landsim.core.errors import ConfigError
 from landsim.core.frames import R_BC_DOWN
 from landsim.core.messages import AttitudeEstimate, GpsSample, ImuSample, MarkerPixels, VisionFix
@@ -200,7 +201,8 @@ def test_gravity_aided_measurement_model_matches_the_solver() -> None:
     # remainder is second order in θ (|θ|² h ≈ (0.02 rad)² · 25 m = 1 cm at most): bound 3 % of G θ_xy + |θ|² h.
     from landsim.core.camera import project
     from landsim.core.rotations import euler_to_dcm, so3_exp, so3_log
-    from landsim.vision.pose import TiltPrior, gravity_aided
+    from landsim.vision.pose import TiltPrior
+    from landsim.vision.refine import gravity_aided
 
     a = 1.5
     pts = np.array([[a * x, a * y, 0.0] for x, y in ((0, 0), (2, -2), (2, 2), (-2, 2), (-2, -2), (-1, 1), (-1, -1))])
@@ -255,14 +257,15 @@ def test_starts_from_vision_and_refuses_stale_fixes(base: tuple[list[Step], RunR
         ({"history_s": 0.0}, "history_s"),
         ({"nis_gate_prob": 1.5}, "nis_gate_prob"),
         ({"vision_latency_s": 0.4}, "vision_latency_s"),
+        ({"vision_latency_s": 0.2, "history_s": 0.3}, "vision_latency_s"),  # a cross-field rule
         ({"reset_after_rejects": -1}, "reset_after_rejects"),
         ({"bearing_below_m": -1.0}, "bearing_below_m"),
         ({"bearing_gate_prob": 0.2}, "bearing_gate_prob"),
     ],
 )
 def test_bad_config_is_refused_with_the_field_named(kwargs: dict, field: str) -> None:
-    with pytest.raises(ConfigError, match=field):
-        RelNavConfig(**kwargs)
+    with pytest.raises(ConfigError, match=f"<test>: field 'relnav.{field}'"):
+        build(RelNavConfig, kwargs, "<test>", "relnav")
 
 
 def test_project_ahrs_with_unreported_errors_budgeted() -> None:

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from landsim.guidance.config import GuidanceConfig
 from landsim.guidance.state_machine import (
     BORDER_HYSTERESIS,
     GpsLandingGuidance,
@@ -15,7 +16,6 @@ from landsim.guidance.state_machine import (
     VisionGuidanceInput,
     VisionLandingGuidance,
 )
-from landsim.scenarios.model import GuidanceConfig
 
 CFG = GuidanceConfig(cruise_height_m=20.0, cruise_speed_mps=4.0, arrive_radius_m=0.5, settle_s=2.0, descent_rate_mps=1.0,
                      land_detect_s=1.0)

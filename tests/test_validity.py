@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 from relnav_synthetic import SynthConfig, generate, run_filter
 
+from landsim.core.config import build
 from landsim.core.errors import ConfigError
 from landsim.core.messages import NavEstimate
-from landsim.guidance.validity import ValidityConfig, ValidityFlags, validity
+from landsim.guidance.config import GuidanceConfig
+from landsim.guidance.validity import ValidityFlags, validity
 
 
 def _est(h: float, P_pos: np.ndarray) -> NavEstimate:
@@ -22,7 +24,7 @@ def _est(h: float, P_pos: np.ndarray) -> NavEstimate:
     )
 
 
-CFG = ValidityConfig(h_th_m=10.0, sigma_max_m=0.25)
+CFG = GuidanceConfig(h_th_m=10.0, sigma_max_m=0.25)
 SMALL = np.diag([0.01, 0.01, 0.02]) ** 2
 
 
@@ -64,7 +66,7 @@ def test_flags_along_a_filtered_run() -> None:
     # covariance flag must be off before the hand-over and on from 1 s after it; height 15 → 9 m ≤ h_th = 20 m.
     syn = SynthConfig(duration_s=6.0)
     r = run_filter(generate(syn, 3), syn, every=10)
-    cfg = ValidityConfig(h_th_m=20.0, sigma_max_m=0.25)
+    cfg = GuidanceConfig(h_th_m=20.0, sigma_max_m=0.25)
     flags = [(e.t, validity(e, cfg)) for e in r.est]
     assert all(not f.covariance_ok and not f.valid for t, f in flags if t < 3.0)
     assert all(f.valid for t, f in flags if t >= 4.05)
@@ -74,5 +76,6 @@ def test_flags_along_a_filtered_run() -> None:
 @pytest.mark.parametrize(("kwargs", "field"), [({"h_th_m": 0.0, "sigma_max_m": 0.3}, "h_th_m"),
                                                ({"h_th_m": 10.0, "sigma_max_m": -1.0}, "sigma_max_m")])
 def test_bad_thresholds_are_refused(kwargs: dict, field: str) -> None:
-    with pytest.raises(ConfigError, match=field):
-        ValidityConfig(**kwargs)
+    # The thresholds are [guidance] keys: the schema's ranges refuse them, naming the key.
+    with pytest.raises(ConfigError, match=f"guidance.{field}"):
+        build(GuidanceConfig, kwargs, "<test>", "guidance")

@@ -17,7 +17,8 @@ from landsim.core.rotations import quat_to_dcm
 from landsim.pads.pad import PadModel
 from landsim.sensors.camera import CameraFrame
 from landsim.vision.blobs import detect_blobs
-from landsim.vision.pose import PoseSolution, TiltPrior, gravity_aided, refine_lm
+from landsim.vision.pose import PoseSolution, TiltPrior
+from landsim.vision.refine import gravity_aided, refine_lm
 from landsim.vision.tracker import PadTracker, TrackerOutput
 
 PoseSolverName = Literal["refine_lm", "gravity_aided"]

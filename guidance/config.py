@@ -1,0 +1,45 @@
+"""[guidance]: the mission and every threshold of the landing state machine and its validity flags."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from landsim.core.config import param
+
+
+@dataclass(frozen=True)
+class GuidanceConfig:
+    """[guidance]: the mission and every threshold of the landing state machine."""
+
+    mode: Literal["gps-landing", "vision-landing", "hold"] = param(
+        "gps-landing", doc="GPS-only landing (ArUco paper baseline), vision-guided landing, or hold position")
+    cruise_height_m: float = param(20.0, lo=1.0, hi=500.0, unit="m", doc="approach height above ground")
+    cruise_speed_mps: float = param(4.0, lo=0.1, hi=15.0, unit="m/s", doc="approach speed")
+    arrive_radius_m: float = param(0.5, lo=0.05, hi=20.0, unit="m", doc="horizontal distance that counts as over the pad")
+    settle_s: float = param(2.0, lo=0.0, hi=60.0, unit="s", doc="hover over the pad before descending (GPS landing)")
+    descent_rate_mps: float = param(1.0, lo=0.1, hi=3.0, unit="m/s", doc="GPS landing descent speed; also the final-phase speed")
+    land_detect_s: float = param(1.0, lo=0.1, hi=10.0, unit="s", doc="time the land detector must hold before disarming")
+    # Vision-guided landing (LED paper pad, ArUco paper Algorithm 2 strategy).
+    search_hold_s: float = param(8.0, lo=0.5, hi=120.0, unit="s", doc="search: hold this long without a detection, then climb and retry")
+    search_climb_m: float = param(2.0, lo=0.0, hi=50.0, unit="m", doc="search: climb per retry (ArUco Alg. 2 climbs 1 m)")
+    max_retries: int = param(3, lo=0, hi=20, doc="search retries before the abort")
+    align_timeout_s: float = param(30.0, lo=1.0, hi=600.0, unit="s", doc="align: longest hold outside the border or without the validity flag")
+    identify_timeout_s: float = param(20.0, lo=1.0, hi=300.0, unit="s", doc="identify: longest hold for the blink codes")
+    lost_timeout_s: float = param(3.0, lo=0.1, hi=60.0, unit="s", doc="target unseen this long during align/descend: back to search")
+    alpha_high_deg: float = param(20.0, lo=1.0, hi=60.0, unit="deg", doc="virtual border half-angle above z2 (ArUco Table 1)")
+    alpha_low_deg: float = param(10.0, lo=1.0, hi=60.0, unit="deg", doc="virtual border half-angle below z2")
+    z2_m: float = param(13.0, lo=0.0, hi=500.0, unit="m", doc="height where the border narrows (ArUco Table 1)")
+    full_stick_mps: float = param(8.0, lo=0.5, hi=15.0, unit="m/s", doc="vertical speed of 100 % stick (maps the ArUco percentages)")
+    full_stick_h_mps: float = param(10.0, lo=0.5, hi=30.0, unit="m/s", doc="horizontal speed of 100 % stick")
+    v1_pct: float = param(15.0, lo=0.1, hi=100.0, unit="%", doc="horizontal speed farther than 1 m from the pad (ArUco Table 2)")
+    v2_pct: float = param(5.0, lo=0.1, hi=100.0, unit="%", doc="horizontal speed within 1 m of the pad (ArUco Table 2)")
+    descent_max_pct: float = param(60.0, lo=1.0, hi=100.0, unit="%", doc="descent speed cap (ArUco Alg. 2: 60 %)")
+    descent_pct_per_m: float = param(2.0, lo=0.1, hi=20.0, unit="%/m", doc="descent speed per metre of height (Alg. 2: 2 %)")
+    slow_below_m: float = param(6.0, lo=0.5, hi=50.0, unit="m", doc="below this height descend at v3 (Alg. 2: 6 m)")
+    v3_pct: float = param(10.0, lo=1.0, hi=100.0, unit="%", doc="slow descent speed (ArUco Table 2: v3 = 10 %)")
+    final_height_m: float = param(4.5, lo=0.2, hi=50.0, unit="m", doc="below it the pad leaves the field of view: final phase")
+    final_timeout_s: float = param(15.0, lo=1.0, hi=120.0, unit="s", doc="longest final phase on the filter's prediction")
+    abort_action: Literal["hold", "gps-land"] = param("hold", doc="on abort: climb and hold, or land on GPS")
+    abort_climb_m: float = param(5.0, lo=0.0, hi=100.0, unit="m", doc="climb before holding on abort")
+    h_th_m: float = param(35.0, lo=0.5, hi=500.0, unit="m", doc="LED paper Eq. 41 height threshold of the validity flag")
+    sigma_max_m: float = param(0.5, lo=0.001, hi=50.0, unit="m", doc="covariance flag: largest position σ that is valid")
