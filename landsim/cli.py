@@ -229,7 +229,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from landsim.airframes.airframe import load_airframe
-    from landsim.control.tuning import design_gains
+    from landsim.controller.tuning import design_gains
 
     load_airframe(args.airframe)  # ConfigError for an unknown name
     if not 50.0 <= args.rate <= 2000.0:

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from landsim.airframes.airframe import load_airframe
-from landsim.control.flight_control import FlightController, Limits
-from landsim.control.tuning import design_gains
+from landsim.controller.flight_control import FlightController, Limits
+from landsim.controller.tuning import design_gains
 from landsim.core.messages import AttitudeEstimate, ImuSample, MarkerPixels, VisionFix
 from landsim.core.rotations import quat_to_euler, rot_z
 from landsim.estimator.ahrs import Ahrs, ImuNoise

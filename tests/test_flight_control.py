@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from landsim.airframes.airframe import load_airframe
-from landsim.control.flight_control import FlightController, Limits, _attitude_from_thrust
-from landsim.control.tuning import design_gains
+from landsim.controller.flight_control import FlightController, Limits, _attitude_from_thrust
+from landsim.controller.tuning import design_gains
 from landsim.core.messages import Setpoint
 from landsim.core.rotations import quat_to_dcm
 from landsim.guidance.state_machine import HoldGuidance

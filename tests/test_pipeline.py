@@ -72,7 +72,7 @@ def test_geometric_pose_is_consistent_with_its_covariance(pad_model, solver):
     ne, first_pose = [], None
     for k in range(IDENT_FRAMES + 60):
         s = _state(cm.frame_time(k), (4.0, -2.5, -15.0), (0.03, -0.02, 0.4))
-        out = vp.process(cam.capture(s, [pad], k), _ahrs(s, rng))
+        out = vp.process(cam.capture(s, [pad], k).onboard(), _ahrs(s, rng))
         if out.pose is None:
             assert first_pose is None, "the pose must not drop once the hovering vehicle has identified the pad"
             continue
@@ -106,7 +106,7 @@ def test_raster_frames_through_opencv_blob_detection_give_a_consistent_pose(pad_
         s = _state(cm.frame_time(k), s0.p_w, (0.02, -0.03, 0.2))
         frame = cam.capture(s, [pad], k)
         assert frame.points_px is None  # only pixels: the pipeline must detect the blobs itself
-        out = vp.process(frame, _ahrs(s, rng))
+        out = vp.process(frame.onboard(), _ahrs(s, rng))
         assert out.sigma_px >= sigma  # the σ handed on with the pixels: the detector's, floored at the configured one
         if out.pose is not None:
             ne.append(nees(out.pose, *_truth_pose(cm, s, pad)))
@@ -133,7 +133,7 @@ def test_partial_view_tracking_below_the_height_where_the_pad_fits(pad_model, so
         h = 8.0 if t < 6.0 else max(8.0 - 0.5 * (t - 6.0), 0.5)
         s = _state(t, (0.2, 0.1, -h))
         frame = cam.capture(s, [pad], k)
-        out = vp.process(frame, _ahrs(s, rng))
+        out = vp.process(frame.onboard(), _ahrs(s, rng))
         n_vis = int(np.sum(frame.truth.pad == 0))  # truth, for scoring only: target markers in the frame
         if t >= 6.0 and out.tracking.target is None:
             e = nees(out.pose, *_truth_pose(cm, s, pad)) if out.pose is not None else math.nan
@@ -176,12 +176,12 @@ def test_partial_view_of_three_collinear_markers_and_d_gives_no_pose_or_a_good_o
     k = 0
     for k in range(IDENT_FRAMES):  # identify hovering at 8 m
         s = _state(cm.frame_time(k), (0.2, 0.1, -8.0))
-        vp.process(cam.capture(s, [pad], k), _ahrs(s, rng))
+        vp.process(cam.capture(s, [pad], k).onboard(), _ahrs(s, rng))
     h = 8.0
     while h > 3.65:  # descend at 0.5 m/s, tracking the partial view below 4.3 m
         k, h = k + 1, h - 0.05
         s = _state(cm.frame_time(k), (0.2, 0.1, -h))
-        out = vp.process(cam.capture(s, [pad], k), _ahrs(s, rng))
+        out = vp.process(cam.capture(s, [pad], k).onboard(), _ahrs(s, rng))
     assert out.pose is not None
     ne, tried = [], 0
     for c in range(30):
@@ -194,10 +194,24 @@ def test_partial_view_of_three_collinear_markers_and_d_gives_no_pose_or_a_good_o
             if names != ["B", "D", "F", "Z"]:
                 continue  # the blinking X, Y are lit: not the degenerate view
             tried += 1
-            out = vc.process(frame, _ahrs(s, rng))
+            out = vc.process(frame.onboard(), _ahrs(s, rng))
             if out.pose is not None:
                 ne.append(nees(out.pose, *_truth_pose(cm, s, pad)))
     assert tried >= 30
     if ne:
         ceiling, _, _ = _nees_bounds(len(ne))
         assert max(ne) < ceiling
+
+
+def test_a_frame_with_its_truth_attached_is_refused() -> None:
+    # The truth boundary at the pipeline's door: CameraFrame (pixels plus where they came from) is not accepted.
+    pad = load_default_pad(10.0)
+    model = CameraModel.from_fov(1024, 768, 90.0)
+    placed = PlacedPad("pad", pad, np.zeros(3), 0.0)
+    cam = GeometricCamera(model, np.random.default_rng(0))
+    s = _state(0.0, (0.0, 0.0, -15.0))
+    frame = cam.capture(s, [placed], 0)
+    vp = VisionPipeline(model, pad, 0.5, "gravity_aided")
+    with pytest.raises(TypeError, match="SensorFrame"):
+        vp.process(frame, _ahrs(s, np.random.default_rng(1)))
+    assert vp.process(frame.onboard(), _ahrs(s, np.random.default_rng(1))).index == 0

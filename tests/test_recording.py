@@ -21,15 +21,17 @@ from landsim.sim.recording import (
     TrialRecorder,
     ViewerUnavailableError,
     attitude_error_deg,
-    blueprint_views,
     covariance_ellipsoids,
     dcm_to_quat_xyzw_batch,
+    recorder_for_run,
+)
+from landsim.sim.rrd_read import (
+    blueprint_views,
     is_finalised,
     read_back,
     read_column,
     read_scalars,
     read_static,
-    recorder_for_run,
     replay,
 )
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 import control
-from landsim.control.tuning import design_gains
+from landsim.controller.tuning import design_gains
 
 
 @pytest.mark.parametrize("airframe", ["quad_x", "hexa_x"])

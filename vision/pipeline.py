@@ -15,7 +15,6 @@ from landsim.core.camera import CameraModel
 from landsim.core.messages import AttitudeEstimate, SensorFrame
 from landsim.core.rotations import quat_to_dcm
 from landsim.pads.pad import PadModel
-from landsim.sensors.camera import CameraFrame
 from landsim.vision.blobs import detect_blobs
 from landsim.vision.pose import PoseSolution, TiltPrior
 from landsim.vision.refine import gravity_aided, refine_lm
@@ -80,9 +79,11 @@ class VisionPipeline:
         self.tracker = PadTracker(target, camera.rate_hz, sigma_px)
         self._last: tuple[int, PoseSolution, np.ndarray] | None = None  # frame, pose and AHRS R_w_c of the last solve
 
-    def process(self, frame: SensorFrame | CameraFrame, att: AttitudeEstimate) -> VisionOutput:
+    def process(self, frame: SensorFrame, att: AttitudeEstimate) -> VisionOutput:
         """Run the stage on one frame with the AHRS estimate at its capture time. It reads the pixels, the time and
-        the index only; the loop hands it `CameraFrame.onboard()`, which carries no truth."""
+        the index only; the loop hands it the camera frame's onboard part, which carries no truth."""
+        if not isinstance(frame, SensorFrame):  # the truth boundary: a frame with its truth attached is refused
+            raise TypeError(f"VisionPipeline.process takes a SensorFrame (the onboard part of a frame), not {type(frame).__name__}")
         sigma = self.sigma_floor
         if frame.image is not None:
             blobs = detect_blobs(frame.image)

@@ -27,7 +27,7 @@ import numpy as np
 
 import control
 from landsim.airframes.airframe import load_airframe
-from landsim.control.flight_control import Gains
+from landsim.controller.flight_control import Gains
 
 #: Derivative filter of the rate loop: ω_f = N / τ_m.
 RATE_D_FILTER_N = 5.0
