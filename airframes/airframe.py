@@ -1,6 +1,6 @@
 """Airframe parameters, read from the JSBSim XML that JSBSim itself flies.
 
-The XML in `vehicle/aircraft/<name>/<name>.xml` is the single source of truth: JSBSim integrates it, and the mixer
+The XML in `airframes/aircraft/<name>/<name>.xml` is the single source of truth: JSBSim integrates it, and the mixer
 and the gain design read the same numbers from it here (the `landsim/*` properties of its `rotors` system).
 """
 from __future__ import annotations
@@ -70,7 +70,7 @@ class Airframe:
 
 
 def airframe_names() -> list[str]:
-    """Names of the airframes shipped in `vehicle/aircraft/`."""
+    """Names of the airframes shipped in `airframes/aircraft/`."""
     return sorted(p.name for p in (JSBSIM_ROOT / "aircraft").iterdir() if (p / f"{p.name}.xml").is_file())
 
 

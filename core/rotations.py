@@ -139,7 +139,7 @@ def so3_log(R: np.ndarray) -> np.ndarray:
 
 
 def attitude_error(R_true: np.ndarray, R_est: np.ndarray) -> tuple[float, np.ndarray]:
-    """SPEC §1 attitude error: angle (rad) of R_trueᵀ R_est and its small-angle vector (φx, φy, φz)."""
+    """docs/frames.md attitude error: angle (rad) of R_trueᵀ R_est and its small-angle vector (φx, φy, φz)."""
     phi = so3_log(R_true.T @ R_est)
     return float(np.linalg.norm(phi)), phi
 

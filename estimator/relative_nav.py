@@ -1,6 +1,6 @@
 """IMU–vision relative navigation of the vehicle with respect to the target pad (error-state Kalman filter).
 
-The filter estimates the body position and velocity in the pad frame ``l`` (SPEC §1: NED rotated by the pad yaw,
+The filter estimates the body position and velocity in the pad frame ``l`` (docs/frames.md: NED rotated by the pad yaw,
 origin at the pad centre on the pad surface), the accelerometer bias, a small attitude correction of the onboard
 AHRS in the pad frame (its third component is the relative-yaw correction) and the GPS's slow Gauss–Markov drift.
 

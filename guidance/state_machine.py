@@ -241,7 +241,7 @@ class VisionLandingGuidance(PadLanding):
     """Vision-guided landing: APPROACH → (SEARCH) → IDENTIFY → ALIGN ⇄ DESCEND → FINAL → TOUCHDOWN → DISARMED, with
     ABORT when the retries run out.
 
-    The virtual border and the speed schedule are the ArUco paper's Algorithm 2 (SPEC §4): descend only while the
+    The virtual border and the speed schedule are the ArUco paper's Algorithm 2 (the ArUco paper): descend only while the
     vehicle is inside the border a = 2 tan(α) h around the pad and the validity flag holds, at
     min(60 %, 2 %/m · h) of full stick above 6 m and v3 below.
 

@@ -1,4 +1,4 @@
-"""LED landing pad model (SPEC §2, LED paper §3.3): layout, blink codes, derived invariants, placement in the world.
+"""LED landing pad model (docs/pad_format.md, LED paper §3.3): layout, blink codes, derived invariants, placement in the world.
 
 A pad file (TOML, see ``docs/pad_format.md``) lists each marker's name, role (``finder`` or ``active``), position in
 the pad plane and, for an active marker, its blink code. Everything the recognition needs beyond that is *derived*
@@ -15,7 +15,7 @@ Loading checks every invariant and raises :class:`scenarios.errors.ConfigError` 
 
 Conventions: pad frame ``l`` is NED rotated by the pad yaw, origin at D on the pad surface, so every marker has
 z = 0. "Clockwise seen from above" is a positive 2-D cross product ``v1.x*v2.y − v1.y*v2.x`` in (north, east)
-coordinates; in pixel coordinates (y down) a clockwise rotation on screen has the same positive sign (SPEC §2).
+coordinates; in pixel coordinates (y down) a clockwise rotation on screen has the same positive sign (docs/pad_format.md).
 """
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ ROLE_FINDER = "finder"
 ROLE_ACTIVE = "active"
 
 #: Default LED diameter (m) when a pad file gives none: the paper does not say; 15 cm spotlights are plausible for a
-#: 6 m pad and give 2.6 px discs at 30 m with the SPEC camera.
+#: 6 m pad and give 2.6 px discs at 30 m with the LED paper's camera.
 DEFAULT_LED_DIAMETER_M = 0.15
 
 
@@ -71,7 +71,7 @@ def cross2(v1: np.ndarray, v2: np.ndarray) -> np.ndarray:
 
 
 def cross_ratio(p: np.ndarray) -> float:
-    """Cross ratio ``(|p1p3|·|p2p4|)/(|p2p3|·|p1p4|)`` of four collinear points in order, shape (4, 2) (SPEC §2)."""
+    """Cross ratio ``(|p1p3|·|p2p4|)/(|p2p3|·|p1p4|)`` of four collinear points in order, shape (4, 2) (docs/pad_format.md)."""
     d = lambda i, j: float(np.hypot(*(p[i] - p[j])))  # noqa: E731
     return d(0, 2) * d(1, 3) / (d(1, 2) * d(0, 3))
 
@@ -251,7 +251,7 @@ class PlacedPad:
 
 
 def default_pad_path() -> Path:
-    """Path of the default pad file (SPEC §2, a = 1.5 m)."""
+    """Path of the default pad file (docs/pad_format.md, a = 1.5 m)."""
     return Path(str(resources.files("landsim.pads") / "builtin" / "led_default.toml"))
 
 
@@ -261,7 +261,7 @@ def decoy_pad_path() -> Path:
 
 
 def load_default_pad(camera_rate_hz: float | None = 10.0) -> PadModel:
-    """Load the default pad, checking Nyquist against ``camera_rate_hz`` (10 fps, SPEC §3)."""
+    """Load the default pad, checking Nyquist against ``camera_rate_hz`` (10 fps, the LED paper's §6)."""
     return load_pad(default_pad_path(), camera_rate_hz)
 
 
@@ -414,7 +414,7 @@ def _collinear_groups(p: np.ndarray, idx: Sequence[int], tol: float) -> list[tup
 
 
 def derive_layout(p: np.ndarray, roles: Sequence[str], names: Sequence[str], src: str = "<dict>") -> dict:
-    """Check the SPEC §2 invariants of a layout and derive the recognition data.
+    """Check the docs/pad_format.md invariants of a layout and derive the recognition data.
 
     Args:
         p: marker positions (north, east) in m, shape (N, 2).

@@ -24,7 +24,7 @@ class ScenarioMeta:
     description: str = param("", doc="one line shown by `landsim scenarios`")
     duration_s: float = param(120.0, lo=0.1, hi=3600.0, unit="s", doc="simulated time limit; a landing not finished by then is a timeout")
     seed: int = param(0, lo=0, hi=2**63 - 1, doc="master seed; every component's generator derives from it")
-    airframe: str = param("quad_x", doc="airframe in vehicle/aircraft/ (`quad_x`, `hexa_x`)")
+    airframe: str = param("quad_x", doc="airframe in airframes/aircraft/ (`quad_x`, `hexa_x`)")
     vehicle: Literal["jsbsim", "kinematic"] = param("jsbsim", doc="JSBSim flight dynamics, or a prescribed trajectory")
     home_lat_deg: float = param(47.3977, lo=-85.0, hi=85.0, unit="deg", doc="geodetic latitude of the NED origin")
     home_lon_deg: float = param(8.5456, lo=-180.0, hi=180.0, unit="deg", doc="geodetic longitude of the NED origin")

@@ -1,4 +1,4 @@
-"""Synthetic camera (SPEC §3, LED paper §2.2, 6.1.2): pinhole model, geometric and raster capture.
+"""Synthetic camera (the LED paper's §6, LED paper §2.2, 6.1.2): pinhole model, geometric and raster capture.
 
 Pixel convention (OpenCV): the centre of pixel (row j, column i) is at (u, v) = (i, j); the image spans
 [−0.5, W − 0.5] × [−0.5, H − 0.5]. ``CameraModel.from_fov`` puts the principal point at the exact image centre
@@ -126,7 +126,7 @@ class GeometricCamera:
     Args:
         model: camera model.
         rng: this camera's own generator.
-        sigma_px: blob-detector noise σ (px) per axis, default 0.5 (SPEC §3).
+        sigma_px: blob-detector noise σ (px) per axis, default 0.5 (the LED paper's §6).
         dropout: probability that a visible marker is missed in a frame.
         spurious_rate: mean number (Poisson) of spurious points per frame, uniform over the image.
         led_diameter_m: overrides the pad's LED diameter (m) when given.

@@ -99,7 +99,7 @@ def nees_band(n_trials: int, dof: int = 3, prob: float = 0.95) -> tuple[float, f
     return float(lo / n_trials), float(hi / n_trials)
 
 
-#: Trials the NEES consistency is judged over (issue 4: "over 50 seeded trials").
+#: Trials the NEES consistency is judged over (the NEES target is stated over 50 seeded trials).
 NEES_TRIALS = 50
 
 

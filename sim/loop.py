@@ -151,7 +151,7 @@ class Trial:
 
     Args:
         sc: the validated scenario.
-        recorder: optional `sim.recording.TrialRecorder`-like sink, fed at the log rate.
+        recorder: optional `landsim.sim.recording.TrialRecorder`-like sink, fed at the log rate.
     """
 
     def __init__(self, sc: Scenario, recorder=None) -> None:  # noqa: ANN001 (recorder is duck-typed)

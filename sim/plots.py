@@ -3,7 +3,7 @@ and the touchdown point on the pad.
 
 Figures are built with matplotlib's object API on the non-interactive Agg canvas (``Figure`` +
 ``FigureCanvasAgg``), so no pyplot global state or GUI backend is involved and plotting is safe in tests and
-worker processes. World frame is NED (SPEC §1): the top view shows East to the right and North up, the side
+worker processes. World frame is NED (docs/frames.md): the top view shows East to the right and North up, the side
 views show height (−z) up.
 """
 from __future__ import annotations
@@ -35,7 +35,7 @@ class TrialTrace:
         t: simulation time (s), shape (N,), non-decreasing.
         p_w_true: true position in world NED (m), shape (N, 3).
         p_w_est: estimated position in world NED (m), shape (N, 3), NaN rows where no estimate exists; or None.
-        att_err_deg: attitude error angle of R_trueᵀ R_est (SPEC §1) in degrees, shape (N,), NaN where no
+        att_err_deg: attitude error angle of R_trueᵀ R_est (docs/frames.md) in degrees, shape (N,), NaN where no
             estimate exists; or None.
     """
 
@@ -69,7 +69,7 @@ class TrialTrace:
         """Trace from pose columns (quaternions (N, 4) [w,x,y,z]); the attitude error is computed here."""
         att = None
         if q_wb_est is not None:
-            from landsim.sim.recording import attitude_error_deg  # vectorised SPEC §1 attitude error
+            from landsim.sim.recording import attitude_error_deg  # vectorised docs/frames.md attitude error
 
             q_t, q_e = np.asarray(q_wb_true, float), np.asarray(q_wb_est, float)
             att = np.full(len(t), np.nan)
@@ -80,7 +80,7 @@ class TrialTrace:
 
     @property
     def pos_err_m(self) -> np.ndarray | None:
-        """Position error p_est − p_true (m), shape (N, 3), or None without an estimate (SPEC §1)."""
+        """Position error p_est − p_true (m), shape (N, 3), or None without an estimate (docs/frames.md)."""
         return None if self.p_w_est is None else self.p_w_est - self.p_w_true
 
 
@@ -174,7 +174,7 @@ def _plot_error(path: Path, tr: TrialTrace) -> Path:
 
 def _plot_touchdown(path: Path, tr: TrialTrace, td: np.ndarray, outline: np.ndarray, pad_p_w: np.ndarray,
                     pad_size_m: float, markers_w: np.ndarray | None) -> Path:
-    """The pad from above with the touchdown point, its error distance (SPEC §5) and the last metres of path."""
+    """The pad from above with the touchdown point, its error distance (docs/metrics.md) and the last metres of path."""
     fig = Figure(figsize=(6.5, 7.2), layout="constrained")
     ax = fig.add_subplot()
     ax.fill(outline[:, 0], outline[:, 1], color=_PAD, alpha=0.15, lw=0)

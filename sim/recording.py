@@ -387,7 +387,7 @@ class TrialRecorder:
                     principal_point=[camera.cx, camera.cy],
                     width=camera.width,
                     height=camera.height,
-                    camera_xyz=rr.ViewCoordinates.RDF,  # camera x right, y down, z optical axis (SPEC §1)
+                    camera_xyz=rr.ViewCoordinates.RDF,  # camera x right, y down, z optical axis (docs/frames.md)
                     image_plane_distance=FRUSTUM_M,
                 ),
                 static=True,

@@ -1,4 +1,4 @@
-"""Scoring from the truth (SPEC §5): touchdown error and speed, outcome, and the trial summary.
+"""Scoring from the truth (docs/metrics.md): touchdown error and speed, outcome, and the trial summary.
 
 Scoring reads the simulator's truth; nothing here feeds back into the loop.
 """
@@ -39,7 +39,7 @@ class Touchdown:
 
 @dataclass(frozen=True)
 class Summary:
-    """The trial summary written to summary.json (SI units; see SPEC §5 for the definitions)."""
+    """The trial summary written to summary.json (SI units; see docs/metrics.md for the definitions)."""
 
     scenario: str
     seed: int

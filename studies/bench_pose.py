@@ -1,6 +1,6 @@
 """Benchmark of the pose solvers (not a test): µs per full solver call, against a bare ``cv2.solvePnP`` IPPE call.
 
-Run ``python -m vision.bench_pose`` (``--quick`` for a short run). Target (issue 3): the paper's modified four-point
+Run ``python -m landsim.studies.bench_pose`` (``--quick`` for a short run). Target: the paper's modified four-point
 solver takes ≤ 1.5× IPPE's time per solve. The fair comparison is each solver's *full public call* (input checks,
 marker selection, the solve, the reprojection RMS, the `PoseSolution`), with ``with_cov=False``, against the bare
 ``cv2.solvePnP(pts_l, pts_px, K, None, flags=cv2.SOLVEPNP_IPPE)`` on the same frames (all 10 markers).
@@ -29,7 +29,7 @@ from landsim.vision.pose import TiltPrior
 from landsim.vision.refine import SOLVERS
 
 SECTION = "pose"
-#: Issue 3: the modified four-point solver's full call takes at most this many times a bare IPPE call.
+#: Target: the modified four-point solver's full call takes at most this many times a bare IPPE call.
 FOUR_POINT_TARGET = 1.5
 IPPE = "bare cv2.solvePnP IPPE call (10 markers)"
 #: Solvers that take milliseconds per call (Levenberg–Marquardt): timed on a tenth of the frames.

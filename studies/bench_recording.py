@@ -23,7 +23,7 @@ from landsim.studies.bench import BenchRow
 #: Scenarios whose trials are timed: the GPS landing (no camera) and the vision landing with the geometric camera.
 BENCH_SCENARIO = "gps-landing"
 CAMERA_SCENARIO = "led-landing"
-#: Target of issue 5: logging adds at most this fraction of the trial's wall time.
+#: Target: logging adds at most this fraction of the trial's wall time.
 MAX_OVERHEAD = 0.15
 
 

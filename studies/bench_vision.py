@@ -1,6 +1,6 @@
 """Benchmark of the vision front-end (not a test): speed per frame and blob accuracy against the known truth.
 
-Run ``python -m vision.bench`` (add ``--quick`` for a short run). Targets (issue 3): the whole vision step
+Run ``python -m landsim.studies.bench_vision`` (add ``--quick`` for a short run). Targets: the whole vision step
 ≤ 2 ms per frame in geometric mode and ≤ 10 ms in raster mode.
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Reproduction of the LED paper's simulation (§6, SPEC §3) in kinematic mode: `landsim reproduce led-paper`.
+"""Reproduction of the LED paper's simulation (§6, the LED paper's §6) in kinematic mode: `landsim reproduce led-paper`.
 
 Three studies, each with its own seeded generator:
 
@@ -11,7 +11,7 @@ Three studies, each with its own seeded generator:
    every solver of `vision.pose.SOLVERS` on every frame where the pad is detected.
 3. **Range study**: camera hovering over the pad centre at 5, 10, 20, 30 and 50 m (attitude [0°, 2°, 0°]),
    ``frames_per_range`` noisy frames each through the same pipeline; each solver's RMS error per pose component
-   against the Cramér–Rao bound of the markers visible in each frame (SPEC §5).
+   against the Cramér–Rao bound of the markers visible in each frame (docs/metrics.md).
 
 Pitch sign: positive pitch (nose up, aerospace ZYX convention) tilts the body z axis, and with it the downward
 camera, *forward*: body z in the world is (sin θ, 0, cos θ). The paper says the tilt makes the pad appear earlier in
@@ -47,7 +47,7 @@ from landsim.vision.identification import VISIBLE, PadIdentifier, identify_activ
 from landsim.vision.pose import PoseInputError, PoseSolution, TiltPrior, crlb, pose_error
 from landsim.vision.refine import SOLVERS
 
-#: SPEC §3 numbers.
+#: the LED paper's §6 numbers.
 SIGMA_PX = 0.5
 FRAME_RATE_HZ = 10.0
 CRUISE_HEIGHT_M = 30.0
@@ -66,7 +66,7 @@ AHRS_TILT_TAU_S = 0.25
 #: AHRS tilt σ (°, per axis) of the gravity-aided seed study: near-perfect, half the target's, the target's.
 GRAVITY_STUDY_SIGMAS_DEG = (0.02, 0.1, AHRS_TILT_SIGMA_DEG)
 
-#: What the paper reports (SPEC §3), for the comparison table.
+#: What the paper reports (the LED paper's §6), for the comparison table.
 PAPER_TIMELINE = {
     "partly_visible_s": 2.4,
     "first_detection_s": 2.8,
@@ -267,7 +267,7 @@ def run_recognition(setup: Setup, rng: np.random.Generator, raster: bool, n_fram
 
 @dataclass(frozen=True)
 class PhaseStats:
-    """One solver's errors over one phase: body attitude error angle (deg, SPEC §1) and position error norm (m)."""
+    """One solver's errors over one phase: body attitude error angle (deg, docs/frames.md) and position error norm (m)."""
 
     n_frames: int
     n_failed: int
@@ -333,7 +333,7 @@ def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_r
                 if -p_true[2] <= LOW_HEIGHT_M:
                     failed[s]["low"] += 1
                 continue
-            # SPEC §1: attitude error of the body w.r.t. the pad, position error p_est − p_true (lever arm 0).
+            # docs/frames.md: attitude error of the body w.r.t. the pad, position error p_est − p_true (lever arm 0).
             _, phi = attitude_error(R_true @ R_bc.T, sol.R_pad_cam @ R_bc.T)
             e6 = pose_error(R_true, p_true, sol.R_pad_cam, sol.p_pad_cam)
             ser = series[s]
@@ -372,7 +372,7 @@ def run_range(setup: Setup, height: float, n: int, cam_rng: np.random.Generator,
     """``n`` noisy frames at ``height`` over the pad centre; per solver RMS error per component, efficiency against
     the mean CRLB of the frames' visible markers, mean NEES.
 
-    Besides SPEC §5's components [δθ, δp] (p: the camera in the pad frame), the efficiency of the pad's position in
+    Besides the CRLB's components (docs/metrics.md) [δθ, δp] (p: the camera in the pad frame), the efficiency of the pad's position in
     the camera frame, t = −R_pad_camᵀ p, is reported (``efficiency_t_cam``, camera axes): t is what the image measures
     directly, so it shows whether a solver reaches the bound where p cannot (the curvature discussed in report.md)."""
     m = setup.camera
@@ -448,7 +448,7 @@ def _markdown(rep: dict) -> str:
     g = rep["geometry"]
     pt = PAPER_TIMELINE
     L = ["# LED paper reproduction (landsim, kinematic mode)", "",
-         f"Seed {rep['seed']}; σ = {SIGMA_PX} px; camera 1024×768, HFOV 90°, 10 fps; pad a = 1.5 m (SPEC §2–3). "
+         f"Seed {rep['seed']}; σ = {SIGMA_PX} px; camera 1024×768, HFOV 90°, 10 fps; pad a = 1.5 m (docs/pad_format.md; the LED paper's §6). "
          f"Wall time {rep['wall_time_s']:.0f} s.", "",
          "Pitch sign: +θ (nose up) tilts the downward camera forward, toward the direction of flight "
          "(body z = (sin θ, 0, cos θ) in NED), as the paper's text implies. The AHRS tilt for `gravity_aided` is "
@@ -478,7 +478,7 @@ def _markdown(rep: dict) -> str:
     row("last recognition", f"{pt['last_recognition_s']} s", ts(tl["last_recognition_s"]), ts(tg["last_recognition_s"]))
     row("lost", f"{pt['lost_s']} s", ts(tl["lost_s"]), ts(tg["lost_s"]))
     L += ["", "**Why the times differ.**", "",
-          f"- *View geometry.* With the SPEC camera (768 px, ±36.87°, along the flight direction) and θ = +15° the "
+          f"- *View geometry.* With the LED paper's camera (768 px, ±36.87°, along the flight direction) and θ = +15° the "
           f"image spans {g['forward_edge_deg']:.2f}° ahead of nadir to {g['backward_edge_deg']:.2f}° behind it. At "
           f"30 m the near corners C, G enter at t = {g['near_corners_in_view_s']:.2f} s and the far corners A, E at "
           f"t = {g['full_pad_in_view_s']:.2f} s (first full view, so first detection at the next frame); in the "
@@ -487,7 +487,7 @@ def _markdown(rep: dict) -> str:
           "view is 2 m of travel for a pad 6 m long in the flight direction, and losing C and G at 22.4 s "
           "(h = 5.2 m) needs 30° of view behind nadir (θ ≈ 6.9° with this camera; θ = 15° would need the 1024 px "
           "axis along track, which shows the whole pad from t = 0.2 s). The paper's X-Plane camera and pad "
-          "rendering are not fully specified (SPEC §2 reconstructs the layout); we keep the SPEC camera.",
+          "rendering are not fully specified (docs/pad_format.md reconstructs the layout); we keep the LED paper's camera.",
           "- *Identification latency.* A code is judged after one complete period between two equal edges (rising or "
           "trailing, whichever comes first), so up to two periods (X 5, Y 10, Z 20 frames per period) after the first "
           "detection, depending on the blink phase there. The paper's 11 / 21 / 40 images are about two periods of "
@@ -638,7 +638,7 @@ def _markdown(rep: dict) -> str:
 
 
 def _geometry() -> dict:
-    """Closed-form view limits of the SPEC camera on the paper's trajectory (used to explain the timeline)."""
+    """Closed-form view limits of the LED paper's camera on the paper's trajectory (used to explain the timeline)."""
     half_v = math.atan(384.0 / 512.0)
     th = math.radians(PITCH_RECOGNITION_DEG)
     fwd, back = half_v + th, half_v - th

@@ -31,7 +31,7 @@ def cam() -> CameraModel:
 
 
 def test_intrinsics_from_fov(cam):
-    assert cam.fx == pytest.approx(512.0) and cam.fy == pytest.approx(512.0)  # SPEC §3
+    assert cam.fx == pytest.approx(512.0) and cam.fy == pytest.approx(512.0)  # the LED paper's §6
     assert (cam.cx, cam.cy) == (511.5, 383.5)
     np.testing.assert_allclose(cam.K, [[512, 0, 511.5], [0, 512, 383.5], [0, 0, 1]])
     np.testing.assert_array_equal(cam.R_bc, R_BC_DOWN)

@@ -86,7 +86,7 @@ def test_tiny_campaign_stats_match_the_trial_summaries(serial):
     assert st.error_mean_m == pytest.approx(err.mean()) and st.error_max_m == pytest.approx(err.max())
     assert st.error_p95_m == pytest.approx(np.percentile(err, 95))
     assert err.min() <= st.error_p95_m <= st.error_max_m
-    assert st.error_max_m < 0.1  # issue 4 §7: a still-air vision landing within 10 cm
+    assert st.error_max_m < 0.1  # target: a still-air vision landing within 10 cm
     lt = [x["landing_time_s"] for x in landed]
     assert st.landing_time_mean_s == pytest.approx(np.mean(lt)) and st.landing_time_max_s == pytest.approx(max(lt))
     ltd = [x["landing_time_from_detection_s"] for x in landed]

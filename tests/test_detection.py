@@ -92,7 +92,7 @@ def test_tolerance_follows_declared_noise(model, cam):
 
 
 def test_clockwise_and_identity_codes_in_rendered_image(model, cam):
-    """SPEC §2 "Clockwise in an image", on a rendered raster frame: blobs → detection → identity codes."""
+    """docs/pad_format.md, "Clockwise in an image", on a rendered raster frame: blobs → detection → identity codes."""
     rc = RasterCamera(cam, np.random.default_rng(5))
     for yaw, rpy in ((0.0, (0.0, 0.0, 0.0)), (2.2, (0.1, -0.2, 0.7)), (-1.0, (-0.15, 0.1, -2.5))):
         pad = PlacedPad("t", model, np.array([1.0, -1.0, 0.0]), yaw)

@@ -230,7 +230,7 @@ def test_pad_scene_is_the_scenario_pad(landing: Landing) -> None:
     assert tuple(labels) == scene.marker_names == tuple(pad.model.names)
     outline = read_static(landing.rrd, "world/pads/pad/outline", "LineStrips3D:labels")[-1]
     assert outline == ["pad (target)"]
-    # The blink model evaluates the real pad: the finder markers are always lit (SPEC §2).
+    # The blink model evaluates the real pad: the finder markers are always lit (docs/pad_format.md).
     lit = scene.lit_fn(0.37)
     assert lit.shape == (len(scene.roles),)
     assert all(lit[i] for i, r in enumerate(scene.roles) if r == "finder")

@@ -25,7 +25,7 @@ from landsim.vision.blobs import detect_blobs
 from landsim.vision.pipeline import TRACK_MIN_MARKERS, VisionPipeline
 from landsim.vision.pose import nees
 
-SIGMA_PX = 0.5  # SPEC §3 blob-centre noise σ of the geometric camera, also what the pipeline assumes
+SIGMA_PX = 0.5  # the LED paper's §6 blob-centre noise σ of the geometric camera, also what the pipeline assumes
 TILT_SIGMA = 0.01  # AHRS 1-σ roll/pitch error (rad) reported with the attitude, and drawn into it
 IDENT_FRAMES = 60  # the slowest code (Z, 0.5 Hz) identifies in ≤ 45 frames at 10 fps (test_tracker): margin
 

@@ -11,12 +11,12 @@ from landsim.core.errors import ConfigError
 from landsim.sim.plots import TrialTrace, write_plots
 from landsim.vehicle.kinematic import KinematicVehicle, Waypoint
 
-PAD_SIZE_M = 6.0  # SPEC §2: 4a, a = 1.5 m
+PAD_SIZE_M = 6.0  # docs/pad_format.md: 4a, a = 1.5 m
 GPS_SIGMA_M = 0.5  # synthetic estimate noise per axis (m)
 
 
 def _led_paper_trace(seed: int = 1) -> tuple[TrialTrace, np.ndarray]:
-    """LED paper Fig. 8 trajectory (SPEC §3): 50 m north at 30 m, cruise 5 m/s for 10 s, descend 2 m/s to t = 25 s."""
+    """LED paper Fig. 8 trajectory (the LED paper's §6): 50 m north at 30 m, cruise 5 m/s for 10 s, descend 2 m/s to t = 25 s."""
     kv = KinematicVehicle(
         [Waypoint(0.0, (50.0, 0.0, -30.0)), Waypoint(10.0, (0.0, 0.0, -30.0)), Waypoint(25.0, (0.3, -0.2, 0.0))],
         dt=0.05,

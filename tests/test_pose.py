@@ -1,6 +1,6 @@
 """Tests of vision.pose: exactness at zero noise, covariance calibration (NEES ~ χ²₆), CRLB sanity, input errors.
 
-Fixture: the SPEC §2 pad (a = 1.5 m) and the SPEC §3 camera (fx = fy = 512 px, principal point at the centre).
+Fixture: the docs/pad_format.md pad (a = 1.5 m) and the the LED paper's §6 camera (fx = fy = 512 px, principal point at the centre).
 Statistical tolerances are derived from the sampling distributions, never tuned: with N trials the mean of N χ²₆
 values has σ = √(12/N), so the 99 % band is 6 ± 2.576 √(12/N); the ratio RMS / σ of N Gaussian errors has a
 relative σ of 1/√(2N).
@@ -221,7 +221,7 @@ def test_gravity_aided_beats_vision_alone_at_30_m() -> None:
     # A tilt error ε moves the camera on the sphere around the pad by |p| ε; two axes of σ_t each, plus a little
     # from the pixel noise: rms ≈ |p| σ_t √2 ≈ 0.16 m. Allow +40 % (sampling and the yaw/pixel terms).
     assert rms_g < 1.4 * np.linalg.norm(p) * sig_t * math.sqrt(2)
-    # Vision alone: √(2 σ_px² + σ_pz²) of the CRLB ≈ 1.7 m here (SPEC §5), so ≥ 5× is a loose floor.
+    # Vision alone: √(2 σ_px² + σ_pz²) of the CRLB ≈ 1.7 m here (docs/metrics.md), so ≥ 5× is a loose floor.
     assert rms_l > 5 * rms_g
 
 

@@ -1,5 +1,6 @@
-"""Tests of sim/recording.py: the .rrd is read back with rerun.chunk.RrdReader (via read_back / read_column)
-and checked for entity paths, rows per timeline and values, after a normal end, an exception, Ctrl-C."""
+"""Tests of sim/recording.py (the writer): a trial is logged with the batch API, as ``landsim.sim.loop.Trial._send``
+does, read back with ``landsim.sim.rrd_read`` and checked for entity paths, rows per timeline and values, after a
+normal end, an exception and Ctrl-C. Tests of the reader itself are in tests/test_rrd_read.py."""
 from __future__ import annotations
 
 import signal
@@ -11,10 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rerun.chunk import RrdReader
+from scipy.spatial.transform import Rotation
 
 from landsim.core.camera import CameraModel
 from landsim.core.errors import ConfigError
-from landsim.core.rotations import attitude_error, euler_to_quat, quat_to_dcm
+from landsim.core.rotations import attitude_error, euler_to_quat, quat_to_dcm, quat_to_euler
 from landsim.sim.recording import (
     STANDARD_GROUPS,
     PadScene,
@@ -22,24 +24,20 @@ from landsim.sim.recording import (
     ViewerUnavailableError,
     attitude_error_deg,
     covariance_ellipsoids,
-    dcm_to_quat_xyzw_batch,
+    quat_to_euler_deg,
     recorder_for_run,
 )
-from landsim.sim.rrd_read import (
-    blueprint_views,
-    is_finalised,
-    read_back,
-    read_column,
-    read_scalars,
-    read_static,
-    replay,
-)
+from landsim.sim.rrd_read import blueprint_views, is_finalised, read_back, read_column, read_scalars
 
 RATE_HZ = 200.0
 CAM_HZ = 10.0
+#: Rows per batch call in the synthetic trial (the loop sends every RECORD_CHUNK_ROWS = 1000; 700 puts the chunk
+#: boundaries off the camera-frame and trail-step grid).
+CHUNK_ROWS = 700
 REPO = Path(__file__).resolve().parents[1]
+Q_LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
 
-# SPEC §2 default pad, units of a = 1.5 m, pad frame = world (yaw 0, centre at the origin).
+# docs/pad_format.md default pad, units of a = 1.5 m, pad frame = world (yaw 0, centre at the origin).
 A_M = 1.5
 NAMES = ("D", "A", "E", "C", "G", "B", "F", "X", "Y", "Z")
 ROLES = ("finder",) * 7 + ("active",) * 3
@@ -53,12 +51,15 @@ def _pad(lit_fn=None) -> PadScene:
 
 
 def _camera() -> CameraModel:
-    """SPEC §3 camera: 1024×768, HFOV 90° (fx = fy = 512 px), centred principal point, mounted looking down."""
+    """the LED paper's §6 camera: 1024×768, HFOV 90° (fx = fy = 512 px), centred principal point, mounted looking down."""
     return CameraModel.from_fov(1024, 768, 90.0)
 
 
 def _synthetic(seconds: float, est_from_s: float, seed: int = 0):
-    """Synthetic trial at 200 Hz: approach and descent, pitch 2°, estimate with noise from est_from_s on."""
+    """Synthetic trial at 200 Hz: approach and descent, pitch 2°, estimate with noise from est_from_s on.
+
+    Returns t (n,), p (n, 3), q (n, 4), p_est and q_est with NaN rows before est_from_s (as the loop's trace
+    holds them), P (n, 3, 3) and has_est (n,) bool."""
     rng = np.random.default_rng(seed)
     n = int(round(seconds * RATE_HZ))
     t = np.arange(n) / RATE_HZ
@@ -67,26 +68,34 @@ def _synthetic(seconds: float, est_from_s: float, seed: int = 0):
     p_est = p + rng.normal(0.0, 0.3, (n, 3))
     # Estimated attitude: truth rotated by a small random rotation (≤ ~1°).
     q_est = np.array([euler_to_quat(*(np.radians([0.0, 2.0, 0.0]) + rng.normal(0, 0.01, 3))) for _ in range(n)])
-    P = np.diag([0.04, 0.09, 0.16])  # σ = 0.2, 0.3, 0.4 m
+    P = np.tile(np.diag([0.04, 0.09, 0.16]), (n, 1, 1))  # σ = 0.2, 0.3, 0.4 m
     has_est = t >= est_from_s
+    p_est[~has_est] = np.nan
+    q_est[~has_est] = np.nan
     return t, p, q, p_est, q_est, P, has_est
 
 
-def _run_trial(path: Path, seconds: float = 10.0, est_from_s: float = 2.0, flush_every: int = 700):
-    """Log a synthetic trial with every kind of content and return what was logged."""
+def _run_trial(path: Path, seconds: float = 10.0, est_from_s: float = 2.0, flush_every: int = 30):
+    """Log a synthetic trial with every kind of content, the way the loop does: camera frames per frame, the
+    trace in batches of CHUNK_ROWS rows and the remainder at the end. Return what was logged."""
     t, p, q, pe, qe, P, has_est = _synthetic(seconds, est_from_s)
+    n = len(t)
+    nis = (np.arange(n) % 7).astype(float)
+    wind = np.full(n, 0.5)
+    rotors = np.tile([0.5, 0.51, 0.52, 0.53], (n, 1))
     cam_every = int(RATE_HZ / CAM_HZ)
     n_frames = 0
+    sent = 0
+
+    def send(rec: TrialRecorder, a: int, b: int) -> None:
+        rec.log_vehicle_batch(t[a:b], p[a:b], q[a:b], pe[a:b], qe[a:b], P[a:b])
+        rec.log_scalars_batch(t[a:b], {"filter/nis": nis[a:b], "wind/north": wind[a:b]})
+        rec.log_rotors_batch(t[a:b], rotors[a:b])
+
     with TrialRecorder(path, recording_name="test", flush_every=flush_every) as rec:
         rec.log_scene([_pad()], _camera())
         rec.log_event(0.0, "trial start")
-        for i in range(len(t)):
-            if has_est[i]:
-                rec.log_vehicle(t[i], p[i], q[i], pe[i], qe[i], P)
-            else:
-                rec.log_vehicle(t[i], p[i], q[i])
-            rec.log_scalars(t[i], {"filter/nis": float(i % 7), "wind/north": 0.5})
-            rec.log_rotors(t[i], np.array([0.5, 0.51, 0.52, 0.53]))
+        for i in range(n):
             if i % cam_every == 0:
                 k = i // cam_every
                 # Frame k sees k % 4 points, the first one identified as D.
@@ -99,6 +108,10 @@ def _run_trial(path: Path, seconds: float = 10.0, est_from_s: float = 2.0, flush
                     ident_text=f"X identified: {k >= 20}",
                 )
                 n_frames += 1
+            if i + 1 - sent >= CHUNK_ROWS:
+                send(rec, sent, i + 1)
+                sent = i + 1
+        send(rec, sent, n)
         rec.log_event(t[-1], "LANDED")
     return t, p, q, pe, qe, P, has_est, n_frames
 
@@ -114,6 +127,7 @@ def test_entity_paths_and_rows_per_timeline(trial) -> None:
     path, (t, p, q, pe, qe, P, has_est, n_frames) = trial
     s = read_back(path)
     n, n_est = len(t), int(has_est.sum())
+    assert n == 2000 and n_est == 1600
     assert s.application_id == "landsim" and s.has_blueprint
     expected = {
         "world", "world/pads/led/outline", "world/pads/led/markers", "world/vehicle/true", "world/vehicle/est",
@@ -133,7 +147,7 @@ def test_entity_paths_and_rows_per_timeline(trial) -> None:
     assert r[("plots/pos_error/sigma", "sim_time")] == n_est
     assert r[("plots/filter/nis", "sim_time")] == n
     assert r[("plots/rotors/cmd", "sim_time")] == n
-    assert r[("plots/rotors/cmd", "static")] == 1  # the SeriesLines styling
+    assert r[("plots/rotors/cmd", "static")] == 1  # the SeriesLines styling, logged once for all chunks
     # Camera data carry both timelines; vehicle data only sim_time.
     assert r[("world/vehicle/true/camera/detections", "camera_frame")] == n_frames == 100
     assert r[("world/vehicle/true/camera/detections", "sim_time")] == n_frames
@@ -161,10 +175,11 @@ def test_scalar_values_round_trip(trial) -> None:
     np.testing.assert_allclose(err[:, 3], np.linalg.norm(pe[has_est] - p[has_est], axis=1), rtol=1e-12)
     _, sig = read_scalars(path, "plots/pos_error/sigma")
     np.testing.assert_allclose(sig, np.tile(3.0 * np.array([0.2, 0.3, 0.4, -0.2, -0.3, -0.4]), (len(te), 1)))
-    _, nis = read_scalars(path, "plots/filter/nis")
+    tn, nis = read_scalars(path, "plots/filter/nis")
+    np.testing.assert_allclose(tn, t, atol=1e-9)
     np.testing.assert_array_equal(nis[:, 0], np.arange(len(t)) % 7)
     _, rot = read_scalars(path, "plots/rotors/cmd")
-    np.testing.assert_allclose(rot, np.tile([0.5, 0.51, 0.52, 0.53], (len(t), 1)))
+    np.testing.assert_array_equal(rot, np.tile([0.5, 0.51, 0.52, 0.53], (len(t), 1)))
 
 
 def test_attitude_error_matches_frames(trial) -> None:
@@ -185,6 +200,9 @@ def test_transforms_and_ellipsoids(trial) -> None:
     _, quat = read_column(path, "world/vehicle/true", "Transform3D:quaternion")
     np.testing.assert_allclose(np.array([r[0] for r in trans]), p, rtol=1e-6, atol=1e-5)  # float32 storage
     np.testing.assert_allclose(np.array([r[0] for r in quat]), q[:, [1, 2, 3, 0]], atol=1e-6)  # Rerun is xyzw
+    te, trans_e = read_column(path, "world/vehicle/est", "Transform3D:translation")
+    np.testing.assert_allclose(te, t[has_est], atol=1e-9)  # the NaN rows are left out
+    np.testing.assert_allclose(np.array([r[0] for r in trans_e]), pe[has_est], rtol=1e-6, atol=1e-5)
     _, half = read_column(path, "world/vehicle/est_cov", "Ellipsoids3D:half_sizes")
     np.testing.assert_allclose(np.array(half[0][0]), 3.0 * np.array([0.2, 0.3, 0.4]), rtol=1e-6)
 
@@ -199,6 +217,31 @@ def test_covariance_ellipsoid_axes_reconstruct_P() -> None:
     np.testing.assert_allclose(R @ (half[:, :, None] ** 2 * np.swapaxes(R, 1, 2)), P, atol=1e-10)
 
 
+def test_covariance_ellipsoids_scalar_last_rotation_reproduces_P() -> None:
+    """Random SPD P at 3 σ: R(q) diag(half²/9) R(q)ᵀ = P with q read as [x, y, z, w] (Rerun's order)."""
+    rng = np.random.default_rng(6)
+    A = rng.normal(size=(200, 3, 3))
+    P = A @ np.swapaxes(A, 1, 2) + 0.01 * np.eye(3)
+    P[0] = np.diag([0.04, 0.09, 0.16])  # axis-aligned: the half sizes are 3σ, ascending
+    # eigh's eigenvectors come out as reflections for some of these P: the det(V) = −1 fix must be exercised.
+    dets = np.sign(np.linalg.det(np.linalg.eigh(P)[1]))
+    assert (dets > 0).any() and (dets < 0).any()
+    n_sigma = 3.0
+    half, quat = covariance_ellipsoids(P, n_sigma)
+    assert half.shape == (200, 3) and quat.shape == (200, 4)
+    np.testing.assert_allclose(np.linalg.norm(quat, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(half[0], [0.6, 0.9, 1.2], rtol=1e-12)
+    R = Rotation.from_quat(quat, scalar_first=False).as_matrix()
+    D = np.zeros((200, 3, 3))
+    D[:, [0, 1, 2], [0, 1, 2]] = half**2 / n_sigma**2
+    np.testing.assert_allclose(R @ D @ np.swapaxes(R, 1, 2), P, atol=1e-10)
+    # A rank-deficient P (round-off gives a tiny negative eigenvalue) gives a zero half size, not NaN.
+    v = np.array([[1.0, 2.0, 3.0]])
+    half_s, quat_s = covariance_ellipsoids((v.T @ v)[None], n_sigma)
+    assert np.all(np.isfinite(half_s)) and np.all(np.isfinite(quat_s))
+    np.testing.assert_allclose(half_s[0], [0.0, 0.0, n_sigma * np.linalg.norm(v)], atol=1e-7)
+
+
 def test_attitude_error_deg_matches_so3_log() -> None:
     rng = np.random.default_rng(5)
     q0 = np.array([euler_to_quat(*a) for a in rng.uniform(-3, 3, (50, 3))])
@@ -210,13 +253,18 @@ def test_attitude_error_deg_matches_so3_log() -> None:
         np.testing.assert_allclose(phi[i], np.degrees(ref), atol=1e-7)
 
 
-def test_dcm_to_quat_batch_round_trips() -> None:
-    rng = np.random.default_rng(6)
-    q = rng.normal(size=(200, 4))
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    R = np.array([quat_to_dcm(qq) for qq in q])
-    back = dcm_to_quat_xyzw_batch(R)[:, [3, 0, 1, 2]]
-    np.testing.assert_allclose(np.abs(np.sum(back * q, axis=1)), 1.0, atol=1e-12)  # q and −q are one rotation
+def test_quat_to_euler_deg_matches_core_rotations() -> None:
+    rng = np.random.default_rng(7)
+    q = rng.normal(size=(300, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)  # both signs of w: q and −q are one attitude
+    sin_pitch = 2 * (q[:, 0] * q[:, 2] - q[:, 3] * q[:, 1])
+    q = q[np.abs(sin_pitch) < 0.99]  # away from gimbal lock, where roll and yaw are ill-conditioned
+    q = np.vstack([q, euler_to_quat(0.3, -0.2, 2.5), Q_LEVEL])
+    eul = quat_to_euler_deg(q)
+    assert eul.shape == (len(q), 3)
+    ref = np.degrees([quat_to_euler(qq) for qq in q])
+    np.testing.assert_allclose(eul, ref, atol=1e-9)
+    np.testing.assert_allclose(eul[-2], np.degrees([0.3, -0.2, 2.5]), atol=1e-9)  # roll, pitch, yaw order
 
 
 def test_camera_detection_labels_and_blink_colours(trial) -> None:
@@ -235,7 +283,7 @@ def test_camera_detection_labels_and_blink_colours(trial) -> None:
 
 def test_lit_fn_is_evaluated_per_frame(tmp_path: Path) -> None:
     def blink(t: float) -> np.ndarray:
-        """X at 2 Hz 60 % duty (SPEC §2), others always on."""
+        """X at 2 Hz 60 % duty (docs/pad_format.md), others always on."""
         lit = np.ones(10, bool)
         lit[7] = (t * 2.0) % 1.0 < 0.6
         return lit
@@ -251,27 +299,49 @@ def test_lit_fn_is_evaluated_per_frame(tmp_path: Path) -> None:
     assert x_on.count(False) == 4  # 0.3 s and 0.4 s of each 0.5 s period are off
 
 
+def _log_straight_line(rec: TrialRecorder, n: int, chunk: int = 1000) -> None:
+    """n level poses at 200 Hz along +x, in batches of ``chunk`` rows."""
+    t = np.arange(n) / RATE_HZ
+    p = np.column_stack([np.arange(n, dtype=float), np.zeros(n), np.full(n, -10.0)])
+    q = np.tile(Q_LEVEL, (n, 1))
+    for a in range(0, n, chunk):
+        rec.log_vehicle_batch(t[a:a + chunk], p[a:a + chunk], q[a:a + chunk])
+
+
+def _log_frames(rec: TrialRecorder, n: int) -> None:
+    """n camera frames at 10 Hz with one detection each."""
+    for k in range(n):
+        rec.log_camera_frame(k / CAM_HZ, k, points_px=np.array([[10.0 + k, 20.0]]), labels=["D"])
+
+
 def test_exception_inside_loop_keeps_every_row(tmp_path: Path) -> None:
     path = tmp_path / "crash.rrd"
     with pytest.raises(RuntimeError, match="boom"):
         with TrialRecorder(path, recording_name="crash", flush_every=1000) as rec:
-            for i in range(1500):  # 1000 flushed, 500 still buffered when the exception comes
-                rec.log_vehicle(i / RATE_HZ, np.array([i, 0.0, -10.0]), np.array([1.0, 0, 0, 0]))
+            _log_straight_line(rec, 1500)  # batches of 1000 and 500 rows
+            _log_frames(rec, 25)  # fewer than flush_every: still buffered when the exception comes
             raise RuntimeError("boom")
-    assert read_back(path).rows[("world/vehicle/true", "sim_time")] == 1500
+    rows = read_back(path).rows
+    assert rows[("world/vehicle/true", "sim_time")] == 1500
+    assert rows[("world/vehicle/true/camera/detections", "camera_frame")] == 25
+    # close() also wrote the trail: rows at t = 1..7 s and the final one at 7.495 s.
+    assert rows[("world/trajectory/true", "sim_time")] == 8
     RrdReader(path).store()  # the footer was written: the fast, indexed reader works
 
 
 def test_keyboard_interrupt_inside_loop_keeps_every_row(tmp_path: Path) -> None:
     path = tmp_path / "ctrlc.rrd"
+    t = np.arange(1200) / RATE_HZ
     with pytest.raises(KeyboardInterrupt):
         with TrialRecorder(path, recording_name="ctrlc", flush_every=1000) as rec:
-            for i in range(1200):
-                rec.log_scalars(i / RATE_HZ, {"filter/nis": 1.0})
-                rec.log_rotors(i / RATE_HZ, np.full(4, 0.5))
+            for a, b in ((0, 1000), (1000, 1200)):
+                rec.log_scalars_batch(t[a:b], {"filter/nis": np.ones(b - a)})
+                rec.log_rotors_batch(t[a:b], np.full((b - a, 4), 0.5))
+            _log_frames(rec, 12)
             raise KeyboardInterrupt
     rows = read_back(path).rows
     assert rows[("plots/filter/nis", "sim_time")] == rows[("plots/rotors/cmd", "sim_time")] == 1200
+    assert rows[("world/vehicle/true/camera/detections", "camera_frame")] == 12
 
 
 def test_real_sigint_to_a_running_trial(tmp_path: Path) -> None:
@@ -283,9 +353,14 @@ def test_real_sigint_to_a_running_trial(tmp_path: Path) -> None:
         from landsim.sim.recording import TrialRecorder
         # A job started in the background (CI, nohup) inherits SIGINT as ignored; Ctrl-C means KeyboardInterrupt.
         signal.signal(signal.SIGINT, signal.default_int_handler)
+        t = np.arange(1500) / 200.0
+        p = np.column_stack([np.arange(1500.0), np.zeros(1500), np.full(1500, -10.0)])
+        q = np.tile([1.0, 0, 0, 0], (1500, 1))
         with TrialRecorder(Path({str(path)!r}), recording_name="sigint", flush_every=1000) as rec:
-            for i in range(1500):
-                rec.log_vehicle(i / 200.0, np.array([i, 0.0, -10.0]), np.array([1.0, 0, 0, 0]))
+            for a in (0, 1000):
+                rec.log_vehicle_batch(t[a:a + 1000], p[a:a + 1000], q[a:a + 1000])
+            for k in range(7):  # buffered camera frames
+                rec.log_camera_frame(k / 10.0, k, points_px=np.zeros((1, 2)))
             print("ready", flush=True)
             while True:
                 time.sleep(0.05)
@@ -300,69 +375,89 @@ def test_real_sigint_to_a_running_trial(tmp_path: Path) -> None:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode != 0  # KeyboardInterrupt propagated after close()
-    assert read_back(path).rows[("world/vehicle/true", "sim_time")] == 1500
+    rows = read_back(path).rows
+    assert rows[("world/vehicle/true", "sim_time")] == 1500
+    assert rows[("world/vehicle/true/camera/detections", "camera_frame")] == 7
+    assert is_finalised(path)
 
 
-def test_hard_kill_leaves_a_readable_file_without_footer(tmp_path: Path) -> None:
-    path = tmp_path / "killed.rrd"
-    script = textwrap.dedent(
-        f"""
-        import time, numpy as np
-        from pathlib import Path
-        from landsim.sim.recording import TrialRecorder
-        rec = TrialRecorder(Path({str(path)!r}), recording_name="killed", flush_every=1000)
-        for i in range(1500):
-            rec.log_vehicle(i / 200.0, np.array([i, 0.0, -10.0]), np.array([1.0, 0, 0, 0]))
-        rec.flush()
-        rec.rec.flush(timeout_sec=10.0)  # wait until the rows are in the file
-        print("ready", flush=True)
-        while True:
-            time.sleep(0.05)
-        """
-    )
-    proc = subprocess.Popen([sys.executable, "-c", script], cwd=REPO, stdout=subprocess.PIPE, text=True)
-    try:
-        assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
-        proc.kill()  # SIGKILL: no close(), no footer
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert not is_finalised(path)
-    assert read_back(path).rows[("world/vehicle/true", "sim_time")] == 1500
-
-
-def test_closed_file_is_finalised(trial) -> None:
-    assert is_finalised(trial[0])
-
-
-def test_read_static_returns_the_pad_markers(trial) -> None:
-    pos = read_static(trial[0], "world/pads/led/markers", "Points3D:positions")[-1]
-    np.testing.assert_allclose(pos, MARKERS_W, atol=1e-6)  # stored as float32; metre-scale values
-    assert read_static(trial[0], "world/vehicle/true", "Transform3D:translation") == []  # temporal only
-
-
-def test_periodic_flush_reaches_the_file_before_close(tmp_path: Path) -> None:
+def test_rows_reach_the_file_before_close(tmp_path: Path) -> None:
+    """Batch rows are sent at once; camera frames every flush_every frames and at flush(); close() finalises."""
     path = tmp_path / "open.rrd"
-    rec = TrialRecorder(path, recording_name="open", flush_every=1000)
-    for i in range(2500):
-        rec.log_vehicle(i / RATE_HZ, np.zeros(3), np.array([1.0, 0, 0, 0]))
-    rec.rec.flush(timeout_sec=10.0)  # wait for the batcher thread: only full flushes (2 × 1000 rows) were sent
-    assert read_back(path).rows[("world/vehicle/true", "sim_time")] == 2000
+    rec = TrialRecorder(path, recording_name="open", flush_every=10)
+    _log_straight_line(rec, 2500)
+    _log_frames(rec, 25)
+    rec.rec.flush(timeout_sec=10.0)  # wait for the batcher thread
+    rows = read_back(path).rows
+    assert rows[("world/vehicle/true", "sim_time")] == 2500  # no buffering of batch rows
+    assert rows[("world/vehicle/true/camera/detections", "camera_frame")] == 20  # 2 full flushes of 10 frames
+    rec.flush()
+    rec.rec.flush(timeout_sec=10.0)
+    assert read_back(path).rows[("world/vehicle/true/camera/detections", "camera_frame")] == 25
+    assert not is_finalised(path)
     rec.close()
     rec.close()  # idempotent
-    assert read_back(path).rows[("world/vehicle/true", "sim_time")] == 2500
+    rows = read_back(path).rows
+    assert rows[("world/vehicle/true", "sim_time")] == 2500
+    assert rows[("world/vehicle/true/camera/detections", "camera_frame")] == 25
+    assert is_finalised(path)
+
+
+def test_one_batch_equals_consecutive_chunks(tmp_path: Path) -> None:
+    t, p, q, pe, qe, P, has_est = _synthetic(3.0, 1.0)
+    n = len(t)
+    nis = np.arange(n, dtype=float)
+    cmd = np.column_stack([np.tile([0.5, 0.6, 0.7], (n, 1)), np.arange(n)])
+    a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
+    with TrialRecorder(a, recording_name="a") as rec:
+        rec.log_vehicle_batch(t, p, q, pe, qe, P)
+        rec.log_scalars_batch(t, {"filter/nis": nis})
+        rec.log_rotors_batch(t, cmd)
+    # Uneven chunks: one row without estimate, one across the start of the estimate (row 200), the rest.
+    bounds = [0, 1, 250, 599, n]
+    with TrialRecorder(b, recording_name="b") as rec:
+        for i, j in zip(bounds[:-1], bounds[1:]):
+            rec.log_vehicle_batch(t[i:j], p[i:j], q[i:j], pe[i:j], qe[i:j], P[i:j])
+            rec.log_scalars_batch(t[i:j], {"filter/nis": nis[i:j]})
+            rec.log_rotors_batch(t[i:j], cmd[i:j])
+    sa, sb = read_back(a), read_back(b)
+    assert sa.rows == sb.rows
+    assert sa.rows[("plots/att_error/error", "sim_time")] == n - 200
+    plots = sorted(e for e in sa.entity_paths if e.startswith("plots/"))
+    assert {"plots/pos_error/error", "plots/att_error/error", "plots/filter/nis", "plots/rotors/cmd"} <= set(plots)
+    for entity in plots:
+        ta, va = read_scalars(a, entity)
+        tb, vb = read_scalars(b, entity)
+        assert len(ta) > 0
+        np.testing.assert_array_equal(ta, tb)
+        np.testing.assert_array_equal(va, vb)
+    for entity, component in (
+        ("world/vehicle/true", "Transform3D:translation"), ("world/vehicle/est", "Transform3D:quaternion"),
+        ("world/vehicle/est_cov", "Ellipsoids3D:half_sizes"), ("world/trajectory/true", "LineStrips3D:strips"),
+        ("world/trajectory/est", "LineStrips3D:strips"),
+    ):
+        ta, va = read_column(a, entity, component)
+        tb, vb = read_column(b, entity, component)
+        assert len(ta) > 0
+        np.testing.assert_array_equal(ta, tb)
+        assert va == vb
 
 
 def test_disabled_recorder_writes_nothing(tmp_path: Path) -> None:
     rec = TrialRecorder(None, recording_name="off")
     assert not rec.enabled
+    t = np.array([0.0, 0.005])
     rec.log_scene([_pad()], _camera())
-    rec.log_vehicle(0.0, np.zeros(3), np.array([1.0, 0, 0, 0]))
-    rec.log_scalars(0.0, {"a/b": 1.0})
+    rec.log_vehicle_batch(t, np.zeros((2, 3)), np.tile(Q_LEVEL, (2, 1)), np.zeros((2, 3)), np.tile(Q_LEVEL, (2, 1)),
+                          np.tile(np.eye(3), (2, 1, 1)))
+    rec.log_scalars_batch(t, {"a/b": np.ones(2)})
+    rec.log_rotors_batch(t, np.full((2, 4), 0.5))
     rec.log_camera_frame(0.0, 0, points_px=np.zeros((1, 2)))
     rec.log_event(0.0, "x")
+    rec.flush()
     rec.close()
+    assert not hasattr(rec, "rec")  # no Rerun stream was opened
+    assert rec.flush_seconds == 0.0
     assert list(tmp_path.iterdir()) == []
 
 
@@ -379,53 +474,24 @@ def test_mismatched_labels_are_refused(tmp_path: Path) -> None:
             rec.log_camera_frame(0.0, 0, points_px=np.zeros((2, 2)), labels=["A"])
 
 
-def test_replay_missing_or_broken_file_exits_2(tmp_path: Path, capsys) -> None:
-    assert replay(tmp_path / "nope.rrd") == 2
-    assert "no such recording file" in capsys.readouterr().err
-    bad = tmp_path / "bad.rrd"
-    bad.write_bytes(b"not a recording")
-    assert replay(bad) == 2
-    assert "not a readable Rerun recording" in capsys.readouterr().err
+def test_mismatched_scalar_batch_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "s.rrd"
+    with TrialRecorder(path, recording_name="s") as rec:
+        with pytest.raises(ValueError, match=r"'filter/nis' has shape \(3,\) but t has shape \(4,\)"):
+            rec.log_scalars_batch(np.arange(4) / RATE_HZ, {"filter/nis": np.ones(3)})
+    assert "plots/filter/nis" not in read_back(path).entity_paths
 
 
-def test_viewer_without_display_fails_clearly(tmp_path: Path, monkeypatch, capsys, trial) -> None:
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+def test_viewer_without_display_fails_before_writing(tmp_path: Path, monkeypatch) -> None:
     if not sys.platform.startswith("linux"):
         pytest.skip("the display check is Linux-only")
-    assert replay(trial[0]) == 2
-    assert "no display" in capsys.readouterr().err
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(ViewerUnavailableError, match="no display"):
         TrialRecorder(tmp_path / "v.rrd", recording_name="v", spawn_viewer=True)
-    assert not (tmp_path / "v.rrd").exists()
-
-
-def test_batch_calls_equal_buffered_calls(tmp_path: Path) -> None:
-    t, p, q, pe, qe, P, has_est = _synthetic(3.0, 1.0)
-    pe_nan = np.where(has_est[:, None], pe, np.nan)
-    qe_nan = np.where(has_est[:, None], qe, np.nan)
-    P_all = np.tile(P, (len(t), 1, 1))
-    a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
-    with TrialRecorder(a, recording_name="a", flush_every=250) as rec:
-        for i in range(len(t)):
-            if has_est[i]:
-                rec.log_vehicle(t[i], p[i], q[i], pe[i], qe[i], P)
-            else:
-                rec.log_vehicle(t[i], p[i], q[i])
-            rec.log_scalars(t[i], {"filter/nis": float(i)})
-            rec.log_rotors(t[i], np.array([0.5, 0.6, 0.7, float(i)]))
-    with TrialRecorder(b, recording_name="b") as rec:
-        rec.log_vehicle_batch(t[:300], p[:300], q[:300], pe_nan[:300], qe_nan[:300], P_all[:300])
-        rec.log_vehicle_batch(t[300:], p[300:], q[300:], pe_nan[300:], qe_nan[300:], P_all[300:])
-        rec.log_scalars_batch(t, {"filter/nis": np.arange(len(t), dtype=float)})
-        rec.log_rotors_batch(t, np.column_stack([np.tile([0.5, 0.6, 0.7], (len(t), 1)), np.arange(len(t))]))
-    sa, sb = read_back(a), read_back(b)
-    assert sa.rows == sb.rows
-    for entity in ("plots/pos_error/error", "plots/att_error/error", "plots/filter/nis", "plots/rotors/cmd"):
-        ta, va = read_scalars(a, entity)
-        tb, vb = read_scalars(b, entity)
-        np.testing.assert_array_equal(ta, tb)
-        np.testing.assert_array_equal(va, vb)
+    with pytest.raises(ViewerUnavailableError, match="no display"):
+        recorder_for_run(tmp_path / "run", viewer=True)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_raster_frame_is_stored_as_jpeg(tmp_path: Path) -> None:
@@ -459,7 +525,7 @@ def test_default_blueprint_lays_out_world_camera_and_plots(trial, tmp_path: Path
     # A group the default layout does not know gets its own plot in the layout resent by close().
     path = tmp_path / "extra.rrd"
     with TrialRecorder(path, recording_name="extra") as rec:
-        rec.log_scalars(0.0, {"vision/n_blobs": 7.0})
+        rec.log_scalars_batch(np.array([0.0]), {"vision/n_blobs": np.array([7.0])})
     assert ("TimeSeries", "plots/vision") in blueprint_views(path)
 
 

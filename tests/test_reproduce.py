@@ -1,7 +1,7 @@
-"""Smoke test of the LED paper reproduction (vision.reproduce) on a reduced setting, plus its trajectory set-up.
+"""Smoke test of the LED paper reproduction (landsim.studies.led_paper) on a reduced setting, plus its trajectory set-up.
 
 The full run (4 trajectories, 5 ranges × 500 frames) belongs to `landsim reproduce led-paper`; here one trajectory
-at every second frame and 8 frames per range. Expected times come from the closed-form view geometry of the SPEC
+at every second frame and 8 frames per range. Expected times come from the closed-form view geometry of the LED paper's
 camera (±36.87° along track) on the paper's trajectory, not from a previous run.
 """
 from __future__ import annotations

@@ -81,7 +81,7 @@ def test_hold_keeps_its_setpoint():
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# Vision-guided landing (issue 4 §3): every transition of VisionLandingGuidance with scripted onboard inputs.
+# Vision-guided landing: every transition of VisionLandingGuidance with scripted onboard inputs.
 
 PAD = (0.0, 0.0, 0.0)
 # Round numbers so the expected setpoints can be written down; the ArUco Tables 1–2 values are the defaults.
@@ -216,7 +216,7 @@ def test_search_ends_on_a_candidate_or_an_identified_target():
 
 
 def _border_half(h, cfg=VCFG):
-    """SPEC §4: the virtual border's side a = 2·tan(α)·h, α = 20° above z2 = 13 m and 10° below; half of it (m)."""
+    """the ArUco paper: the virtual border's side a = 2·tan(α)·h, α = 20° above z2 = 13 m and 10° below; half of it (m)."""
     alpha = math.radians(20.0 if h > cfg.z2_m else 10.0)
     return 0.5 * 2.0 * math.tan(alpha) * h
 
@@ -343,7 +343,7 @@ def test_abort_gps_land_lands_on_the_surveyed_position_and_disarms():
 
 @pytest.mark.parametrize("v3_pct", [10.0, 20.0])
 def test_descent_speed_follows_aruco_algorithm_2(v3_pct):
-    # ArUco Algorithm 2 (SPEC §4): min(60 %, 2 %/m · h) of full stick above 6 m, else v3.
+    # ArUco Algorithm 2 (the ArUco paper): min(60 %, 2 %/m · h) of full stick above 6 m, else v3.
     cfg = dataclasses.replace(VCFG, v3_pct=v3_pct)
     g = _vision(cfg=cfg)
     for h, pct in ((40.0, 60.0), (30.0, 60.0), (25.0, 50.0), (10.0, 20.0), (6.5, 13.0), (6.0, v3_pct), (1.0, v3_pct)):

@@ -1,4 +1,4 @@
-"""Closed-loop vision landings (issue 4 §7): JSBSim flies, the geometric camera sees the LEDs, the vision stage, the
+"""Closed-loop vision landings: JSBSim flies, the geometric camera sees the LEDs, the vision stage, the
 pad-relative filter and the landing state machine close the loop. Each trial takes a few seconds."""
 from __future__ import annotations
 
@@ -24,14 +24,14 @@ def short_landing() -> TrialResult:
 def test_short_led_landing_lands_within_10_cm_of_the_pad_centre(short_landing):
     s = short_landing.summary
     assert s.outcome == "landed" and s.landed_pad == s.target_pad == "pad"
-    assert s.touchdown_error_m < 0.1  # issue 4 §7
+    assert s.touchdown_error_m < 0.1  # the vision landing's target: within 10 cm
     phases = [tr["to"] for tr in s.transitions]
     # The whole vision path, in order, with no search, no abort.
     assert phases == ["approach", "identify", "align", "descend", "final", "touchdown", "disarmed"]
     assert all(tr["reason"] for tr in s.transitions)
     assert s.first_detection_s is not None and s.identified_s is not None
     assert s.first_detection_s <= s.identified_s < s.landing_time_s
-    assert s.landing_time_from_detection_s <= 30.0  # issue 4 §6 target
+    assert s.landing_time_from_detection_s <= 30.0  # the landing-time target
     assert s.time_valid_s > 0.0
     # Below the last pose (the pad overflows the frame) the filter keeps fusing the markers still in view.
     assert s.vision_poses > 0 and s.bearing_updates > 0
@@ -46,7 +46,7 @@ def test_latency_compensation_matters_in_closed_loop(short_landing):
     late = run_trial(scenario_from_toml(SHORT_LED_LANDING.format(compensate="false"))).summary
     on_time = short_landing.summary
     rms_ok, rms_late = on_time.nav_error_rms_m["<10 m"], late.nav_error_rms_m["<10 m"]
-    assert rms_ok <= 0.05  # issue 4 §6 target below 10 m
+    assert rms_ok <= 0.05  # the estimator's target below 10 m
     assert rms_late >= 0.5 * 1.2 * 0.05  # at least half the v3 lag
     assert rms_late >= 2.0 * rms_ok
 

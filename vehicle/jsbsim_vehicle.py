@@ -66,7 +66,7 @@ class JsbsimVehicle:
     """A JSBSim multirotor behind landsim's vehicle interface.
 
     Args:
-        airframe: airframe name (a model in `vehicle/aircraft/`).
+        airframe: airframe name (a model in `airframes/aircraft/`).
         dt: physics step (s).
         init: start state; the rotors start spun up to hover when airborne.
         wind: atmosphere settings.

@@ -7,7 +7,7 @@
    ≥ 4 points within the noise tolerance yields its 4-point subsets as candidates; each is confirmed by a
    total-least-squares line fit.
 3. *Identify the sets by the rotation direction:* the vector D→A turns clockwise into D→E when the camera is above
-   the pad. In pixel coordinates (y down) a clockwise turn on screen has a positive cross product (SPEC §2).
+   the pad. In pixel coordinates (y down) a clockwise turn on screen has a positive cross product (docs/pad_format.md).
 4. *Identify each finder marker* by its order along its line: projective maps keep the order of points on a line
    (up to reversal) for points in front of the camera, and the shared marker D's place in the order fixes the
    reversal.

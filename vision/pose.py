@@ -1,4 +1,4 @@
-"""Camera pose relative to the LED pad from identified marker projections (LED paper §5, SPEC §1, §5).
+"""Camera pose relative to the LED pad from identified marker projections (LED paper §5, docs/frames.md, docs/metrics.md).
 
 Every solver has the signature ``solver(pts_px, pts_l, K, sigma_px, *, names=None, tilt=None, with_cov=True)``:
 
@@ -13,7 +13,7 @@ Every solver has the signature ``solver(pts_px, pts_l, K, sigma_px, *, names=Non
 and returns a `PoseSolution` or ``None`` when the solve fails on valid input (e.g. the points are behind the
 camera). Malformed input (wrong shapes, too few points, missing names) raises `PoseInputError`.
 
-Pose convention (SPEC §1): ``R_pad_cam`` turns camera vectors into pad vectors, ``p_pad_cam`` is the camera origin
+Pose convention (docs/frames.md): ``R_pad_cam`` turns camera vectors into pad vectors, ``p_pad_cam`` is the camera origin
 in the pad frame; a pad point X projects to ``π(K R_pad_camᵀ (X − p_pad_cam))``. Covariances are 6×6 over
 ``[δθ (rad), δp (m)]`` with ``R_true = exp([δθ]×) R_est`` (perturbation in the pad frame) and ``p_true = p_est + δp``.
 
@@ -110,7 +110,7 @@ class TiltPrior:
     def from_ahrs(R_w_b: np.ndarray, tilt_sigma_rad: float, R_b_c: np.ndarray = R_BC_DOWN) -> TiltPrior:
         """Prior from an AHRS attitude estimate ``R_w_b`` (body→world) and its 1-σ roll/pitch error (rad).
 
-        The pad frame's z is world down (SPEC §1), so ``down_cam = R_bcᵀ R_wbᵀ e_z`` does not depend on the pad yaw;
+        The pad frame's z is world down (docs/frames.md), so ``down_cam = R_bcᵀ R_wbᵀ e_z`` does not depend on the pad yaw;
         the AHRS tilt error is isotropic, so its covariance is ``σ² I₂`` in any horizontal basis.
         """
         d = R_b_c.T @ (R_w_b.T @ _N)
@@ -148,7 +148,7 @@ def nees(sol: PoseSolution, R_true: np.ndarray, p_true: np.ndarray) -> float:
 
 
 def crlb(R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sigma_px: float) -> np.ndarray:
-    """Cramér–Rao bound (6, 6) on ``[δθ, δp]`` of a pose seen through markers ``pts_l`` (SPEC §5).
+    """Cramér–Rao bound (6, 6) on ``[δθ, δp]`` of a pose seen through markers ``pts_l`` (docs/metrics.md).
 
     ``σ² (JᵀJ)⁻¹`` with J the Jacobian of all given marker projections at the pose. Raises `PoseInputError` if the
     pose is unobservable from these points (J rank-deficient, e.g. fewer than 3 points).
