@@ -18,6 +18,7 @@ import numpy as np
 
 from landsim.airframes.airframe import Airframe
 from landsim.core.messages import Setpoint
+from landsim.core.rotations import quat_from_axes
 
 _sqrt = math.sqrt
 
@@ -83,14 +84,8 @@ class FlightController:
         self._mix = [tuple(row) for row in np.linalg.pinv(B).tolist()]  # n×4: rotor thrusts = B⁺ [T, τx, τy, τz]
         self._off = [0.0] * airframe.n_rotors
         jx, jy, jz = (float(v) for v in airframe.inertia)
-        k, lim = gains, limits
-        # 2 K_att folded (the attitude law below multiplies by it first), and everything as one tuple: update_inner
-        # unpacks it in one step on every IMU sample.
-        self._inner = (2.0 * k.att_rp, 2.0 * k.att_yaw, lim.rate_rp, lim.rate_yaw, k.rate_rp, k.rate_rp_i, k.rate_yaw,
-                       k.rate_yaw_i, lim.integ_alpha, jx, jy, jz, k.rate_rp_d, k.rate_d_filter)
-        # The outer loops' gains, limits and constants as one tuple too (update_outer runs at the outer rate).
-        self._outer = (k.pos_xy, k.pos_z, k.vel_xy, k.vel_xy_i, k.vel_z, k.vel_z_i, lim.v_xy, lim.v_up, lim.v_down, lim.a_z,
-                       lim.a_xy, lim.integ_a, gravity, math.tan(limits.tilt), airframe.mass)
+        self._inertia = (jx, jy, jz)
+        self._tan_tilt = math.tan(limits.tilt)
         self._tmax = airframe.thrust_max
         self._u_of_t = 1.0 / (math.sqrt(airframe.kT) * airframe.omega_max)  # u = √(t/kT)/ω_max
         self.reset()
@@ -114,43 +109,43 @@ class FlightController:
             self._armed = False
             return
         self._armed = True
-        kp_xy, kp_z, kv_xy, kvi_xy, kv_z, kvi_z, v_xy, v_up, v_down, az_max, a_xy, ia, g, tan_tilt, m = self._outer
+        k, lim, g, m = self.k, self.lim, self.g, self.af.mass
         # Velocity setpoint: v = Kp (p_sp − p) + v_ff
         vx, vy, vz = sp.v_w
         if sp.mode == "position":
-            vx += kp_xy * (sp.p_w[0] - p_w[0])
-            vy += kp_xy * (sp.p_w[1] - p_w[1])
-            vz += kp_z * (sp.p_w[2] - p_w[2])
+            vx += k.pos_xy * (sp.p_w[0] - p_w[0])
+            vy += k.pos_xy * (sp.p_w[1] - p_w[1])
+            vz += k.pos_z * (sp.p_w[2] - p_w[2])
         elif sp.mode == "land":
-            vx = kp_xy * (sp.p_w[0] - p_w[0])
-            vy = kp_xy * (sp.p_w[1] - p_w[1])
+            vx = k.pos_xy * (sp.p_w[0] - p_w[0])
+            vy = k.pos_xy * (sp.p_w[1] - p_w[1])
         vh = math.hypot(vx, vy)
-        v_cap = v_xy if sp.max_speed_xy is None else min(v_xy, sp.max_speed_xy)
+        v_cap = lim.v_xy if sp.max_speed_xy is None else min(lim.v_xy, sp.max_speed_xy)
         if vh > v_cap:
             vx, vy = vx * v_cap / vh, vy * v_cap / vh
         # Saturations as conditional expressions, not min/max calls: this runs at the outer rate in the loop.
-        vz = v_down if vz > v_down else (-v_up if vz < -v_up else vz)
+        vz = lim.v_down if vz > lim.v_down else (-lim.v_up if vz < -lim.v_up else vz)
         # Acceleration setpoint: a = Kv (v_sp − v) + ∫ Ki (v_sp − v); per axis in scalars.
         evx, evy, evz = vx - v_w[0], vy - v_w[1], vz - v_w[2]
         ix, iy, iz = self._vi
-        ax, ay, az = kv_xy * evx + ix, kv_xy * evy + iy, kv_z * evz + iz
-        az = az_max if az > az_max else (-az_max if az < -az_max else az)
+        ax, ay, az = k.vel_xy * evx + ix, k.vel_xy * evy + iy, k.vel_z * evz + iz
+        az = lim.a_z if az > lim.a_z else (-lim.a_z if az < -lim.a_z else az)
         # Tilt limit |a_xy| ≤ (g − a_z) tan(tilt_max), and the horizontal acceleration limit.
-        ah_max = (g - az) * tan_tilt
-        ah_max = a_xy if ah_max > a_xy else ah_max
+        ah_max = (g - az) * self._tan_tilt
+        ah_max = lim.a_xy if ah_max > lim.a_xy else ah_max
         ah = math.hypot(ax, ay)
         sat_h = ah > ah_max
         if sat_h:
             ax, ay = ax * ah_max / ah, ay * ah_max / ah
         # Anti-windup: integrate only while the axis is not saturated, and clamp the authority.
         if not sat_h:
-            ix += kvi_xy * evx * dt
-            iy += kvi_xy * evy * dt
-            ix = ia if ix > ia else (-ia if ix < -ia else ix)
-            iy = ia if iy > ia else (-ia if iy < -ia else iy)
-        if not abs(az) >= az_max:
-            iz += kvi_z * evz * dt
-            iz = ia if iz > ia else (-ia if iz < -ia else iz)
+            ix += k.vel_xy_i * evx * dt
+            iy += k.vel_xy_i * evy * dt
+            ix = lim.integ_a if ix > lim.integ_a else (-lim.integ_a if ix < -lim.integ_a else ix)
+            iy = lim.integ_a if iy > lim.integ_a else (-lim.integ_a if iy < -lim.integ_a else iy)
+        if not abs(az) >= lim.a_z:
+            iz += k.vel_z_i * evz * dt
+            iz = lim.integ_a if iz > lim.integ_a else (-lim.integ_a if iz < -lim.integ_a else iz)
         self._vi = [ix, iy, iz]
         # Thrust vector: f = m (a − g_w); body z points along −f.
         fx, fy, fz = m * ax, m * ay, m * (az - g)
@@ -170,42 +165,43 @@ class FlightController:
         """
         if not self._armed:
             return self._off
-        katt2, kyaw2, rr, ry, kr, kri, kry, kryi, li, jx, jy, jz, kd, wf = self._inner
+        k, lim = self.k, self.lim
+        jx, jy, jz = self._inertia
         # Attitude error: q_e = q⁻¹ ⊗ q_sp, e = 2 sgn(w_e) v_e (body axes, small-angle rotation vector).
         w, x, y, z = q_wb
         sw, sx, sy, sz = self._q_sp
         if w * sw + x * sx + y * sy + z * sz < 0:
             sw, sx, sy, sz = -sw, -sx, -sy, -sz
         # ω_sp = K_att e, saturated
-        px = katt2 * (w * sx - x * sw - y * sz + z * sy)
-        py = katt2 * (w * sy + x * sz - y * sw - z * sx)
-        pz = kyaw2 * (w * sz - x * sy + y * sx - z * sw)
-        px = rr if px > rr else (-rr if px < -rr else px)
-        py = rr if py > rr else (-rr if py < -rr else py)
-        pz = ry if pz > ry else (-ry if pz < -ry else pz)
+        px = 2.0 * k.att_rp * (w * sx - x * sw - y * sz + z * sy)
+        py = 2.0 * k.att_rp * (w * sy + x * sz - y * sw - z * sx)
+        pz = 2.0 * k.att_yaw * (w * sz - x * sy + y * sx - z * sw)
+        px = lim.rate_rp if px > lim.rate_rp else (-lim.rate_rp if px < -lim.rate_rp else px)
+        py = lim.rate_rp if py > lim.rate_rp else (-lim.rate_rp if py < -lim.rate_rp else py)
+        pz = lim.rate_yaw if pz > lim.rate_yaw else (-lim.rate_yaw if pz < -lim.rate_yaw else pz)
         # α = K_r (ω_sp − ω) + ∫ K_ri (ω_sp − ω) − K_d ω̇_filtered;  τ = J α
         wp, wq, wr = omega_b
         ex, ey, ez = px - wp, py - wq, pz - wr
         ix, iy, iz = self._ri
         if not self._saturated:
-            ix += kri * ex * dt
-            iy += kri * ey * dt
-            iz += kryi * ez * dt
-            ix = li if ix > li else (-li if ix < -li else ix)
-            iy = li if iy > li else (-li if iy < -li else iy)
-            iz = li if iz > li else (-li if iz < -li else iz)
+            ix += k.rate_rp_i * ex * dt
+            iy += k.rate_rp_i * ey * dt
+            iz += k.rate_yaw_i * ez * dt
+            ix = lim.integ_alpha if ix > lim.integ_alpha else (-lim.integ_alpha if ix < -lim.integ_alpha else ix)
+            iy = lim.integ_alpha if iy > lim.integ_alpha else (-lim.integ_alpha if iy < -lim.integ_alpha else iy)
+            iz = lim.integ_alpha if iz > lim.integ_alpha else (-lim.integ_alpha if iz < -lim.integ_alpha else iz)
             self._ri = (ix, iy, iz)
         # Derivative on the measured roll/pitch rates, low-passed: ḋ = ω_f (ω̇ − d)
         dp, dq = self._rd
         w_prev = self._w_prev
         if w_prev is not None:
-            b = dt * wf / (1.0 + dt * wf)
+            b = dt * k.rate_d_filter / (1.0 + dt * k.rate_d_filter)
             dp += b * ((wp - w_prev[0]) / dt - dp)
             dq += b * ((wq - w_prev[1]) / dt - dq)
             self._rd = (dp, dq)
         self._w_prev = (wp, wq)
         thrust = self._thrust
-        tx, ty, tz = jx * (kr * ex + ix - kd * dp), jy * (kr * ey + iy - kd * dq), jz * (kry * ez + iz)
+        tx, ty, tz = jx * (k.rate_rp * ex + ix - k.rate_rp_d * dp), jy * (k.rate_rp * ey + iy - k.rate_rp_d * dq), jz * (k.rate_yaw * ez + iz)
         # The mixer's unsaturated case written in here, in one pass over the rotors (a call and a second loop per
         # sample cost as much as the rotors' arithmetic): t = B⁺ [T, τ], u = √(t/kT)/ω_max. A thrust outside
         # [0, t_max] hands the whole allocation to `_mixer`, which computes the same thrusts before it saturates.
@@ -261,12 +257,4 @@ def _attitude_from_thrust(fx: float, fy: float, fz: float, yaw: float) -> list[f
     yx, yy, yz = yx / m, yy / m, yz / m
     # x = y × z
     xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx
-    # R = [x y z] (columns) → quaternion (Shepperd, trace branch is safe for tilts below 90°)
-    tr = xx + yy + zz
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        return [0.25 * s, (yz - zy) / s, (zx - xz) / s, (xy - yx) / s]
-    from landsim.core.rotations import dcm_to_quat
-
-    R = np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
-    return dcm_to_quat(R).tolist()
+    return quat_from_axes(xx, xy, xz, yx, yy, yz, zx, zy, zz)

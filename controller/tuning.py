@@ -23,9 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 
+import control
 import numpy as np
 
-import control
 from landsim.airframes.airframe import load_airframe
 from landsim.controller.flight_control import Gains
 

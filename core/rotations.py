@@ -80,6 +80,18 @@ def euler_to_dcm(roll: float, pitch: float, yaw: float) -> np.ndarray:
     return quat_to_dcm(euler_to_quat(roll, pitch, yaw))
 
 
+def quat_from_axes(xx: float, xy: float, xz: float, yx: float, yy: float, yz: float, zx: float, zy: float,
+                   zz: float) -> list[float]:
+    """Quaternion ``[w, x, y, z]`` of the rotation whose matrix has the columns x = (xx, xy, xz), y, z (an
+    orthonormal right-handed triad), in scalars: Shepperd's trace branch when it is safe (rotations below 90°),
+    else `dcm_to_quat`."""
+    tr = xx + yy + zz
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        return [0.25 * s, (yz - zy) / s, (zx - xz) / s, (xy - yx) / s]
+    return dcm_to_quat(np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])).tolist()
+
+
 def rot_z(yaw: float) -> np.ndarray:
     """Rotation about +z (down) by ``yaw`` rad: R_w_l of a pad with that yaw."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -113,12 +125,22 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 
 def so3_exp(phi: np.ndarray) -> np.ndarray:
-    """Rotation matrix exp([φ]×) of a rotation vector φ (rad), by Rodrigues' formula."""
-    th = float(np.linalg.norm(phi))
-    K = skew(phi)
-    if th < 1e-9:
-        return np.eye(3) + K
-    return np.eye(3) + math.sin(th) / th * K + (1 - math.cos(th)) / th**2 * (K @ K)
+    """Rotation matrix exp([φ]×) (3×3) of a rotation vector φ (rad), by Rodrigues' formula in scalars:
+    exp([φ]×) = I + a [φ]× + b [φ]×² with a = sin θ/θ, b = (1 − cos θ)/θ², θ = |φ|."""
+    tx, ty, tz = float(phi[0]), float(phi[1]), float(phi[2])
+    th2 = tx * tx + ty * ty + tz * tz
+    if th2 < 1e-12:
+        a, b = 1.0, 0.5
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    return np.array(
+        [
+            [1.0 - b * (ty * ty + tz * tz), -a * tz + b * tx * ty, a * ty + b * tx * tz],
+            [a * tz + b * tx * ty, 1.0 - b * (tx * tx + tz * tz), -a * tx + b * ty * tz],
+            [-a * ty + b * tx * tz, a * tx + b * ty * tz, 1.0 - b * (tx * tx + ty * ty)],
+        ]
+    )
 
 
 def so3_log(R: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@ import numpy as np
 
 from landsim.core.config import param
 from landsim.core.messages import AttitudeEstimate
-from landsim.core.rotations import euler_to_quat
+from landsim.core.rotations import euler_to_quat, wrap_pi
 
 
 @dataclass(frozen=True, slots=True)
@@ -187,7 +187,7 @@ class Ahrs:
         """Take a compass heading (rad); its error enters the next `correct`."""
         w, x, y, z = self.q_wb
         yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        self._yaw_err = (yaw_meas - yaw + math.pi) % (2 * math.pi) - math.pi
+        self._yaw_err = wrap_pi(yaw_meas - yaw)
 
     def estimate(self) -> AttitudeEstimate:
         """The current estimate as a typed record."""

@@ -70,7 +70,7 @@ from landsim.core.config import param
 from landsim.core.errors import ConfigError
 from landsim.core.frames import G0, R_BC_DOWN
 from landsim.core.messages import AttitudeEstimate, GpsSample, ImuSample, MarkerPixels, NavEstimate, NavMode, VisionFix
-from landsim.core.rotations import quat_to_dcm, rot_z, skew, so3_log
+from landsim.core.rotations import quat_to_dcm, rot_z, skew, so3_exp, so3_log
 
 
 @dataclass(frozen=True, slots=True)
@@ -484,21 +484,7 @@ class RelativeNavFilter:
 
     def _R_l_b(self, att: AttitudeEstimate) -> np.ndarray:
         """Corrected attitude R_l_b = exp([θ]×) R_l_w R_w_b(AHRS)."""
-        tx, ty, tz = self._x[9:12].tolist()
-        th2 = tx * tx + ty * ty + tz * tz
-        if th2 < 1e-12:
-            a, b = 1.0, 0.5
-        else:
-            th = math.sqrt(th2)
-            a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-        # Rodrigues in scalars (this runs at the IMU rate): exp([θ]×) = I + a [θ]× + b [θ]×²
-        E = np.array(
-            [
-                [1.0 - b * (ty * ty + tz * tz), -a * tz + b * tx * ty, a * ty + b * tx * tz],
-                [a * tz + b * tx * ty, 1.0 - b * (tx * tx + tz * tz), -a * tx + b * ty * tz],
-                [-a * ty + b * tx * tz, a * tx + b * ty * tz, 1.0 - b * (tx * tx + ty * ty)],
-            ]
-        )
+        E = so3_exp(self._x[9:12])
         return E @ (self._R_lw @ quat_to_dcm(att.q_wb))
 
     def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray, float, float]:

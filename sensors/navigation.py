@@ -16,6 +16,7 @@ import numpy as np
 
 from landsim.core.config import param
 from landsim.core.messages import GpsSample, HeadingSample, ImuSample
+from landsim.core.rotations import wrap_pi
 from landsim.vehicle.state import VehicleState
 
 
@@ -73,10 +74,7 @@ class GpsConfig:
 
 _BLOCK = 4096
 
-_new_tuple = tuple.__new__
 
-_PI = math.pi
-_TWO_PI = 2 * math.pi
 
 
 class _NormalBlock:
@@ -157,9 +155,7 @@ class Imu:
         self._i += 1
         fx, fy, fz = f_b
         p, q, r = omega_b
-        # tuple.__new__ directly: the NamedTuple's generated __new__ is a Python call, one per sample.
-        return _new_tuple(ImuSample, (t, (fx + ba0 + na0, fy + ba1 + na1, fz + ba2 + na2),
-                                      (p + bg0 + ng0, q + bg1 + ng1, r + bg2 + ng2)))
+        return ImuSample(t, (fx + ba0 + na0, fy + ba1 + na1, fz + ba2 + na2), (p + bg0 + ng0, q + bg1 + ng1, r + bg2 + ng2))
 
 
 class Gps:
@@ -225,5 +221,4 @@ class Compass:
     def sample(self, t: float, true_yaw: float) -> HeadingSample:
         """Heading at time ``t`` (s) for the true yaw (rad)."""
         yaw = true_yaw + self.bias + self.cfg.noise * self._draw.next()[0]
-        # tuple.__new__ directly, as for ImuSample: the NamedTuple's generated __new__ is a Python call.
-        return _new_tuple(HeadingSample, (t, (yaw + _PI) % _TWO_PI - _PI))
+        return HeadingSample(t, wrap_pi(yaw))

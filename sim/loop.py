@@ -268,19 +268,19 @@ class Trial:
         rotor = [0.0] * self.n_rotors
         n_trans = len(guid.transitions)
         wall0 = time.perf_counter()
-        # Every period is a whole number of IMU ticks; on the ticks between two multiples of their greatest common
-        # divisor none of the slower components is due, so those ticks run the IMU-rate chain alone, untested.
+        # Every period is a whole number of IMU ticks, so on a tick that is not a multiple of their greatest common
+        # divisor none of the slower components is due: one test then skips all their checks.
         m_event = math.gcd(m_compass, m_gps, m_outer, m_log, m_cam)
         j = 0
         try:
             while j < j_end:
-                # --- tick j, a multiple of m_event: the slower components may be due ---
                 t = j * dt_imu
+                event = j % m_event == 0
                 # --- truth → sensors: the boundary ---
                 # An IMU integrates: its accelerometer sample is the mean specific force over the interval (the
                 # delta-velocity), so short contact impulses are not aliased away.
                 s = imu.sample(t, f_true, w_true)
-                if j % m_compass == 0:
+                if event and j % m_compass == 0:
                     ahrs.update_heading(compass.sample(t, vehicle.true_yaw()).yaw)
                 # --- estimators: onboard signals only from here on ---
                 fb = s.f_b
@@ -288,74 +288,63 @@ class Trial:
                 fx, fy, fz = fx + fb[0], fy + fb[1], fz + fb[2]
                 if relnav is not None:
                     att = self._relnav_imu(t, s, fixes)
-                if j % m_gps == 0 and j > 0:
-                    fix = gps.sample(vehicle.state())
-                    nav.update_gps(fix)
-                    if relnav is not None:
-                        relnav.update_gps(fix)
-                if cam is not None and j % m_cam == 0:
-                    # --- camera (truth → sensor) → vision stage (onboard) ---
-                    frame = cam.capture(vehicle.state(), self.pads, j // m_cam)
-                    out = self.vision.process(frame.onboard(), att)
-                    self.vstats.update(out)
-                    if out.pose is not None:
-                        p = out.pose
-                        fixes.append((out.t_capture + sc.camera.latency_s,
-                                      VisionFix(out.t_capture, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
-                    elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
-                        fixes.append((out.t_capture + sc.camera.latency_s, MarkerPixels(out.t_capture, out.points_px, out.sigma_px)))
-                    if rec is not None:
-                        self._record_frame(frame, out)
-                if j % m_outer == 0:
-                    f_mean = (fx / m_outer, fy / m_outer, fz / m_outer)
-                    fx = fy = fz = 0.0
-                    # Acceleration from the navigation filter's velocity, low-passed: the AHRS's manoeuvre compensation.
-                    vn = nav.v
-                    a_lp = (a_lp[0] + k_lp * ((vn[0] - v_prev[0]) / dt_outer - a_lp[0]),
-                            a_lp[1] + k_lp * ((vn[1] - v_prev[1]) / dt_outer - a_lp[1]),
-                            a_lp[2] + k_lp * ((vn[2] - v_prev[2]) / dt_outer - a_lp[2]))
-                    v_prev = tuple(vn)
-                    ahrs.correct(f_mean, dt_outer, a_lp)
-                    nav.predict(t, f_mean, ahrs.q_wb, dt_outer)
-                    p_nav, v_nav = self._nav_solution()
-                    # --- guidance ---
-                    if j % m_guid == 0:
-                        sp = guid.step(self._guidance_input(t, ctrl.thrust_ratio))
-                        if len(guid.transitions) > n_trans:
-                            self._log_transitions(guid, n_trans)
-                            n_trans = len(guid.transitions)
-                            if guid.done:
-                                j_end = min(j_end, j + round(imu_hz))
-                    # --- control: outer loops ---
-                    ctrl.update_outer(p_nav, v_nav, ahrs.q_wb, sp, dt_outer)
+                if event:
+                    if j % m_gps == 0 and j > 0:
+                        fix = gps.sample(vehicle.state())
+                        nav.update_gps(fix)
+                        if relnav is not None:
+                            relnav.update_gps(fix)
+                    if cam is not None and j % m_cam == 0:
+                        # --- camera (truth → sensor) → vision stage (onboard) ---
+                        frame = cam.capture(vehicle.state(), self.pads, j // m_cam)
+                        out = self.vision.process(frame.onboard(), att)
+                        self.vstats.update(out)
+                        if out.pose is not None:
+                            p = out.pose
+                            fixes.append((out.t_capture + sc.camera.latency_s,
+                                          VisionFix(out.t_capture, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
+                        elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
+                            fixes.append((out.t_capture + sc.camera.latency_s,
+                                          MarkerPixels(out.t_capture, out.points_px, out.sigma_px)))
+                        if rec is not None:
+                            self._record_frame(frame, out)
+                    if j % m_outer == 0:
+                        f_mean = (fx / m_outer, fy / m_outer, fz / m_outer)
+                        fx = fy = fz = 0.0
+                        # Acceleration from the navigation filter's velocity, low-passed: the AHRS's manoeuvre
+                        # compensation.
+                        vn = nav.v
+                        a_lp = (a_lp[0] + k_lp * ((vn[0] - v_prev[0]) / dt_outer - a_lp[0]),
+                                a_lp[1] + k_lp * ((vn[1] - v_prev[1]) / dt_outer - a_lp[1]),
+                                a_lp[2] + k_lp * ((vn[2] - v_prev[2]) / dt_outer - a_lp[2]))
+                        v_prev = tuple(vn)
+                        ahrs.correct(f_mean, dt_outer, a_lp)
+                        nav.predict(t, f_mean, ahrs.q_wb, dt_outer)
+                        p_nav, v_nav = self._nav_solution()
+                        # --- guidance ---
+                        if j % m_guid == 0:
+                            sp = guid.step(self._guidance_input(t, ctrl.thrust_ratio))
+                            if len(guid.transitions) > n_trans:
+                                self._log_transitions(guid, n_trans)
+                                n_trans = len(guid.transitions)
+                                if guid.done:
+                                    j_end = min(j_end, j + round(imu_hz))
+                        # --- control: outer loops ---
+                        ctrl.update_outer(p_nav, v_nav, ahrs.q_wb, sp, dt_outer)
                 # --- control: inner loops → vehicle ---
                 rotor = ctrl.update_inner(ahrs.q_wb, ahrs.omega_b, dt_imu)
                 set_rotors(rotor)
                 # --- scoring and logging: truth ---
                 if low:  # the scorer's cheap pre-check, here to spare a call per tick in flight
                     scorer.check_contact(t, vehicle)
-                if j % m_log == 0:
+                if event and j % m_log == 0:
                     self._log(trace, t, rotor)
                     if progress is not None:
                         progress(t, sc.scenario.duration_s)
                     if rec is not None and trace.n - self._sent >= RECORD_CHUNK_ROWS:
                         self._send(trace)
                 f_true, w_true, low = advance(n_sub)
-                # --- the ticks up to the next multiple of m_event: the same IMU-rate chain, nothing else due ---
-                for j in range(j + 1, min(j + m_event, j_end)):
-                    t = j * dt_imu
-                    s = imu.sample(t, f_true, w_true)
-                    fb = s.f_b
-                    ahrs.update_imu(t, s.omega_b, dt_imu)
-                    fx, fy, fz = fx + fb[0], fy + fb[1], fz + fb[2]
-                    if relnav is not None:
-                        att = self._relnav_imu(t, s, fixes)
-                    rotor = ctrl.update_inner(ahrs.q_wb, ahrs.omega_b, dt_imu)
-                    set_rotors(rotor)
-                    if low:
-                        scorer.check_contact(t, vehicle)
-                    f_true, w_true, low = advance(n_sub)
-                j += 1  # (the range is empty when m_event is 1: j is then still the event tick)
+                j += 1
         finally:
             wall = time.perf_counter() - wall0
             try:

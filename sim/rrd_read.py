@@ -107,9 +107,10 @@ def read_column(path: Path, entity: str, component: str, timeline: str = SIM_TIM
 
 
 def read_scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
-    """Times (s), shape (n,), and values, shape (n, k), of a scalar entity such as ``plots/pos_error/error``."""
+    """Times (s), shape (n,), and values, shape (n, k), of a scalar entity such as ``plots/pos_error/error``;
+    (0,) and (0, 0) for an entity the file does not hold."""
     t, v = read_column(path, entity, "Scalars:scalars")
-    return t, np.array(v, dtype=float).reshape(len(t), -1)
+    return t, np.array(v, dtype=float).reshape(len(t), -1 if len(t) else 0)
 
 
 def read_static(path: Path, entity: str, component: str) -> list:

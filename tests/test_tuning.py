@@ -1,7 +1,7 @@
+import control
 import numpy as np
 import pytest
 
-import control
 from landsim.controller.tuning import design_gains
 
 

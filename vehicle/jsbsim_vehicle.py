@@ -27,8 +27,6 @@ SLUG = 14.5939029372  # kg per slug
 _WGS84_A = 6378137.0
 _WGS84_E2 = 6.69437999014e-3
 
-_PI = math.pi
-_TWO_PI = 2 * math.pi
 
 #: Above this height of the reference point no contact point can touch (ft; contacts lie within 0.3 m of it).
 _CONTACT_CHECK_FT = 2.0 / FT
@@ -214,8 +212,7 @@ class JsbsimVehicle:
 
     def true_yaw(self) -> float:
         """True heading (rad); the fast path for the compass model."""
-        psi = self._psi_get()
-        return (psi + _PI) % _TWO_PI - _PI  # wrap_pi written in: this runs at the compass rate
+        return wrap_pi(self._psi_get())
 
     def near_ground(self) -> bool:
         """Whether the reference point is low enough for a foot to touch (truth; the scorer's cheap pre-check)."""

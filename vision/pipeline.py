@@ -153,10 +153,8 @@ class VisionPipeline:
                 px.append(obs.px[a])
         return self._pose(np.array(px), pad.pts_l[idx], att), tuple(pad.names[i] for i in idx)
 
-    def _pose(self, pts_px: np.ndarray, pts_l: np.ndarray, att: AttitudeEstimate,
-              init: PoseSolution | None = None) -> PoseSolution | None:
-        """The configured solver on named marker pixels (N, 2) and their pad-frame positions (N, 3); ``init`` starts
-        the maximum-likelihood solver from a known pose (partial views can be degenerate for its own starts)."""
+    def _pose(self, pts_px: np.ndarray, pts_l: np.ndarray, att: AttitudeEstimate) -> PoseSolution | None:
+        """The configured solver on named marker pixels (N, 2) and their pad-frame positions (N, 3)."""
         K = self.camera.K
         if self.solver == "gravity_aided":
             sigma_t = float(np.hypot(att.tilt_sigma, self.tilt_extra))
@@ -164,7 +162,7 @@ class VisionPipeline:
             return gravity_aided(pts_px, pts_l, K, self.sigma, tilt=prior)
         if len(pts_px) < 4:
             return None
-        return refine_lm(pts_px, pts_l, K, self.sigma, init=init)
+        return refine_lm(pts_px, pts_l, K, self.sigma)
 
 
 def _three_collinear(xy: np.ndarray, tol_m2: float = 1e-3) -> bool:
