@@ -1,6 +1,6 @@
 """The scenario-format reference in docs/scenarios.md, generated from the schema so it cannot drift.
 
-Regenerate with `python -m scenarios.reference > docs/scenarios.md`; a test checks the file is current.
+Regenerate with `python -m landsim.scenarios.reference > docs/scenarios.md`; a test checks the file is current.
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ pad file, and a landing without exactly one target pad.
 Frames: world NED (x north, y east, z down) with the origin at home on the ground, so a height of 20 m is
 `z = -20`. Units are SI, except where a key names another unit (`_deg`).
 
-This reference is generated from `scenarios/model.py` (`python -m scenarios.reference`).
+This reference is generated from `scenarios/model.py` (`python -m landsim.scenarios.reference`).
 """
 
 

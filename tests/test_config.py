@@ -54,7 +54,7 @@ def test_docs_reference_is_current():
     from landsim.scenarios.reference import render
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
-    assert doc.read_text() == render(), "regenerate with: python -m scenarios.reference > docs/scenarios.md"
+    assert doc.read_text() == render(), "regenerate with: python -m landsim.scenarios.reference > docs/scenarios.md"
 
 
 def test_attribute_docs_read_the_attributes_section() -> None:
