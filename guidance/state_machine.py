@@ -257,6 +257,9 @@ class VisionLandingGuidance(PadLanding):
         self._hold = (p0_w[0], p0_w[1], self._z_cruise)
         self._t_enter = 0.0
         self.retries = 0
+        #: Lowest NED z (highest point) a hold may take in the alignment: 1 m under the validity height, so that a
+        #: cruise above it (or a climbing retry) comes down to where the validity flag can hold.
+        self._z_valid = pad_p_w[2] - (cfg.h_th_m - 1.0)
 
     def _go(self, t: float, dst: Phase, reason: str) -> None:
         super()._go(t, dst, reason)
@@ -323,8 +326,12 @@ class VisionLandingGuidance(PadLanding):
             if inp.identified and not target_lost:
                 self._go(t, Phase.ALIGN, "blink codes match the target pad")
             elif not inp.seen_within(inp.candidate_seen_t, c.lost_timeout_s):
+                why = "candidate lost or rejected as a decoy"
+                if self.retries >= c.max_retries:
+                    return self._abort(inp, f"{why} after {self.retries} retries")
+                self.retries += 1
                 self._carrot.xy = [inp.p_w[0], inp.p_w[1]]
-                self._go(t, Phase.APPROACH, "candidate lost or rejected as a decoy: resuming the approach")
+                self._go(t, Phase.APPROACH, f"{why}: retry {self.retries}/{c.max_retries}, resuming the approach")
             elif t - self._t_enter >= c.identify_timeout_s:
                 self._hold_here(inp)
                 return self._retry(inp, f"not identified within {c.identify_timeout_s:.0f} s")
@@ -335,9 +342,8 @@ class VisionLandingGuidance(PadLanding):
         if ph in (Phase.ALIGN, Phase.DESCEND):
             h = self._height(inp)
             if target_lost:
-                self._hold_here(inp, inp.p_w[2] - c.search_climb_m)
-                self._go(t, Phase.SEARCH, f"target unseen for {c.lost_timeout_s:.1f} s: climbing to search")
-                return self._hold_sp()
+                self._hold_here(inp)
+                return self._retry(inp, f"target unseen for {c.lost_timeout_s:.1f} s")
             if h <= c.final_height_m and ph == Phase.DESCEND:
                 self._go(t, Phase.FINAL, f"below {c.final_height_m:.1f} m: the pad leaves the view, landing on the filter's prediction")
                 return self._land_sp(c.v3_pct / 100.0 * c.full_stick_mps, inp)
@@ -354,8 +360,8 @@ class VisionLandingGuidance(PadLanding):
                 self._go(t, Phase.ALIGN, f"{why}: holding height")
             if self.phase == Phase.DESCEND:
                 return self._land_sp(self.descent_speed(h), inp)
-            return Setpoint("position", (self.pad[0], self.pad[1], self._hold[2]), (0.0, 0.0, 0.0), self.yaw,
-                            self.horizontal_speed(inp))
+            return Setpoint("position", (self.pad[0], self.pad[1], max(self._hold[2], self._z_valid)), (0.0, 0.0, 0.0),
+                            self.yaw, self.horizontal_speed(inp))
         if ph == Phase.FINAL:
             if self._detector.update(GuidanceInput(t, inp.p_w, inp.v_w, inp.thrust_ratio)):
                 self._go(t, Phase.TOUCHDOWN, self._detector.reason())
@@ -381,13 +387,18 @@ class VisionLandingGuidance(PadLanding):
         return (c.v1_pct if d > 1.0 else c.v2_pct) / 100.0 * c.full_stick_h_mps
 
     def _retry(self, inp: VisionGuidanceInput, why: str) -> Setpoint:
-        """One bounded search retry (climb to widen the view, as the ArUco paper's recovery), or the abort."""
+        """One retry from the landing's one budget (``max_retries``: every search, identification, alignment and
+        lost-target setback draws on it), climbing to widen the view as the ArUco paper's recovery does but never above
+        the validity height; or the abort once the budget is spent."""
         c = self.cfg
         if self.retries >= c.max_retries:
             return self._abort(inp, f"{why} after {self.retries} retries")
         self.retries += 1
-        self._hold = (self._hold[0], self._hold[1], self._hold[2] - c.search_climb_m)
-        self._go(inp.t, Phase.SEARCH, f"{why}: retry {self.retries}/{c.max_retries}, climbing {c.search_climb_m:.1f} m to widen the view")
+        z = max(self._hold[2] - c.search_climb_m, self._z_valid)
+        climb = self._hold[2] - z
+        self._hold = (self._hold[0], self._hold[1], z)
+        how = f"climbing {climb:.1f} m to widen the view" if climb > 0 else f"at {self.pad[2] - z:.1f} m, below the validity height"
+        self._go(inp.t, Phase.SEARCH, f"{why}: retry {self.retries}/{c.max_retries}, {how}")
         return self._hold_sp()
 
     def _land_sp(self, speed: float, inp: VisionGuidanceInput | None = None) -> Setpoint:

@@ -151,6 +151,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return EXIT_FAULT
     summary = result.summary.to_dict()
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if summary["outcome"] == "fault":  # a non-finite state: an internal fault, never a landing outcome
+        (out / "error.log").write_text(f"internal fault: {summary['fault']}\n")
+        print(f"landsim: internal fault while flying '{sc.scenario.name}': {summary['fault']}; see {out / 'error.log'}",
+              file=sys.stderr)
+        return EXIT_FAULT
     if args.plots:
         from landsim.sim.outputs import write_trial_plots
 

@@ -55,6 +55,24 @@ def component_rng(seed: int, name: str) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(name.encode())]))
 
 
+#: The trace columns whose every value must be finite whenever they are logged (truth, navigation solution,
+#: attitude estimate, rotor commands, wind); the first non-finite one ends the trial as a fault.
+FINITE_COLUMNS = ("p_true", "v_true", "q_true", "p_est", "v_est", "q_est", "rotor_cmd", "wind")
+
+
+class NonFiniteState(RuntimeError):
+    """A truth or estimate quantity became NaN or infinite: an internal fault, never a landing outcome.
+
+    Attributes:
+        quantity: the trace column (e.g. ``"p_true[2]"``).
+        t: simulated time of the first non-finite row (s).
+    """
+
+    def __init__(self, quantity: str, t: float) -> None:
+        super().__init__(f"non-finite {quantity} at t = {t:.3f} s (simulated)")
+        self.quantity, self.t = quantity, t
+
+
 class Trace:
     """Columns sampled at the log rate (SI units), stored as one preallocated row-major array so that a log row is a
     single numpy assignment. Column views: t, p_true, v_true, q_true, p_est, v_est, q_est (the navigation solution
@@ -73,6 +91,8 @@ class Trace:
             self._slices[name] = c if w == 1 else slice(c, c + w)
             c += w
         self.data = np.full((rows, c), np.nan)
+        #: Columns up to the end of the last of `FINITE_COLUMNS` (they lead the row), for the per-row finite check.
+        self.n_finite = max(s.stop if isinstance(s, slice) else s + 1 for k, s in self._slices.items() if k in FINITE_COLUMNS)
         self.phase: list[str] = []
         self.n = 0
 
@@ -82,6 +102,17 @@ class Trace:
             self.data[self.n] = row
             self.phase.append(phase)
             self.n += 1
+
+    def first_non_finite(self) -> str | None:
+        """The first of `FINITE_COLUMNS` (with its index) that is not finite in the last row, or None."""
+        row = self.data[self.n - 1]
+        for name in FINITE_COLUMNS:
+            sl = self._slices[name]
+            vals = row[sl] if isinstance(sl, slice) else row[sl:sl + 1]
+            bad = np.flatnonzero(~np.isfinite(vals))
+            if len(bad):
+                return f"{name}[{bad[0]}]" if isinstance(sl, slice) else name
+        return None
 
     def __getattr__(self, name: str) -> np.ndarray:
         sl = self.__dict__["_slices"].get(name)
@@ -272,88 +303,95 @@ class Trial:
         # divisor none of the slower components is due: one test then skips all their checks.
         m_event = math.gcd(m_compass, m_gps, m_outer, m_log, m_cam)
         j = 0
+        fault: NonFiniteState | None = None
         try:
-            while j < j_end:
-                t = j * dt_imu
-                event = j % m_event == 0
-                # --- truth → sensors: the boundary ---
-                # An IMU integrates: its accelerometer sample is the mean specific force over the interval (the
-                # delta-velocity), so short contact impulses are not aliased away.
-                s = imu.sample(t, f_true, w_true)
-                if event and j % m_compass == 0:
-                    ahrs.update_heading(compass.sample(t, vehicle.true_yaw()).yaw)
-                # --- estimators: onboard signals only from here on ---
-                fb = s.f_b
-                ahrs.update_imu(t, s.omega_b, dt_imu)
-                fx, fy, fz = fx + fb[0], fy + fb[1], fz + fb[2]
-                if relnav is not None:
-                    att = self._relnav_imu(t, s, fixes)
-                if event:
-                    if j % m_gps == 0 and j > 0:
-                        fix = gps.sample(vehicle.state())
-                        nav.update_gps(fix)
-                        if relnav is not None:
-                            relnav.update_gps(fix)
-                    if cam is not None and j % m_cam == 0:
-                        # --- camera (truth → sensor) → vision stage (onboard) ---
-                        frame = cam.capture(vehicle.state(), self.pads, j // m_cam)
-                        out = self.vision.process(frame.onboard(), att)
-                        self.vstats.update(out)
-                        if out.pose is not None:
-                            p = out.pose
-                            fixes.append((out.t_capture + sc.camera.latency_s,
-                                          VisionFix(out.t_capture, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
-                        elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
-                            fixes.append((out.t_capture + sc.camera.latency_s,
-                                          MarkerPixels(out.t_capture, out.points_px, out.sigma_px)))
-                        if rec is not None:
-                            self._record_frame(frame, out)
-                    if j % m_outer == 0:
-                        f_mean = (fx / m_outer, fy / m_outer, fz / m_outer)
-                        fx = fy = fz = 0.0
-                        # Acceleration from the navigation filter's velocity, low-passed: the AHRS's manoeuvre
-                        # compensation.
-                        vn = nav.v
-                        a_lp = (a_lp[0] + k_lp * ((vn[0] - v_prev[0]) / dt_outer - a_lp[0]),
-                                a_lp[1] + k_lp * ((vn[1] - v_prev[1]) / dt_outer - a_lp[1]),
-                                a_lp[2] + k_lp * ((vn[2] - v_prev[2]) / dt_outer - a_lp[2]))
-                        v_prev = tuple(vn)
-                        ahrs.correct(f_mean, dt_outer, a_lp)
-                        nav.predict(t, f_mean, ahrs.q_wb, dt_outer)
-                        p_nav, v_nav = self._nav_solution()
-                        # --- guidance ---
-                        if j % m_guid == 0:
-                            sp = guid.step(self._guidance_input(t, ctrl.thrust_ratio))
-                            if len(guid.transitions) > n_trans:
-                                self._log_transitions(guid, n_trans)
-                                n_trans = len(guid.transitions)
-                                if guid.done:
-                                    j_end = min(j_end, j + round(imu_hz))
-                        # --- control: outer loops ---
-                        ctrl.update_outer(p_nav, v_nav, ahrs.q_wb, sp, dt_outer)
-                # --- control: inner loops → vehicle ---
-                rotor = ctrl.update_inner(ahrs.q_wb, ahrs.omega_b, dt_imu)
-                set_rotors(rotor)
-                # --- scoring and logging: truth ---
-                if low:  # the scorer's cheap pre-check, here to spare a call per tick in flight
-                    scorer.check_contact(t, vehicle)
-                if event and j % m_log == 0:
-                    self._log(trace, t, rotor)
-                    if progress is not None:
-                        progress(t, sc.scenario.duration_s)
-                    if rec is not None and trace.n - self._sent >= RECORD_CHUNK_ROWS:
-                        self._send(trace)
-                f_true, w_true, low = advance(n_sub)
-                j += 1
+            try:
+                while j < j_end:
+                    t = j * dt_imu
+                    event = j % m_event == 0
+                    # --- truth → sensors: the boundary ---
+                    # An IMU integrates: its accelerometer sample is the mean specific force over the interval (the
+                    # delta-velocity), so short contact impulses are not aliased away.
+                    s = imu.sample(t, f_true, w_true)
+                    if event and j % m_compass == 0:
+                        ahrs.update_heading(compass.sample(t, vehicle.true_yaw()).yaw)
+                    # --- estimators: onboard signals only from here on ---
+                    fb = s.f_b
+                    ahrs.update_imu(t, s.omega_b, dt_imu)
+                    fx, fy, fz = fx + fb[0], fy + fb[1], fz + fb[2]
+                    if relnav is not None:
+                        att = self._relnav_imu(t, s, fixes)
+                    if event:
+                        if j % m_gps == 0 and j > 0:
+                            fix = gps.sample(vehicle.state())
+                            nav.update_gps(fix)
+                            if relnav is not None:
+                                relnav.update_gps(fix)
+                        if cam is not None and j % m_cam == 0:
+                            # --- camera (truth → sensor) → vision stage (onboard) ---
+                            frame = cam.capture(vehicle.state(), self.pads, j // m_cam)
+                            out = self.vision.process(frame.onboard(), att)
+                            self.vstats.update(out)
+                            if out.pose is not None:
+                                p = out.pose
+                                fixes.append((out.t_capture + sc.camera.latency_s,
+                                              VisionFix(out.t_capture, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
+                            elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
+                                fixes.append((out.t_capture + sc.camera.latency_s,
+                                              MarkerPixels(out.t_capture, out.points_px, out.sigma_px)))
+                            if rec is not None:
+                                self._record_frame(frame, out)
+                        if j % m_outer == 0:
+                            f_mean = (fx / m_outer, fy / m_outer, fz / m_outer)
+                            fx = fy = fz = 0.0
+                            # Acceleration from the navigation filter's velocity, low-passed: the AHRS's manoeuvre
+                            # compensation.
+                            vn = nav.v
+                            a_lp = (a_lp[0] + k_lp * ((vn[0] - v_prev[0]) / dt_outer - a_lp[0]),
+                                    a_lp[1] + k_lp * ((vn[1] - v_prev[1]) / dt_outer - a_lp[1]),
+                                    a_lp[2] + k_lp * ((vn[2] - v_prev[2]) / dt_outer - a_lp[2]))
+                            v_prev = tuple(vn)
+                            ahrs.correct(f_mean, dt_outer, a_lp)
+                            nav.predict(t, f_mean, ahrs.q_wb, dt_outer)
+                            p_nav, v_nav = self._nav_solution()
+                            # --- guidance ---
+                            if j % m_guid == 0:
+                                sp = guid.step(self._guidance_input(t, ctrl.thrust_ratio))
+                                if len(guid.transitions) > n_trans:
+                                    self._log_transitions(guid, n_trans)
+                                    n_trans = len(guid.transitions)
+                                    if guid.done:
+                                        j_end = min(j_end, j + round(imu_hz))
+                            # --- control: outer loops ---
+                            ctrl.update_outer(p_nav, v_nav, ahrs.q_wb, sp, dt_outer)
+                    # --- control: inner loops → vehicle ---
+                    rotor = ctrl.update_inner(ahrs.q_wb, ahrs.omega_b, dt_imu)
+                    set_rotors(rotor)
+                    # --- scoring and logging: truth ---
+                    if low:  # the scorer's cheap pre-check, here to spare a call per tick in flight
+                        scorer.check_contact(t, vehicle)
+                    if event and j % m_log == 0:
+                        self._log(trace, t, rotor)
+                        if progress is not None:
+                            progress(t, sc.scenario.duration_s)
+                        if rec is not None and trace.n - self._sent >= RECORD_CHUNK_ROWS:
+                            self._send(trace)
+                    f_true, w_true, low = advance(n_sub)
+                    j += 1
+            except NonFiniteState as e:  # an internal fault: the trial ends here, and is scored as nothing else
+                fault = e
         finally:
             wall = time.perf_counter() - wall0
             try:
-                if trace.n == 0 or trace.t[-1] < (j - 0.5) * dt_imu:  # not when this tick's row is already logged
+                if fault is None and (trace.n == 0 or trace.t[-1] < (j - 0.5) * dt_imu):  # not when this tick's row is logged
                     self._log(trace, j * dt_imu, rotor)
+            except NonFiniteState as e:
+                fault = e
             finally:
                 if rec is not None:
                     self._send(trace)  # whatever ended the loop (done, crash, Ctrl-C), the rows so far reach the file
-        summary = scorer.summary(guid, j * dt_imu, wall, trace, self.vstats if cam is not None else None)
+        summary = scorer.summary(guid, j * dt_imu, wall, trace, self.vstats if cam is not None else None,
+                                 fault=None if fault is None else str(fault))
         return TrialResult(summary, trace, guid)
 
     def _relnav_imu(self, t: float, s: ImuSample, fixes: list[tuple[float, VisionFix | MarkerPixels]]) -> AttitudeEstimate:
@@ -396,6 +434,10 @@ class Trial:
             rel = _NO_REL
         trace.append([t, *truth, *p_nav, *v_nav, *self.ahrs.q_wb, *rotor, *v.wind_row(), *p_var, *rel],
                      self.guidance.phase)
+        if not math.isfinite(sum(trace.data[trace.n - 1, : trace.n_finite])):  # one sum: NaN and ±inf propagate
+            bad = trace.first_non_finite()
+            if bad is not None:
+                raise NonFiniteState(bad, t)
 
     def _nav_solution(self) -> tuple[list[float], list[float]]:
         """Position (m) and velocity (m/s) NED that control and guidance fly on.

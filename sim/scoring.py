@@ -63,6 +63,9 @@ class Summary:
     time_valid_s: float | None = None
     vision_poses: int | None = None
     bearing_updates: int | None = None
+    abort_reason: str | None = None
+    timeout_reason: str | None = None
+    fault: str | None = None
     transitions: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
@@ -120,8 +123,11 @@ class Scorer:
         valid = (trace.height_ok == 1.0) & (trace.cov_ok == 1.0)
         return out, float(valid.sum()) * dt
 
-    def summary(self, guid: StateMachine, sim_time: float, wall: float, trace, vstats=None) -> Summary:  # noqa: ANN001
-        """Score the finished trial; ``vstats`` (`sim.loop.VisionStats`) adds the vision-landing fields."""
+    def summary(self, guid: StateMachine, sim_time: float, wall: float, trace, vstats=None,  # noqa: ANN001
+                fault: str | None = None) -> Summary:
+        """Score the finished trial; ``vstats`` (`sim.loop.VisionStats`) adds the vision-landing fields. A ``fault``
+        (a non-finite state, with its quantity and time) is the outcome whatever else happened: nothing non-finite
+        is ever scored as a landing."""
         sc = self.sc
         target = sc.target_pad
         td = self.touchdown
@@ -133,6 +139,9 @@ class Scorer:
             sp = np.array(sc.start.position_m)
             settle = trace.t >= min(5.0, 0.5 * sim_time)
             hold_err = float(np.max(np.linalg.norm(trace.p_true[settle] - sp, axis=1))) if settle.any() else None
+        abort_reason = timeout_reason = None
+        if fault is not None:
+            td = None
         if td is not None:
             pos = td.p_w.tolist()
             speed = td.speed_mps
@@ -148,10 +157,16 @@ class Scorer:
                 outcome = "landed"
             else:
                 outcome = "landed_wrong_pad"
+        elif fault is not None:
+            outcome = "fault"
         elif guid.aborted:
             outcome = "aborted"
+            abort_reason = next(tr.reason for tr in reversed(guid.transitions) if str(tr.dst) == "abort")
         else:
             outcome = "timeout"
+            last = guid.transitions[-1] if guid.transitions else None
+            timeout_reason = (f"the {sc.scenario.duration_s:g} s duration ran out in phase {guid.phase}"
+                              + (f" (entered at {last.t:.1f} s: {last.reason})" if last is not None else ""))
         vis: dict[str, Any] = {}
         if vstats is not None and target is not None:
             nav_rms, t_valid = self.nav_errors(trace)
@@ -178,5 +193,8 @@ class Scorer:
             wall_time_s=wall,
             realtime_factor=sim_time / wall if wall > 0 else float("inf"),
             hold_error_max_m=hold_err,
+            abort_reason=abort_reason,
+            timeout_reason=timeout_reason,
+            fault=fault,
             transitions=[{"t": tr.t, "from": str(tr.src), "to": str(tr.dst), "reason": tr.reason} for tr in guid.transitions],
         )

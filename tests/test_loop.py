@@ -81,3 +81,29 @@ def test_kinematic_vehicle_flies_its_trajectory_behind_the_same_interface(make_s
     np.testing.assert_allclose(tr.p_true[:, 0], 5.0 * tr.t, atol=1e-9)  # 20 m in 4 s, whatever the controller does
     np.testing.assert_allclose(tr.q_true[0], [math.cos(math.radians(1)), 0, math.sin(math.radians(1)), 0], atol=1e-12)
     assert r.summary.outcome == "timeout"
+
+
+def test_a_non_finite_state_ends_the_trial_as_a_fault_naming_the_quantity_and_time():
+    # The test hook: the JSBSim adapter's truth row goes NaN in its down position from t = 1.0 s (as a diverging
+    # atmosphere model would make it). The trial stops at the next log row (25 Hz) with outcome "fault", never
+    # "timeout", and no landing figure is scored.
+    trial = Trial(load_scenario("hover", seed=1))
+    real = trial.vehicle.truth_row
+
+    def poisoned():
+        row = real()
+        if trial.vehicle.t >= 1.0:
+            row[2] = math.nan
+        return row
+
+    trial.vehicle.truth_row = poisoned
+    s = trial.run().summary
+    assert s.outcome == "fault"
+    assert s.fault.startswith("non-finite p_true[2] at t = 1.0")
+    assert 1.0 <= s.sim_time_s <= 1.0 + 1 / 25 + 1e-9
+    assert s.touchdown_error_m is None and s.timeout_reason is None
+
+
+def test_a_timeout_says_why():
+    s = run_trial(load_scenario("hover", seed=1)).summary
+    assert s.outcome == "timeout" and "duration ran out in phase" in s.timeout_reason

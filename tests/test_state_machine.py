@@ -387,3 +387,39 @@ def test_a_candidate_that_never_identifies_still_ends_in_abort_after_the_bounded
     assert g.aborted and g.retries == 2 and t <= 30.5
     timeouts = [tr for tr in g.transitions if "not identified within 10 s" in tr.reason]
     assert len(timeouts) == 3 and "retry 1/2" in timeouts[0].reason and "after 2 retries" in timeouts[2].reason
+
+
+def test_a_decoy_seen_over_and_over_draws_on_the_one_retry_budget():
+    # A candidate that appears, is rejected as a decoy (it vanishes from the candidates), and reappears: the loop
+    # approach → identify → approach used to cycle until the timeout. Each rejection now draws one retry, so with
+    # max_retries = 2 the third rejection aborts, with the reason in the abort transition.
+    g = _vision((-30.0, 0.0, -20.0))
+    t, k = 0.0, 0
+    while not g.aborted and t < 200.0:
+        seen = (k // 40) % 2 == 0  # 4 s in view, 4 s rejected
+        g.step(_vi(t, (-30.0, 0.0, -20.0), p_l=None, cand=t if seen else None))
+        k, t = k + 1, t + 0.1
+    assert g.aborted and g.retries == 2 and t < 30.0
+    rejections = [tr for tr in g.transitions if "rejected as a decoy" in tr.reason]
+    assert len(rejections) == 3 and "retry 1/2" in rejections[0].reason and "after 2 retries" in rejections[2].reason
+
+
+def test_a_target_lost_again_and_again_ends_in_a_bounded_abort():
+    g = _aligned()
+    t = 0.0
+    while not g.aborted and t < 200.0:
+        t += 0.1
+        seen = (int(t * 10) // 50) % 2 == 1  # in view 5 s, lost 5 s
+        g.step(_vi(t, tgt=t if seen else None, ident=True, valid=False))
+    # The loss drew the first retry; the searches after it drew the rest: the abort comes within seconds.
+    assert g.aborted and g.retries == 2 and t < 60.0
+    assert any("target unseen for 3.0 s: retry 1/2" in tr.reason for tr in g.transitions)
+
+
+def test_a_cruise_above_the_validity_height_comes_down_to_where_the_flag_can_hold():
+    # Cruise at 50 m with h_th = 35 m: aligned over the pad, the hold height is capped 1 m under h_th; a retry's
+    # climb never goes above it either.
+    cfg = dataclasses.replace(VCFG, cruise_height_m=50.0, h_th_m=35.0)
+    g = _aligned(p=(0.0, 0.0, -50.0), cfg=cfg)
+    sp = g.step(_vi(0.5, (0.0, 0.0, -50.0), tgt=0.5, ident=True, valid=False))
+    assert g.phase == Phase.ALIGN and sp.p_w[2] == pytest.approx(-34.0)
