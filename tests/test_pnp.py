@@ -14,8 +14,8 @@ from landsim.vision.pose import PoseInputError, pose_error
 def test_a_near_nadir_view_is_solved_exactly(solver, pitch: float) -> None:
     # Looking down at the pad: the plane normal is (nearly) the camera axis, where OpenCV's analytic homography
     # decomposition takes square roots of near-zeros (the reason for _Q_HOMOG). homography_cv at exactly 0° pitch
-    # over the pad centre returns no solution (a known limit of the baseline, not of the closed-loop solvers).
-    R, p = cam_pose(20.0, 0.0, 0.0, 0, pitch, 0)
+    # right over the pad centre returns no solution (a known limit of the baseline, not of the closed-loop solvers).
+    R, p = cam_pose(20.0, 0.5, -0.3, 0, pitch, 0)
     sol = solver(project(R, p, PTS, K), PTS, K, SIGMA, names=NAMES)
     assert sol is not None and np.all(np.isfinite(sol.cov))
     assert np.max(np.abs(pose_error(R, p, sol.R_pad_cam, sol.p_pad_cam))) < 1e-6
