@@ -121,6 +121,21 @@ def test_turbulence_is_seeded():
     assert a[:, :2].std(axis=0).max() > 0.05  # there is turbulence at all
 
 
+@pytest.mark.parametrize("airframe", ["quad_x", "hexa_x"])
+def test_tustin_turbulence_in_steady_wind_stays_finite(airframe):
+    # JSBSim's Tustin recursion divides by the step: run during the suspended (dT = 0) spin-up in a nonzero airspeed,
+    # it made the whole state NaN from the first step.
+    v = JsbsimVehicle(airframe, DT, InitialState((0.0, 0.0, -30.0)),
+                      WindConfig(velocity_ned_mps=(8.0, 0.0, 0.0), turbulence="tustin", severity=3), seed=1)
+    gusts = []
+    for _ in range(200):
+        fly(v, 0.01, [v.hover_command] * v.airframe.n_rotors)
+        gusts.append(v.wind_w())
+    gusts = np.array(gusts)
+    assert np.isfinite(gusts).all() and np.isfinite(v.truth_row()).all()
+    assert gusts.std(axis=0).max() > 0.05  # there is turbulence at all
+
+
 def test_advance_returns_the_mean_specific_force_over_its_steps_and_the_final_rates():
     # Two vehicles flown alike: one advanced three steps at a time, one stepped singly and averaged by hand.
     a, b = (JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -10.0))) for _ in range(2))

@@ -144,6 +144,8 @@ class JsbsimVehicle:
         for _ in range(int(round(20 * self.airframe.motor_tau / self.dt))):
             fdm.run()
         fdm.resume_integration()
+        if wind.turbulence == "tustin":
+            fdm["atmosphere/turb-type"] = TURBULENCE_TYPES["tustin"]  # held off during the spin-up: see _set_atmosphere
         self._t0 = fdm.get_sim_time()
 
     # -- configuration -------------------------------------------------------------------------------------------
@@ -156,7 +158,10 @@ class JsbsimVehicle:
             vd / FT,
         )
         fdm["atmosphere/randomseed"] = int(seed) % (2**31 - 1)
-        fdm["atmosphere/turb-type"] = TURBULENCE_TYPES[wind.turbulence]
+        # JSBSim's Tustin recursion divides by the step (tan(T_V/2/tau), sqrt(2*tau/T_V)): run with the integration
+        # suspended (dT = 0) in a nonzero airspeed, it turns the turbulence state into NaN for good. It is switched on
+        # after the suspended spin-up; Milspec has no such division (its state stays zero while dT = 0).
+        fdm["atmosphere/turb-type"] = TURBULENCE_TYPES["none" if wind.turbulence == "tustin" else wind.turbulence]
         if wind.turbulence != "none":
             w20 = wind.windspeed_20ft_mps or math.hypot(vn, ve)
             fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = w20 / FT
