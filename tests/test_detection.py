@@ -237,3 +237,23 @@ def test_distorted_camera_detects_after_undistortion(model):
     det = detect_pad(cam.undistort_px(f.points_px), 0.5, model)
     assert isinstance(det, Detected)
     assert_named_right(det, f.truth.marker)
+
+
+def test_a_frame_with_more_than_62_blobs_is_still_searched(model, cam):
+    # A night frame with street lights and reflections can hold far more blobs than the pad's ten: 60 spurious
+    # points a frame (no cap on the count any more). The same ≥ 90 % detection bound as with 20 spurious points is
+    # too strict at this density, but the pad must be found in most frames and never misnamed.
+    rng = np.random.default_rng(4)
+    g = GeometricCamera(cam, np.random.default_rng(5), sigma_px=0.5, spurious_rate=60.0)
+    pad = PlacedPad("t", model, np.zeros(3), 0.0)
+    n_det = n_full = n_big = 0
+    for k in range(30):
+        h, rpy, xy = random_view(rng)
+        f = g.capture(state([xy[0], xy[1], -h], rpy, t=0.1), [pad], k)
+        n_big += len(f.points_px) > 62
+        det = detect_pad(f.points_px, 0.5, model)
+        n_full += set(model.finders) <= set(f.truth.marker.tolist())
+        if isinstance(det, Detected):
+            n_det += 1
+            assert_named_right(det, f.truth.marker)
+    assert n_big >= 15 and n_full >= 20 and n_det >= 0.7 * n_full

@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.stats import kstest, rayleigh
 
 from landsim.sensors.navigation import Compass, CompassConfig, Gps, GpsConfig, Imu, ImuConfig
 from landsim.vehicle.state import VehicleState
@@ -59,10 +60,34 @@ def test_gps_drift_is_stationary_gauss_markov():
 
 
 def test_gps_only_landing_error_band_matches_the_aruco_baseline():
-    # Horizontal error magnitude of the default GPS: Rayleigh with σ = √(drift² + noise²) per axis, mean σ √(π/2).
+    # The ArUco paper's GPS-only landings missed by 0.51–1.44 m (mean 0.85 m). A GPS-only landing puts the vehicle
+    # where the fix says the pad is, so its miss is the fix's horizontal error. Per axis that error is the drift,
+    # N(0, drift_h²) in steady state, plus white noise N(0, noise_h²), so its norm is Rayleigh with
+    # σ = √(drift_h² + noise_h²) and mean σ √(π/2) (0.775 m for the defaults), standard deviation σ √((4 − π)/2).
     cfg = GpsConfig()
+    # Independent seeds (a Gps starts with its drift in steady state), one fix every 1/rate_hz = 0.2 s for 2 s, the
+    # last one kept per seed. (One long run would need fixes ≳ 3·drift_tau apart to be independent: slower.)
+    n_seeds, n_fixes = 400, 10
+    truth = VehicleState(0.0, np.array([12.0, -7.0, -20.0]), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3),
+                         np.array([0, 0, -9.81]), False)
+    err = np.empty(n_seeds)
+    for seed in range(n_seeds):
+        gps = Gps(cfg, np.random.default_rng(10_000 + seed))
+        for _ in range(n_fixes):
+            fix = gps.sample(truth)
+        err[seed] = math.hypot(*(fix.p_w[:2] - truth.p_w[:2]))
     sigma = math.hypot(cfg.drift_h, cfg.noise_h)
-    assert 0.5 < sigma * math.sqrt(math.pi / 2) < 1.5  # the ArUco paper's 0.51–1.44 m, mean 0.85 m
+    mean = sigma * math.sqrt(math.pi / 2)
+    sd = sigma * math.sqrt((4 - math.pi) / 2)
+    # The seeds are independent, so the sample mean is within 4 standard errors, 4·sd/√n = 0.081 m, of the model's.
+    assert err.mean() == pytest.approx(mean, abs=4 * sd / math.sqrt(n_seeds))
+    # The whole distribution is that Rayleigh (KS test; a correct model fails it with probability 10⁻³) ...
+    assert kstest(err, rayleigh(scale=sigma).cdf).pvalue > 1e-3
+    # ... and its mean lies in the paper's band; the model's mean is within 0.1 m of the paper's 0.85 m.
+    assert 0.51 <= err.mean() <= 1.44
+    assert abs(mean - 0.85) < 0.1
+    # The fix reports that σ as its horizontal accuracy.
+    assert fix.sigma_p == pytest.approx(sigma, rel=1e-12)
 
 
 def test_compass_offset_and_noise():

@@ -139,7 +139,7 @@ def collinear_sets(pts: np.ndarray, sigma_px: float, k_sigma: float = K_SIGMA,
     """All sets of four collinear points (paper §4.1 step 2), vectorised over point pairs.
 
     Args:
-        pts: points (N, 2) px, N ≤ 62.
+        pts: points (N, 2) px.
         sigma_px: pixel noise σ (px).
         k_sigma: tolerance in σ.
         max_line_points: lines holding more points than this are skipped (a row of street lamps).
@@ -167,11 +167,9 @@ def collinear_sets(pts: np.ndarray, sigma_px: float, k_sigma: float = K_SIGMA,
     most = int(cnt.max(initial=0))
     if not np.any(keep):
         return np.zeros((0, 4), int), most
-    masks = np.unique((on[keep].astype(np.int64) << np.arange(n, dtype=np.int64)[None, :]).sum(axis=1))
     quads = []
-    bits = np.arange(n, dtype=np.int64)
-    for m in masks:
-        members = np.flatnonzero((m >> bits) & 1)
+    for row in np.unique(on[keep], axis=0):  # each distinct set of points on a line, as a membership row
+        members = np.flatnonzero(row)
         if len(members) > max_line_points:
             continue
         quads.extend(itertools.combinations(members.tolist(), 4))
@@ -237,8 +235,6 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
     n = len(pts)
     if n < 7:
         return Invalid(f"only {n} points; the finder layout needs 7", "too_few_points")
-    if n > 62:
-        return Invalid(f"{n} points; at most 62 are supported", "too_many_points")
     sigma = max(float(sigma_px), 1e-3)
     sets, most = collinear_sets(pts, sigma, k_sigma)
     if len(sets) < 2:
@@ -267,17 +263,18 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
     rank = ["no_shared_marker", "order", "rotation", "cross_ratio"]
     worst_cr = ""
     S = len(sets)
-    bits = (np.int64(1) << sets.astype(np.int64)).sum(axis=1)
+    member = np.zeros((S, len(pts)), bool)  # member[s, i]: point i is in collinear set s
+    member[np.arange(S)[:, None], sets] = True
     ia, ib = _pairs(S)
-    inter = bits[ia] & bits[ib]
-    one = (inter != 0) & ((inter & (inter - 1)) == 0)  # exactly one shared point
+    shared = member[ia] & member[ib]
+    one_shared = shared.sum(axis=1) == 1  # exactly one shared point
+    one = one_shared.copy()
     if strict:
         cr_any = np.ones(S, bool)
     else:
         cr_any = cr_ok.any(axis=1)
         one &= cr_any[ia] & cr_any[ib]
-    for a, b, m in zip(ia[one].tolist(), ib[one].tolist(), inter[one].tolist()):
-        d = int(m).bit_length() - 1
+    for a, b, d in zip(ia[one].tolist(), ib[one].tolist(), shared[one].argmax(axis=1).tolist()):
         sa, sb = seq[a].tolist(), seq[b].tolist()
         ka, kb = sa.index(d), sb.index(d)
         if ka in (0, 3) or kb in (0, 3):
@@ -314,7 +311,7 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
         others = np.flatnonzero(free)
         cands.append(Detected(pad, finder_idx, px, pts, others, sigma, crs, tols, score))
     if not cands and not strict and not np.all(cr_any):
-        if stage == "no_shared_marker" and np.any(((inter != 0) & ((inter & (inter - 1)) == 0))):
+        if stage == "no_shared_marker" and np.any(one_shared):
             stage = "cross_ratio"
             worst_cr = f" (set cross ratios {np.round(cr[:6], 4).tolist()}, expected {cr_ref.round(4).tolist()})"
     if not cands:
