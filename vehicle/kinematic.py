@@ -41,7 +41,9 @@ class KinematicVehicle:
         self._ts = ts
         self._ps = np.array([w.p_w for w in waypoints], dtype=float)
         self._qs = np.array([euler_to_quat(*w.rpy) for w in waypoints])
-        self._t = float(ts[0])
+        self._t0 = float(ts[0])
+        self._t = self._t0
+        self._k = 0  # steps taken: the clock is t0 + k·dt, as the loop's, so it never drifts off a waypoint time
 
     @property
     def t(self) -> float:
@@ -61,7 +63,8 @@ class KinematicVehicle:
 
     def step(self) -> None:
         """Advance one step."""
-        self._t += self.dt
+        self._k += 1
+        self._t = self._t0 + self._k * self.dt
 
     def advance(self, n: int) -> tuple[tuple[float, float, float], tuple[float, float, float], bool]:
         """Advance ``n`` steps; returns the mean specific force over them (m/s², body), the body rates at the end
