@@ -133,7 +133,9 @@ def test_failure_no_collinear_sets(model):
 
 
 def test_failure_sets_not_sharing_a_point(model):
-    pts = np.array([[0, 0], [50, 0], [110, 0], [200, 0], [0, 100], [60, 130], [130, 165], [210, 205], [400, 30.0]])
+    # Two sets of four with the pad's cross ratio 1.5 (positions 0, 1, 2, 4 along each line), on lines that meet
+    # at none of the points.
+    pts = np.array([[0, 0], [50, 0], [100, 0], [200, 0], [0, 100], [30, 130], [60, 160], [120, 220], [400, 30.0]])
     r = detect_pad(pts, 0.5, model)
     assert isinstance(r, Invalid) and r.code == "no_shared_marker"
 
@@ -236,3 +238,14 @@ def test_distorted_camera_detects_after_undistortion(model):
     det = detect_pad(cam.undistort_px(f.points_px), 0.5, model)
     assert isinstance(det, Detected)
     assert_named_right(det, f.truth.marker)
+
+
+def test_more_blobs_than_a_bitmask_holds(model, cam):
+    # A night frame with street lights: the pad and 140 other blobs (the detector once packed a frame's points
+    # into an int64, 62 at most). The pad is found and named right.
+    pad = PlacedPad("t", model, np.zeros(3), 0.3)
+    f = GeometricCamera(cam, np.random.default_rng(24)).capture(state([0.5, -0.3, -20.0], t=0.1), [pad], 0)
+    pts = np.vstack([f.points_px, np.random.default_rng(25).uniform([0, 0], [cam.width, cam.height], (140, 2))])
+    det = detect_pad(pts, 0.5, model)
+    assert isinstance(det, Detected)
+    assert_named_right(det, np.concatenate([f.truth.marker, np.full(140, -1)]))

@@ -89,9 +89,8 @@ class Invalid:
 
     Attributes:
         reason: human-readable cause.
-        code: machine-readable cause: ``too_few_points``, ``too_many_points``, ``no_collinear_sets``,
-            ``not_two_sets`` (strict mode), ``no_shared_marker``, ``order``, ``rotation``, ``cross_ratio``,
-            ``ambiguous``.
+        code: machine-readable cause: ``too_few_points``, ``no_collinear_sets``, ``not_two_sets`` (strict mode),
+            ``no_shared_marker``, ``order``, ``rotation``, ``cross_ratio``, ``ambiguous``.
     """
 
     reason: str
@@ -139,7 +138,7 @@ def collinear_sets(pts: np.ndarray, sigma_px: float, k_sigma: float = K_SIGMA,
     """All sets of four collinear points (paper §4.1 step 2), vectorised over point pairs.
 
     Args:
-        pts: points (N, 2) px, N ≤ 62.
+        pts: points (N, 2) px, any N.
         sigma_px: pixel noise σ (px).
         k_sigma: tolerance in σ.
         max_line_points: lines holding more points than this are skipped (a row of street lamps).
@@ -147,37 +146,39 @@ def collinear_sets(pts: np.ndarray, sigma_px: float, k_sigma: float = K_SIGMA,
         (index array (S, 4), each row sorted ascending; the largest number of points found on one line).
     """
     n = len(pts)
-    i, j = _pairs(n)
+    i_all, j_all = _pairs(n)
     x, y = pts[:, 0], pts[:, 1]
-    ux, uy = x[j] - x[i], y[j] - y[i]  # (P,) line directions
-    L2 = ux * ux + uy * uy
-    ok = L2 > (2 * sigma_px) ** 2  # two points closer than the noise define no line
-    i, ux, uy, L2 = i[ok], ux[ok, None], uy[ok, None], L2[ok, None]
-    dx, dy = x[None, :] - x[i][:, None], y[None, :] - y[i][:, None]  # (P, N)
-    t = (dx * ux + dy * uy) / L2
-    cr = ux * dy - uy * dx
-    # Every collinear set is found from its two end points, so only points between them count (t ∈ [0, 1], with
-    # a noise margin). Extrapolating beyond the pair would widen the gate without need and gather random points.
-    # Squared distance of every point to the line against k²σ²(1 + (1 − t)² + t²), without a division.
-    margin = k_sigma * sigma_px / np.sqrt(L2)
-    on = ((cr * cr <= (k_sigma * sigma_px) ** 2 * (1.0 + (1.0 - t) ** 2 + t * t) * L2)
-          & (t >= -margin) & (t <= 1.0 + margin))
-    cnt = on.sum(axis=1)
-    keep = cnt >= 4
-    most = int(cnt.max(initial=0))
-    if not np.any(keep):
-        return np.zeros((0, 4), int), most
-    masks = np.unique((on[keep].astype(np.int64) << np.arange(n, dtype=np.int64)[None, :]).sum(axis=1))
-    quads = []
-    bits = np.arange(n, dtype=np.int64)
-    for m in masks:
-        members = np.flatnonzero((m >> bits) & 1)
-        if len(members) > max_line_points:
-            continue
-        quads.extend(itertools.combinations(members.tolist(), 4))
+    lines, most = [], 0
+    # The pass holds (pairs × N) arrays; chunks of pairs keep that near a million entries, whatever N (a night frame
+    # with street lights can hold hundreds of blobs).
+    step = max(1, (1 << 20) // max(n, 1))
+    for c0 in range(0, len(i_all), step):
+        i, j = i_all[c0:c0 + step], j_all[c0:c0 + step]
+        ux, uy = x[j] - x[i], y[j] - y[i]  # (P,) line directions
+        L2 = ux * ux + uy * uy
+        ok = L2 > (2 * sigma_px) ** 2  # two points closer than the noise define no line
+        i, ux, uy, L2 = i[ok], ux[ok, None], uy[ok, None], L2[ok, None]
+        dx, dy = x[None, :] - x[i][:, None], y[None, :] - y[i][:, None]  # (P, N)
+        t = (dx * ux + dy * uy) / L2
+        cr = ux * dy - uy * dx
+        # Every collinear set is found from its two end points, so only points between them count (t ∈ [0, 1],
+        # with a noise margin). Extrapolating beyond the pair would widen the gate without need and gather random
+        # points. Squared distance of every point to the line against k²σ²(1 + (1 − t)² + t²), without a
+        # division.
+        margin = k_sigma * sigma_px / np.sqrt(L2)
+        on = ((cr * cr <= (k_sigma * sigma_px) ** 2 * (1.0 + (1.0 - t) ** 2 + t * t) * L2)
+              & (t >= -margin) & (t <= 1.0 + margin))
+        cnt = on.sum(axis=1)
+        most = max(most, int(cnt.max(initial=0)))
+        lines.append(on[cnt >= 4])
+    members_of = {row.tobytes(): np.flatnonzero(row) for row in np.concatenate(lines)}  # per distinct line
+    quads = set()
+    for members in members_of.values():
+        if len(members) <= max_line_points:
+            quads.update(itertools.combinations(members.tolist(), 4))
     if not quads:
         return np.zeros((0, 4), int), most
-    q = np.array(sorted(set(quads)), int)
+    q = np.array(sorted(quads), int)
     _, res = _line_fit(pts[q])
     # TLS residuals of 4 points have σ ≤ σ_px (leverage only shrinks them).
     good = np.max(np.abs(res), axis=1) <= k_sigma * sigma_px
@@ -237,8 +238,6 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
     n = len(pts)
     if n < 7:
         return Invalid(f"only {n} points; the finder layout needs 7", "too_few_points")
-    if n > 62:
-        return Invalid(f"{n} points; at most 62 are supported", "too_many_points")
     sigma = max(float(sigma_px), 1e-3)
     sets, most = collinear_sets(pts, sigma, k_sigma)
     if len(sets) < 2:
@@ -266,18 +265,14 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
                "cross_ratio": "cross-ratio self-check failed"}
     rank = ["no_shared_marker", "order", "rotation", "cross_ratio"]
     worst_cr = ""
-    S = len(sets)
-    bits = (np.int64(1) << sets.astype(np.int64)).sum(axis=1)
-    ia, ib = _pairs(S)
-    inter = bits[ia] & bits[ib]
-    one = (inter != 0) & ((inter & (inter - 1)) == 0)  # exactly one shared point
-    if strict:
-        cr_any = np.ones(S, bool)
-    else:
-        cr_any = cr_ok.any(axis=1)
-        one &= cr_any[ia] & cr_any[ib]
-    for a, b, m in zip(ia[one].tolist(), ib[one].tolist(), inter[one].tolist()):
-        d = int(m).bit_length() - 1
+    # Pairs of sets sharing exactly one point (two distinct lines meet once), among the sets that can be a finder
+    # set: in the default mode a set whose cross ratio matches neither finder set is pruned first (paper step 5).
+    keep = np.arange(len(sets)) if strict else np.flatnonzero(cr_ok.any(axis=1))
+    member = np.zeros((len(keep), n), np.int32)  # set × point incidence
+    member[np.arange(len(keep))[:, None], sets[keep]] = 1
+    ia, ib = np.nonzero(np.triu(member @ member.T == 1, 1))
+    shared_pt = np.argmax(member[ia] & member[ib], axis=1)
+    for a, b, d in zip(keep[ia].tolist(), keep[ib].tolist(), shared_pt.tolist()):
         sa, sb = seq[a].tolist(), seq[b].tolist()
         ka, kb = sa.index(d), sb.index(d)
         if ka in (0, 3) or kb in (0, 3):
@@ -313,10 +308,10 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
         free[finder_idx[used]] = False
         others = np.flatnonzero(free)
         cands.append(Detected(pad, finder_idx, px, pts, others, sigma, crs, tols, score))
-    if not cands and not strict and not np.all(cr_any):
-        if stage == "no_shared_marker" and np.any(((inter != 0) & ((inter & (inter - 1)) == 0))):
-            stage = "cross_ratio"
-            worst_cr = f" (set cross ratios {np.round(cr[:6], 4).tolist()}, expected {cr_ref.round(4).tolist()})"
+    if not cands and stage == "no_shared_marker" and len(keep) < len(sets):
+        # Sets were pruned by their cross ratio before pairing: that is the furthest check some of them reached.
+        stage = "cross_ratio"
+        worst_cr = f" (set cross ratios {np.round(cr[:6], 4).tolist()}, expected {cr_ref.round(4).tolist()})"
     if not cands:
         return Invalid(reasons[stage] + (worst_cr if stage == "cross_ratio" else ""), stage)
     if len(cands) == 1:
