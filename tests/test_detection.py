@@ -1,6 +1,7 @@
 """Pad detection (paper §4.1): correct naming in geometric and rendered frames, robustness, each failure mode."""
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -10,7 +11,8 @@ from vehicle.frames import euler_to_quat
 from vehicle.state import VehicleState
 from vision.blobs import detect_blobs
 from vision.camera import CameraModel, GeometricCamera, RasterCamera
-from vision.detection import Detected, Invalid, collinear_sets, detect_pad, detect_pads
+from vision.detection import (Detected, Invalid, apply_homography, collinear_sets, detect_near, detect_pad, detect_pads,
+                              homography_dlt)
 from vision.identification import identify_active_markers
 from vision.pad import PlacedPad, cross2, decoy_pad_path, load_default_pad, load_pad, pad_from_dict
 
@@ -32,7 +34,8 @@ def cam():
 def assert_named_right(det: Detected, truth_marker: np.ndarray):
     """Every finder marker named by the detector is the one the camera drew at that point."""
     for i in det.pad.finders:
-        assert truth_marker[det.finder_idx[i]] == i, det.pad.names[i]
+        if det.finder_idx[i] >= 0:
+            assert truth_marker[det.finder_idx[i]] == i, det.pad.names[i]
 
 
 def random_view(rng):
@@ -121,8 +124,12 @@ def test_clockwise_and_identity_codes_in_rendered_image(model, cam):
 
 
 def test_failure_too_few_points(model):
-    pts = model.pts_2d[list(model.finders)][:6] * 20
-    r = detect_pad(pts, 0.5, model)
+    # The finders in file order (D, A, E, C, G, B, F) as pixels: six are a view with F missing, five are too few
+    # (and six too few in the paper's strict mode).
+    pts = model.pts_2d[list(model.finders)] * 20
+    r = detect_pad(pts[:5], 0.5, model)
+    assert isinstance(r, Invalid) and r.code == "too_few_points"
+    r = detect_pad(pts[:6], 0.5, model, strict=True)
     assert isinstance(r, Invalid) and r.code == "too_few_points"
 
 
@@ -240,6 +247,91 @@ def test_distorted_camera_detects_after_undistortion(model):
     assert_named_right(det, f.truth.marker)
 
 
+def true_homography(cam: CameraModel, s: VehicleState, pad: PlacedPad) -> np.ndarray:
+    """The exact pad-plane → pixel homography of a view (for a prediction to perturb)."""
+    R_w_c, p_w_c = cam.camera_pose(s)
+    return homography_dlt(pad.model.pts_2d, cam.project(cam.world_to_camera(R_w_c, p_w_c, pad.markers_w())))
+
+
+def test_detects_with_one_finder_missing_from_scratch(model, cam):
+    # One finder's blob removed (each of A…G but D in turn), random views and blink times. From scratch a
+    # candidate missing a finder needs two lit active markers where its homography predicts them (the look-alikes
+    # of the layout have one): with those, every such view is detected, and no naming is ever wrong.
+    rng = np.random.default_rng(20)
+    g = GeometricCamera(cam, np.random.default_rng(21), sigma_px=0.5)
+    pad = PlacedPad("t", model, np.zeros(3), 0.0)
+    n_views = n_det = 0
+    for k in range(400):
+        h, rpy, xy = random_view(rng)
+        f = g.capture(state([xy[0], xy[1], -h], rpy, t=rng.uniform(0, 4)), [pad], k)
+        seen = set(f.truth.marker.tolist())
+        if not set(model.finders) <= seen:
+            continue
+        drop = model.finders[1 + k % 6]
+        keep = f.truth.marker != drop
+        det = detect_pad(f.points_px[keep], 0.5, model)
+        if isinstance(det, Detected):
+            assert det.missing == (model.names[drop],)
+            assert_named_right(det, f.truth.marker[keep])
+        if len(seen & set(model.active)) >= 2:
+            n_views += 1
+            n_det += isinstance(det, Detected)
+    assert n_views >= 150 and n_det >= n_views - 3  # 4σ gates: a few true misses at most
+
+
+def test_no_subset_of_the_markers_is_misnamed(model):
+    # Every subset of the ten markers a frame can show (finders missed, active markers lit or not), in three
+    # perspective views: each candidate from scratch names its finders right. The layout's look-alikes (the lit X
+    # and Y standing in for finders of a pad turned by 45°, with one active marker supported) must all be refused.
+    views = [np.array([[30.0, 4.0, 500.0], [-3.0, 28.0, 380.0], [0.004, -0.006, 1.0]]),
+             np.array([[12.0, 25.0, 300.0], [-22.0, 9.0, 420.0], [-0.008, 0.002, 1.0]]),
+             np.array([[40.0, -2.0, 600.0], [1.0, 38.0, 300.0], [0.0, 0.01, 1.0]])]
+    n_cand = 0
+    for H in views:
+        px = apply_homography(H, model.pts_2d)[0]
+        for mask in range(1 << model.n_markers):
+            vis = [i for i in range(model.n_markers) if mask >> i & 1]
+            if len(vis) < 6:
+                continue
+            res = detect_pads(px[vis], 0.5, model)
+            for det in [] if isinstance(res, Invalid) else res:
+                n_cand += 1
+                assert_named_right(det, np.array(vis))
+    assert n_cand >= 3 * 25  # the complete views (8 subsets each) and the supported partial ones
+
+
+def test_detect_near_with_two_finders_missing(model, cam):
+    # A tracked pad's prediction (the true homography, off by a 10 px shift and a 1° turn, as a frame's motion or
+    # an attitude error leaves it) names the blobs with any two finders missing, D included. When both come from
+    # one set, the five left are a line and a point; the lit active markers then join the fit, and without them
+    # the homography is underdetermined: refused, never guessed.
+    rng = np.random.default_rng(22)
+    g = GeometricCamera(cam, np.random.default_rng(23), sigma_px=0.5)
+    pad = PlacedPad("t", model, np.zeros(3), 0.4)
+    c, s_ = math.cos(0.017), math.sin(0.017)
+    turn = np.array([[c, -s_, 10.0 + 512 * (1 - c)], [s_, c, 10.0 - 512 * s_], [0.0, 0.0, 1.0]])
+    n_tried = 0
+    for k, (i, j) in enumerate(itertools.combinations(model.finders, 2)):
+        for t, lit in ((0.1, True), (0.45, False)):  # t = 0.1 s: X, Y, Z lit; 0.45 s: X off
+            st = state([rng.uniform(-2, 2), rng.uniform(-2, 2), -rng.uniform(10.0, 25.0)], (0.05, -0.04, 0.3), t=t)
+            f = g.capture(st, [pad], k)
+            keep = ~np.isin(f.truth.marker, [i, j])
+            det = detect_near(f.points_px[keep], 0.5, model, turn @ true_homography(cam, st, pad))
+            one_set = {i, j} <= set(model.finder_sets[0][:1] + model.finder_sets[0][2:]) or \
+                {i, j} <= set(model.finder_sets[1][:1] + model.finder_sets[1][2:])
+            n_lit = len(set(f.truth.marker.tolist()) & set(model.active))
+            if one_set and n_lit == 0:
+                assert isinstance(det, Invalid) and det.code == "homography"
+                continue
+            n_tried += 1
+            assert isinstance(det, Detected), (model.names[i], model.names[j], t, det)
+            assert set(det.missing) == {model.names[i], model.names[j]}
+            assert_named_right(det, f.truth.marker[keep])
+            assert np.max(np.abs(det.pred_px[[i, j]] - f.truth.px[np.isin(f.truth.marker, [i, j])][np.argsort(
+                f.truth.marker[np.isin(f.truth.marker, [i, j])])])) < 5.0  # the missing ones predicted (σ-level)
+    assert n_tried >= 36
+
+
 def test_more_blobs_than_a_bitmask_holds(model, cam):
     # A night frame with street lights: the pad and 140 other blobs (the detector once packed a frame's points
     # into an int64, 62 at most). The pad is found and named right.
@@ -247,5 +339,5 @@ def test_more_blobs_than_a_bitmask_holds(model, cam):
     f = GeometricCamera(cam, np.random.default_rng(24)).capture(state([0.5, -0.3, -20.0], t=0.1), [pad], 0)
     pts = np.vstack([f.points_px, np.random.default_rng(25).uniform([0, 0], [cam.width, cam.height], (140, 2))])
     det = detect_pad(pts, 0.5, model)
-    assert isinstance(det, Detected)
+    assert isinstance(det, Detected) and not det.missing
     assert_named_right(det, np.concatenate([f.truth.marker, np.full(140, -1)]))

@@ -1,4 +1,4 @@
-"""Landing pad detection with the finder markers (LED paper §4.1, the five steps).
+"""Landing pad detection with the finder markers (LED paper §4.1, the five steps), and with some of them missing.
 
 1. *Detect markers* — done before this module (``vision.blobs`` on raster frames, or the geometric camera).
 2. *Find two sets of four collinear points.* Instead of the paper's brute-force traversal of all C(N, 4) sets
@@ -18,9 +18,20 @@ j (t = 1) is off that line by a Gaussian of σ·sqrt(1 + (1 − t)² + t²) (its
 point counts as collinear within ``k_sigma`` of those σ. The cross-ratio tolerance is ``k_sigma`` times its σ by
 first-order propagation of σ through the cross ratio of the four positions along the line.
 
-Robustness beyond the paper (``strict=False``, the default): more than two collinear 4-sets (spurious blobs, two
-pads in view) do not fail the frame; every pair of 4-sets sharing one point is tried and only pairs passing steps
-3–5 survive. ``strict=True`` applies the paper's rule: exactly two sets of exactly four collinear points.
+Robustness beyond the paper (``strict=False``, the default):
+
+- More than two collinear 4-sets (spurious blobs, two pads in view) do not fail the frame; every pair of 4-sets
+  sharing one point is tried and only pairs passing steps 3–5 survive.
+- *A missed finder marker* (a blob detector misses markers every few frames; the frame edge cuts the pad): one
+  complete set that passes its cross ratio, plus two more points on a line through its D, name six finders. The
+  homography fitted to them is the self-check: its residuals hold every invariant still measurable (with six points,
+  4 degrees of freedom: the cross ratio and collinearity of the complete set, the collinearity of the other), tested
+  as χ² at the same false-rejection rate as the ``k_sigma`` gates.
+- *A tracked pad* (:func:`detect_near`): a track's homography predicts every marker; the blobs nearest the
+  predictions name up to :data:`MAX_MISSING_FINDERS` fewer finders, and the refitted homography is checked the same
+  way.
+
+``strict=True`` applies the paper's rule: exactly two sets of exactly four collinear points, all seven finders.
 """
 from __future__ import annotations
 
@@ -30,6 +41,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from scipy.stats import chi2
 
 from vision.pad import PadModel, cross2
 
@@ -37,21 +49,41 @@ from vision.pad import PadModel, cross2
 #: 6e-5 per test.
 K_SIGMA = 4.0
 
+#: Finder markers a detection may lack. Five of seven still over-determine the homography (2 degrees of freedom
+#: left for its self-check) and are what a 20 % dropout leaves in 85 % of the frames.
+MAX_MISSING_FINDERS = 2
+#: Active markers a candidate from scratch with a finder missing must have where its homography predicts them. The
+#: look-alikes of the default layout (see `_partial_candidates`) put at most one active marker on a blob (the pad
+#: turned by 45° puts Y or X onto Z); two rule them out, whatever else is seen (tests/test_detection.py tries every
+#: subset of the markers in three views).
+MIN_PARTIAL_SUPPORT = 2
+#: Most points a frame may hold for the search of candidates missing a finder. Each hypothesis predicts three
+#: active markers, and a chance blob falls in one's kσ·√2 gate (25 px² at σ = 0.5 px) with probability
+#: N · 25 / 786 432: at 40 points two of three are hit about once in 2·10⁵ hypotheses, at 150 points once in 10⁴,
+#: and such a frame makes tens of thousands of hypotheses. A crowded frame waits for the complete pattern (the
+#: paper's rule); a tracked pad is kept by its prediction (`detect_near`).
+MAX_PARTIAL_POINTS = 40
+
 
 @dataclass(frozen=True, eq=False)
 class Detected:
-    """A detected pad candidate: every finder marker found and named.
+    """A detected pad candidate: its finder markers found and named, and the homography that maps the pad onto them.
 
     Attributes:
         pad: the pad model whose finder layout was matched.
-        finder_idx: for each marker of the pad, the index into ``points_px`` (−1 for active markers), shape (N_m,).
-        px_by_marker: pixel per marker (N_m, 2); NaN for active markers.
+        finder_idx: for each marker of the pad, the index into ``points_px`` (−1 for active markers and for finder
+            markers not found), shape (N_m,).
+        px_by_marker: pixel per marker (N_m, 2); NaN for active markers and finder markers not found.
         points_px: all points given to the detector (P, 2).
         others: indices into ``points_px`` of the points not used as finder markers (active-marker candidates).
         sigma_px: pixel noise σ used for the tolerances (px).
-        cross_ratios: measured cross ratios of the two finder sets (2,).
-        cross_ratio_tol: the tolerance each was tested against (2,).
-        score: sum of squared normalised residuals (cross ratios and line fits); lower is better.
+        cross_ratios: measured cross ratios of the two finder sets (2,); NaN for a set missing a marker.
+        cross_ratio_tol: the tolerance each was tested against (2,); NaN where not tested.
+        score: sum of squared normalised residuals (cross ratios and line fits, or the homography fit); lower is
+            better.
+        H: homography (3×3) from pad-plane coordinates (north, east) in m to pixels, fitted to the found finders.
+        pred_px: every marker's pixel as ``H`` predicts it (N_m, 2): where a missing finder or an active marker
+            should be.
     """
 
     pad: PadModel
@@ -63,24 +95,41 @@ class Detected:
     cross_ratios: np.ndarray
     cross_ratio_tol: np.ndarray
     score: float
+    H: np.ndarray
+    pred_px: np.ndarray
 
     def __repr__(self) -> str:
         return (f"Detected(pad={self.pad.name!r}, D={self.center_px.round(2).tolist()}, "
-                f"cross_ratios={self.cross_ratios.round(4).tolist()}, others={len(self.others)})")
+                f"missing={self.missing}, others={len(self.others)})")
 
     def px(self, name: str) -> np.ndarray:
-        """Pixel (2,) of the finder marker called ``name``."""
+        """Pixel (2,) of the finder marker called ``name``; NaN when it was not found."""
         return self.px_by_marker[self.pad.index(name)]
 
     @property
+    def found(self) -> np.ndarray:
+        """Per marker, whether it is a finder marker found in this frame, shape (N_m,) bool."""
+        return self.finder_idx >= 0
+
+    @property
+    def missing(self) -> tuple[str, ...]:
+        """Names of the finder markers not found."""
+        return tuple(self.pad.names[i] for i in self.pad.finders if self.finder_idx[i] < 0)
+
+    @property
     def finder_px(self) -> dict[str, np.ndarray]:
-        """Finder marker name → pixel (2,)."""
-        return {self.pad.names[i]: self.px_by_marker[i] for i in self.pad.finders}
+        """Finder marker name → pixel (2,), the found ones."""
+        return {self.pad.names[i]: self.px_by_marker[i] for i in self.pad.finders if self.finder_idx[i] >= 0}
+
+    @property
+    def marker_px(self) -> np.ndarray:
+        """Pixel per marker (N_m, 2): the found finder's blob, else the homography's prediction."""
+        return np.where(self.found[:, None], self.px_by_marker, self.pred_px)
 
     @property
     def center_px(self) -> np.ndarray:
-        """Pixel of the shared marker D (2,)."""
-        return self.px_by_marker[self.pad.center]
+        """Pixel of the shared marker D (2,): found, or predicted when missing."""
+        return self.marker_px[self.pad.center]
 
 
 @dataclass(frozen=True)
@@ -90,7 +139,8 @@ class Invalid:
     Attributes:
         reason: human-readable cause.
         code: machine-readable cause: ``too_few_points``, ``no_collinear_sets``, ``not_two_sets`` (strict mode),
-            ``no_shared_marker``, ``order``, ``rotation``, ``cross_ratio``, ``ambiguous``.
+            ``no_shared_marker``, ``order``, ``rotation``, ``cross_ratio``, ``ambiguous``; from
+            :func:`detect_near`: ``behind``, ``too_few_finders``, ``homography``.
     """
 
     reason: str
@@ -186,62 +236,219 @@ def collinear_sets(pts: np.ndarray, sigma_px: float, k_sigma: float = K_SIGMA,
 
 
 def homography_dlt(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """Homography (3×3, H[2,2] = 1) mapping src (k, 2) to dst (k, 2), k ≥ 4, by the normalised DLT."""
+    """Homography (3×3, H[2,2] = 1) mapping src (k, 2) to dst (k, 2), k ≥ 4, by the normalised DLT.
+
+    Leading dimensions batch independent fits: src, dst (..., k, 2) give (..., 3, 3).
+    """
 
     def norm(p):
-        c = p.mean(axis=0)
-        s = math.sqrt(2.0) / max(float(np.mean(np.linalg.norm(p - c, axis=1))), 1e-12)
-        return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1.0]])
+        """Points centred on their mean c and scaled by s to a mean distance of √2 from it: (points, c, s)."""
+        c = p.mean(axis=-2, keepdims=True)
+        s = math.sqrt(2.0) / np.maximum(np.linalg.norm(p - c, axis=-1).mean(axis=-1, keepdims=True), 1e-12)
+        return (p - c) * s[..., None], c[..., 0, :], s
 
-    Ts, Td = norm(src), norm(dst)
-    a = (src - src.mean(axis=0)) * Ts[0, 0]
-    b = (dst - dst.mean(axis=0)) * Td[0, 0]
-    k = len(a)
-    A = np.zeros((2 * k, 9))
+    a, ca, sa = norm(np.asarray(src, float))
+    b, cb, sb = norm(np.asarray(dst, float))
+    k = a.shape[-2]
+    A = np.zeros(a.shape[:-2] + (2 * k, 9))
     # Each correspondence b ≃ H a gives two rows of A h = 0.
-    A[0::2, 0:2], A[0::2, 2] = a, 1.0
-    A[0::2, 6:8], A[0::2, 8] = -b[:, :1] * a, -b[:, 0]
-    A[1::2, 3:5], A[1::2, 5] = a, 1.0
-    A[1::2, 6:8], A[1::2, 8] = -b[:, 1:] * a, -b[:, 1]
-    H = np.linalg.svd(A)[2][-1].reshape(3, 3)
-    H = np.linalg.inv(Td) @ H @ Ts
-    return H / H[2, 2]
+    A[..., 0::2, 0:2], A[..., 0::2, 2] = a, 1.0
+    A[..., 0::2, 6:8], A[..., 0::2, 8] = -b[..., :1] * a, -b[..., 0]
+    A[..., 1::2, 3:5], A[..., 1::2, 5] = a, 1.0
+    A[..., 1::2, 6:8], A[..., 1::2, 8] = -b[..., 1:] * a, -b[..., 1]
+    h = np.linalg.svd(A)[2][..., -1, :].reshape(a.shape[:-2] + (3, 3))
+    # Undo the normalisations, H = Tb⁻¹ h Ta with Ta = [[s, 0, −s cx], [0, s, −s cy], [0, 0, 1]] (same for Tb).
+    h[..., :, 2] -= (h[..., :, :2] @ ca[..., :, None])[..., 0] * sa
+    h[..., :, :2] *= sa[..., None]
+    h[..., :2, :] = h[..., :2, :] / sb[..., None] + cb[..., :, None] * h[..., 2:3, :]
+    return h / h[..., 2:3, 2:3]
+
+
+def apply_homography(H: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Map pad-plane points p (k, 2) by H (3×3, or (h, 3, 3) for a batch): pixels (k, 2) (or (h, k, 2)) and the
+    homogeneous scale w (k,) (or (h, k)). With H normalised to H[2, 2] = 1 (w = 1 at the pad origin, which is in
+    front of the camera), w > 0 marks a point in front too."""
+    q = np.column_stack([p, np.ones(len(p))]) @ np.swapaxes(H, -1, -2)
+    return q[..., :2] / q[..., 2:], q[..., 2]
+
+
+@lru_cache(maxsize=64)
+def _chi2_gate(dof: int, k_sigma: float) -> float:
+    """χ² quantile with the false-rejection probability of a two-sided ``k_sigma`` Gaussian gate (6e-5 at 4σ)."""
+    return float(chi2.isf(math.erfc(k_sigma / math.sqrt(2.0)), dof))
+
+
+def _clockwise(pad: PadModel, px: np.ndarray, sigma: float, k_sigma: float) -> np.ndarray:
+    """Paper step 3 on named pixels px (..., N_m, 2): D→A turns clockwise into D→E by more than the noise.
+
+    σ of the cross product from the noise on A, D, E (first order): σ·sqrt(|va|² + |vb|² + |va − vb|²), bounded
+    by σ·√2·(|va| + |vb|).
+    """
+    va = px[..., pad.finder_sets[0][0], :] - px[..., pad.center, :]
+    vb = px[..., pad.finder_sets[1][0], :] - px[..., pad.center, :]
+    gate = k_sigma * sigma * math.sqrt(2.0) * (np.linalg.norm(va, axis=-1) + np.linalg.norm(vb, axis=-1))
+    return cross2(va, vb) > gate
+
+
+def _detected(pts: np.ndarray, sigma: float, pad: PadModel, finder_idx: np.ndarray, H: np.ndarray,
+              pred: np.ndarray, crs: np.ndarray, tols: np.ndarray, score: float) -> Detected:
+    used = finder_idx >= 0
+    px = np.full((pad.n_markers, 2), np.nan)
+    px[used] = pts[finder_idx[used]]
+    free = np.ones(len(pts), bool)
+    free[finder_idx[used]] = False
+    return Detected(pad, finder_idx, px, pts, np.flatnonzero(free), sigma, crs, tols, score, H, pred)
+
+
+def _fit(pts: np.ndarray, sigma: float, pad: PadModel, idx: np.ndarray,
+         k_sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Homographies fitted to named markers and their checks: every marker in front of the camera, the residual χ²
+    (2·n − 8 degrees of freedom for n named markers) within the gate, and the rotation of step 3 on the fitted
+    positions.
+
+    Args:
+        idx: per hypothesis and marker, the index into ``pts`` (−1: not named), shape (h, N_m); every hypothesis
+            names the same number of markers, enough to fix a homography.
+    Returns:
+        (H (h, 3, 3), predicted pixels of every marker (h, N_m, 2), χ² (h,), passed (h,) bool).
+    """
+    f = np.nonzero(idx >= 0)[1].reshape(len(idx), -1)  # (h, n) named markers
+    dst = pts[np.take_along_axis(idx, f, axis=1)]  # (h, n, 2)
+    H = homography_dlt(pad.pts_2d[f], dst)
+    pred, w = apply_homography(H, pad.pts_2d)  # (h, N_m, 2), (h, N_m)
+    r = dst - np.take_along_axis(pred, f[..., None], axis=1)
+    score = np.sum(r * r, axis=(1, 2)) / sigma**2
+    ok = (np.all(w > 0, axis=1) & (score <= _chi2_gate(2 * f.shape[1] - 8, k_sigma))
+          & _clockwise(pad, pred, sigma, k_sigma))
+    return H, pred, score, ok
+
+
+def _fixes_homography(p: np.ndarray) -> bool:
+    """Whether pad-plane points p (n, 2) fix a homography: no line holds all of them but one (a line's points fix 5
+    of its 8 degrees of freedom, one point off it 2 more)."""
+    i, j = _pairs(len(p))
+    u = p[j] - p[i]  # (pairs, 2): every line through two of the points
+    off = np.abs(cross2(u[:, None, :], p[None, :, :] - p[i][:, None, :])) > 1e-6 * float(np.ptp(p)) * np.hypot(
+        u[:, 0], u[:, 1])[:, None]
+    return bool(np.all(off.sum(axis=1) > 1))
+
+
+def _near_free_point(pts: np.ndarray, idx: np.ndarray, pred: np.ndarray, markers: list[int], sigma: float,
+                     k_sigma: float) -> np.ndarray:
+    """Per hypothesis (h,), per marker of ``markers``: whether a point not named by the hypothesis lies within kσ·√2
+    of where its homography predicts that marker (h, len(markers)) bool. The prediction from the noisy finders is
+    off by about σ; with the point's own σ the gate is kσ·√2.
+
+    Args:
+        idx: named points per hypothesis and marker (h, N_m), −1 where none.
+        pred: predicted pixels (h, N_m, 2).
+    """
+    if not markers or not len(pts):
+        return np.zeros((len(idx), len(markers)), bool)
+    d = np.linalg.norm(pred[:, markers, None, :] - pts[None, None, :, :], axis=3)  # (h, markers, N)
+    named = np.zeros((len(idx), len(pts)), bool)
+    rows, cols = np.nonzero(idx >= 0)
+    named[rows, idx[rows, cols]] = True
+    d[np.broadcast_to(named[:, None, :], d.shape)] = np.inf
+    return d.min(axis=2) <= k_sigma * sigma * math.sqrt(2.0)
 
 
 def _active_support(c: Detected, pad: PadModel, k_sigma: float) -> int:
     """Active markers whose position, mapped by the candidate's finder homography, falls on an unused point."""
-    if not len(c.others) or not pad.active:
-        return 0
-    f = list(pad.finders)
-    H = homography_dlt(pad.pts_2d[f], c.px_by_marker[f])
-    q = np.column_stack([pad.pts_2d[list(pad.active)], np.ones(len(pad.active))]) @ H.T
-    pred = q[:, :2] / q[:, 2:]
-    d = np.linalg.norm(c.points_px[c.others][None, :, :] - pred[:, None, :], axis=2)
-    # The prediction from 7 noisy points is off by about σ; with the point's own σ the gate is kσ·√2.
-    return int(np.sum(d.min(axis=1) <= k_sigma * c.sigma_px * math.sqrt(2.0)))
+    near = _near_free_point(c.points_px, c.finder_idx[None], c.pred_px[None], list(pad.active), c.sigma_px, k_sigma)
+    return int(near.sum())
+
+
+def _partial_candidates(pts: np.ndarray, sigma: float, pad: PadModel, k_sigma: float, sets: np.ndarray,
+                        seq: np.ndarray, cr_ok: np.ndarray) -> list[Detected]:
+    """Candidates with one finder marker missing from one set: a complete set passing its cross ratio (as either
+    of the pad's sets, either way round: which inner point is D) and two more points on a line through its D.
+    Which markers of the other set they are follows from their sides of D (near and far marker on one side, the
+    lone marker on the other) and, across D, from the rotation of step 3; on one side, either can be the near one.
+
+    Six finders leave the homography 4 degrees of freedom of self-check, and all of them are spent on what made
+    the hypothesis (the complete set's collinearity and cross ratio, the other line's collinearity), so the fit
+    does not tell the layout from its projective look-alikes: a point past D on the incomplete line fits as its
+    near or its far marker, a pad turned by 90° fits when B or F is missing, and the lit X and Y stand in for
+    finders (X, D, Y for A, D, C under a shear of the pad, or for a diagonal of a pad turned by 45°). A candidate
+    from scratch must therefore also be supported by :data:`MIN_PARTIAL_SUPPORT` active markers where its
+    homography predicts them, and the overlap rule of `detect_pads` keeps the best supported."""
+    hyp = []
+    n = len(pts)
+    tol = k_sigma * sigma * math.sqrt(2.0)
+    for s, k in zip(*np.nonzero(cr_ok)):
+        other = pad.finder_sets[1 - k]  # (lone, D, near, far) of the set missing a marker
+        rest = np.ones(n, bool)
+        rest[sets[s]] = False
+        rest = np.flatnonzero(rest)
+        for o in (seq[s], seq[s][::-1]):  # (lone, D, near, far) either way round
+            d = o[1]
+            v = pts[rest] - pts[d]
+            L = np.hypot(v[:, 0], v[:, 1])
+            qi, ri = _pairs(len(rest))
+            # q, r on one line through D: their cross product within the noise (same bound as step 3's).
+            col = np.abs(cross2(v[qi], v[ri])) <= tol * (L[qi] + L[ri])
+            va = pts[o[0]] - pts[d]
+            for q, r in zip(qi[col].tolist(), ri[col].tolist()):
+                if v[q] @ v[r] > 0:  # one side of D: the near and far markers; the lone one is missing
+                    near, far = (q, r) if L[q] < L[r] else (r, q)
+                    options = [((other[2], near), (other[3], far))]
+                else:
+                    # Across D: the lone marker is the one that makes D→A turn clockwise into D→E.
+                    turn = cross2(va, v[q]) if k == 0 else cross2(v[q], va)
+                    lone, x = (q, r) if turn > 0 else (r, q)
+                    options = [((other[0], lone), (other[j], x)) for j in (2, 3)]
+                for named in options:
+                    idx = np.full(pad.n_markers, -1)
+                    idx[list(pad.finder_sets[k])] = o
+                    for m, j in named:
+                        idx[m] = rest[j]
+                    hyp.append(idx)
+    if not hyp:
+        return []
+    idx = np.unique(np.array(hyp), axis=0)
+    H, pred, score, ok = _fit(pts, sigma, pad, idx, k_sigma)
+    support = _near_free_point(pts, idx, pred, list(pad.active), sigma, k_sigma).sum(axis=1)
+    # A free point where a finder the hypothesis lacks should be makes the pattern complete: whether it is the pad
+    # is then for the complete detection to decide.
+    fills = _near_free_point(pts, idx, pred, list(pad.finders), sigma, k_sigma) & (idx[:, list(pad.finders)] < 0)
+    keep = np.flatnonzero(ok & (support >= MIN_PARTIAL_SUPPORT) & ~fills.any(axis=1))
+    nan2 = np.full(2, np.nan)
+    return [_detected(pts, sigma, pad, idx[h], H[h], pred[h], nan2, nan2, float(score[h])) for h in keep]
 
 
 def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: float = K_SIGMA,
-                strict: bool = False) -> list[Detected] | Invalid:
+                strict: bool = False, taken: np.ndarray | None = None) -> list[Detected] | Invalid:
     """Every pad candidate in the frame (paper §4.1 steps 2–5), best first, non-overlapping.
 
     Args:
-        points_px: blob centres (N, 2), undistorted pixels (``CameraModel.undistort_px``).
+        points_px: blob centres (N, 2), undistorted pixels.
         sigma_px: pixel noise σ (px) of the centres.
         pad: pad model whose finder layout is searched.
         k_sigma: tolerance in σ for collinearity and cross ratios.
         strict: the paper's rule — exactly two sets of exactly four collinear points, else invalid.
+        taken: points (N,) already claimed (e.g. by tracked pads): searched no further, and not taken as finder
+            markers. Indices in the result still refer to ``points_px``.
     Returns:
         A non-empty list of :class:`Detected`, or :class:`Invalid` with the furthest step that failed.
     """
     pts = np.asarray(points_px, float).reshape(-1, 2)
+    if taken is not None and np.any(taken):
+        sub = np.flatnonzero(~np.asarray(taken, bool))
+        res = detect_pads(pts[sub], sigma_px, pad, k_sigma, strict)
+        if isinstance(res, Invalid):
+            return res
+        return [_detected(pts, c.sigma_px, pad, np.where(c.found, sub[c.finder_idx], -1), c.H, c.pred_px,
+                          c.cross_ratios, c.cross_ratio_tol, c.score) for c in res]
     n = len(pts)
-    if n < 7:
-        return Invalid(f"only {n} points; the finder layout needs 7", "too_few_points")
+    n_min = len(pad.finders) - (0 if strict else 1)
+    if n < n_min:
+        return Invalid(f"only {n} points; the finder layout needs {n_min}", "too_few_points")
     sigma = max(float(sigma_px), 1e-3)
     sets, most = collinear_sets(pts, sigma, k_sigma)
-    if len(sets) < 2:
-        return Invalid(f"found {len(sets)} set(s) of four collinear points, need two", "no_collinear_sets")
+    if len(sets) < (2 if strict else 1):
+        return Invalid(f"found {len(sets)} set(s) of four collinear points, need {2 if strict else 1}",
+                       "no_collinear_sets")
     if strict and (len(sets) != 2 or most > 4):
         return Invalid(f"found {len(sets)} sets of four collinear points (largest line: {most} points), need exactly "
                        "two sets of exactly four", "not_two_sets")
@@ -282,8 +489,7 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
         ob = sb if kb == 1 else sb[::-1]
         va, vb = pts[oa[0]] - pts[d], pts[ob[0]] - pts[d]
         c = float(cross2(va, vb))
-        # σ of the cross product from the noise on A, D, E (first order): σ·sqrt(|va|² + |vb|² + |va − vb|²),
-        # bounded by σ·√2·(|va| + |vb|).
+        # The bound of `_clockwise`, here on either sign: which set is A's is what step 3 decides.
         if abs(c) <= k_sigma * sigma * math.sqrt(2.0) * (math.hypot(*va) + math.hypot(*vb)):
             stage = max(stage, "rotation", key=rank.index)
             continue
@@ -301,13 +507,16 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
         finder_idx = np.full(pad.n_markers, -1)
         finder_idx[list(pad.finder_sets[0])] = s1
         finder_idx[list(pad.finder_sets[1])] = s2
-        px = np.full((pad.n_markers, 2), np.nan)
-        used = finder_idx >= 0
-        px[used] = pts[finder_idx[used]]
-        free = np.ones(n, bool)
-        free[finder_idx[used]] = False
-        others = np.flatnonzero(free)
-        cands.append(Detected(pad, finder_idx, px, pts, others, sigma, crs, tols, score))
+        f = list(pad.finders)
+        H = homography_dlt(pad.pts_2d[f], pts[finder_idx[f]])
+        cands.append(_detected(pts, sigma, pad, finder_idx, H, apply_homography(H, pad.pts_2d)[0], crs, tols, score))
+    support = [_active_support(c, pad, k_sigma) for c in cands]
+    # Candidates missing a finder are looked for when no complete one is supported (a complete candidate without
+    # support may be a spurious blob completing a set that lacks its finder), in frames that are not crowded.
+    if not strict and not any(support) and n <= MAX_PARTIAL_POINTS:
+        partial = _partial_candidates(pts, sigma, pad, k_sigma, sets, seq, cr_ok)
+        cands += partial
+        support += [_active_support(c, pad, k_sigma) for c in partial]
     if not cands and stage == "no_shared_marker" and len(keep) < len(sets):
         # Sets were pruned by their cross ratio before pairing: that is the furthest check some of them reached.
         stage = "cross_ratio"
@@ -318,19 +527,22 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
         return cands
     # Several candidates. Two lines of four points through one point with the right cross ratios are always the
     # image of the finder layout under *some* homography, so a spurious blob that completes a collinear triple
-    # (X, D, Y, or a 5th point on a diagonal) can mimic a finder set. Candidates sharing points are told apart by
-    # their support: how many active markers their homography predicts onto an unused point. Equal support
-    # between overlapping candidates is ambiguous and drops both (a wrong naming is worse than a lost frame).
-    sup = [_active_support(c, pad, k_sigma) for c in cands]
-    order = sorted(range(len(cands)), key=lambda k: (-sup[k], cands[k].score))
-    members = [set(c.finder_idx[c.finder_idx >= 0].tolist()) for c in cands]
+    # (X, D, Y, or a 5th point on a diagonal) can mimic a finder set; with a finder missing, the lit X, D, Y even
+    # stand in exactly for A, D, C (a shear of the pad maps one onto the other), and a spurious blob in the right
+    # place completes a wrong set when a finder is missing. Candidates sharing points are told apart by the points
+    # they explain: their finders plus their support, the active markers their homography predicts onto an unused
+    # point. A tie between overlapping candidates is ambiguous and drops both (a wrong naming is worse than a lost
+    # frame).
+    rank_key = [-int(c.found.sum()) - sup for c, sup in zip(cands, support)]
+    order = sorted(range(len(cands)), key=lambda k: (rank_key[k], cands[k].score))
+    members = [set(c.finder_idx[c.found].tolist()) for c in cands]
     out = []
     for pos, k in enumerate(order):
         rivals = [r for r in order[:pos] if members[r] & members[k]]
         if rivals:
             continue  # a better candidate already claimed some of these points
         later = [r for r in order[pos + 1:] if members[r] & members[k]]
-        if any(sup[r] == sup[k] for r in later):
+        if any(rank_key[r] == rank_key[k] for r in later):
             continue
         out.append(cands[k])
     if not out:
@@ -338,6 +550,70 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
     if strict and len(out) != 1:
         return Invalid(f"{len(out)} pad candidates", "ambiguous")
     return out
+
+
+def detect_near(points_px: np.ndarray, sigma_px: float, pad: PadModel, H_pred: np.ndarray,
+                taken: np.ndarray | None = None, k_sigma: float = K_SIGMA) -> Detected | Invalid:
+    """Detect a tracked pad where its predicted homography puts it, with up to :data:`MAX_MISSING_FINDERS` finder
+    markers missing.
+
+    Every marker, active ones included, is predicted by ``H_pred``. The prediction misses what moved the pad in
+    the image since it was made (the camera's translation, the attitude estimate's error), which shifts all
+    markers about alike: the median offset of the mutually nearest blobs takes that out first. Then a blob is
+    taken for a marker when each is the other's nearest and it lies within half the smallest predicted distance
+    between two markers, so a neighbour is taken for a marker only if the shifted prediction is off by half their
+    spacing (a lit active marker next to a missing finder stays the active marker). The homography refitted to
+    the named markers (the lit active markers too) passes the checks of a detection from scratch (`_fit`): with
+    five finders alone, 2 degrees of freedom of residual, on top of the gating.
+
+    Args:
+        points_px: blob centres (N, 2), undistorted pixels.
+        sigma_px: pixel noise σ (px).
+        pad: pad model.
+        H_pred: predicted homography (3×3) from pad-plane coordinates (m) to pixels, e.g. the last detection's with
+            the camera's rotation since then taken out.
+        taken: points (N,) already claimed by other detections this frame; None: none.
+        k_sigma: tolerance in σ.
+    """
+    pts = np.asarray(points_px, float).reshape(-1, 2)
+    sigma = max(float(sigma_px), 1e-3)
+    pred, w = apply_homography(H_pred, pad.pts_2d)
+    if np.any(w <= 0):
+        return Invalid("the prediction puts part of the pad behind the camera", "behind")
+    spacing = np.linalg.norm(pred[:, None, :] - pred[None, :, :], axis=2)
+    gate = 0.5 * float(np.min(spacing[np.triu_indices(len(pred), 1)]))
+    free = np.ones(len(pts), bool) if taken is None else ~np.asarray(taken, bool)
+
+    def associate(pred: np.ndarray, gate: float) -> np.ndarray:
+        """Per marker, the mutually nearest free point within ``gate`` (px), else −1."""
+        idx = np.full(pad.n_markers, -1)
+        if not np.any(free):
+            return idx
+        d = np.linalg.norm(pred[:, None, :] - pts[None, :, :], axis=2)  # (markers, points)
+        d[:, ~free] = np.inf
+        near_pt, near_mk = np.argmin(d, axis=1), np.argmin(d, axis=0)
+        mutual = (d[np.arange(len(pred)), near_pt] <= gate) & (near_mk[near_pt] == np.arange(len(pred)))
+        idx[mutual] = near_pt[mutual]
+        return idx
+
+    idx = associate(pred, 2.0 * gate)
+    if np.any(idx >= 0):
+        idx = associate(pred + np.median(pts[idx[idx >= 0]] - pred[idx >= 0], axis=0), gate)
+    fin = list(pad.finders)
+    n_found = int(np.sum(idx[fin] >= 0))
+    if n_found < len(fin) - MAX_MISSING_FINDERS:
+        return Invalid(f"{n_found} finder markers near the prediction, need {len(fin) - MAX_MISSING_FINDERS}",
+                       "too_few_finders")
+    # The lit active markers found join the fit: with both missing finders from one set, the five left are a line
+    # and one point, which do not fix a homography without them.
+    if not _fixes_homography(pad.pts_2d[idx >= 0]):
+        return Invalid("the markers found lie on one line but one", "homography")
+    H, pred, score, ok = _fit(pts, sigma, pad, idx[None], k_sigma)
+    if not ok[0]:
+        return Invalid("the finder markers near the prediction fail the homography's self-check", "homography")
+    finder = np.isin(np.arange(pad.n_markers), pad.finders)
+    nan2 = np.full(2, np.nan)
+    return _detected(pts, sigma, pad, np.where(finder, idx, -1), H[0], pred[0], nan2, nan2, float(score[0]))
 
 
 def detect_pad(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: float = K_SIGMA,

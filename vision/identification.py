@@ -3,7 +3,8 @@
 Per frame (:func:`identify_active_markers`):
 
 1. *Identify active markers by their geometry:* every point that is not a finder marker gets the identity code of
-   Eq. 16 from the detected D and corners (A, E, C, G); it is a candidate for the active marker with that code.
+   Eq. 16 from D and the corners (A, E, C, G) — the found ones, or where the detection's homography predicts a
+   missing one; it is a candidate for the active marker with that code.
 2. *Self-check with collinearity:* a candidate must lie on the segment between its two finder markers
    (X on A–G, ...), within ``k_sigma`` noise σ (the same gate as detection).
 
@@ -73,7 +74,7 @@ def identify_active_markers(det: Detected | Invalid, pad: PadModel, k_sigma: flo
     if isinstance(det, Invalid):
         return ActiveObservation(np.full(na, INVALID), np.full(na, -1), np.full((na, 2), np.nan),
                                  np.zeros(na, int), np.zeros(na, int), "detection invalid: " + det.reason)
-    P = det.px_by_marker
+    P = det.marker_px
     cand = det.points_px[det.others]
     status = np.full(na, INVISIBLE)
     idx = np.full(na, -1)

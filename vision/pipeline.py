@@ -140,7 +140,7 @@ class VisionPipeline:
     def _solve(self, tr: TrackerOutput, att: AttitudeEstimate) -> tuple[PoseSolution | None, tuple[str, ...]]:
         det = tr.target
         pad = self.target
-        idx = list(pad.finders)
+        idx = [i for i in pad.finders if det.finder_idx[i] >= 0]  # the finders found (up to two may be missing)
         px = [det.px_by_marker[i] for i in idx]
         state = next(s for s in tr.tracks if s.det is det)
         obs = state.status.observation
