@@ -1,15 +1,19 @@
-"""Pad identification (paper §4.2): per-frame active-marker status, blink measurement, restarts, decoy rejection."""
+"""Pad identification (paper §4.2): per-frame active-marker status, blink decoding with missed blobs, decoy
+rejection."""
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
+from scipy.stats import binom
 
 from vehicle.frames import euler_to_quat
 from vehicle.state import VehicleState
 from vision.camera import CameraModel, GeometricCamera
-from vision.detection import Detected, Invalid, detect_pad
-from vision.identification import (INVALID, INVISIBLE, VISIBLE, PadIdentifier, identify_active_markers,
-                                   identify_pad, measure_blink)
+from vision.detection import Detected, Invalid, detect_near, detect_pad, homography_dlt
+from vision.identification import (INVALID, INVISIBLE, MATCH_ODDS, UNKNOWN, VISIBLE, BlinkDecoder, PadIdentifier,
+                                   identify_active_markers, identify_pad)
 from vision.pad import BlinkCode, PlacedPad, blink_on_fraction, decoy_pad_path, load_default_pad, load_pad
 
 FS = 10.0
@@ -38,20 +42,68 @@ def sampled(code: BlinkCode, n: int, t0: float = 0.0) -> np.ndarray:
     return np.array([blink_on_fraction(code, t0 + k / FS, t0 + k / FS) for k in range(n)], int)
 
 
-def test_measure_blink_exact_codes():
-    for f, d in ((2.0, 0.6), (1.0, 0.7), (0.5, 0.75)):
-        m = measure_blink(sampled(BlinkCode(f, d), 60), FS)
+def decide(code: BlinkCode, samples: np.ndarray, p_drop: float) -> tuple[int | None, BlinkDecoder]:
+    """Feed samples to a decoder for ``code``: (the sample count at which the odds first reach MATCH_ODDS, or None;
+    the decoder)."""
+    dec = BlinkDecoder(FS / code.frequency_hz, code.duty * FS / code.frequency_hz, FS)
+    for k, s in enumerate(samples.tolist()):
+        dec.add(k, bool(s))
+        if dec.measure(p_drop).log_odds >= math.log(MATCH_ODDS):
+            return k + 1, dec
+    return None, dec
+
+
+def edge_method_frames(samples: np.ndarray) -> int:
+    """Samples the paper's method needs: up to the second rising or the second trailing edge."""
+    d = np.diff(samples)
+    rise, fall = np.flatnonzero(d == 1) + 1, np.flatnonzero(d == -1) + 1
+    return int(min(rise[1] if len(rise) > 1 else 10**9, fall[1] if len(fall) > 1 else 10**9)) + 1
+
+
+@pytest.mark.parametrize("f, d", [(2.0, 0.6), (1.0, 0.7), (0.5, 0.75)])
+def test_decoder_on_exact_samples_is_as_fast_as_the_papers_edges(f, d):
+    # No dropout: with 7 finders per frame all seen, the finder estimate of p after k frames is 0.5 / (7k + 1)
+    # (Jeffreys), so an "off" sample where a rival wave is lit weighs ln(1/p) ≈ 5 nats and an "on" sample where it
+    # is unlit ln(1/ε) ≈ 7: one contradiction excludes a wave. The decoder then decides at every phase of the code
+    # no later than the edges of one complete period (paper Fig. 6a), and reads the code exactly.
+    code = BlinkCode(f, d)
+    per = round(FS / f)
+    for start in range(per):
+        s = sampled(code, 4 * per, t0=start / FS)
+        k, dec = decide(code, s, 0.5 / (7 * 2 * per + 1))
+        assert k is not None and per <= k <= edge_method_frames(s), (start, k)
+        m = dec.measure(0.5 / (7 * k + 1))
         assert m.frequency_hz == pytest.approx(f) and m.duty == pytest.approx(d)
-    assert measure_blink(np.ones(30, int), FS) is None  # a steady light has no period
-    assert measure_blink(np.array([0, 1, 1, 1, 0]), FS) is None  # one rise and one fall: no complete period
 
 
 @pytest.mark.parametrize("f, d, t0", [(1.3, 0.45, 0.0), (2.7, 0.3, 0.037), (0.8, 0.55, 0.21)])
-def test_measure_blink_incommensurate_within_sampling_bound(f, d, t0):
-    m = measure_blink(sampled(BlinkCode(f, d), 80, t0), FS)
-    # Edges are located to one frame: the span of n periods is within 1 frame of n·fs/f, the duty within n/span.
-    assert abs(m.span_frames - m.n_periods * FS / f) <= 1.0
-    assert abs(m.duty - d) <= m.n_periods / m.span_frames
+def test_decoder_matches_incommensurate_codes(f, d, t0):
+    # Periods that are not whole frames (7.7, 3.7, 12.5 frames): the sampled runs alternate between two lengths and
+    # drift against every whole-frame wave, by less than the one frame of tolerance over a period or two.
+    k, dec = decide(BlinkCode(f, d), sampled(BlinkCode(f, d), 80, t0), 1e-3)
+    assert k is not None and k <= 3 * FS / f
+    m = dec.measure(1e-3)
+    assert abs(FS / m.frequency_hz - FS / f) <= 1.0 and abs(m.duty - d) * FS / f <= 1.0
+
+
+def test_decoder_at_20_percent_dropout():
+    # Each lit sample is missed with p = 0.2, the decoder told p. An "off" sample now weighs ln(1/p) = 1.6 nats,
+    # and a short off-interval missed in full reads as the code's half-frequency sub-harmonic (X's 2 frames: p² = 4 %
+    # per period), so the codes take more periods than without dropout, the fast ones more of their own: over 40
+    # sequences each code matches within 1.5 periods of Z (30 frames) in the median and 3 (60 frames) at most. The
+    # decoy's codes (other frequencies and duties) are never taken for the pad's.
+    rng = np.random.default_rng(3)
+    target = [BlinkCode(2.0, 0.6), BlinkCode(1.0, 0.7), BlinkCode(0.5, 0.75)]
+    decoys = [BlinkCode(1.25, 0.4), BlinkCode(2.5, 0.5), BlinkCode(1.0, 0.3)]
+    for code, other in zip(target, decoys):
+        ks = []
+        for trial in range(40):
+            t0 = rng.uniform(0, 4)
+            seen = sampled(code, 120, t0) & (rng.random(120) >= 0.2)
+            ks.append(decide(code, seen, 0.2)[0])
+            seen = sampled(other, 120, t0) & (rng.random(120) >= 0.2)
+            assert decide(code, seen, 0.2)[0] is None
+        assert all(k is not None for k in ks) and np.median(ks) <= 30 and max(ks) <= 60, (code, ks)
 
 
 def frame(cam, pads, t, k, rng_seed=0, **kw):
@@ -88,7 +140,33 @@ def test_per_frame_status_and_collinearity_check(model, cam):
     obs = identify_active_markers(detect_pad(np.vstack([f.points_px, extra]), 0.5, model), model)
     assert obs.status.tolist() == [INVALID, VISIBLE, VISIBLE]
     obs = identify_active_markers(Invalid("x", "too_few_points"), model)
-    assert obs.status.tolist() == [INVALID] * 3
+    assert obs.status.tolist() == [UNKNOWN] * 3  # no detection says nothing about the LEDs
+
+
+def test_status_with_a_missing_finder_and_out_of_view(model, cam):
+    pad = PlacedPad("t", model, np.zeros(3))
+    # A's blob missed: the corners of Eq. 16 and the lines of step 2 use A where the homography puts it.
+    f = frame(cam, [pad], 0.1, 1)  # all lit
+    keep = f.truth.marker != model.index("A")
+    det = detect_pad(f.points_px[keep], 0.5, model)
+    assert isinstance(det, Detected) and det.missing == ("A",)
+    obs = identify_active_markers(det, model)
+    assert obs.status.tolist() == [VISIBLE] * 3
+    assert [f.truth.marker[keep][i] for i in obs.point_idx] == list(model.active)
+    # The pad half out of the frame (the vehicle 4.5 m east of it at 10 m): C, Y and E are beyond the image's east
+    # edge. A marker the frame cannot show is unknown, not off.
+    s = state(0.1, p=(0.0, -9.0, -12.0), rpy=(0.0, 0.0, 0.0))
+    f = GeometricCamera(cam, np.random.default_rng(2)).capture(s, [pad], 1)
+    assert not {"C", "E", "Y"} & {model.names[m] for m in f.truth.marker}
+    R_w_c, p_w_c = cam.camera_pose(s)
+    H = homography_dlt(model.pts_2d, cam.project(cam.world_to_camera(R_w_c, p_w_c, pad.markers_w())))
+    det = detect_near(f.points_px, 0.5, model, H)
+    assert isinstance(det, Detected) and set(det.missing) == {"C", "E"}
+    ident = PadIdentifier(model, FS, camera=cam)
+    st = ident.update(det, 1)
+    by = {m.name: m.status for m in st.markers}
+    assert by == {"X": VISIBLE, "Y": UNKNOWN, "Z": VISIBLE}
+    assert ident.dropout == pytest.approx(0.5 / 6)  # the five finders in view all found, C and E not expected
 
 
 def run(ident, cam, pads, n, t0=0.0, invalid_every=None, seed=0):
@@ -132,50 +210,56 @@ def test_decoy_rejected(model, decoy, cam):
     assert d.identified
 
 
-def test_restart_on_invalid(model, cam):
+def test_dropout_estimate_from_the_finders(model, cam):
+    # Dropout 0.1 and every marker in view: the identifier counts the finders missed among those its detection's
+    # homography puts in the frame. Detections need five of the seven, so the count is a binomial truncated at two
+    # misses: its mean fraction is E[M | M ≤ 2] / 7 = 0.0888 (0.1 untruncated). Over 300 frames (2100 finders) the
+    # estimate's σ is 0.0063.
+    pad = PlacedPad("t", model, np.zeros(3), 0.2)
+    ident = PadIdentifier(model, FS, camera=cam)
+    g = GeometricCamera(cam, np.random.default_rng(5), dropout=0.1)
+    R_w_c, p_w_c = cam.camera_pose(state(0.0))
+    H = homography_dlt(model.pts_2d, cam.project(cam.world_to_camera(R_w_c, p_w_c, pad.markers_w())))
+    n_det = 0
+    for k in range(300):
+        det = detect_near(g.capture(state(k / FS), [pad], k).points_px, 0.5, model, H)
+        n_det += isinstance(det, Detected)
+        ident.update(det, k)
+    m = np.arange(3)
+    pmf = binom.pmf(m, 7, 0.1)
+    assert n_det >= 0.95 * 300 * pmf.sum()
+    assert ident.dropout == pytest.approx(float(m @ pmf / pmf.sum()) / 7, abs=4 * 0.0063)
+
+
+def test_invalid_frames_and_gaps_are_unknown_samples(model, cam):
+    # The paper restarts the analysis on every invalid frame, so with one every 15 frames Z's 20-frame period never
+    # completes. Here an invalid frame or a skipped one is an unknown sample: the pad is identified anyway, later only
+    # by what the missing samples would have shown.
     pad = PlacedPad("t", model, np.zeros(3))
     clean = run(PadIdentifier(model, FS), cam, [pad], 80)
-    # An invalid frame every 15 frames: Z's 20-frame period never completes, so the pad is never identified,
-    # while X (5 frames) and Y (10 frames) are still measured between the restarts.
     res = run(PadIdentifier(model, FS), cam, [pad], 80, invalid_every=15)
-    last = res[-1]
-    by = {m.name: m for m in last.markers}
-    assert not any(r.identified for r in res)
-    assert by["X"].matched and by["Y"].matched and by["Z"].measurement is None
-    assert by["X"].restarts == 80 // 15
-    assert clean[-1].identified
-    # A single invalid frame after X's first measurement restarts its analysis and delays identification.
+    assert res[-1].identified and res[-1].latency_frames <= clean[-1].latency_frames + 3
+    assert all(m.status == UNKNOWN for m in res[14].markers)
+    # Frames 12–19 skipped: they hold Z's whole off-interval (on 0–14, off 15–19), so Z is decided one period
+    # later.
     ident = PadIdentifier(model, FS)
-    lat = None
-    for k in range(80):
-        f = frame(cam, [pad], k / FS, k)
-        det = Invalid("injected", "x") if k == 25 else detect_pad(f.points_px, 0.5, model)
-        s = ident.update(det, k)
-        if k == 25:
-            assert all(m.n_samples == 0 and m.status == INVALID for m in s.markers)
-        lat = s.latency_frames
-    assert lat is not None and lat > clean[-1].latency_frames
-
-
-def test_frame_gap_restarts(model, cam):
-    pad = PlacedPad("t", model, np.zeros(3))
-    ident = PadIdentifier(model, FS)
-    for k in list(range(12)) + list(range(20, 25)):
+    for k in list(range(12)) + list(range(20, 80)):
         f = frame(cam, [pad], k / FS, k)
         s = ident.update(detect_pad(f.points_px, 0.5, model), k)
-    assert all(m.restarts == 1 and m.n_samples == 5 for m in s.markers)
+    assert s.identified and s.latency_frames <= clean[-1].latency_frames + 20
 
 
-def test_identification_lost_when_codes_change(model, decoy, cam):
-    # Identified on the target, then the blinking turns into the decoy's: new periods contradict the code.
+def test_decisions_are_final(model, decoy, cam):
+    # Identified on the target, then the blinking turns into the decoy's: the codes stay matched (the tracker
+    # treats identity as final for a track, and a decoy is told apart as its own track).
     ident = PadIdentifier(model, FS)
     run(ident, cam, [PlacedPad("t", model, np.zeros(3))], 50)
     assert ident.identified
+    lat = ident.latency_frames
     for k in range(50, 90):
         f = frame(cam, [PlacedPad("d", decoy, np.zeros(3))], k / FS, k)
         ident.update(detect_pad(f.points_px, 0.5, model), k)
-    assert not ident.identified
-    assert ident.latency_frames is not None  # the first identification's latency is kept for the report
+    assert ident.identified and ident.latency_frames == lat
 
 
 def test_raster_pipeline_identifies_target(model, cam):

@@ -1,4 +1,4 @@
-"""Landing pad identification with the active markers (LED paper §4.2, the four steps).
+"""Landing pad identification with the active markers (LED paper §4.2, the four steps), robust to missed blobs.
 
 Per frame (:func:`identify_active_markers`):
 
@@ -8,34 +8,65 @@ Per frame (:func:`identify_active_markers`):
 2. *Self-check with collinearity:* a candidate must lie on the segment between its two finder markers
    (X on A–G, ...), within ``k_sigma`` noise σ (the same gate as detection).
 
-   The status of each active marker in the frame is *visible* (one candidate), *invisible* (none) or *invalid*.
-   Paper mode (``strict=True``): several code matches, or one that fails the collinearity check, make the marker
-   invalid. Default: candidates failing the collinearity check are discarded first (a spurious blob that only
-   shares the sector of a marker does not spoil it), and only several collinear candidates are invalid.
+   The status of each active marker in the frame is *visible* (one candidate), *invisible* (none), *invalid*, or
+   *unknown*: no detection, or the homography puts the marker outside the frame, so that the frame says nothing
+   about the LED. Paper mode (``strict=True``): several code matches, or one that fails the collinearity check,
+   make the marker invalid. Default: candidates failing the collinearity check are discarded first (a spurious blob
+   that only shares the sector of a marker does not spoil it), and only several collinear candidates are invalid.
 
 Over frames (:class:`PadIdentifier`):
 
-3. *Frequency and duty cycle* of each marker's visible/invisible signal, sampled at the frame rate, from the
-   complete periods between consecutive rising edges (or trailing edges, whichever gives more periods); the
-   analysis restarts on an invalid status or a skipped frame.
-4. *Identify the pad* when every active marker's measured code matches the pad's.
+3. *Frequency and duty cycle.* The paper reads them from the edges of the visible/invisible signal and restarts on
+   every invalid frame. A blob detector that misses markers breaks both: a missed blob reads as an "off" sample, so
+   at 20 % dropout a 15-frame on-interval is cut by three false edges on average, and a 2 s period rarely
+   completes between two frames without the whole pattern. Here the signal is decoded by its likelihood instead.
+   A lit LED shows as a blob with probability 1 − p (p the dropout rate), an unlit one with probability ε (a stray
+   blob on its line); unknown and invalid samples carry nothing, so neither they nor gaps restart anything. An
+   "off" sample is therefore weak evidence (a factor p between "lit" and "unlit") and an "on" sample strong. p is
+   unknown onboard but the finder markers are always lit: the fraction of the finders the homography puts in the
+   frame that found no blob estimates it.
 
-Match tolerances come from the sampling: each edge is located to within one frame, so the span of n measured
-periods is within ±1 frame of n·fs/f; each on-interval's sample count is within ±1 of duty·fs/f, so the duty
-over n periods is within ±n frames of duty·span.
+   Every square wave the camera can sample is a hypothesis: period P = 2 … 2⌈P_code⌉ + 2 frames (up to twice the
+   code's period, so that its sub-harmonics compete), on-time 1 … P − 1 frames, phase 0 … P − 1. Prior: even
+   odds that the marker shows the pad's code, uniform over the periods and on-times within one frame of it (the
+   sampling resolution of an edge; the paper's tolerance), and uniform over every other (period, on-time);
+   phases uniform. The decoder keeps the posterior odds that the marker's wave is within tolerance; the most probable
+   wave is reported as the measured frequency and duty cycle.
+4. *Identify the pad:* a marker's code matches once the odds reach :data:`MATCH_ODDS` and is rejected once the odds
+   against reach :data:`REJECT_ODDS`; either decision is final. The pad is identified when every active marker
+   matched.
+
+With no dropout an "off" sample is nearly decisive and the code is decided once its on- and off-intervals have
+both been seen whole, as with the paper's edges (one complete period); at 20 % dropout it takes about half a period
+more.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+from scipy.special import logsumexp
 
+from vision.camera import CameraModel
 from vision.detection import K_SIGMA, Detected, Invalid
 from vision.pad import PadModel, identity_code
 
 VISIBLE = 1
 INVISIBLE = 0
 INVALID = -1
+UNKNOWN = -2
+
+#: Posterior odds at which a marker's code is taken to match the pad's: the evidence of about one on-sample where
+#: every rival wave is off, or of three "off" samples at 20 % dropout.
+MATCH_ODDS = 100.0
+#: Posterior odds against at which a marker's code is rejected. Rejecting a track is final, so the bar is far higher
+#: than for a match: a decoy's codes, a period or more away from the target's, reach it within a few periods.
+REJECT_ODDS = 1e6
+#: Probability that an unlit active marker shows anyway: a stray blob on its segment in its sector (a spurious blob
+#: falls in that ~1000 px² strip of a 786 432 px frame about once in a thousand).
+STRAY_PROB = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,12 +74,13 @@ class ActiveObservation:
     """One frame's status of every active marker (paper §4.2 steps 1–2).
 
     Attributes:
-        status: per active marker (pad.active order): 1 visible, 0 invisible, −1 invalid, shape (n_active,).
+        status: per active marker (pad.active order): 1 visible, 0 invisible, −1 invalid, −2 unknown, shape
+            (n_active,).
         point_idx: index into the detection's ``points_px`` of the visible marker, −1 otherwise, shape (n_active,).
         px: pixel of the visible marker, NaN otherwise, shape (n_active, 2).
         n_code_matches: points whose identity code matched, per marker (n_active,).
         n_rejected: code matches rejected by the collinearity self-check, per marker (n_active,).
-        reason: why the frame or a marker is invalid ("" when nothing is).
+        reason: why the frame or a marker is invalid or unknown ("" when nothing is).
     """
 
     status: np.ndarray
@@ -59,21 +91,39 @@ class ActiveObservation:
     reason: str = ""
 
 
+def markers_in_view(det: Detected, camera: CameraModel) -> np.ndarray:
+    """Per marker, whether its whole image disc lies inside the frame where the detection's homography puts it
+    (N_m,) bool, with a margin of the prediction's and the blob's noise (K_SIGMA σ).
+
+    The prediction is in undistorted pixels; it is distorted back through the camera model before the frame bounds
+    are applied. The disc radius comes from the pad's image scale (px per m along its diagonal).
+    """
+    pad, pred = det.pad, det.pred_px
+    a, c = pad.corners[0], pad.corners[2]
+    scale = float(np.hypot(*(pred[a] - pred[c]))) / float(np.hypot(*(pad.pts_2d[a] - pad.pts_2d[c])))
+    K = camera.K
+    rays = np.column_stack([(pred[:, 0] - K[0, 2]) / K[0, 0], (pred[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(pred))])
+    r = 0.5 * pad.led_diameter_m * scale + K_SIGMA * det.sigma_px
+    return camera.disc_inside(camera.project(rays), r)
+
+
 def identify_active_markers(det: Detected | Invalid, pad: PadModel, k_sigma: float = K_SIGMA,
-                            strict: bool = False) -> ActiveObservation:
+                            strict: bool = False, in_view: np.ndarray | None = None) -> ActiveObservation:
     """Per-frame identification of the active markers (paper §4.2 steps 1–2).
 
     Args:
-        det: this frame's detection; :class:`Invalid` makes every marker invalid.
+        det: this frame's detection; :class:`Invalid` makes every marker unknown.
         pad: the pad model whose codes are expected (the detection may have been made with a decoy's identical
             finder layout; only ``pad``'s identity codes and lines are used).
         k_sigma: collinearity tolerance in noise σ.
         strict: the paper's order of checks (see module docstring).
+        in_view: per active marker (n_active,), whether the frame shows its position; a marker out of view is
+            unknown. None: every marker is in view.
     """
     na = len(pad.active)
     if isinstance(det, Invalid):
-        return ActiveObservation(np.full(na, INVALID), np.full(na, -1), np.full((na, 2), np.nan),
-                                 np.zeros(na, int), np.zeros(na, int), "detection invalid: " + det.reason)
+        return ActiveObservation(np.full(na, UNKNOWN), np.full(na, -1), np.full((na, 2), np.nan),
+                                 np.zeros(na, int), np.zeros(na, int), "no detection: " + det.reason)
     P = det.marker_px
     cand = det.points_px[det.others]
     status = np.full(na, INVISIBLE)
@@ -86,8 +136,8 @@ def identify_active_markers(det: Detected | Invalid, pad: PadModel, k_sigma: flo
         codes = identity_code(cand, P[pad.center], P[list(pad.corners)])  # (M, 4), Eq. 16
         eq = np.all(codes[:, None, :] == pad.id_codes[None, :, :], axis=2).T  # (n_active, M)
         # Collinearity self-check for every (active marker, candidate) at once: the candidate must lie between the
-        # marker's two finders, off their line by at most k·σ·sqrt(1 + (1 − t)² + t²) (σ of a point at parameter t
-        # between two noisy endpoints).
+        # marker's two finders, off their line by at most k·σ·sqrt(1 + (1 − t)² + t²) (σ of a point at parameter
+        # t between two noisy endpoints).
         lines = np.array(pad.active_lines)
         p0, p1 = P[lines[:, 0]], P[lines[:, 1]]  # (n_active, 2)
         u = p1 - p0
@@ -127,49 +177,94 @@ def identify_active_markers(det: Detected | Invalid, pad: PadModel, k_sigma: flo
         status[:] = INVALID
         idx[:] = -1
         px[:] = np.nan
+    if in_view is not None:
+        out = ~np.asarray(in_view, bool) & (status == INVISIBLE)  # no blob where the frame does not reach
+        status[out] = UNKNOWN
+        if np.any(out):
+            reasons.append(",".join(pad.names[pad.active[a]] for a in np.flatnonzero(out)) + ": out of view")
     return ActiveObservation(status, idx, px, n_match, n_rej, "; ".join(reasons))
+
+
+@lru_cache(maxsize=16)
+def _waves(p_max: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every square wave of period 2 … p_max frames: (period, on-time, phase) in frames, each shape (W,)."""
+    per, on, ph = [], [], []
+    for p in range(2, p_max + 1):
+        o, f = np.meshgrid(np.arange(1, p), np.arange(p), indexing="ij")
+        per.append(np.full(o.size, p))
+        on.append(o.ravel())
+        ph.append(f.ravel())
+    out = tuple(np.concatenate(x) for x in (per, on, ph))
+    for x in out:
+        x.setflags(write=False)
+    return out  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
 class BlinkMeasurement:
-    """Frequency and duty cycle measured from complete periods of a marker's signal.
+    """What the samples of one marker say about its blink code.
 
     Attributes:
-        frequency_hz: n·fs / span.
-        duty: on-samples / span.
-        n_periods: number of complete periods n.
-        span_frames: frames from the first to the last edge used.
-        edge: ``"rising"`` or ``"trailing"``.
+        frequency_hz: frequency of the most probable square wave, fs / period.
+        duty: its duty cycle, on-time / period.
+        log_odds: natural log of the posterior odds that the wave is within tolerance of the pad's code.
+        n_samples: known samples (visible or invisible) the decoder has seen.
     """
 
     frequency_hz: float
     duty: float
-    n_periods: int
-    span_frames: int
-    edge: str
+    log_odds: float
+    n_samples: int
 
 
-def measure_blink(samples: np.ndarray, frame_rate_hz: float) -> BlinkMeasurement | None:
-    """Frequency and duty from a 0/1 signal sampled at the frame rate (paper §4.2 step 3, Fig. 6a).
+class BlinkDecoder:
+    """Posterior over the square waves one active marker may show, from its visible/invisible samples.
 
-    Uses every complete period between the first and the last rising edge (or trailing edge, whichever gives more
-    periods; rising on a tie). None before one complete period exists.
+    Args:
+        period_frames: the pad's code period in frames, fs / f.
+        on_frames: its on-time in frames, duty · period.
+        frame_rate_hz: the sampling rate (Hz), for the reported frequency.
     """
-    s = np.asarray(samples, np.int8)
-    if len(s) < 3:
-        return None
-    ds = np.diff(s)
-    best = None
-    for name, val in (("rising", 1), ("trailing", -1)):
-        e = np.flatnonzero(ds == val) + 1  # index of the first sample after the edge
-        if len(e) >= 2 and (best is None or len(e) - 1 > best[0]):
-            best = (len(e) - 1, int(e[0]), int(e[-1]), name)
-    if best is None:
-        return None
-    n, e0, e1, name = best
-    span = e1 - e0
-    ones = int(s[e0:e1].sum())
-    return BlinkMeasurement(n * frame_rate_hz / span, ones / span, n, span, name)
+
+    def __init__(self, period_frames: float, on_frames: float, frame_rate_hz: float) -> None:
+        self.fs = frame_rate_hz
+        self.P, self.on, self.phase = _waves(2 * math.ceil(period_frames) + 2)
+        self.inside = (np.abs(self.P - period_frames) <= 1.0 + 1e-9) & (np.abs(self.on - on_frames) <= 1.0 + 1e-9)
+        # Log prior: even odds inside and outside the tolerance, uniform over (period, on-time) pairs in each, and
+        # over the P phases of each.
+        self.log_prior = -np.log(self.P.astype(float)) - math.log(2.0)
+        for region in (self.inside, ~self.inside):
+            self.log_prior[region] -= math.log(np.sum(1.0 / self.P[region]))
+        self.n_lit_on = np.zeros(len(self.P), np.int32)  # per wave: "on" samples where it is lit
+        self.n_lit_off = np.zeros(len(self.P), np.int32)  # per wave: "off" samples where it is lit
+        self.n_on = self.n_off = 0
+        self._k0: int | None = None
+
+    def add(self, index: int, seen: bool) -> None:
+        """One known sample: frame ``index``, whether the marker's blob was there."""
+        if self._k0 is None:
+            self._k0 = index
+        lit = ((index - self._k0 + self.phase) % self.P) < self.on
+        if seen:
+            self.n_lit_on += lit
+            self.n_on += 1
+        else:
+            self.n_lit_off += lit
+            self.n_off += 1
+
+    def log_posterior(self, p_drop: float) -> np.ndarray:
+        """Unnormalised log posterior of every wave (W,) for the dropout rate ``p_drop``."""
+        e = STRAY_PROB
+        return (self.log_prior + self.n_lit_on * math.log(1.0 - p_drop) + self.n_lit_off * math.log(p_drop)
+                + (self.n_on - self.n_lit_on) * math.log(e) + (self.n_off - self.n_lit_off) * math.log(1.0 - e))
+
+    def measure(self, p_drop: float) -> BlinkMeasurement:
+        """The most probable wave and the log posterior odds of the tolerance region."""
+        lp = self.log_posterior(p_drop)
+        odds = float(logsumexp(lp[self.inside]) - logsumexp(lp[~self.inside]))
+        best = int(np.argmax(lp))
+        P = float(self.P[best])
+        return BlinkMeasurement(self.fs / P, float(self.on[best]) / P, odds, self.n_on + self.n_off)
 
 
 @dataclass(frozen=True)
@@ -178,11 +273,10 @@ class ActiveMarkerStatus:
 
     Attributes:
         name: marker name.
-        status: this frame's status (1 visible, 0 invisible, −1 invalid).
-        n_samples: samples in the current (since the last restart) signal.
-        measurement: latest blink measurement, or None.
-        matched: None before any measurement, then whether the latest measurement matches the pad's code.
-        restarts: how many times the analysis restarted on an invalid status.
+        status: this frame's status (1 visible, 0 invisible, −1 invalid, −2 unknown).
+        n_samples: known samples (visible or invisible) so far.
+        measurement: the decoder's latest reading, or None before any known sample.
+        matched: None while undecided, then whether its code matched the pad's (final).
     """
 
     name: str
@@ -190,7 +284,6 @@ class ActiveMarkerStatus:
     n_samples: int
     measurement: BlinkMeasurement | None
     matched: bool | None
-    restarts: int
 
 
 @dataclass(frozen=True)
@@ -200,11 +293,12 @@ class IdentificationStatus:
     Attributes:
         index: frame index.
         markers: per active marker.
-        identified: every active marker's latest measurement matches the pad's code.
+        identified: every active marker's code matched the pad's.
         latency_frames: frames from the first detection to the first identification, both counted (the paper's
             "tracked over 11 images"); None until identified.
         frames_tracked: frames since the first detection, counted inclusively.
         observation: this frame's per-frame observation.
+        dropout: the dropout rate estimated from the finder markers so far.
     """
 
     index: int
@@ -213,6 +307,7 @@ class IdentificationStatus:
     latency_frames: int | None
     frames_tracked: int
     observation: ActiveObservation
+    dropout: float
 
 
 class PadIdentifier:
@@ -226,75 +321,78 @@ class PadIdentifier:
         frame_rate_hz: camera frame rate (Hz), the sampling rate of the marker signals.
         k_sigma: collinearity tolerance in σ.
         strict: the paper's per-frame rules (see :func:`identify_active_markers`).
-        min_periods: complete periods needed before a marker's code is judged (the paper: 1).
-        duty_margin: extra duty tolerance (fraction) for exposure effects on top of the sampling bound.
+        camera: the camera, whose frame bounds tell which predicted markers the frame can show; None: every marker
+            the detection's homography puts in front of the camera counts as in view.
     """
 
     def __init__(self, pad: PadModel, frame_rate_hz: float, k_sigma: float = K_SIGMA, strict: bool = False,
-                 min_periods: int = 1, duty_margin: float = 0.02) -> None:
+                 camera: CameraModel | None = None) -> None:
         self.pad = pad
         self.fs = float(frame_rate_hz)
         self.k_sigma = k_sigma
         self.strict = strict
-        self.min_periods = int(min_periods)
-        self.duty_margin = float(duty_margin)
+        self.camera = camera
         self.reset()
 
     def reset(self) -> None:
         """Forget everything (a new approach)."""
-        na = len(self.pad.active)
-        self._samples: list[list[int]] = [[] for _ in range(na)]
-        self._meas: list[BlinkMeasurement | None] = [None] * na
-        self._matched: list[bool | None] = [None] * na
-        self._restarts = [0] * na
-        self._last_index: int | None = None
+        codes = [self.pad.blink[i] for i in self.pad.active]
+        self._decoders = [BlinkDecoder(self.fs / c.frequency_hz, c.duty * self.fs / c.frequency_hz, self.fs)
+                          for c in codes]
+        self._meas: list[BlinkMeasurement | None] = [None] * len(codes)
+        self._matched: list[bool | None] = [None] * len(codes)
+        self._finders_expected = self._finders_missed = 0
         self._first_detect: int | None = None
         self._latency: int | None = None
 
-    def matches(self, a: int, m: BlinkMeasurement) -> bool:
-        """Does measurement ``m`` of active marker ``a`` match the pad's code, within the sampling bounds?"""
-        code = self.pad.blink[self.pad.active[a]]
-        per_frames = self.fs / code.frequency_hz
-        # Edges are located to ±1 frame, so the span of n periods is within 1 frame of n·fs/f.
-        f_ok = abs(m.span_frames - m.n_periods * per_frames) <= 1.0 + 1e-9
-        # Each on-interval's sample count is within ±1 frame of duty·fs/f.
-        d_ok = abs(m.duty - code.duty) <= m.n_periods / m.span_frames + self.duty_margin
-        return f_ok and d_ok
+    @property
+    def dropout(self) -> float:
+        """Dropout rate estimated from the finder markers (always lit): missed / expected over the frames the pad was
+        detected in, with a Jeffreys prior (half a miss in one marker) so that it is never exactly 0 or 1.
+
+        A detection needs five of the seven finders, so the misses it counts are a binomial truncated at two: the
+        estimate reads low at high dropout (0.15 at p = 0.2, 0.089 at 0.1), which makes an "off" sample weigh
+        ln(1/0.15) instead of ln(1/0.2), 16 % more. The decoder's margins absorb that (tests/test_identification.py
+        decodes at the true p and through the tracker at the estimate)."""
+        return (self._finders_missed + 0.5) / (self._finders_expected + 1.0)
 
     def update(self, det: Detected | Invalid, index: int) -> IdentificationStatus:
-        """Feed frame ``index``'s detection (frames should be consecutive; a gap restarts the signals)."""
-        obs = identify_active_markers(det, self.pad, self.k_sigma, self.strict)
-        gap = self._last_index is not None and index != self._last_index + 1
-        self._last_index = index
-        if isinstance(det, Detected) and self._first_detect is None:
-            self._first_detect = index
+        """Feed frame ``index``'s detection of this candidate, or :class:`Invalid` when it was not detected."""
+        pad = self.pad
+        in_view = None
+        if isinstance(det, Detected):
+            if self._first_detect is None:
+                self._first_detect = index
+            in_view = np.ones(pad.n_markers, bool) if self.camera is None else markers_in_view(det, self.camera)
+            fin = list(pad.finders)
+            expected = in_view[fin] | det.found[fin]
+            self._finders_expected += int(expected.sum())
+            self._finders_missed += int((expected & ~det.found[fin]).sum())
+            in_view = in_view[list(pad.active)]
+        obs = identify_active_markers(det, pad, self.k_sigma, self.strict, in_view)
+        p = self.dropout
         out = []
         for a, st in enumerate(obs.status.tolist()):
-            buf = self._samples[a]
-            if st == INVALID or gap:
-                if buf:
-                    self._restarts[a] += 1
-                buf.clear()  # paper Fig. 6b: restart the analysis on "invalid"
-            if st != INVALID:
-                buf.append(st)
-                if len(buf) < 2 or buf[-1] == buf[-2]:
-                    m = None  # the measurement only changes when an edge completes a period
-                else:
-                    m = measure_blink(np.array(buf), self.fs)
-                if m is not None and m.n_periods >= self.min_periods and m != self._meas[a]:
-                    self._meas[a] = m
-                    self._matched[a] = self.matches(a, m)
-            out.append(ActiveMarkerStatus(self.pad.names[self.pad.active[a]], st, len(buf), self._meas[a],
-                                          self._matched[a], self._restarts[a]))
-        identified = len(out) > 0 and all(m is True for m in self._matched)
+            dec = self._decoders[a]
+            if st in (VISIBLE, INVISIBLE) and self._matched[a] is None:  # a decided code needs no more samples
+                dec.add(index, st == VISIBLE)
+                m = dec.measure(p)
+                self._meas[a] = m
+                if m.log_odds >= math.log(MATCH_ODDS):
+                    self._matched[a] = True
+                elif -m.log_odds >= math.log(REJECT_ODDS):
+                    self._matched[a] = False
+            out.append(ActiveMarkerStatus(pad.names[pad.active[a]], st, dec.n_on + dec.n_off, self._meas[a],
+                                          self._matched[a]))
+        identified = self.identified
         if identified and self._latency is None and self._first_detect is not None:
             self._latency = index - self._first_detect + 1
         tracked = 0 if self._first_detect is None else index - self._first_detect + 1
-        return IdentificationStatus(index, tuple(out), identified, self._latency, tracked, obs)
+        return IdentificationStatus(index, tuple(out), identified, self._latency, tracked, obs, p)
 
     @property
     def identified(self) -> bool:
-        """Every active marker's latest measurement matches."""
+        """Every active marker's code matched."""
         return len(self._matched) > 0 and all(m is True for m in self._matched)
 
     @property
