@@ -15,6 +15,7 @@ from vision.detection import Detected, Invalid, detect_near, detect_pad, homogra
 from vision.identification import (INVALID, INVISIBLE, MATCH_ODDS, UNKNOWN, VISIBLE, BlinkDecoder, PadIdentifier,
                                    identify_active_markers, identify_pad)
 from vision.pad import BlinkCode, PlacedPad, blink_on_fraction, decoy_pad_path, load_default_pad, load_pad
+from vision.tracker import PadTracker
 
 FS = 10.0
 
@@ -247,6 +248,38 @@ def test_invalid_frames_and_gaps_are_unknown_samples(model, cam):
         f = frame(cam, [pad], k / FS, k)
         s = ident.update(detect_pad(f.points_px, 0.5, model), k)
     assert s.identified and s.latency_frames <= clean[-1].latency_frames + 20
+
+
+def test_identification_at_20_percent_dropout_on_camera_frames(model, decoy, cam):
+    # The geometric camera misses each visible marker with p = 0.2; the tracker detects the pad with up to two
+    # finders missing (85 % of the frames) and decodes the blinking. Hovering at 20 m, 20 sequences of random pad
+    # yaw and blink clock. Without dropout the code of Z (20-frame period) is decided once its on- and
+    # off-interval are seen whole: ≤ 2 periods + 1 frame. At 20 % an "off" sample weighs only ln(1/p) = 1.6 nats, so
+    # the edges take longer to pin down: half the sequences within two periods, all within three. The decoy on
+    # the ground instead is rejected in every sequence and never identified.
+    lat, rej = [], []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        yaw, clock = rng.uniform(-3, 3), rng.uniform(0, 2)
+        for on_ground, out_list in ((model, lat), (decoy, rej)):
+            pad = PlacedPad("p", on_ground, np.zeros(3), yaw, clock_offset_s=clock)
+            g = GeometricCamera(cam, np.random.default_rng(100 + seed), dropout=0.2)
+            tracker = PadTracker(model, FS, 0.5, camera=cam)
+            first = frames = None
+            for k in range(100):
+                out = tracker.update(g.capture(state(k / FS, p=(0.5, -0.3, -20.0)), [pad], k).points_px, k)
+                first = k if first is None and out.any_detected else first
+                if on_ground is decoy:
+                    assert not out.target_identified
+                    if any(s.rejected for s in out.tracks):
+                        frames = k - first + 1
+                        break
+                elif out.target_identified:
+                    frames = k - first + 1
+                    break
+            out_list.append(frames)
+    assert all(n is not None for n in lat) and np.median(lat) <= 41 and max(lat) <= 60
+    assert all(n is not None for n in rej) and max(rej) <= 60
 
 
 def test_decisions_are_final(model, decoy, cam):

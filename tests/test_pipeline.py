@@ -118,9 +118,10 @@ def test_raster_frames_through_opencv_blob_detection_give_a_consistent_pose(pad_
 @pytest.mark.parametrize("solver,min_markers", [("gravity_aided", TRACK_MIN_MARKERS), ("refine_lm", 4)])
 def test_partial_view_tracking_below_the_height_where_the_pad_fits(pad_model, solver, min_markers):
     # The 6 m pad fits the 768 px (73.7° vertical) frame down to h = 3 m / tan(36.9°) = 4 m; the vehicle identifies
-    # it hovering at 8 m, then descends at 0.5 m/s to 0.5 m. Below ~4 m the finder pattern is cut by the frame edge
-    # and only marker-by-marker tracking from the last pose gives a pose. Two markers and the AHRS tilt fix the
-    # pose for the gravity-aided solver; refine_lm needs four.
+    # it hovering at 8 m, then descends at 0.5 m/s to 0.5 m. Below ~4 m the finder pattern is cut by the frame edge;
+    # the detection keeps it while at most two finders are out, and below that only marker-by-marker tracking from
+    # the last pose gives a pose. Two markers and the AHRS tilt fix the pose for the gravity-aided solver;
+    # refine_lm needs four.
     pad = PlacedPad("target", pad_model, np.zeros(3))
     cm = CameraModel.from_fov(1024, 768, 90.0)
     cam = GeometricCamera(cm, np.random.default_rng(31), sigma_px=SIGMA_PX)
@@ -139,7 +140,10 @@ def test_partial_view_tracking_below_the_height_where_the_pad_fits(pad_model, so
             rows.append((h, n_vis, out.pose_markers if out.pose is not None else None, e))
         elif t >= 6.0:
             assert out.pose is not None  # the full pattern in view always gives a pose
-    assert 4.0 < rows[0][0] < 4.5  # the full pattern is lost where the pad overflows the frame
+    # The detection keeps the pad with two finders out of view: C and G (3.2 m south of the camera) leave the
+    # 36.87° half-height of the frame at h = 3.2 / tan 36.87° = 4.27 m, A and E (2.8 m north) at 3.73 m, and with
+    # those four gone only marker-by-marker tracking gives a pose.
+    assert 3.7 < rows[0][0] < 3.9
     posed = [r for r in rows if r[2] is not None]
     assert len(posed) >= 5 and min(r[0] for r in posed) < 3.5
     for h, n_vis, names, _ in posed:
@@ -150,7 +154,9 @@ def test_partial_view_tracking_below_the_height_where_the_pad_fits(pad_model, so
     # Tracking continues while enough markers stay in view (a missed frame is bridged), and stops for good
     # once fewer than the solver needs remain.
     h_stop = min(r[0] for r in posed)
-    before = [r for r in rows if r[0] >= h_stop and r[1] >= min_markers]
+    # (With one marker more than the solver's minimum in view: four can be D with the collinear B, Z, F, the
+    # degenerate view of the next test.)
+    before = [r for r in rows if r[0] >= h_stop and r[1] > min_markers]
     assert sum(r[2] is not None for r in before) >= 0.9 * len(before)
     assert all(r[2] is None for r in rows if r[1] < min_markers)
     assert all(r[2] is None for r in rows if r[0] < h_stop)

@@ -1,8 +1,9 @@
 """The onboard vision stage: one camera frame in, the target pad's identification and camera pose out.
 
-frame → (raster: blob detection) → undistortion → pad tracking and identification → pose solve on the target's
-visible markers; once identified, a partial view (the pad overflowing the frame near the ground) is tracked marker
-by marker from the last pose. It reads the frame's pixels and the AHRS estimate only; the frame's truth record is never touched.
+frame → (raster: blob detection) → undistortion → pad tracking and identification (the tracker keeps a pad with up
+to two finder markers missed or out of the frame) → pose solve on the target's visible markers; once identified, a
+view with fewer finders (the pad overflowing the frame near the ground) is tracked marker by marker from the last
+pose. It reads the frame's pixels and the AHRS estimate only; the frame's truth record is never touched.
 """
 from __future__ import annotations
 
@@ -75,7 +76,7 @@ class VisionPipeline:
         self.sigma_floor = sigma_px
         self.solver = solver
         self.tilt_extra = tilt_sigma_extra
-        self.tracker = PadTracker(target, camera.rate_hz, sigma_px)
+        self.tracker = PadTracker(target, camera.rate_hz, sigma_px, camera=camera)
         self._last: tuple[int, PoseSolution, np.ndarray] | None = None  # frame, pose and AHRS R_w_c of the last solve
 
     def process(self, frame: SensorFrame | CameraFrame, att: AttitudeEstimate) -> VisionOutput:

@@ -1,10 +1,14 @@
 """Pad tracking across frames: which candidate is the target pad.
 
 `detect_pads` finds every pad candidate in a frame; pads with the same finder layout (a decoy) look alike, so only
-their blink codes tell them apart. The tracker associates candidates across consecutive frames by the image position
-of their centre marker D, runs one `PadIdentifier` with the *target's* codes on each track, and reports the track
-whose codes match. A track whose codes have been measured and do not match is rejected: a decoy never becomes the
-target.
+their blink codes tell them apart. The tracker follows each candidate from frame to frame and runs one
+`PadIdentifier` with the *target's* codes on each track, and reports the track whose codes match. A track whose
+codes have been measured and do not match is rejected: a decoy never becomes the target.
+
+A track is followed first by its own prediction: the last detection's homography, turned by the camera's rotation
+since then (from the AHRS), puts every marker in the new frame, and `detect_near` names the blobs there — with up to
+two finder markers missing (missed blobs, the frame edge). The points no prediction claims are searched from
+scratch, and those candidates continue the unseen tracks nearest their centre marker D, or start new ones.
 """
 from __future__ import annotations
 
@@ -12,9 +16,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision.detection import Detected, Invalid, detect_pads
+from vision.camera import CameraModel
+from vision.detection import Detected, Invalid, apply_homography, detect_near, detect_pads
 from vision.identification import IdentificationStatus, PadIdentifier
 from vision.pad import PadModel
+
+#: Frames since a track's last detection over which its prediction is trusted. The prediction takes out the camera's
+#: rotation but not its translation: 2 m/s of drift at 30 m moves the pad about 3 px per frame at 10 fps, against a
+#: gate of half the markers' image spacing (12 px there).
+PREDICT_MAX_GAP = 3
 
 
 @dataclass(frozen=True)
@@ -44,7 +54,7 @@ class TrackerOutput:
 
     Attributes:
         index: frame index.
-        detection: the first candidate's detection or the reason for none (`Invalid`).
+        detection: a candidate's detection this frame (a tracked one first), or the reason for none (`Invalid`).
         target: this frame's detection of the identified target pad, or None.
         target_identified: a track has been identified as the target (it may be unseen this frame).
         tracks: every live track.
@@ -69,9 +79,20 @@ class _Track:
         self.id, self.identifier = tid, identifier
         self.last_px = det.center_px.copy()
         self.last_dir: np.ndarray | None = None
+        self.last_H = det.H
+        self.last_ray: np.ndarray | None = None  # ray_to_level at the last detection
         self.last_index = index
         self.seen = 0
         self.identified = False  # sticky: once its codes matched, the track is the target while it lives
+
+    def predict(self, ray_to_level: np.ndarray | None) -> np.ndarray:
+        """The pad's homography in this frame (3×3): the last one, with the camera's rotation since then undone.
+        A pixel u maps to the level-frame direction M u (M = R_w_c K⁻¹), which a pure rotation leaves unchanged, so
+        u_now ≃ M_now⁻¹ M_last u_last."""
+        if ray_to_level is None or self.last_ray is None:
+            return self.last_H
+        H = np.linalg.solve(ray_to_level, self.last_ray @ self.last_H)
+        return H / H[2, 2]
 
 
 class PadTracker:
@@ -86,26 +107,51 @@ class PadTracker:
         max_missed: frames a track survives unseen.
         gate_rad: with an attitude estimate, the largest change of the direction to a pad's centre in the levelled
             frame (rad): the vehicle's own rotation is taken out, so rolling in a gust does not break a track.
+        camera: the camera, whose frame bounds tell the identifiers which predicted markers are in view; None: all
+            markers in front of the camera are.
     """
 
     def __init__(self, target: PadModel, frame_rate_hz: float, sigma_px: float, gate_px: float = 150.0,
-                 max_missed: int = 30, gate_rad: float = 0.15) -> None:
+                 max_missed: int = 30, gate_rad: float = 0.15, camera: CameraModel | None = None) -> None:
         self.target, self.fs, self.sigma = target, frame_rate_hz, sigma_px
         self.gate, self.max_missed, self.gate_rad = gate_px, max_missed, gate_rad
+        self.camera = camera
         self._tracks: list[_Track] = []
         self._next_id = 0
 
     def update(self, points_px: np.ndarray, index: int, ray_to_level: np.ndarray | None = None) -> TrackerOutput:
         """Feed one frame's undistorted blob centres (N, 2) px; ``ray_to_level`` (3×3, R_w_c K⁻¹ from the AHRS)
-        turns a homogeneous pixel into a direction in the levelled world frame, for rotation-free association."""
-        found = detect_pads(points_px, self.sigma, self.target)
-        dets = [] if isinstance(found, Invalid) else list(found)
-        dirs = [None] * len(dets)
-        if ray_to_level is not None:
-            for i, d in enumerate(dets):
-                r = ray_to_level @ np.array([d.center_px[0], d.center_px[1], 1.0])
-                dirs[i] = r / np.linalg.norm(r)
+        turns a homogeneous pixel into a direction in the levelled world frame, for rotation-free association and
+        prediction."""
+        pts = np.asarray(points_px, float).reshape(-1, 2)
+        taken = np.zeros(len(pts), bool)  # finders of the tracked pads found this frame
+        tracked = np.zeros(len(pts), bool)  # points where a tracked pad is, found this frame or not
         assigned: dict[int, Detected] = {}
+        for k, tr in enumerate(self._tracks):
+            if index - tr.last_index > PREDICT_MAX_GAP or not len(pts):
+                continue
+            H = tr.predict(ray_to_level)
+            det = detect_near(pts, self.sigma, self.target, H, taken)
+            if isinstance(det, Detected):
+                assigned[k] = det
+                taken[det.finder_idx[det.found]] = True
+            # A tracked pad's points are not searched from scratch: with three finders missing, its lit active
+            # markers can stand in for them in a wrongly named pad, which would feed the track's identifier wrong
+            # blink samples. Its points: those within a marker spacing of where it is predicted.
+            pred = det.pred_px if isinstance(det, Detected) else apply_homography(H, self.target.pts_2d)[0]
+            spacing = np.linalg.norm(pred[:, None, :] - pred[None, :, :], axis=2)
+            d = np.linalg.norm(pts[:, None, :] - pred[None, :, :], axis=2)
+            tracked |= d.min(axis=1) <= np.min(spacing[np.triu_indices(len(pred), 1)])
+        found = detect_pads(pts, self.sigma, self.target, taken=taken | tracked)
+        dets = [] if isinstance(found, Invalid) else list(found)
+
+        def level_dir(d: Detected) -> np.ndarray | None:
+            if ray_to_level is None:
+                return None
+            r = ray_to_level @ np.array([d.center_px[0], d.center_px[1], 1.0])
+            return r / np.linalg.norm(r)
+
+        dirs = [level_dir(d) for d in dets]
         free = list(range(len(dets)))
 
         def distance(tr: _Track, i: int) -> tuple[float, float]:
@@ -114,23 +160,22 @@ class PadTracker:
                 return float(np.arccos(np.clip(dirs[i] @ tr.last_dir, -1.0, 1.0))), self.gate_rad
             return float(np.hypot(*(dets[i].center_px - tr.last_px))), self.gate
 
-        # Greedy nearest-centre association, closest pairs first (distances normalised by their gates).
+        # Candidates from scratch continue the tracks their prediction missed: greedy nearest-centre association,
+        # closest pairs first (distances normalised by their gates).
         pairs = sorted(
             (dist / gate, k, i)
-            for k, tr in enumerate(self._tracks)
+            for k, tr in enumerate(self._tracks) if k not in assigned
             for i in free
             for dist, gate in (distance(tr, i),)
         )
-        used_tracks: set[int] = set()
         for rel, k, i in pairs:
-            if rel > 1.0 or k in used_tracks or i not in free:
+            if rel > 1.0 or k in assigned or i not in free:
                 continue
             assigned[k] = dets[i]
-            used_tracks.add(k)
             free.remove(i)
-        dir_of = {id(dets[i]): dirs[i] for i in range(len(dets))}
         for i in free:
-            self._tracks.append(_Track(self._next_id, dets[i], PadIdentifier(self.target, self.fs), index))
+            self._tracks.append(_Track(self._next_id, dets[i], PadIdentifier(self.target, self.fs, camera=self.camera),
+                                       index))
             assigned[len(self._tracks) - 1] = dets[i]
             self._next_id += 1
         states = []
@@ -142,7 +187,8 @@ class PadTracker:
             keep.append(tr)
             status = tr.identifier.update(det if det is not None else Invalid("not seen", "not_seen"), index)
             if det is not None:
-                tr.last_px, tr.last_dir, tr.last_index = det.center_px.copy(), dir_of[id(det)], index
+                tr.last_px, tr.last_dir, tr.last_index = det.center_px.copy(), level_dir(det), index
+                tr.last_H, tr.last_ray = det.H, ray_to_level
                 tr.seen += 1
             # Identity is sticky along a track: a later partial period that measures badly does not un-identify it,
             # and a track rejected before it was ever identified stays a decoy until it is lost.
@@ -151,9 +197,10 @@ class PadTracker:
             states.append(TrackState(tr.id, det, status, tr.identified, rejected, tr.seen))
         self._tracks = keep
         target = next((s for s in states if s.identified and not s.rejected), None)
+        seen = [s.det for s in states if s.det is not None]
         return TrackerOutput(
             index=index,
-            detection=dets[0] if dets else found,  # type: ignore[arg-type]
+            detection=seen[0] if seen else found,  # type: ignore[arg-type]  (no candidate at all: found is Invalid)
             target=None if target is None else target.det,
             target_identified=target is not None,
             tracks=tuple(states),
