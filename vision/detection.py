@@ -23,10 +23,11 @@ Robustness beyond the paper (``strict=False``, the default):
 - More than two collinear 4-sets (spurious blobs, two pads in view) do not fail the frame; every pair of 4-sets
   sharing one point is tried and only pairs passing steps 3–5 survive.
 - *A missed finder marker* (a blob detector misses markers every few frames; the frame edge cuts the pad): one
-  complete set that passes its cross ratio, plus two more points on a line through its D, name six finders. The
-  homography fitted to them is the self-check: its residuals hold every invariant still measurable (with six points,
-  4 degrees of freedom: the cross ratio and collinearity of the complete set, the collinearity of the other), tested
-  as χ² at the same false-rejection rate as the ``k_sigma`` gates.
+  complete set that passes its cross ratio, plus two more points on a line through its D, name six finders,
+  checked by the homography fitted to them (its residual χ² at the false-rejection rate of the ``k_sigma`` gates,
+  and the rotation of step 3). Those 4 degrees of freedom are the invariants that built the hypothesis, and the
+  layout has exact look-alikes with a finder missing, so such a candidate also needs
+  :data:`MIN_PARTIAL_SUPPORT` active markers where its homography puts them.
 - *A tracked pad* (:func:`detect_near`): a track's homography predicts every marker; the blobs nearest the
   predictions name up to :data:`MAX_MISSING_FINDERS` fewer finders, and the refitted homography is checked the same
   way.
@@ -584,15 +585,15 @@ def detect_near(points_px: np.ndarray, sigma_px: float, pad: PadModel, H_pred: n
     gate = 0.5 * float(np.min(spacing[np.triu_indices(len(pred), 1)]))
     free = np.ones(len(pts), bool) if taken is None else ~np.asarray(taken, bool)
 
-    def associate(pred: np.ndarray, gate: float) -> np.ndarray:
-        """Per marker, the mutually nearest free point within ``gate`` (px), else −1."""
+    def associate(at: np.ndarray, within: float) -> np.ndarray:
+        """Per marker predicted at ``at`` (N_m, 2), the mutually nearest free point within ``within`` px, else −1."""
         idx = np.full(pad.n_markers, -1)
         if not np.any(free):
             return idx
-        d = np.linalg.norm(pred[:, None, :] - pts[None, :, :], axis=2)  # (markers, points)
+        d = np.linalg.norm(at[:, None, :] - pts[None, :, :], axis=2)  # (markers, points)
         d[:, ~free] = np.inf
         near_pt, near_mk = np.argmin(d, axis=1), np.argmin(d, axis=0)
-        mutual = (d[np.arange(len(pred)), near_pt] <= gate) & (near_mk[near_pt] == np.arange(len(pred)))
+        mutual = (d[np.arange(len(at)), near_pt] <= within) & (near_mk[near_pt] == np.arange(len(at)))
         idx[mutual] = near_pt[mutual]
         return idx
 
@@ -618,7 +619,7 @@ def detect_near(points_px: np.ndarray, sigma_px: float, pad: PadModel, H_pred: n
 
 def detect_pad(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: float = K_SIGMA,
                strict: bool = False, near_px: np.ndarray | None = None) -> Detected | Invalid:
-    """Detect one pad (paper §4.1): :class:`Detected` with every finder marker's pixel, or :class:`Invalid`.
+    """Detect one pad (paper §4.1): :class:`Detected` with its finder markers' pixels, or :class:`Invalid`.
 
     Args:
         points_px: blob centres (N, 2), undistorted pixels.
