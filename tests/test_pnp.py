@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pose_fixtures import K, NAMES, PTS, SIGMA, cam_pose
+from pose_fixtures import NAMES, PTS, SIGMA, K, cam_pose
 
 from landsim.core.camera import project
 from landsim.vision.pnp import homography_cv, pnp_ippe, pnp_sqpnp
