@@ -52,8 +52,10 @@ class Limits:
     Attributes:
         v_xy: horizontal speed (m/s); v_up, v_down: vertical speeds (m/s); tilt: maximum tilt (rad);
         rate_rp, rate_yaw: body-rate limits (rad/s); a_z: vertical acceleration magnitude limit (m/s²);
-        a_xy: horizontal acceleration limit (m/s², PX4's MPC_ACC_HOR: smooth manoeuvres keep a pad in view);
-        integ_a: velocity-integrator authority (m/s²); integ_alpha: rate-integrator authority (rad/s²).
+        a_xy: horizontal manoeuvre acceleration limit (m/s², PX4's MPC_ACC_HOR: smooth manoeuvres keep a pad in
+            view); the velocity integrator, which holds the wind, comes on top of it, within the tilt limit;
+        integ_a: velocity-integrator authority per axis (m/s²); integ_alpha: rate-integrator authority (rad/s²).
+        `landsim.controller.config.limits_for` derives them from ``[control]`` and the airframe.
     """
 
     v_xy: float = 5.0
@@ -101,6 +103,7 @@ class FlightController:
         self._armed = True
         self._saturated = False
         self.thrust_ratio = 1.0  # commanded collective over hover thrust: an onboard signal the land detector reads
+        self.wind_saturated = False  # the velocity integrator at its authority: more wind than the airframe holds
 
     # -- outer loops ---------------------------------------------------------------------------------------------------
     def update_outer(self, p_w: Sequence[float], v_w: Sequence[float], q_wb: Sequence[float], sp: Setpoint, dt: float) -> None:
@@ -130,9 +133,11 @@ class FlightController:
         ix, iy, iz = self._vi
         ax, ay, az = k.vel_xy * evx + ix, k.vel_xy * evy + iy, k.vel_z * evz + iz
         az = lim.a_z if az > lim.a_z else (-lim.a_z if az < -lim.a_z else az)
-        # Tilt limit |a_xy| ≤ (g − a_z) tan(tilt_max), and the horizontal acceleration limit.
+        # Tilt limit |a_xy| ≤ (g − a_z) tan(tilt_max), and the manoeuvre limit on top of what holds the wind.
         ah_max = (g - az) * self._tan_tilt
-        ah_max = lim.a_xy if ah_max > lim.a_xy else ah_max
+        a_hold = lim.a_xy + math.hypot(ix, iy)
+        tilt_bound = ah_max <= a_hold
+        ah_max = a_hold if not tilt_bound else ah_max
         ah = math.hypot(ax, ay)
         sat_h = ah > ah_max
         if sat_h:
@@ -147,6 +152,9 @@ class FlightController:
             iz += k.vel_z_i * evz * dt
             iz = lim.integ_a if iz > lim.integ_a else (-lim.integ_a if iz < -lim.integ_a else iz)
         self._vi = [ix, iy, iz]
+        # The wind-holding authority is spent (the integrator at its limit, or the tilt limit cutting the command):
+        # guidance gives up a landing it cannot hold (an onboard signal).
+        self.wind_saturated = (sat_h and tilt_bound) or max(abs(ix), abs(iy)) >= 0.95 * lim.integ_a
         # Thrust vector: f = m (a − g_w); body z points along −f.
         fx, fy, fz = m * ax, m * ay, m * (az - g)
         self._q_sp = _attitude_from_thrust(fx, fy, fz, sp.yaw)

@@ -114,6 +114,9 @@ class RelNavConfig:
         reset_after_rejects: after this many consecutive rejected vision fixes the filter resets its position and
             attitude correction to the next fix (an explicit, counted re-hand-over) instead of staying locked out by
             a model mismatch; 0 disables it. A single outlier never triggers it.
+        gps_reset_after_rejects: in GPS mode, after this many consecutive GPS fixes rejected by the NIS gate the
+            filter restarts from the next fix (a counted reset): a manoeuvre the AHRS misreads must not lock the GPS
+            out while the estimate runs away; 0 disables it.
         bearing_below_m: marker-bearing updates (`RelativeNavFilter.update_bearings`) are fused only while the
             filter is in vision mode and its height above the pad is below this (m); 0 disables them. Above the
             partial-view tracking height of the vision stage (``vision.pipeline.TRACK_BELOW_M``, 6 m) the whole pad
@@ -144,6 +147,7 @@ class RelNavConfig:
     compensate_latency: bool = param(True)
     vision_timeout_s: float = param(2.0, lo=0.1, hi=60.0, unit="s")
     reset_after_rejects: int = param(10, lo=0, hi=1000)
+    gps_reset_after_rejects: int = param(10, lo=0, hi=1000)
     bearing_below_m: float = param(6.0, lo=0.0, hi=100.0, unit="m")
     bearing_gate_prob: float = param(0.999, lo=0.51, hi=0.999999)
 
@@ -279,6 +283,8 @@ class RelativeNavFilter:
         self._gate3 = float(chi2.ppf(cfg.nis_gate_prob, 3))
         self._gate4 = float(chi2.ppf(cfg.nis_gate_prob, 4))
         self._mode: NavMode = "gps"
+        self._gps_reject_streak = 0
+        self.gps_resets = 0  # restarts on GPS after a locked-out run of rejected fixes
         self._initialized = False
         self._nis_last = math.nan
         self._accepted_last = False
@@ -329,7 +335,15 @@ class RelativeNavFilter:
         if not self._initialized:
             self._init_from_gps(gps)
             return True
-        return self._fuse_at(float(gps.t), "gps", gps)
+        ok = self._fuse_at(float(gps.t), "gps", gps)
+        n = self.cfg.gps_reset_after_rejects
+        self._gps_reject_streak = 0 if ok or self._mode != "gps" else self._gps_reject_streak + 1
+        if n and self._gps_reject_streak >= n:
+            self._init_from_gps(gps)
+            self._gps_reject_streak = 0
+            self.gps_resets += 1
+            return True
+        return ok
 
     def update_vision(self, fix: VisionFix) -> bool:
         """Fuse one vision fix at ``fix.t_capture`` (earlier than now by the latency); returns whether it was accepted.

@@ -42,4 +42,5 @@ class GuidanceConfig:
     abort_action: Literal["hold", "gps-land"] = param("hold", doc="on abort: climb and hold, or land on GPS")
     abort_climb_m: float = param(5.0, lo=0.0, hi=100.0, unit="m", doc="climb before holding on abort")
     h_th_m: float = param(35.0, lo=0.5, hi=500.0, unit="m", doc="LED paper Eq. 41 height threshold of the validity flag")
+    wind_abort_s: float = param(5.0, lo=0.5, hi=120.0, unit="s", doc="abort a vision landing (climb and hold, never land) when the controller's wind-holding authority stays saturated this long")
     sigma_max_m: float = param(0.5, lo=0.001, hi=50.0, unit="m", doc="covariance flag: largest position σ that is valid")

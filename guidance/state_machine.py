@@ -216,6 +216,7 @@ class VisionGuidanceInput:
         target_seen_t: last time the identified target pad was detected (s), or None.
         identified: a track carries the target's blink codes.
         valid: the validity flag (Eq. 41 height and covariance) holds.
+        wind_saturated: the controller's wind-holding authority is spent (its velocity integrator at the limit).
     """
 
     t: float
@@ -227,6 +228,7 @@ class VisionGuidanceInput:
     target_seen_t: float | None
     identified: bool
     valid: bool
+    wind_saturated: bool = False
 
     def seen_within(self, t_seen: float | None, window: float) -> bool:
         """Whether an event time lies within ``window`` seconds before now."""
@@ -257,6 +259,7 @@ class VisionLandingGuidance(PadLanding):
         self._hold = (p0_w[0], p0_w[1], self._z_cruise)
         self._t_enter = 0.0
         self.retries = 0
+        self._saturated_since: float | None = None
         #: Lowest NED z (highest point) a hold may take in the alignment: 1 m under the validity height, so that a
         #: cruise above it (or a climbing retry) comes down to where the validity flag can hold.
         self._z_valid = pad_p_w[2] - (cfg.h_th_m - 1.0)
@@ -298,6 +301,15 @@ class VisionLandingGuidance(PadLanding):
         ph = self.phase
         candidate = inp.seen_within(inp.candidate_seen_t, 0.5)
         target_lost = not inp.seen_within(inp.target_seen_t, c.lost_timeout_s)
+        # More wind than the airframe can hold: give up before the vehicle is blown onto something that is not the pad.
+        if not inp.wind_saturated:
+            self._saturated_since = None
+        elif self._saturated_since is None:
+            self._saturated_since = t
+        if (self._saturated_since is not None and t - self._saturated_since >= c.wind_abort_s
+                and ph not in (Phase.FINAL, Phase.TOUCHDOWN, Phase.DISARMED, Phase.ABORT)):
+            return self._abort(inp, f"the wind is more than the airframe can hold (wind-holding authority saturated for "
+                                    f"{c.wind_abort_s:.0f} s)", action="hold")
         if ph == Phase.APPROACH:
             if inp.identified and not target_lost:
                 self._hold_here(inp)
@@ -370,7 +382,7 @@ class VisionLandingGuidance(PadLanding):
                 return self._abort(inp, f"no touchdown within {c.final_timeout_s:.0f} s of the final phase")
             return self._land_sp(c.v3_pct / 100.0 * c.full_stick_mps, inp)
         if ph == Phase.ABORT:
-            if c.abort_action == "gps-land":
+            if self._abort_action == "gps-land":
                 if self._detector.update(GuidanceInput(t, inp.p_w, inp.v_w, inp.thrust_ratio)):
                     self._go(t, Phase.TOUCHDOWN, self._detector.reason())
                     return Setpoint("disarm", yaw=self.yaw)
@@ -405,8 +417,10 @@ class VisionLandingGuidance(PadLanding):
         cap = None if inp is None else self.horizontal_speed(inp)
         return Setpoint("land", self.pad, (0.0, 0.0, speed), self.yaw, cap)
 
-    def _abort(self, inp: VisionGuidanceInput, reason: str) -> Setpoint:
+    def _abort(self, inp: VisionGuidanceInput, reason: str, action: str | None = None) -> Setpoint:
+        """Abort with ``reason``: climb and hold, or land on GPS (``[guidance] abort_action``, or ``action``)."""
         c = self.cfg
+        self._abort_action = action or c.abort_action
         self._hold_here(inp, inp.p_w[2] - c.abort_climb_m)
-        self._go(inp.t, Phase.ABORT, f"{reason}; {'landing on GPS' if c.abort_action == 'gps-land' else 'climbing to hold'}")
-        return self._hold_sp() if c.abort_action == "hold" else self._land_sp(c.descent_rate_mps)
+        self._go(inp.t, Phase.ABORT, f"{reason}; {'landing on GPS' if self._abort_action == 'gps-land' else 'climbing to hold'}")
+        return self._hold_sp() if self._abort_action == "hold" else self._land_sp(c.descent_rate_mps)

@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from landsim.controller.config import ControlConfig
 from landsim.core.config import param
 from landsim.estimator.ahrs import AhrsConfig
 from landsim.estimator.relative_nav import RelNavConfig
@@ -122,6 +123,7 @@ class Scenario:
     ahrs: AhrsConfig = field(default_factory=AhrsConfig)
     wind: WindConfig = field(default_factory=WindConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
     kinematic: KinematicConfig = field(default_factory=KinematicConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     relnav: RelNavConfig = field(default_factory=RelNavConfig)

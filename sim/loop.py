@@ -21,7 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from landsim.airframes.airframe import load_airframe
-from landsim.controller.flight_control import FlightController, Limits
+from landsim.controller.config import limits_for
+from landsim.controller.flight_control import FlightController
 from landsim.controller.tuning import design_gains
 from landsim.core.messages import AttitudeEstimate, ImuSample, MarkerPixels, VisionFix
 from landsim.core.rotations import quat_to_euler, rot_z
@@ -222,7 +223,7 @@ class Trial:
         # Control and guidance.
         af = load_airframe(sc.scenario.airframe)
         design = design_gains(sc.scenario.airframe, sc.imu.rate_hz)
-        self.controller = FlightController(af, design.gains, Limits(), g)
+        self.controller = FlightController(af, design.gains, limits_for(sc.control, af, g), g)
         pad = sc.target_pad
         p_est0 = tuple(fix0.p_w.tolist())
         placed = load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
@@ -465,7 +466,8 @@ class Trial:
             valid = validity(est, self.sc.guidance).valid
             if est.mode == "vision":
                 p_l = tuple(est.p_l.tolist())
-        return VisionGuidanceInput(t, p, v, thrust_ratio, p_l, st.candidate_seen_t, st.target_seen_t, st.identified, valid)
+        return VisionGuidanceInput(t, p, v, thrust_ratio, p_l, st.candidate_seen_t, st.target_seen_t, st.identified, valid,
+                                   self.controller.wind_saturated)
 
     def _record_frame(self, frame, out: VisionOutput) -> None:  # noqa: ANN001
         """The camera view and what the vision stage made of it."""

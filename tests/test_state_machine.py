@@ -423,3 +423,19 @@ def test_a_cruise_above_the_validity_height_comes_down_to_where_the_flag_can_hol
     g = _aligned(p=(0.0, 0.0, -50.0), cfg=cfg)
     sp = g.step(_vi(0.5, (0.0, 0.0, -50.0), tgt=0.5, ident=True, valid=False))
     assert g.phase == Phase.ALIGN and sp.p_w[2] == pytest.approx(-34.0)
+
+
+def test_a_wind_the_airframe_cannot_hold_aborts_to_a_hold_never_a_gps_landing():
+    # The controller reports its wind-holding authority spent; after wind_abort_s (5 s) the landing aborts and holds,
+    # even where abort_action would land on GPS (that could put the vehicle down off the pad).
+    cfg = dataclasses.replace(VCFG, abort_action="gps-land", wind_abort_s=5.0)
+    g = _aligned(cfg=cfg)
+    t = 0.0
+    while t < 4.9:
+        t += 0.1
+        g.step(dataclasses.replace(_vi(t, tgt=t, ident=True, valid=False), wind_saturated=True))
+    assert not g.aborted
+    g.step(dataclasses.replace(_vi(5.1, tgt=5.1, ident=True, valid=False), wind_saturated=True))
+    assert g.aborted and "more than the airframe can hold" in _last(g).reason and "climbing to hold" in _last(g).reason
+    sp = g.step(_vi(5.2, tgt=5.2, ident=True))
+    assert sp.mode == "position"  # holding, not landing

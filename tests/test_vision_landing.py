@@ -91,3 +91,45 @@ def test_decoy_is_rejected_in_closed_loop():
     back = [i for i, (a, b, _) in enumerate(tr) if (a, b) == ("identify", "approach")]
     assert back and "decoy" in tr[back[0]][2]
     assert ("identify", "align") in [(a, b) for a, b, _ in tr[back[0]:]]
+
+
+GALE_WEAK_AIRFRAME = """
+[scenario]
+name = "gale-weak-airframe"
+duration_s = 40.0
+seed = 5
+
+[start]
+position_m = [-20.0, 0.0, -20.0]
+
+[[pads]]
+name = "pad"
+file = "led_default"
+position_m = [0.0, 0.0]
+target = true
+
+[wind]
+velocity_ned_mps = [0.0, 10.0, 0.0]
+turbulence = "milspec"
+severity = 5
+
+[camera]
+enabled = true
+
+[guidance]
+mode = "vision-landing"
+cruise_height_m = 20.0
+abort_action = "gps-land"
+
+[control]
+tilt_max_deg = 8.0
+"""
+
+
+def test_a_gale_the_airframe_cannot_hold_ends_in_an_abort_that_says_so():
+    # 10 m/s of wind needs 2.45 m/s² against the quad's drag; at 8° of tilt the wind-holding authority is
+    # 0.6 · g · tan 8° = 0.83 m/s². The landing must abort with that reason, hold (not land on GPS), never touch down.
+    s = run_trial(scenario_from_toml(GALE_WEAK_AIRFRAME)).summary
+    assert s.outcome == "aborted", s.outcome
+    assert "more than the airframe can hold" in s.abort_reason and "climbing to hold" in s.abort_reason
+    assert s.touchdown_error_m is None and s.landed_pad is None
