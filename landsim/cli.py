@@ -279,19 +279,27 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                             progress=lambda done, total: prog.update(task, completed=done))
     st = [stats(name, r) for name, r in recs.items()]
     t = Table(title=f"campaign: {args.trials} trials per scenario, seeds {args.seed0}…{args.seed0 + args.trials - 1}")
-    for col in ("scenario", "landed on target", "wrong pad", "error mean / p95 / max (m)", "landing time mean / max (s)",
+    for col in ("scenario", "landed on target", "wrong pad", "other outcomes", "error mean / p95 / max (m)", "landing time mean / max (s)",
                 "from detection mean / max (s)", "nav RMS >20 / 10-20 / <10 m (m)", f"NEES in band ({NEES_TRIALS} trials)"):
         t.add_column(col)
     f = lambda v, nd=3: "—" if v is None else f"{v:.{nd}f}"  # noqa: E731
     for s in st:
         nav = s.nav_rms_m
-        t.add_row(s.scenario, f"{s.landed_on_target}/{s.trials} ({s.success_rate:.0%})", str(s.wrong_pad),
+        other = ", ".join(f"{k} {v}" for k, v in sorted(s.outcomes.items()) if k not in ("landed", "landed_wrong_pad"))
+        t.add_row(s.scenario, f"{s.landed_on_target}/{s.trials} ({s.success_rate:.0%})", str(s.wrong_pad), other or "—",
                   f"{f(s.error_mean_m)} / {f(s.error_p95_m)} / {f(s.error_max_m)}",
                   f"{f(s.landing_time_mean_s, 1)} / {f(s.landing_time_max_s, 1)}",
                   f"{f(s.landing_time_from_detection_mean_s, 1)} / {f(s.landing_time_from_detection_max_s, 1)}",
                   " / ".join(f(nav.get(k)) for k in (">20 m", "10-20 m", "<10 m")) if nav else "—",
                   "—" if s.nees_fraction_in_band is None else f"{s.nees_fraction_in_band:.0%}")
     Console(width=max(160, Console().width)).print(t)
+    # Every trial that did not land says why (its abort reason, timeout reason or fault).
+    for name, rs in recs.items():
+        for r in rs:
+            s_ = r.summary
+            why = s_.get("abort_reason") or s_.get("timeout_reason") or s_.get("fault")
+            if s_["outcome"] != "landed":
+                print(f"{name} seed {s_['seed']}: {s_['outcome']}" + (f": {why}" if why else ""))
     if len(st) >= 2 and st[0].error_mean_m > 0:
         print(f"mean touchdown error ratio {st[-1].scenario} / {st[0].scenario}: {st[-1].error_mean_m / st[0].error_mean_m:.1f}×")
     if args.json:

@@ -166,5 +166,5 @@ def trial_rows(records: dict[str, list[TrialRecord]]) -> list[dict]:
     """One JSON-ready row per trial: the summary fields that matter for a campaign, and the transitions."""
     keep = ("scenario", "seed", "outcome", "touchdown_error_m", "touchdown_speed_mps", "landed_pad", "landing_time_s",
             "landing_time_from_detection_s", "first_detection_s", "identified_s", "nav_error_rms_m", "vision_poses",
-            "bearing_updates", "transitions")
+            "bearing_updates", "abort_reason", "timeout_reason", "fault", "transitions")
     return [{k: r.summary.get(k) for k in keep} for recs in records.values() for r in recs]
