@@ -133,3 +133,13 @@ def test_a_gale_the_airframe_cannot_hold_ends_in_an_abort_that_says_so():
     assert s.outcome == "aborted", s.outcome
     assert "more than the airframe can hold" in s.abort_reason and "climbing to hold" in s.abort_reason
     assert s.touchdown_error_m is None and s.landed_pad is None
+
+
+def test_a_landing_with_a_fifth_of_the_markers_missed_lands_on_the_target():
+    # Each visible marker is missed in 20 % of the frames: the pad is still detected (finders may be missing), its
+    # blink codes still decoded (a miss is unknown, not off), and the landing ends on the target within 10 cm.
+    text = SHORT_LED_LANDING.format(compensate="true").replace("latency_s = 0.05", "latency_s = 0.05\ndropout = 0.2")
+    s = run_trial(scenario_from_toml(text)).summary
+    assert s.outcome == "landed", (s.outcome, s.abort_reason)
+    assert s.touchdown_error_m < 0.1
+    assert s.identified_s is not None and s.identified_s - s.first_detection_s < 10.0
