@@ -21,7 +21,7 @@ def test_the_tilt_is_capped_where_the_usable_thrust_still_holds_the_weight() -> 
     lim = limits_for(ControlConfig(tilt_max_deg=35.0, thrust_margin=0.45), af, G)
     assert math.degrees(lim.tilt) == pytest.approx(math.degrees(math.acos(1.5 * G / (0.45 * t_max))))
     assert math.degrees(lim.tilt) < 35.0
-    assert limits_for(ControlConfig(), af, G).tilt == pytest.approx(math.radians(35.0))  # the config binds
+    assert limits_for(ControlConfig(), af, G).tilt == pytest.approx(math.radians(45.0))  # the config binds
 
 
 def test_the_wind_authority_is_the_tilt_share_not_kept_for_gusts() -> None:
