@@ -112,6 +112,15 @@ class CameraModel:
         out = cv2.undistortPoints(px.reshape(-1, 1, 2), self.K, self.dist, P=self.K)
         return out.reshape(-1, 2)
 
+    @property
+    def tan_half_fov(self) -> float:
+        """tan of half the smaller field of view: min(W/(2 fx), H/(2 fy)) (0.75 for 1024×768 at 90° horizontal)."""
+        return tan_half_fov(self.width, self.height, self.fx, self.fy)
+
+    def fit_height_m(self, half_extent_m: float) -> float:
+        """`fit_height_m` of a square of half-side ``half_extent_m`` (m) seen by this camera."""
+        return fit_height_m(half_extent_m, self.width, self.height, self.fx, self.fy)
+
     def disc_radius_px(self, diameter_m: np.ndarray, z_c: np.ndarray) -> np.ndarray:
         """Image radius (px) of a light of ``diameter_m`` at depth ``z_c`` (m): fx·(d/2)/z."""
         return self.fx * 0.5 * np.asarray(diameter_m, float) / np.asarray(z_c, float)
@@ -124,6 +133,21 @@ class CameraModel:
                     & (v - r_px >= -0.5) & (v + r_px <= self.height - 0.5))
 
 
+
+
+def tan_half_fov(width: int, height: int, fx: float, fy: float) -> float:
+    """tan of half the smaller field of view of a W×H image with focal lengths fx, fy (px): min(W/(2 fx), H/(2 fy))."""
+    return min(0.5 * width / fx, 0.5 * height / fy)
+
+
+def fit_height_m(half_extent_m: float, width: int, height: int, fx: float, fy: float) -> float:
+    """The fit height h_fit (m): the lowest height from which a camera looking straight down over the centre of a
+    square of half-side ``half_extent_m`` (m) sees all of it, h_fit = e / tan(φ/2) with φ the smaller field of view.
+
+    Below it a pad overflows the frame, so every height that depends on a pad's size is a multiple of it: 4 m for
+    the default 6 m pad (e = 3 m) and the 1024×768, 90° camera (tan(φ/2) = 384/512 = 0.75).
+    """
+    return half_extent_m / tan_half_fov(width, height, fx, fy)
 
 
 def project(R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> np.ndarray:

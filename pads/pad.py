@@ -140,6 +140,11 @@ class PadModel:
         """Side of the square the outermost markers span (m): 4a for the LED pad."""
         return 2.0 * float(np.max(np.abs(self.pts_l[:, :2])))
 
+    @property
+    def half_extent_m(self) -> float:
+        """Half the side of that square (m): the largest |x| or |y| of a marker, 2a for the LED pad (3 m by default)."""
+        return float(np.max(np.abs(self.pts_l[:, :2])))
+
     def contains(self, p_l: np.ndarray) -> bool:
         """Whether a pad-frame point (m) lies over the pad square."""
         h = 0.5 * self.side_m

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from landsim.core.camera import CameraModel
+from landsim.core.camera import CameraModel, fit_height_m, tan_half_fov
 from landsim.core.frames import R_BC_DOWN
 from landsim.core.rotations import euler_to_quat
 from landsim.pads.pad import PlacedPad, load_default_pad
@@ -38,6 +38,24 @@ def test_intrinsics_from_fov(cam):
     assert cam.rate_hz == 10.0 and cam.frame_time(7) == pytest.approx(0.7)
     # A point at 45° to the right lands on the right border of the image: u = cx + fx = W − 0.5.
     np.testing.assert_allclose(cam.project(np.array([[1.0, 0.0, 1.0]])), [[1023.5, 383.5]])
+
+
+def test_fit_height_is_where_the_square_touches_the_frame_edge(cam):
+    # 1024×768 at 90°: tan of the half-FOVs 512/512 and 384/512; the smaller one decides.
+    assert cam.tan_half_fov == pytest.approx(0.75)
+    h = cam.fit_height_m(3.0)  # the default pad: half-extent 2a = 3 m
+    assert h == pytest.approx(4.0)
+    # At h_fit, a point 3 m off the optical axis along the image's short side lands on the frame's edge, one along
+    # the long side inside it.
+    uv = cam.project(np.array([[0.0, 3.0, h], [3.0, 0.0, h], [0.0, 3.0, 0.99 * h]]))
+    assert uv[0, 1] == pytest.approx(cam.height - 0.5) and uv[1, 0] < cam.width - 0.5 and uv[2, 1] > cam.height - 0.5
+    # Linear in the pad's size; a portrait frame or a narrower lens changes the deciding axis or the tangent.
+    assert cam.fit_height_m(6.0) == pytest.approx(2 * h)
+    assert CameraModel.from_fov(768, 1024, 90.0).fit_height_m(3.0) == pytest.approx(3.0)  # horizontal: tan 45° = 1
+    narrow = CameraModel.from_fov(1024, 768, 60.0)
+    assert narrow.fit_height_m(3.0) == pytest.approx(3.0 / (0.75 * math.tan(math.radians(30.0))))
+    assert fit_height_m(3.0, cam.width, cam.height, cam.fx, cam.fy) == cam.fit_height_m(3.0)
+    assert tan_half_fov(cam.width, cam.height, cam.fx, cam.fy) == cam.tan_half_fov
 
 
 def test_projection_matches_opencv_with_distortion():

@@ -51,6 +51,14 @@ def test_default_layout_is_spec_section_2():
     assert all(pad.blink[i] is None for i in pad.finders)
 
 
+def test_half_extent_is_half_the_side_of_the_pad_square():
+    # 2a: 3 m for the default pad (a = 1.5 m), 6 m for the large one (a = 3 m); what every pad-size height scales by.
+    pad = load_default_pad()
+    assert pad.half_extent_m == pytest.approx(3.0) == 0.5 * pad.side_m
+    large = load_pad(default_pad_path().with_name("led_large.toml"))
+    assert large.half_extent_m == pytest.approx(6.0)
+
+
 def test_clockwise_from_above_in_pad_coordinates():
     # D→A (north-west) to D→E (north-east) is clockwise seen from above: positive (north, east) cross product.
     pad = load_default_pad()
@@ -174,6 +182,7 @@ def test_layout_in_metres_and_moved_markers_rederive(default_doc):
     pad = pad_from_dict(d)
     assert names(pad, pad.corners) == ("A", "E", "C", "G")
     np.testing.assert_allclose(pad.cross_ratios, [1.5, 1.5], atol=1e-12)  # cross ratio is affine invariant
+    assert pad.half_extent_m == pytest.approx(4.0)  # the largest |x| or |y|: 2 × 2 north-south
     # Move B and F halfway towards D: the cross ratio of A, D, B, C becomes (|AB|·|DC|)/(|DB|·|AC|) = (2.5·2)/(0.5·4).
     pad2 = pad_from_dict(_edit(default_doc, B=(-0.5, 0.5), F=(-0.5, -0.5), Z=(-0.5, 0.0)))
     np.testing.assert_allclose(pad2.cross_ratios, [2.5, 2.5], atol=1e-12)
