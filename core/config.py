@@ -67,6 +67,8 @@ def describe(cls: type, prefix: str) -> list[tuple[str, str, str, str]]:
         default = "required" if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING else (
             repr(f.default) if f.default is not dataclasses.MISSING else repr(f.default_factory())  # type: ignore[misc]
         )
+        if f.default is None:
+            default = "unset"  # TOML has no null: the key is left out, and its doc says what that means
         m = f.metadata
         rng = ""
         if m.get("lo") is not None or m.get("hi") is not None:
@@ -172,5 +174,5 @@ def _type_text(tp: Any) -> str:
     if origin is list:
         return f"array of {_type_text(get_args(tp)[0])}"
     if origin in (typing.Union, types.UnionType):
-        return " or ".join(_type_text(a) for a in get_args(tp))
+        return " or ".join(_type_text(a) for a in get_args(tp) if a is not type(None))
     return getattr(tp, "__name__", str(tp))

@@ -57,6 +57,22 @@ def test_docs_reference_is_current():
     assert doc.read_text() == render(), "regenerate with: python -m landsim.scenarios.reference > docs/scenarios.md"
 
 
+def test_an_optional_number_is_described_as_unset_and_left_out_of_the_file() -> None:
+    # TOML has no null: an optional key (its value derived when left out) is documented as a float, default unset.
+    import dataclasses
+
+    from landsim.core.config import build, describe, param
+
+    @dataclasses.dataclass(frozen=True)
+    class Cfg:
+        h_m: float | None = param(None, lo=0.0, hi=10.0, unit="m", doc="a height; unset: derived")
+
+    assert describe(Cfg, "x") == [("x.h_m", "float", "unset", "a height; unset: derived (m) [0.0 … 10.0]")]
+    assert build(Cfg, {}, "<t>", "x").h_m is None and build(Cfg, {"h_m": 2}, "<t>", "x").h_m == 2.0
+    with pytest.raises(ConfigError, match="out of range"):
+        build(Cfg, {"h_m": 11.0}, "<t>", "x")
+
+
 def test_attribute_docs_read_the_attributes_section() -> None:
     from landsim.core.config import attribute_docs
 
