@@ -18,7 +18,7 @@ from scipy.stats import chi2
 from landsim.core.camera import CameraModel
 from landsim.core.messages import AttitudeEstimate
 from landsim.core.rotations import dcm_to_quat, euler_to_quat, so3_exp
-from landsim.pads.pad import PlacedPad, load_default_pad
+from landsim.pads.pad import PlacedPad, default_pad_path, load_default_pad, load_pad
 from landsim.sensors.camera import GeometricCamera, RasterCamera
 from landsim.vehicle.state import VehicleState
 from landsim.vision.blobs import detect_blobs
@@ -207,6 +207,34 @@ def test_partial_view_of_three_collinear_markers_and_d_gives_no_pose_or_a_good_o
     if ne:
         ceiling, _, _ = _nees_bounds(len(ne))
         assert max(ne) < ceiling
+
+
+def test_partial_views_are_tracked_below_a_height_that_scales_with_the_pad(pad_model):
+    # 1.5 h_fit: 6 m for the default 6 m pad (h_fit = 3 m / 0.75 = 4 m), 12 m for the 12 m pad; a narrower lens
+    # raises it with 1/tan of the half-FOV.
+    cm = CameraModel.from_fov(1024, 768, 90.0)
+    large = load_pad(default_pad_path().with_name("led_large.toml"), 10.0)
+    assert VisionPipeline(cm, pad_model, SIGMA_PX).track_below_m == pytest.approx(6.0)
+    assert VisionPipeline(cm, large, SIGMA_PX).track_below_m == pytest.approx(12.0)
+    narrow = CameraModel.from_fov(1024, 768, 60.0)
+    tan_half = 0.75 * math.tan(math.radians(30.0))  # vertical: (384/512) of the horizontal tan 30°
+    assert VisionPipeline(narrow, pad_model, SIGMA_PX).track_below_m == pytest.approx(1.5 * 3.0 / tan_half)
+    # The 12 m pad seen from a descent: once it overflows the frame (below ~8 m at this offset, with two finders
+    # out) the markers still in view keep giving a pose, well above the 6 m a fixed height would allow.
+    pad = PlacedPad("target", large, np.zeros(3))
+    cam = GeometricCamera(cm, np.random.default_rng(41), sigma_px=SIGMA_PX)
+    vp = VisionPipeline(cm, large, SIGMA_PX, "gravity_aided")
+    rng = np.random.default_rng(42)
+    partial = []  # (h, pose or None) of the frames without a full detection, between 12 m and 6 m
+    for k in range(140):
+        t = cm.frame_time(k)
+        h = 16.0 if t < 6.0 else 16.0 - 1.25 * (t - 6.0)
+        s = _state(t, (0.4, 0.2, -h))
+        out = vp.process(cam.capture(s, [pad], k).onboard(), _ahrs(s, rng))
+        if t >= 6.0 and out.tracking.target is None and 6.0 <= h <= 12.0:
+            partial.append((h, out.pose))
+    assert partial and max(h for h, _ in partial) > 7.0
+    assert sum(p is not None for _, p in partial) >= 0.9 * len(partial)
 
 
 def test_a_frame_with_its_truth_attached_is_refused() -> None:

@@ -29,9 +29,11 @@ PoseSolverName = Literal["refine_lm", "gravity_aided"]
 TRACK_MAX_GAP_FRAMES = 3
 TRACK_GATE_PX = 40.0
 TRACK_MIN_MARKERS = 3
-#: Partial views are tracked only below this camera height (m): above it the whole pad fits the frame, and a frame
-#: without a full detection is better skipped than solved from a guess.
-TRACK_BELOW_M = 6.0
+#: Partial views are tracked only below this camera height, in units of the pad's fit height h_fit (the lowest height
+#: at which the whole pad fits the frame, `landsim.core.camera.fit_height_m`; 4 m for the default 6 m pad and camera,
+#: so 6 m): above it the whole pad is in view, and a frame without a full detection is better skipped than solved
+#: from a guess. The margin over h_fit covers the pad off the image centre and the vehicle's tilt.
+TRACK_BELOW_FIT = 1.5
 TRACK_MAX_RMS_SIGMA = 3.0
 
 
@@ -79,6 +81,8 @@ class VisionPipeline:
         self.tilt_extra = tilt_sigma_extra
         self.tracker = PadTracker(target, camera.rate_hz, sigma_px, camera=camera)
         self._last: tuple[int, PoseSolution, np.ndarray] | None = None  # frame, pose and AHRS R_w_c of the last solve
+        #: Camera height (m) below which partial views are tracked: `TRACK_BELOW_FIT` times the target's fit height.
+        self.track_below_m = TRACK_BELOW_FIT * camera.fit_height_m(target.half_extent_m)
 
     def process(self, frame: SensorFrame, att: AttitudeEstimate) -> VisionOutput:
         """Run the stage on one frame with the AHRS estimate at its capture time. It reads the pixels, the time and
@@ -103,7 +107,7 @@ class VisionPipeline:
         if tr.target is not None:
             pose, names = self._solve(tr, att)
         elif (self._last is not None and frame.index - self._last[0] <= TRACK_MAX_GAP_FRAMES
-              and -self._last[1].p_pad_cam[2] < TRACK_BELOW_M):
+              and -self._last[1].p_pad_cam[2] < self.track_below_m):
             pose, names = self._track_markers(pts, att, R_w_c)
         if pose is not None:
             self._last = (frame.index, pose, R_w_c)
@@ -111,9 +115,10 @@ class VisionPipeline:
 
     def _track_markers(self, pts: np.ndarray, att: AttitudeEstimate, R_w_c: np.ndarray) -> tuple[PoseSolution | None, tuple[str, ...]]:
         """Pose from a partial view of the identified pad: when the full finder pattern is no longer in the frame
-        (below about 4 m the 6 m pad overflows the field of view), the markers still in view are associated with
-        the blobs nearest to where the last pose projects them, and the pose is solved from those alone. The
-        prediction takes the rotation since the last pose from the AHRS: R_pad_cam ≈ R_pad_cam,last R_w_c,lastᵀ R_w_c."""
+        (below the fit height, 4 m for the 6 m pad, the pad overflows the field of view), the markers still in view
+        are associated with the blobs nearest to where the last pose projects them, and the pose is solved from those
+        alone. The prediction takes the rotation since the last pose from the AHRS:
+        R_pad_cam ≈ R_pad_cam,last R_w_c,lastᵀ R_w_c."""
         if len(pts) < TRACK_MIN_MARKERS:
             return None, ()
         _, last, R_w_c_last = self._last
