@@ -37,13 +37,14 @@ Why this design:
 - Vision fixes arrive late (latency, default 50 ms in the simulator). Every measurement is fused at the time it was
   taken: the filter keeps a short history of (state, covariance, input) records, rewinds to the capture time, fuses,
   and re-propagates through the stored IMU samples and later measurements (``_fuse_at``).
-- Near the pad the pose fixes stop (below ~2 m too few markers are in view for a pose), but the markers still in
-  view are information: with `update_bearings` the filter predicts each known marker's pixel from its own state
-  (camera pose from p, the corrected attitude exp([θ]×) R_AHRS, the mount R_bc and the lever arm), associates it
-  with the nearest blob inside a Mahalanobis gate on the predicted pixel covariance H P Hᵀ + σ² I (dropping
-  ambiguous pairs), and fuses the associated pixels directly (a tightly coupled update, 2 rows per marker, H over
-  [p, θ]; `_bearing_update_now`). It runs only in vision mode below ``bearing_below_m``, so the pose fixes start
-  it and a lost pad stops it (no association passes the gate, the vision timeout runs out).
+- Near the pad the pose fixes stop (below ~2 m for the default pad too few markers are in view for a pose), but the
+  markers still in view are information: with `update_bearings` the filter predicts each known marker's pixel from its
+  own state (camera pose from p, the corrected attitude exp([θ]×) R_AHRS, the mount R_bc and the lever arm),
+  associates it with the nearest blob inside a Mahalanobis gate on the predicted pixel covariance H P Hᵀ + σ² I
+  (dropping ambiguous pairs), and fuses the associated pixels directly (a tightly coupled update, 2 rows per marker, H
+  over [p, θ]; `_bearing_update_now`). It runs only in vision mode below ``bearing_below_m`` (by default 1.5 times the
+  height at which the whole pad fits the frame), so the pose fixes start it and a lost pad stops it (no association
+  passes the gate, the vision timeout runs out).
 - Outliers are rejected by NIS gating: NIS = yᵀ S⁻¹ y ~ χ²_m for a consistent filter, gated at ``nis_gate_prob``.
 - Navigation starts on GPS (mode ``"gps"``). The first accepted vision fix is the explicit hand-over to mode
   ``"vision"`` (time logged in ``NavEstimate.handover_t``); after ``vision_timeout_s`` without an accepted fix the mode
@@ -65,12 +66,17 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
-from landsim.core.camera import projection_jacobian
+from landsim.core.camera import fit_height_m, projection_jacobian
 from landsim.core.config import param
 from landsim.core.errors import ConfigError
 from landsim.core.frames import G0, R_BC_DOWN
 from landsim.core.messages import AttitudeEstimate, GpsSample, ImuSample, MarkerPixels, NavEstimate, NavMode, VisionFix
 from landsim.core.rotations import quat_to_dcm, rot_z, skew, so3_exp, so3_log
+
+
+#: The default marker-bearing height in units of the pad's fit height (`landsim.core.camera.fit_height_m`): the vision
+#: stage's partial-view tracking height (`landsim.vision.pipeline.TRACK_BELOW_FIT`), 6 m for the default pad.
+BEARING_BELOW_FIT = 1.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,9 +121,12 @@ class RelNavConfig:
             attitude correction to the next fix (an explicit, counted re-hand-over) instead of staying locked out by
             a model mismatch; 0 disables it. A single outlier never triggers it.
         bearing_below_m: marker-bearing updates (`RelativeNavFilter.update_bearings`) are fused only while the
-            filter is in vision mode and its height above the pad is below this (m); 0 disables them. Above the
-            partial-view tracking height of the vision stage (``vision.pipeline.TRACK_BELOW_M``, 6 m) the whole pad
-            fits the frame, and a frame without a pose there is better skipped than associated from a prediction.
+            filter is in vision mode and its height above the pad is below this (m); 0 disables them. Unset (the
+            default), it follows the pad's size: 1.5 h_fit (6 m for the default 6 m pad and 1024×768, 90° camera),
+            with h_fit = pad half-extent / tan(half the smaller field of view) the lowest height at which the whole
+            pad fits the frame. That is the vision stage's partial-view tracking height: above it the whole pad is
+            in view, and a frame without a pose there is better skipped than associated from a prediction. A number
+            sets the height whatever the pad.
         bearing_gate_prob: χ² probability (2 dof) of the per-marker association gate on the predicted pixel: a
             marker takes a blob only when exactly one blob lies inside its gate and no other marker claims it.
     """
@@ -144,8 +153,13 @@ class RelNavConfig:
     compensate_latency: bool = param(True)
     vision_timeout_s: float = param(2.0, lo=0.1, hi=60.0, unit="s")
     reset_after_rejects: int = param(10, lo=0, hi=1000)
-    bearing_below_m: float = param(6.0, lo=0.0, hi=100.0, unit="m")
+    bearing_below_m: float | None = param(None, lo=0.0, hi=100.0, unit="m")
     bearing_gate_prob: float = param(0.999, lo=0.51, hi=0.999999)
+
+    def bearing_height_m(self, fit_height_m: float) -> float:
+        """The height (m) below which marker bearings are fused, for a pad of fit height ``fit_height_m`` (m):
+        ``bearing_below_m`` when set, else `BEARING_BELOW_FIT` · h_fit."""
+        return BEARING_BELOW_FIT * fit_height_m if self.bearing_below_m is None else self.bearing_below_m
 
     def cross_check(self) -> None:
         """Checks across fields (`landsim.core.config.build` runs them after the ranges)."""
@@ -171,6 +185,13 @@ class MarkerView:
     K: np.ndarray
     width: int
     height: int
+
+    @property
+    def fit_height_m(self) -> float:
+        """The pad's fit height (m, `landsim.core.camera.fit_height_m`): the lowest height at which all its markers
+        fit the image when seen straight down from over its centre."""
+        half = float(np.max(np.abs(np.asarray(self.pts_l, dtype=float)[:, :2])))
+        return fit_height_m(half, self.width, self.height, float(self.K[0, 0]), float(self.K[1, 1]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -266,6 +287,8 @@ class RelativeNavFilter:
         if markers is not None and (np.shape(markers.pts_l)[1:] != (3,) or np.shape(markers.K) != (3, 3)):
             raise ValueError(f"MarkerView needs pts_l (M, 3) and K (3, 3), got {np.shape(markers.pts_l)} and "
                              f"{np.shape(markers.K)}")
+        #: Height above the pad (m) below which marker bearings are fused (`RelNavConfig.bearing_height_m`).
+        self.bearing_below_m = 0.0 if markers is None else cfg.bearing_height_m(markers.fit_height_m)
         self._R_lw = rot_z(self.pad_yaw).T
         self._g_l = self._R_lw @ np.array([0.0, 0.0, G0])
         self._kf = KalmanFilter(dim_x=self.N, dim_z=6)
@@ -363,7 +386,7 @@ class RelativeNavFilter:
     def update_bearings(self, pix: MarkerPixels) -> BearingResult:
         """Fuse one frame's unlabelled marker pixels at ``pix.t_capture`` (tightly coupled, see `_bearing_update_now`).
 
-        Used only with a `MarkerView`, in vision mode, below ``cfg.bearing_below_m``; otherwise (and for a frame older
+        Used only with a `MarkerView`, in vision mode, below ``bearing_below_m``; otherwise (and for a frame older
         than the history) nothing is fused and the result says so. An accepted update counts as vision for the
         mode's timeout (it is a measurement of the pad), never as a hand-over, and a rejected one never triggers a
         reset (that needs a whole pose).
@@ -375,7 +398,7 @@ class RelativeNavFilter:
         t = float(pix.t_capture)
         self._bearing_last = BearingResult(t, 0, 0, math.nan, False)
         if (self.markers is None or not self._initialized or self._att is None or self._mode != "vision"
-                or not -self._x[2] < self.cfg.bearing_below_m or px.size == 0):
+                or not -self._x[2] < self.bearing_below_m or px.size == 0):
             return self._bearing_last
         t_meas = t if self.cfg.compensate_latency else float(self._t)
         ok = self._fuse_at(t_meas, "bearing", pix)

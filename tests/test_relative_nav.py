@@ -15,19 +15,23 @@ import pytest
 from relnav_synthetic import RunResult, Step, SynthConfig, generate, marker_view, nees_study, run_filter, vision_cov
 from scipy.stats import chi2
 
+from landsim.core.camera import CameraModel
 from landsim.core.config import build
 from landsim.core.errors import ConfigError
 from landsim.core.frames import R_BC_DOWN
 from landsim.core.messages import AttitudeEstimate, GpsSample, ImuSample, MarkerPixels, VisionFix
 from landsim.core.rotations import rot_z, so3_exp
-from landsim.estimator.relative_nav import RelativeNavFilter, RelNavConfig, marker_pixel_model
+from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter, RelNavConfig, marker_pixel_model
+from landsim.pads.pad import load_default_pad
 
 SYN = SynthConfig()
 SEED = 7
 #: The filter's model matched to the synthetic AHRS (which reports its true σ and has τ = 20 s): for the consistency
 #: check. The defaults instead add the errors the project's Mahony AHRS does not report (see test_project_ahrs).
+#: The bearing height is the default pad's 6 m: the synthetic one-marker "pad" always fits the frame, so the height
+#: derived from its size would be 0 (no bearings).
 MATCHED = RelNavConfig(
-    tilt_tau_s=SYN.tilt_tau_s, ahrs_tilt_extra_sigma=0.0, ahrs_yaw_extra_sigma=0.0
+    tilt_tau_s=SYN.tilt_tau_s, ahrs_tilt_extra_sigma=0.0, ahrs_yaw_extra_sigma=0.0, bearing_below_m=6.0
 )
 
 
@@ -435,6 +439,26 @@ def test_bearings_are_not_used_above_their_height_or_outside_vision_mode(low_ste
         if s.gps is not None:
             gps_only.update_gps(s.gps)
     assert gps_only.mode == "gps" and not gps_only.update_bearings(replace(pix, t_capture=low_steps[99].t)).accepted
+
+
+def test_bearing_height_follows_the_pad_size_unless_set() -> None:
+    # 1.5 h_fit with h_fit = half-extent / tan(half the smaller FOV): 6 m for the default pad (3 m / 0.75), 12 m for
+    # twice its size; a number in the config is the height whatever the pad; no marker view, no bearings.
+    cam = CameraModel.from_fov(1024, 768, 90.0)
+    pad = load_default_pad()
+    view = MarkerView(pad.pts_l, cam.K, cam.width, cam.height)
+    big = MarkerView(2.0 * pad.pts_l, cam.K, cam.width, cam.height)
+    assert view.fit_height_m == pytest.approx(4.0) and big.fit_height_m == pytest.approx(8.0)
+    assert RelNavConfig().bearing_below_m is None
+    assert RelNavConfig().bearing_height_m(4.0) == pytest.approx(6.0)
+    assert RelativeNavFilter(RelNavConfig(), np.zeros(3), 0.0, markers=view).bearing_below_m == pytest.approx(6.0)
+    assert RelativeNavFilter(RelNavConfig(), np.zeros(3), 0.0, markers=big).bearing_below_m == pytest.approx(12.0)
+    fixed = RelNavConfig(bearing_below_m=2.5)
+    assert RelativeNavFilter(fixed, np.zeros(3), 0.0, markers=big).bearing_below_m == 2.5
+    assert RelativeNavFilter(RelNavConfig(), np.zeros(3), 0.0).bearing_below_m == 0.0
+    # The TOML key: left out it stays unset; a number is taken as is.
+    assert build(RelNavConfig, {}, "<test>", "relnav").bearing_below_m is None
+    assert build(RelNavConfig, {"bearing_below_m": 7}, "<test>", "relnav").bearing_below_m == 7.0
 
 
 def _tilt_variance_after(sigmas: list[float], dt: float = 0.005) -> list[float]:
