@@ -7,6 +7,11 @@ from typing import Literal
 from landsim.core.config import param
 
 
+#: The default final height in units of the pad's fit height (`landsim.core.camera.fit_height_m`): 4.5 m for the
+#: default pad, where its outer markers start to leave the frame of a vehicle drifting off the centre.
+FINAL_HEIGHT_FIT = 1.125
+
+
 @dataclass(frozen=True)
 class GuidanceConfig:
     """[guidance]: the mission and every threshold of the landing state machine."""
@@ -37,9 +42,26 @@ class GuidanceConfig:
     descent_pct_per_m: float = param(2.0, lo=0.1, hi=20.0, unit="%/m", doc="descent speed per metre of height (Alg. 2: 2 %)")
     slow_below_m: float = param(6.0, lo=0.5, hi=50.0, unit="m", doc="below this height descend at v3 (Alg. 2: 6 m)")
     v3_pct: float = param(10.0, lo=1.0, hi=100.0, unit="%", doc="slow descent speed (ArUco Table 2: v3 = 10 %)")
-    final_height_m: float = param(4.5, lo=0.2, hi=50.0, unit="m", doc="below it the pad leaves the field of view: final phase")
-    final_timeout_s: float = param(15.0, lo=1.0, hi=120.0, unit="s", doc="longest final phase on the filter's prediction")
+    final_height_m: float | None = param(
+        None, lo=0.2, hi=50.0, unit="m",
+        doc="below it the pad leaves the field of view: final phase. Unset (the default), it follows the pad's size: "
+            "1.125 h_fit (4.5 m for the default 6 m pad and 1024×768, 90° camera), with h_fit = pad half-extent / "
+            "tan(half the smaller field of view) the lowest height at which the whole pad fits the frame; a number "
+            "sets the height whatever the pad")
+    final_timeout_s: float = param(
+        15.0, lo=1.0, hi=120.0, unit="s",
+        doc="longest final phase on the filter's prediction; a final phase that starts high (a large pad) gets at "
+            "least twice the time the descent schedule needs from the final height")
     abort_action: Literal["hold", "gps-land"] = param("hold", doc="on abort: climb and hold, or land on GPS")
     abort_climb_m: float = param(5.0, lo=0.0, hi=100.0, unit="m", doc="climb before holding on abort")
     h_th_m: float = param(35.0, lo=0.5, hi=500.0, unit="m", doc="LED paper Eq. 41 height threshold of the validity flag")
     sigma_max_m: float = param(0.5, lo=0.001, hi=50.0, unit="m", doc="covariance flag: largest position σ that is valid")
+
+    def final_height(self, fit_height_m: float | None) -> float:
+        """The final-phase height (m) for a pad of fit height ``fit_height_m`` (m): ``final_height_m`` when set, else
+        `FINAL_HEIGHT_FIT` · h_fit."""
+        if self.final_height_m is not None:
+            return self.final_height_m
+        if fit_height_m is None:
+            raise ValueError("final_height_m is unset: give the pad's fit height (landsim.core.camera.fit_height_m)")
+        return FINAL_HEIGHT_FIT * fit_height_m

@@ -250,10 +250,18 @@ class VisionLandingGuidance(PadLanding):
         pad_p_w: surveyed target pad centre NED (m).
         yaw: heading to hold (rad).
         p0_w: estimated start position (m).
+        fit_height_m: the target pad's fit height (m, `landsim.core.camera.fit_height_m`: the lowest height at which
+            the whole pad fits the frame), from which the final height follows unless ``cfg.final_height_m`` is set.
     """
 
-    def __init__(self, cfg: GuidanceConfig, pad_p_w: tuple[float, float, float], yaw: float, p0_w: tuple[float, float, float]) -> None:
+    def __init__(self, cfg: GuidanceConfig, pad_p_w: tuple[float, float, float], yaw: float,
+                 p0_w: tuple[float, float, float], fit_height_m: float | None = None) -> None:
         super().__init__(cfg, pad_p_w, yaw, p0_w)
+        #: Height (m) below which the landing goes on in the final phase (`GuidanceConfig.final_height`).
+        self.final_height_m = cfg.final_height(fit_height_m)
+        #: Longest final phase (s): ``final_timeout_s``, or twice the time the descent schedule needs from the final
+        #: height if that is longer (a large pad's final phase starts high).
+        self.final_timeout_s = max(cfg.final_timeout_s, 2.0 * self.descent_time(self.final_height_m))
         self._hold = (p0_w[0], p0_w[1], self._z_cruise)
         self._t_enter = 0.0
         self.retries = 0
@@ -276,6 +284,18 @@ class VisionLandingGuidance(PadLanding):
         c = self.cfg
         pct = c.v3_pct if h <= c.slow_below_m else min(c.descent_max_pct, c.descent_pct_per_m * h)
         return pct / 100.0 * c.full_stick_mps
+
+    def descent_time(self, h: float) -> float:
+        """Time (s) the `descent_speed` schedule takes from height ``h`` (m) to the ground: v3 under `slow_below_m`,
+        then exponential (speed ∝ h) up to the cap, constant above it."""
+        c = self.cfg
+        hs = c.slow_below_m
+        t = min(h, hs) / self.descent_speed(0.0)
+        if h > hs:
+            k = c.descent_pct_per_m / 100.0 * c.full_stick_mps  # speed per metre of height (1/s)
+            h_cap = max(c.descent_max_pct / c.descent_pct_per_m, hs)
+            t += math.log(min(h, h_cap) / hs) / k + max(h - h_cap, 0.0) / self.descent_speed(math.inf)
+        return t
 
     def inside_border(self, inp: VisionGuidanceInput, scale: float = 1.0) -> bool:
         """|atan(x/h)| ≤ α and |atan(y/h)| ≤ α with the pad-relative position: inside the virtual border (its
@@ -344,9 +364,10 @@ class VisionLandingGuidance(PadLanding):
             if target_lost:
                 self._hold_here(inp)
                 return self._retry(inp, f"target unseen for {c.lost_timeout_s:.1f} s")
-            if h <= c.final_height_m and ph == Phase.DESCEND:
-                self._go(t, Phase.FINAL, f"below {c.final_height_m:.1f} m: the pad leaves the view, landing on the filter's prediction")
-                return self._land_sp(c.v3_pct / 100.0 * c.full_stick_mps, inp)
+            if h <= self.final_height_m and ph == Phase.DESCEND:
+                self._go(t, Phase.FINAL, f"below {self.final_height_m:.1f} m: the pad leaves the view, landing on the "
+                                         "filter's prediction")
+                return self._land_sp(self.descent_speed(h), inp)
             # A descent stops only once the vehicle is clearly outside the border (hysteresis), not at every gust.
             ok = self.inside_border(inp, 1.0 if ph == Phase.ALIGN else BORDER_HYSTERESIS) and inp.valid
             if ph == Phase.ALIGN and ok:
@@ -366,9 +387,10 @@ class VisionLandingGuidance(PadLanding):
             if self._detector.update(GuidanceInput(t, inp.p_w, inp.v_w, inp.thrust_ratio)):
                 self._go(t, Phase.TOUCHDOWN, self._detector.reason())
                 return Setpoint("disarm", yaw=self.yaw)
-            if t - self._t_enter > c.final_timeout_s:
-                return self._abort(inp, f"no touchdown within {c.final_timeout_s:.0f} s of the final phase")
-            return self._land_sp(c.v3_pct / 100.0 * c.full_stick_mps, inp)
+            if t - self._t_enter > self.final_timeout_s:
+                return self._abort(inp, f"no touchdown within {self.final_timeout_s:.0f} s of the final phase")
+            # The descent schedule goes on: from a large pad's final height it is faster than v3 down to `slow_below_m`.
+            return self._land_sp(self.descent_speed(self._height(inp)), inp)
         if ph == Phase.ABORT:
             if c.abort_action == "gps-land":
                 if self._detector.update(GuidanceInput(t, inp.p_w, inp.v_w, inp.thrust_ratio)):

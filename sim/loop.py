@@ -228,13 +228,15 @@ class Trial:
         placed = load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
         self.pads = [pp for pp, _ in placed]
         self.camera = self.vision = self.relnav = None
+        self.fit_height_m: float | None = None  # the target pad's fit height with this camera (m), when it has one
         if sc.camera.enabled:
             self._build_vision(sc, next(pp for pp, is_t in placed if is_t))
         if sc.guidance.mode == "hold":
             self.guidance: StateMachine = HoldGuidance(tuple(start.position_m), yaw0)
         elif sc.guidance.mode == "vision-landing":
             assert pad is not None
-            self.guidance = VisionLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0, p_est0)
+            self.guidance = VisionLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0,
+                                                  p_est0, self.fit_height_m)
         else:
             assert pad is not None
             self.guidance = GpsLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0, p_est0)
@@ -261,6 +263,9 @@ class Trial:
         self.relnav = RelativeNavFilter(rn, target.p_w, target.yaw, model.R_bc, model.lever_b, markers)
         self.target_pad = target
         self.cam_model = model
+        # The lowest height at which the whole target pad fits the frame: guidance's final height follows from it (the
+        # vision stage and the filter derive their heights from the same pad and camera).
+        self.fit_height_m = model.fit_height_m(target.model.half_extent_m)
 
     def run(self, progress: ProgressFn | None = None) -> TrialResult:
         """Fly until guidance is done (plus one second) or the duration runs out.

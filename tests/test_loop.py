@@ -104,6 +104,18 @@ def test_a_non_finite_state_ends_the_trial_as_a_fault_naming_the_quantity_and_ti
     assert s.touchdown_error_m is None and s.timeout_reason is None
 
 
+@pytest.mark.parametrize("name,fit", [("led-landing", 4.0), ("led-landing-big-pad", 8.0)])
+def test_the_heights_that_depend_on_the_pad_follow_its_size(name, fit):
+    # The loop wires one fit height (pad half-extent / tan of half the smaller FOV: 3 m / 0.75 and 6 m / 0.75) into
+    # guidance; the vision stage and the filter derive theirs from the same pad and camera: 1.125 and 1.5 times it,
+    # today's 4.5 m and 6 m on the default pad.
+    trial = Trial(load_scenario(name))
+    assert trial.fit_height_m == pytest.approx(fit)
+    assert trial.guidance.final_height_m == pytest.approx(1.125 * fit)
+    assert trial.vision.track_below_m == pytest.approx(1.5 * fit)
+    assert trial.relnav.bearing_below_m == pytest.approx(1.5 * fit)
+
+
 def test_a_timeout_says_why():
     s = run_trial(load_scenario("hover", seed=1)).summary
     assert s.outcome == "timeout" and "duration ran out in phase" in s.timeout_reason

@@ -304,6 +304,51 @@ def test_descend_to_final_below_final_height_then_touchdown_and_disarm():
                                                 Phase.TOUCHDOWN, Phase.DISARMED]
 
 
+def test_final_height_follows_the_pad_size_unless_set():
+    # Unset, the final height is 1.125 h_fit: 4.5 m for the default pad's h_fit = 4 m, 9 m for a pad twice its size;
+    # set, it is the height whatever the pad. Unset and without the pad's fit height there is none to take.
+    derived = dataclasses.replace(VCFG, final_height_m=None)
+    assert VisionLandingGuidance(derived, PAD, 0.0, (0.0, 0.0, -20.0), 4.0).final_height_m == pytest.approx(4.5)
+    assert VisionLandingGuidance(derived, PAD, 0.0, (0.0, 0.0, -20.0), 8.0).final_height_m == pytest.approx(9.0)
+    assert VisionLandingGuidance(VCFG, PAD, 0.0, (0.0, 0.0, -20.0), 8.0).final_height_m == 4.5
+    assert GuidanceConfig().final_height_m is None
+    with pytest.raises(ValueError, match="fit height"):
+        VisionLandingGuidance(derived, PAD, 0.0, (0.0, 0.0, -20.0))
+
+
+def test_descent_time_integrates_the_schedule():
+    g = _vision()
+    for h0 in (3.0, 6.0, 9.0, 13.5, 40.0):  # under v3, at the knee, on the 2 %/m slope, above the 60 % cap
+        hs = np.linspace(0.0, h0, 200_001)
+        mid = 0.5 * (hs[1:] + hs[:-1])
+        t = float(np.sum(np.diff(hs) / np.array([g.descent_speed(h) for h in mid])))
+        assert g.descent_time(h0) == pytest.approx(t, rel=1e-4)
+    assert g.descent_time(4.5) == pytest.approx(4.5 / 0.8)  # v3 = 10 % of 8 m/s
+
+
+def test_a_large_pad_final_phase_starts_higher_descends_on_the_schedule_and_gets_the_time_it_needs():
+    cfg = dataclasses.replace(VCFG, final_height_m=None)
+    g = VisionLandingGuidance(cfg, PAD, 0.0, (0.0, 0.0, -10.0), 8.0)  # the 12 m pad: final below 9 m
+    g.step(_vi(0.0, (0.0, 0.0, -10.0), tgt=0.0, ident=True, valid=False))
+    g.step(_vi(0.1, (0.0, 0.0, -10.0), tgt=0.1, ident=True))
+    assert g.phase == Phase.DESCEND
+    sp = g.step(_vi(0.2, (0.0, 0.0, -8.9), tgt=0.2, ident=True))
+    assert g.phase == Phase.FINAL and "below 9.0 m" in _last(g).reason
+    # Above slow_below_m (6 m) the schedule's 2 %/m · h, not v3; below it v3 as on the default pad.
+    assert sp.mode == "land" and sp.v_w[2] == pytest.approx(0.02 * 8.9 * 8.0)
+    sp = g.step(_vi(1.0, (0.0, 0.0, -7.0), (0.0, 0.0, 1.1), valid=False))
+    assert g.phase == Phase.FINAL and sp.v_w[2] == pytest.approx(0.02 * 7.0 * 8.0)
+    sp = g.step(_vi(2.0, (0.0, 0.0, -5.0), (0.0, 0.0, 0.8), valid=False))
+    assert sp.v_w[2] == pytest.approx(0.8)
+    # Twice the 10 s the schedule needs from 9 m, more than final_timeout_s = 15 s; the default pad keeps 15 s.
+    assert g.final_timeout_s == pytest.approx(2.0 * g.descent_time(9.0)) and g.final_timeout_s > 20.0
+    assert _vision().final_timeout_s == 15.0
+    g.step(_vi(19.0, (0.0, 0.0, -2.0), (0.0, 0.0, 0.8)))
+    assert g.phase == Phase.FINAL  # 18.8 s in the final phase: > 15 s, still within its time
+    g.step(_vi(0.2 + g.final_timeout_s + 0.1, (0.0, 0.0, -2.0), (0.0, 0.0, 0.8)))
+    assert g.phase == Phase.ABORT and f"no touchdown within {g.final_timeout_s:.0f} s" in _last(g).reason
+
+
 def _final(cfg):
     g = _aligned(0.0, (0.0, 0.0, -5.0), cfg)
     g.step(_vi(0.1, (0.0, 0.0, -5.0), tgt=0.1, ident=True))

@@ -39,6 +39,20 @@ def test_short_led_landing_lands_within_10_cm_of_the_pad_centre(short_landing):
     assert short_landing.guidance.phase == Phase.DISARMED
 
 
+def test_a_pad_twice_the_default_size_lands_within_10_cm():
+    # The 12 m pad (led_large): it overflows the frame below h_fit = 8 m, twice the default pad's 4 m, so partial-view
+    # tracking, the marker bearings and the final phase start twice as high (12, 12 and 9 m); with the default
+    # pad's fixed heights the pose was lost between 8 and 6 m and the landing searched until it aborted.
+    text = SHORT_LED_LANDING.format(compensate="true").replace('file = "led_default"', 'file = "led_large"')
+    s = run_trial(scenario_from_toml(text)).summary
+    assert s.outcome == "landed" and s.landed_pad == s.target_pad == "pad"
+    assert s.touchdown_error_m < 0.1
+    assert [tr["to"] for tr in s.transitions] == ["approach", "identify", "align", "descend", "final", "touchdown",
+                                                   "disarmed"]
+    assert "below 9.0 m" in next(tr["reason"] for tr in s.transitions if tr["to"] == "final")
+    assert s.bearing_updates > 0
+
+
 def test_latency_compensation_matters_in_closed_loop(short_landing):
     # Fused at arrival instead of capture, a 50 ms-old fix is off by v·latency: 0.72–1.2 m/s of descent below 10 m
     # (Algorithm 2: 2 %/m·h of 6 m/s, then v3 = 1.2 m/s) is a 3.6–6 cm lag, well above the ~2 cm the pose noise
