@@ -21,7 +21,7 @@ class ControlConfig:
     """[control]: the cascade's limits (the gains come from the design, `landsim tune`)."""
 
     tilt_max_deg: float = param(45.0, lo=5.0, hi=70.0, unit="deg", doc="largest tilt; capped by the airframe's thrust (see thrust_margin)")
-    accel_xy_mps2: float = param(3.0, lo=0.5, hi=20.0, unit="m/s²", doc="largest horizontal manoeuvre acceleration (PX4's MPC_ACC_HOR); the wind-holding part comes on top, within the tilt")
+    accel_xy_mps2: float = param(3.0, lo=0.5, hi=20.0, unit="m/s²", doc="largest horizontal acceleration (PX4's MPC_ACC_HOR); where holding the wind takes more than half of it, the wind's share plus as much again (at most this much more), within the tilt")
     speed_xy_mps: float = param(5.0, lo=0.5, hi=30.0, unit="m/s", doc="largest horizontal speed")
     speed_up_mps: float = param(3.0, lo=0.2, hi=15.0, unit="m/s", doc="largest climb rate")
     speed_down_mps: float = param(2.5, lo=0.2, hi=15.0, unit="m/s", doc="largest descent rate")

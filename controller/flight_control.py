@@ -52,8 +52,9 @@ class Limits:
     Attributes:
         v_xy: horizontal speed (m/s); v_up, v_down: vertical speeds (m/s); tilt: maximum tilt (rad);
         rate_rp, rate_yaw: body-rate limits (rad/s); a_z: vertical acceleration magnitude limit (m/s²);
-        a_xy: horizontal manoeuvre acceleration limit (m/s², PX4's MPC_ACC_HOR: smooth manoeuvres keep a pad in
-            view); the velocity integrator, which holds the wind, comes on top of it, within the tilt limit;
+        a_xy: horizontal acceleration limit (m/s², PX4's MPC_ACC_HOR: smooth manoeuvres keep a pad in view); where
+            the velocity integrator needs more than half of it to hold the wind, the limit is what the integrator
+            holds plus as much again for gusts (at most a_xy more), within the tilt limit;
         integ_a: velocity-integrator authority per axis (m/s²); integ_alpha: rate-integrator authority (rad/s²).
         `landsim.controller.config.limits_for` derives them from ``[control]`` and the airframe.
     """
@@ -133,9 +134,11 @@ class FlightController:
         ix, iy, iz = self._vi
         ax, ay, az = k.vel_xy * evx + ix, k.vel_xy * evy + iy, k.vel_z * evz + iz
         az = lim.a_z if az > lim.a_z else (-lim.a_z if az < -lim.a_z else az)
-        # Tilt limit |a_xy| ≤ (g − a_z) tan(tilt_max), and the manoeuvre limit on top of what holds the wind.
+        # Tilt limit |a_xy| ≤ (g − a_z) tan(tilt_max), and the acceleration limit: a_xy, or where holding the wind
+        # takes more than half of it, what the integrator holds plus as much again for gusts (at most a_xy more).
         ah_max = (g - az) * self._tan_tilt
-        a_hold = lim.a_xy + math.hypot(ix, iy)
+        a_wind = math.hypot(ix, iy)
+        a_hold = max(lim.a_xy, a_wind + min(a_wind, lim.a_xy))
         tilt_bound = ah_max <= a_hold
         ah_max = a_hold if not tilt_bound else ah_max
         ah = math.hypot(ax, ay)
