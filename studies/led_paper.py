@@ -28,10 +28,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -176,16 +177,32 @@ class AhrsTiltError:
         return TiltPrior.from_ahrs(R_w_b, self.sigma_rad, R_bc)
 
 
+#: Solvers whose covariance is numerical (central differences of the solver, 2·2N re-solves): in the range and
+#: trajectory studies they report a covariance, hence a NEES, on every `NUMERIC_COV_EVERY`-th frame only (their
+#: errors on every frame). `refine_lm` and `gravity_aided` have analytic covariances and report them on every frame.
+NUMERIC_COV = frozenset({"modified_four_point", "modified_four_point_all", "homography_cv", "pnp_ippe", "pnp_sqpnp"})
+NUMERIC_COV_EVERY = 4
+
+
 def _solve_all(px: np.ndarray, pl: np.ndarray, names: list[str], K: np.ndarray, tilt: TiltPrior,
-               solvers: Sequence[str] = tuple(SOLVERS)) -> dict[str, PoseSolution | None]:
+               solvers: Sequence[str] = tuple(SOLVERS), numeric_cov: bool = True) -> dict[str, PoseSolution | None]:
+    """Every solver on one frame; ``numeric_cov`` False skips the covariance of the `NUMERIC_COV` solvers (NaN)."""
     out: dict[str, PoseSolution | None] = {}
     for name in solvers:
         fn = SOLVERS[name]
         try:
-            out[name] = fn(px, pl, K, SIGMA_PX, names=names, tilt=tilt)
+            out[name] = fn(px, pl, K, SIGMA_PX, names=names, tilt=tilt,
+                           with_cov=numeric_cov or name not in NUMERIC_COV)
         except PoseInputError:
             out[name] = None  # e.g. A, C, E or G missing for the paper's four-point solver
     return out
+
+
+def _nees(sol: PoseSolution, e6: np.ndarray) -> float:
+    """NEES eᵀ C⁻¹ e of one solution's error, NaN where the covariance was not computed."""
+    if not np.isfinite(sol.cov[0, 0]):
+        return float("nan")
+    return float(e6 @ np.linalg.solve(sol.cov, e6))
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -281,6 +298,7 @@ class PhaseStats:
 
 
 def _phase_stats(att: np.ndarray, pos: np.ndarray, nees: np.ndarray, n_failed: int) -> PhaseStats:
+    """Stats of one phase; ``nees`` holds NaN where no covariance was computed (left out of the mean)."""
     if len(att) == 0:
         nan = float("nan")
         return PhaseStats(0, n_failed, nan, nan, nan, nan, [nan] * 3, [nan] * 3, nan)
@@ -288,31 +306,36 @@ def _phase_stats(att: np.ndarray, pos: np.ndarray, nees: np.ndarray, n_failed: i
     p = np.linalg.norm(pos, axis=1)
     return PhaseStats(len(att), n_failed, float(a.max()), float(np.sqrt(np.mean(a**2))), float(p.max()),
                       float(np.sqrt(np.mean(p**2))), np.degrees(np.abs(att).max(axis=0)).tolist(),
-                      np.abs(pos).max(axis=0).tolist(), float(np.mean(nees)))
+                      np.abs(pos).max(axis=0).tolist(),
+                      float(np.nanmean(nees)) if np.isfinite(nees).any() else float("nan"))
 
 
 #: Height (m) below which the descent counts as "just before the track is lost" (paper: centimetre level near 5 m).
 LOW_HEIGHT_M = 6.0
 
 
-def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_rng: np.random.Generator,
-                   stride: int = 1, solvers: Sequence[str] = tuple(SOLVERS), ahrs_sigma_deg: float = AHRS_TILT_SIGMA_DEG,
-                   ahrs_tau_s: float = AHRS_TILT_TAU_S) -> dict:
-    """Paper §6.3–6.4 for one approach variant; returns per-phase stats per solver and the time series.
+@dataclass(frozen=True)
+class TrajectoryFrame:
+    """One frame of a trajectory where the pad was detected: time (s), truth (scoring only) and correspondences."""
 
-    Phases: ``approach`` (t < 10 s), ``descent`` (t ≥ 10 s) and ``low`` (the part of the descent below 6 m).
-    ``ahrs_sigma_deg`` and ``ahrs_tau_s`` set the simulated AHRS tilt error (`AhrsTiltError`) of `gravity_aided`."""
+    t: float
+    R_wb: np.ndarray
+    R_true: np.ndarray
+    p_true: np.ndarray
+    px: np.ndarray
+    pl: np.ndarray
+    names: list[str]
+
+
+def trajectory_frames(setup: Setup, vz: float, cam_rng: np.random.Generator, stride: int = 1
+                      ) -> tuple[list[TrajectoryFrame], list[float], list[list[float]]]:
+    """Camera and detection along the paper's trajectory (§6.3–6.4) with attitude [0, 2°, 0]: the detected frames,
+    and the truth time series (times, camera positions in the pad frame) of every frame."""
     veh = paper_trajectory(vz, PITCH_POSE_DEG)
     m = setup.camera
-    K = m.K
     cam = GeometricCamera(m, cam_rng, SIGMA_PX)
-    ahrs = AhrsTiltError(math.radians(ahrs_sigma_deg), ahrs_tau_s, ahrs_rng)
     n_frames = int(round(veh.t_end * m.rate_hz)) + 1
-    series: dict[str, dict[str, list]] = {s: {"t": [], "att": [], "pos": [], "p_est": [], "nees": [], "h": []}
-                                          for s in solvers}
-    failed = {s: {"approach": 0, "descent": 0, "low": 0} for s in solvers}
-    truth_t, truth_p, det_t = [], [], []
-    R_bc = m.R_bc
+    frames, truth_t, truth_p = [], [], []
     for k in range(0, n_frames, stride):
         t = m.frame_time(k)
         state = veh.state_at(t)
@@ -321,28 +344,44 @@ def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_r
         truth_p.append(p_true.tolist())
         frame = cam.capture(state, [setup.placed], k)
         det = detect_pad(m.undistort_px(frame.points_px), SIGMA_PX, setup.pad)
-        if not isinstance(det, Detected):
-            continue
-        det_t.append(t)
-        px, pl, names = correspondences(det, setup.pad)
-        tilt = ahrs.prior(t, state.R_wb, R_bc)
-        phase = "approach" if t < CRUISE_TIME_S else "descent"
-        for s, sol in _solve_all(px, pl, names, K, tilt, solvers).items():
+        if isinstance(det, Detected):
+            px, pl, names = correspondences(det, setup.pad)
+            frames.append(TrajectoryFrame(t, state.R_wb, R_true, p_true, px, pl, names))
+    return frames, truth_t, truth_p
+
+
+def solve_trajectory(setup: Setup, frames: Sequence[TrajectoryFrame], ahrs: AhrsTiltError,
+                     solvers: Sequence[str] = tuple(SOLVERS), with_nees: bool = True) -> tuple[dict, dict]:
+    """Every solver on the detected frames of one trajectory; returns (per-phase stats, time series) per solver.
+
+    Phases: ``approach`` (t < 10 s), ``descent`` (t ≥ 10 s) and ``low`` (the part of the descent below 6 m). The
+    `NUMERIC_COV` solvers' NEES is taken on every `NUMERIC_COV_EVERY`-th detected frame, and on none without
+    ``with_nees`` (the seed study needs the errors only)."""
+    m = setup.camera
+    series: dict[str, dict[str, list]] = {s: {"t": [], "att": [], "pos": [], "p_est": [], "nees": [], "h": []}
+                                          for s in solvers}
+    failed = {s: {"approach": 0, "descent": 0, "low": 0} for s in solvers}
+    R_bc = m.R_bc
+    for i, f in enumerate(frames):
+        tilt = ahrs.prior(f.t, f.R_wb, R_bc)
+        phase = "approach" if f.t < CRUISE_TIME_S else "descent"
+        for s, sol in _solve_all(f.px, f.pl, f.names, m.K, tilt, solvers,
+                                    with_nees and i % NUMERIC_COV_EVERY == 0).items():
             if sol is None:
                 failed[s][phase] += 1
-                if -p_true[2] <= LOW_HEIGHT_M:
+                if -f.p_true[2] <= LOW_HEIGHT_M:
                     failed[s]["low"] += 1
                 continue
             # docs/frames.md: attitude error of the body w.r.t. the pad, position error p_est − p_true (lever arm 0).
-            _, phi = attitude_error(R_true @ R_bc.T, sol.R_pad_cam @ R_bc.T)
-            e6 = pose_error(R_true, p_true, sol.R_pad_cam, sol.p_pad_cam)
+            _, phi = attitude_error(f.R_true @ R_bc.T, sol.R_pad_cam @ R_bc.T)
+            e6 = pose_error(f.R_true, f.p_true, sol.R_pad_cam, sol.p_pad_cam)
             ser = series[s]
-            ser["t"].append(t)
+            ser["t"].append(f.t)
             ser["att"].append(phi.tolist())
-            ser["pos"].append((sol.p_pad_cam - p_true).tolist())
+            ser["pos"].append((sol.p_pad_cam - f.p_true).tolist())
             ser["p_est"].append(sol.p_pad_cam.tolist())
-            ser["h"].append(float(-p_true[2]))
-            ser["nees"].append(float(e6 @ np.linalg.solve(sol.cov, e6)))
+            ser["h"].append(float(-f.p_true[2]))
+            ser["nees"].append(_nees(sol, e6))
     stats = {}
     for s, ser in series.items():
         t = np.array(ser["t"])
@@ -351,8 +390,20 @@ def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_r
         phases = (("approach", t < CRUISE_TIME_S), ("descent", t >= CRUISE_TIME_S),
                   ("low", (t >= CRUISE_TIME_S) & (h <= LOW_HEIGHT_M)))
         stats[s] = {ph: asdict(_phase_stats(att[sel], pos[sel], ne[sel], failed[s][ph])) for ph, sel in phases}
+    return stats, series
+
+
+def run_trajectory(setup: Setup, vz: float, cam_rng: np.random.Generator, ahrs_rng: np.random.Generator,
+                   stride: int = 1, solvers: Sequence[str] = tuple(SOLVERS), ahrs_sigma_deg: float = AHRS_TILT_SIGMA_DEG,
+                   ahrs_tau_s: float = AHRS_TILT_TAU_S) -> dict:
+    """Paper §6.3–6.4 for one approach variant; returns per-phase stats per solver and the time series.
+
+    ``ahrs_sigma_deg`` and ``ahrs_tau_s`` set the simulated AHRS tilt error (`AhrsTiltError`) of `gravity_aided`."""
+    frames, truth_t, truth_p = trajectory_frames(setup, vz, cam_rng, stride)
+    ahrs = AhrsTiltError(math.radians(ahrs_sigma_deg), ahrs_tau_s, ahrs_rng)
+    stats, series = solve_trajectory(setup, frames, ahrs, solvers)
     return {"vz_approach_ms": vz, "stats": stats, "series": series, "truth_t": truth_t, "truth_p": truth_p,
-            "detected_t": det_t}
+            "detected_t": [f.t for f in frames]}
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -367,24 +418,48 @@ def t_cam_cov(R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, C: np.ndarray) -> np
     return J_t @ C @ J_t.T  # C_t = J_t C J_tᵀ
 
 
-def run_range(setup: Setup, height: float, n: int, cam_rng: np.random.Generator, ahrs_rng: np.random.Generator,
-              ahrs_tau_s: float = AHRS_TILT_TAU_S) -> dict:
-    """``n`` noisy frames at ``height`` over the pad centre; per solver RMS error per component, efficiency against
-    the mean CRLB of the frames' visible markers, mean NEES.
+#: Frames per task of the range study: each range's frames are split into chunks of this many, each with its own
+#: generators spawned from the range's seed, so the result is the same on any number of worker processes.
+RANGE_CHUNK = 250
+#: The independent maximum-likelihood reference of the range study (not one of landsim's solvers).
+ML_REFERENCE = "opencv_ippe_lm"
 
-    Besides the CRLB's components (docs/metrics.md) [δθ, δp] (p: the camera in the pad frame), the efficiency of the pad's position in
-    the camera frame, t = −R_pad_camᵀ p, is reported (``efficiency_t_cam``, camera axes): t is what the image measures
-    directly, so it shows whether a solver reaches the bound where p cannot (the curvature discussed in report.md)."""
+
+def opencv_ml_pose(px: np.ndarray, pl: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV's maximum-likelihood planar pose, independent of landsim's solvers: both IPPE solutions
+    (``cv2.solvePnPGeneric``), each refined by ``cv2.solvePnPRefineLM``, the lower reprojection error kept.
+    Returns (R_pad_cam, p_pad_cam)."""
+    import cv2
+
+    _, rvecs, tvecs, _ = cv2.solvePnPGeneric(pl, px, K, None, flags=cv2.SOLVEPNP_IPPE)
+    best = None
+    for rv, tv in zip(rvecs, tvecs):
+        rv, tv = cv2.solvePnPRefineLM(pl, px, K, None, rv.copy(), tv.copy())
+        proj, _ = cv2.projectPoints(pl, rv, tv, K, None)
+        ss = float(np.sum((proj.reshape(-1, 2) - px) ** 2))
+        if best is None or ss < best[0]:
+            best = (ss, rv, tv)
+    Rc, _ = cv2.Rodrigues(best[1])
+    return Rc.T, -Rc.T @ best[2].ravel()
+
+
+def range_chunk(setup: Setup, height: float, k0: int, n: int, seed: np.random.SeedSequence,
+                ahrs_tau_s: float = AHRS_TILT_TAU_S) -> dict:
+    """Frames ``k0 … k0 + n − 1`` of the range study at ``height`` over the pad centre: the raw per-frame errors,
+    NEES and bounds of every solver (and of `ML_REFERENCE`), for `summarise_range`. ``seed`` spawns the camera's
+    and the AHRS's generators."""
+    cam_ss, ahrs_ss = seed.spawn(2)
     m = setup.camera
     K = m.K
-    cam = GeometricCamera(m, cam_rng, SIGMA_PX)
-    ahrs = AhrsTiltError(math.radians(AHRS_TILT_SIGMA_DEG), ahrs_tau_s, ahrs_rng)
-    errs: dict[str, list[np.ndarray]] = {s: [] for s in SOLVERS}
+    cam = GeometricCamera(m, np.random.default_rng(cam_ss), SIGMA_PX)
+    ahrs = AhrsTiltError(math.radians(AHRS_TILT_SIGMA_DEG), ahrs_tau_s, np.random.default_rng(ahrs_ss))
+    names_all = (*SOLVERS, ML_REFERENCE)
+    errs: dict[str, list[np.ndarray]] = {s: [] for s in names_all}
+    errs_t: dict[str, list[np.ndarray]] = {s: [] for s in names_all}
     nees: dict[str, list[float]] = {s: [] for s in SOLVERS}
-    fails = {s: 0 for s in SOLVERS}
-    bounds, bounds_t, n_det, n_pts = [], [], 0, []
-    errs_t: dict[str, list[np.ndarray]] = {s: [] for s in SOLVERS}
-    for k in range(n):
+    fails = {s: 0 for s in names_all}
+    bounds, bounds_t, n_pts = [], [], []
+    for k in range(k0, k0 + n):
         # Frames at 10 fps plus an irrational offset, so the blink states of X, Y, Z vary from frame to frame.
         state = hover_state(height, k / m.rate_hz + 0.0137 * math.sqrt(2))
         R_true, p_true = setup.truth_pose(state)
@@ -392,7 +467,6 @@ def run_range(setup: Setup, height: float, n: int, cam_rng: np.random.Generator,
         det = detect_pad(m.undistort_px(frame.points_px), SIGMA_PX, setup.pad)
         if not isinstance(det, Detected):
             continue
-        n_det += 1
         px, pl, names = correspondences(det, setup.pad)
         n_pts.append(len(px))
         C = crlb(R_true, p_true, pl, K, SIGMA_PX)
@@ -400,29 +474,61 @@ def run_range(setup: Setup, height: float, n: int, cam_rng: np.random.Generator,
         bounds_t.append(np.diag(t_cam_cov(R_true, p_true, C)))
         t_true = -R_true.T @ p_true
         tilt = ahrs.prior(state.t, state.R_wb, m.R_bc)
-        for s, sol in _solve_all(px, pl, names, K, tilt).items():
-            if sol is None:
+        sols: dict[str, tuple[np.ndarray, np.ndarray] | None] = {}
+        for s, sol in _solve_all(px, pl, names, K, tilt, numeric_cov=k % NUMERIC_COV_EVERY == 0).items():
+            sols[s] = None if sol is None else (sol.R_pad_cam, sol.p_pad_cam)
+            if sol is not None:
+                nees[s].append(_nees(sol, pose_error(R_true, p_true, sol.R_pad_cam, sol.p_pad_cam)))
+        sols[ML_REFERENCE] = opencv_ml_pose(px, pl, K)
+        for s, rp in sols.items():
+            if rp is None:
                 fails[s] += 1
                 continue
-            e = pose_error(R_true, p_true, sol.R_pad_cam, sol.p_pad_cam)
-            errs[s].append(e)
-            errs_t[s].append(t_true + sol.R_pad_cam.T @ sol.p_pad_cam)
-            nees[s].append(float(e @ np.linalg.solve(sol.cov, e)))
+            errs[s].append(pose_error(R_true, p_true, rp[0], rp[1]))
+            errs_t[s].append(t_true + rp[0].T @ rp[1])
+    return {"errs": {s: np.reshape(v, (-1, 6)) for s, v in errs.items()},
+            "errs_t": {s: np.reshape(v, (-1, 3)) for s, v in errs_t.items()},
+            "nees": {s: np.array(v, float) for s, v in nees.items()}, "fails": fails,
+            "bounds": np.reshape(bounds, (-1, 6)), "bounds_t": np.reshape(bounds_t, (-1, 3)),
+            "n_pts": np.array(n_pts, int)}
+
+
+def summarise_range(height: float, n: int, chunks: Sequence[dict]) -> dict:
+    """Per solver RMS error per component, efficiency against the mean CRLB of the frames' visible markers, mean NEES
+    (over the frames with a covariance) of the range study at ``height`` from its `range_chunk` results, in order.
+
+    Besides the CRLB's components (docs/metrics.md) [δθ, δp] (p: the camera in the pad frame), the efficiency of the
+    pad's position in the camera frame, t = −R_pad_camᵀ p, is reported (``efficiency_t_cam``, camera axes): t is what
+    the image measures directly, so it shows whether a solver reaches the bound where p cannot (report.md, §5)."""
+    bounds = np.concatenate([c["bounds"] for c in chunks])
     crlb_sd = np.sqrt(np.mean(bounds, axis=0))  # √ of the mean bound: the floor of the RMS over these frames
-    crlb_t_sd = np.sqrt(np.mean(bounds_t, axis=0))
-    out = {"height_m": height, "n_frames": n, "n_detected": n_det, "mean_points": float(np.mean(n_pts)),
+    crlb_t_sd = np.sqrt(np.mean(np.concatenate([c["bounds_t"] for c in chunks]), axis=0))
+    n_pts = np.concatenate([c["n_pts"] for c in chunks])
+    out = {"height_m": height, "n_frames": n, "n_detected": len(bounds), "mean_points": float(np.mean(n_pts)),
            "crlb_sd": crlb_sd.tolist(), "crlb_t_cam_sd": crlb_t_sd.tolist(), "solvers": {}}
-    for s in SOLVERS:
-        E = np.array(errs[s]).reshape(-1, 6)
+    for s in (*SOLVERS, ML_REFERENCE):
+        E = np.concatenate([c["errs"][s] for c in chunks])
+        Et = np.concatenate([c["errs_t"][s] for c in chunks])
         rms = np.sqrt(np.mean(E**2, axis=0)) if len(E) else np.full(6, np.nan)
         eff = rms / crlb_sd
-        rms_t = np.sqrt(np.mean(np.reshape(errs_t[s], (-1, 3)) ** 2, axis=0)) if len(E) else np.full(3, np.nan)
-        out["solvers"][s] = {"n": len(E), "n_failed": fails[s], "rms": rms.tolist(), "mean": E.mean(0).tolist()
-                             if len(E) else [float("nan")] * 6, "efficiency": eff.tolist(),
-                             "max_efficiency": float(np.max(eff)),
-                             "efficiency_t_cam": (rms_t / crlb_t_sd).tolist(), "mean_nees": float(np.mean(nees[s]))
-                             if nees[s] else float("nan")}
+        rms_t = np.sqrt(np.mean(Et**2, axis=0)) if len(E) else np.full(3, np.nan)
+        r = {"n": len(E), "n_failed": int(sum(c["fails"][s] for c in chunks)), "rms": rms.tolist(),
+             "mean": E.mean(0).tolist() if len(E) else [float("nan")] * 6, "efficiency": eff.tolist(),
+             "max_efficiency": float(np.max(eff)), "efficiency_t_cam": (rms_t / crlb_t_sd).tolist()}
+        if s in SOLVERS:
+            ne = np.concatenate([c["nees"][s] for c in chunks])
+            ne = ne[np.isfinite(ne)]
+            r["mean_nees"] = float(np.mean(ne)) if len(ne) else float("nan")
+            r["n_nees"] = len(ne)
+        out["solvers"][s] = r
     return out
+
+
+def run_range(setup: Setup, height: float, n: int, seed: np.random.SeedSequence) -> dict:
+    """The range study at one height in one process: ``n`` frames in chunks of `RANGE_CHUNK` (see `run_led_paper`)."""
+    seeds = seed.spawn(-(-n // RANGE_CHUNK))
+    return summarise_range(height, n, [range_chunk(setup, height, k0, min(RANGE_CHUNK, n - k0), seeds[i])
+                                       for i, k0 in enumerate(range(0, n, RANGE_CHUNK))])
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -758,10 +864,78 @@ def _plots(rep: dict, series: list[dict], out: Path) -> list[str]:
     return files
 
 
+_SETUP: Setup | None = None
+
+
+def _setup() -> Setup:
+    """The paper's set-up, built once per process."""
+    global _SETUP
+    if _SETUP is None:
+        _SETUP = Setup.paper()
+    return _SETUP
+
+
+def seed_study_trial(setup: Setup, cam_seed: np.random.SeedSequence, ahrs_seed: np.random.SeedSequence,
+                     sigmas_deg: Sequence[float]) -> dict:
+    """One seed of the gravity-aided seed study on Trajectory (0 m/s): camera and detection once, then the
+    gravity-aided solve for every AHRS tilt σ with the same AHRS draws (common random numbers, so that the columns
+    differ by the AHRS quality alone), and the paper's solver. Approach-phase maxima."""
+    frames, _, _ = trajectory_frames(setup, 0.0, np.random.default_rng(cam_seed))
+    out: dict = {"gravity": {}}
+    for sig in sigmas_deg:
+        ahrs = AhrsTiltError(math.radians(sig), AHRS_TILT_TAU_S, np.random.default_rng(ahrs_seed))
+        with_fp = sig == AHRS_TILT_SIGMA_DEG
+        stats, series = solve_trajectory(setup, frames, ahrs, ("modified_four_point", "gravity_aided") if with_fp
+                                         else ("gravity_aided",), with_nees=False)
+        if with_fp:
+            out["four_point_max_att_deg"] = stats["modified_four_point"]["approach"]["max_att_deg"]
+            out["four_point_max_pos_m"] = stats["modified_four_point"]["approach"]["max_pos_m"]
+        ser = series["gravity_aided"]
+        e = np.reshape(ser["pos"], (-1, 3))[np.asarray(ser["t"]) < CRUISE_TIME_S]
+        out["gravity"][f"{sig:g}"] = {"max_pos_m": float(np.max(np.linalg.norm(e, axis=1))),
+                                      "max_horizontal_m": float(np.max(np.linalg.norm(e[:, :2], axis=1))),
+                                      "max_vertical_m": float(np.max(np.abs(e[:, 2])))}
+    return out
+
+
+def _task(task: tuple) -> tuple:
+    """Run one task of `run_led_paper` (in a worker process or in this one); returns (kind, key, label, result)."""
+    kind, key, label, args = task
+    setup = _setup()
+    if kind == "range":
+        res: object = range_chunk(setup, *args)
+    elif kind == "trajectory":
+        vz, cam_ss, ahrs_ss, stride = args
+        res = run_trajectory(setup, vz, np.random.default_rng(cam_ss), np.random.default_rng(ahrs_ss), stride)
+    elif kind == "seed":
+        res = seed_study_trial(setup, *args)
+    else:
+        rng_ss, raster, n_rec = args
+        res = run_recognition(setup, np.random.default_rng(rng_ss), raster, n_rec)
+    return kind, key, label, res
+
+
+def _run_tasks(tasks: Sequence[tuple], workers: int | None) -> Iterator[tuple]:
+    """Yield each task's (kind, key, label, result) as it completes: in ``workers`` processes (default one per
+    core), or in order in this process for ``workers == 1``."""
+    n = (os.cpu_count() or 1) if workers is None else workers
+    if n <= 1 or len(tasks) <= 1:
+        yield from map(_task, tasks)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=min(n, len(tasks)), mp_context=mp.get_context("fork")) as pool:
+        futs = [pool.submit(_task, t) for t in tasks]
+        for f in as_completed(futs):
+            yield f.result()
+
+
 def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
                   progress: Callable[[str, float], None] | None = None, trajectory_stride: int = 1,
                   approach_vz: Sequence[float] = APPROACH_VZ_MS, ranges_m: Sequence[float] = RANGES_M,
-                  gravity_seeds: int = 20, gravity_sigmas_deg: Sequence[float] = GRAVITY_STUDY_SIGMAS_DEG) -> dict:
+                  gravity_seeds: int = 20, gravity_sigmas_deg: Sequence[float] = GRAVITY_STUDY_SIGMAS_DEG,
+                  workers: int | None = None) -> dict:
     """Run the reproduction and write ``out_dir/report.json``, ``out_dir/report.md`` and the PNG plots.
 
     Args:
@@ -776,6 +950,8 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
             the spread of the approach maxima (0 to skip).
         gravity_sigmas_deg: AHRS tilt σ per axis (°) of the seed study's gravity-aided runs; must hold
             `AHRS_TILT_SIGMA_DEG`, the target's σ.
+        workers: worker processes (default: one per core; 1 runs everything in this process). The result does not
+            depend on it.
     Returns:
         The report dict (what ``report.json`` holds, without the per-frame series).
     """
@@ -785,58 +961,51 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
     t_wall = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    setup = Setup.paper()
     ss = np.random.SeedSequence(seed)
-    rngs = [np.random.default_rng(s) for s in ss.spawn(4 + 2 * len(approach_vz) + 2 * len(ranges_m))]
-    n_steps = 2 + len(approach_vz) + len(ranges_m) + (1 if gravity_seeds else 0)
-    done = 0
-
-    def tick(stage: str) -> None:
-        nonlocal done
-        done += 1
-        if progress is not None:
-            progress(stage, done / n_steps)
-
+    ch = ss.spawn(4 + 2 * len(approach_vz) + 2 * len(ranges_m))
+    base = 4 + 2 * len(approach_vz)
+    seed_seqs = ss.spawn(2 * gravity_seeds)
     n_rec = int(round((CRUISE_TIME_S + CRUISE_HEIGHT_M / DESCENT_SPEED_MS) * FRAME_RATE_HZ)) + 1
-    rec = {}
-    rec["raster"] = asdict(run_recognition(setup, rngs[0], True, n_rec))
-    tick("recognition (raster)")
-    rec["geometric"] = asdict(run_recognition(setup, rngs[1], False, n_rec))
-    tick("recognition (geometric)")
+    # Independent tasks, each with its own seeds (so the result is the same on any number of workers), the
+    # longest first.
+    tasks: list[tuple] = []
+    for j, h in enumerate(ranges_m):
+        k0s = range(0, frames_per_range, RANGE_CHUNK)
+        for c, (k0, sq) in enumerate(zip(k0s, ch[base + 2 * j].spawn(len(k0s)))):
+            tasks.append(("range", (j, c), f"range {h:g} m", (h, k0, min(RANGE_CHUNK, frames_per_range - k0), sq)))
+    for i, vz in enumerate(approach_vz):
+        tasks.append(("trajectory", i, f"trajectory {vz:g} m/s", (vz, ch[4 + 2 * i], ch[5 + 2 * i], trajectory_stride)))
+    for j in range(gravity_seeds):
+        tasks.append(("seed", j, "seed study", (seed_seqs[2 * j], seed_seqs[2 * j + 1], tuple(gravity_sigmas_deg))))
+    tasks += [("recognition", "raster", "recognition (raster)", (ch[0], True, n_rec)),
+              ("recognition", "geometric", "recognition (geometric)", (ch[1], False, n_rec))]
+    results: dict[tuple[str, object], object] = {}
+    for done, (kind, key, label, res) in enumerate(_run_tasks(tasks, workers), 1):
+        results[(kind, key)] = res
+        if progress is not None:
+            progress(label, done / len(tasks))
+    setup = _setup()
+    rec = {mode: asdict(results[("recognition", mode)]) for mode in ("raster", "geometric")}
     series = []
     for i, vz in enumerate(approach_vz):
-        tr = run_trajectory(setup, vz, rngs[4 + 2 * i], rngs[5 + 2 * i], trajectory_stride)
+        tr = results[("trajectory", i)]
         dt = tr["detected_t"]
         tr["detected_span_s"] = [min(dt), max(dt)] if dt else [float("nan")] * 2
         series.append(tr)
-        tick(f"trajectory {vz:g} m/s")
     ranges = []
-    base = 4 + 2 * len(approach_vz)
     for j, h in enumerate(ranges_m):
-        ranges.append(run_range(setup, h, frames_per_range, rngs[base + 2 * j], rngs[base + 2 * j + 1]))
-        tick(f"range {h:g} m")
-    # Seed study: the same camera and AHRS noise draws (common random numbers) for every AHRS σ, so that the columns
-    # differ by the AHRS quality alone.
-    seed_seqs = ss.spawn(2 * gravity_seeds)
+        n_chunks = len(range(0, frames_per_range, RANGE_CHUNK))
+        ranges.append(summarise_range(h, frames_per_range, [results[("range", (j, c))] for c in range(n_chunks)]))
     fp_att, fp_pos = [], []
-    by_sigma: dict[str, dict[str, list[float]]] = {}
-    for sig in gravity_sigmas_deg:
-        col = by_sigma.setdefault(f"{sig:g}", {"max_pos_m": [], "max_horizontal_m": [], "max_vertical_m": []})
-        with_fp = sig == AHRS_TILT_SIGMA_DEG
-        for j in range(gravity_seeds):
-            tr = run_trajectory(setup, 0.0, np.random.default_rng(seed_seqs[2 * j]),
-                                np.random.default_rng(seed_seqs[2 * j + 1]), 1, ahrs_sigma_deg=sig,
-                                solvers=("modified_four_point", "gravity_aided") if with_fp else ("gravity_aided",))
-            if with_fp:
-                fp_att.append(tr["stats"]["modified_four_point"]["approach"]["max_att_deg"])
-                fp_pos.append(tr["stats"]["modified_four_point"]["approach"]["max_pos_m"])
-            ser = tr["series"]["gravity_aided"]
-            e = np.reshape(ser["pos"], (-1, 3))[np.asarray(ser["t"]) < CRUISE_TIME_S]
-            col["max_pos_m"].append(float(np.max(np.linalg.norm(e, axis=1))))
-            col["max_horizontal_m"].append(float(np.max(np.linalg.norm(e[:, :2], axis=1))))
-            col["max_vertical_m"].append(float(np.max(np.abs(e[:, 2]))))
-    if gravity_seeds:
-        tick("seed study")
+    by_sigma: dict[str, dict[str, list[float]]] = {
+        f"{sig:g}": {"max_pos_m": [], "max_horizontal_m": [], "max_vertical_m": []} for sig in gravity_sigmas_deg}
+    for j in range(gravity_seeds):
+        r = results[("seed", j)]
+        fp_att.append(r["four_point_max_att_deg"])
+        fp_pos.append(r["four_point_max_pos_m"])
+        for sig, col in r["gravity"].items():
+            for k, v in col.items():
+                by_sigma[sig][k].append(v)
     rep = {
         "seed": seed,
         "frames_per_range": frames_per_range,

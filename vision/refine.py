@@ -13,7 +13,8 @@ import cv2
 import numpy as np
 
 from landsim.core.camera import projection_jacobian
-from landsim.vision.four_point import modified_four_point, modified_four_point_all
+from landsim.core.rotations import SKEW_MAP
+from landsim.vision.four_point import _four_point_core, modified_four_point, modified_four_point_all
 from landsim.vision.pnp import homography_cv, pnp_ippe, pnp_sqpnp
 from landsim.vision.pose import (
     PoseInputError,
@@ -29,6 +30,10 @@ from landsim.vision.pose import (
 
 #: Two rotations closer than this (deg) lie in the same basin of the reprojection error (see `refine_lm`).
 _BASIN_DEG = 3.0
+#: Levenberg–Marquardt iterations at most. Over the pad at 50 m the tilt/position valley is so flat that 20 left the
+#: height up to 0.06 m short of the minimum in 2 % of frames; 60 reach it (pose change < 1e-4 m beyond), and frames
+#: nearer than 30 m converge in well under 20.
+_MAX_ITER = 60
 
 
 def _gauss_newton(
@@ -39,7 +44,7 @@ def _gauss_newton(
     K: np.ndarray,
     sigma_px: float,
     prior: tuple[np.ndarray, np.ndarray] | None = None,
-    max_iter: int = 20,
+    max_iter: int = _MAX_ITER,
     basin: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Levenberg–Marquardt on ``Σ|z − π(x)|²/σ² (+ r_gᵀ C_g⁻¹ r_g)`` from (R, p).
@@ -126,6 +131,74 @@ def _gauss_newton(
     return R, p, info, cost
 
 
+#: Step (rad, m) of the second differences of the projections in `_second_order_mse`: truncation O(h²) and round-off
+#: ~1e-16·|uv|/h² (≈ 5e-8 px per unit² for 500 px) are both far below the Hessian's smallest useful entries.
+_HESS_STEP = 1e-3
+
+
+def _second_difference_stencil(n: int = 6, h: float = _HESS_STEP) -> tuple[np.ndarray, np.ndarray]:
+    """Central second differences in n dimensions: offsets (1 + 2n + 4·n(n−1)/2, n) — 0, ±h e_j, then
+    (±h e_j ± h e_k) for j < k — and the weights (n·n, offsets) with ``∂²f/∂x_j∂x_k ≈ Σ_o w[n j + k, o] f(x + o)``."""
+    E = h * np.eye(n)
+    rows = [np.zeros(n)]
+    for j in range(n):
+        rows += [E[j], -E[j]]
+    pairs = [(j, k) for j in range(n) for k in range(j + 1, n)]
+    for j, k in pairs:
+        rows += [E[j] + E[k], E[j] - E[k], -E[j] + E[k], -E[j] - E[k]]
+    w = np.zeros((n * n, len(rows)))
+    for j in range(n):
+        w[n * j + j, [0, 1 + 2 * j, 2 + 2 * j]] = np.array([-2.0, 1.0, 1.0]) / h**2  # (f₊ − 2f₀ + f₋)/h²
+    for q, (j, k) in enumerate(pairs):
+        o = 1 + 2 * n + 4 * q
+        w[n * j + k, o:o + 4] = w[n * k + j, o:o + 4] = np.array([1.0, -1.0, -1.0, 1.0]) / (4 * h**2)
+    return np.array(rows), w
+
+
+_OFFSETS, _HESS_W = _second_difference_stencil()
+
+
+def _projection_hessian(R: np.ndarray, p: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Second derivatives (B, 2N, 6, 6) of the pixel projections of B poses (R (B,3,3), p (B,3)) in the chart
+    ``R = exp([δθ]×) R₀, p = p₀ + δp`` at 0, by central second differences of one batched projection."""
+    B, n_off = len(R), len(_OFFSETS)
+    Rs = (_rodrigues_batch(_OFFSETS[:, :3])[None] @ R[:, None]).reshape(-1, 3, 3)  # exp([δθ]×) R₀
+    ps = (p[:, None, :] + _OFFSETS[None, :, 3:]).reshape(-1, 3)
+    uv, _ = _project_batch(Rs, ps, pts_l, K)
+    f = uv.reshape(B, n_off, -1)  # (B, offsets, 2N)
+    return np.einsum("qo,bor->brq", _HESS_W, f).reshape(B, -1, 6, 6)
+
+
+def _second_order_mse(R: np.ndarray, p: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sigma_px: float,
+                      J: np.ndarray) -> np.ndarray:
+    """Mean squared error (B, 6, 6) of the maximum-likelihood pose to second order in the pixel noise, at B solutions
+    (R (B,3,3), p (B,3)) with projection Jacobians J (B, 2N, 6).
+
+    With pixel noise δ ~ N(0, σ² I) about the projections h(x̂), the solution of the normal equations
+    ``J(x)ᵀ (z − h(x)) = 0`` is ``x̂ + a + b`` with ``a = G δ`` (G = (JᵀJ)⁻¹Jᵀ) and the quadratic term
+    ``b = (JᵀJ)⁻¹ [Σᵢ r₁ᵢ ∇²hᵢ a − ½ Jᵀ (aᵀ ∇²hᵢ a)ᵢ]``, r₁ = (I − J G) δ the first-order residual. Each
+    component of b is a quadratic form ``δᵀ B_m δ``, so (odd moments of δ vanish)::
+
+        E[e eᵀ] = σ² (JᵀJ)⁻¹ + σ⁴ (t tᵀ + 2 S),   t_m = tr B_m,  S_mn = tr(B_m B_n),   bias = −σ² t
+
+    The σ⁴ part is the curvature of the tilt/position valley (the height bias ≈ 0.75·r·E|ε|² at long range,
+    docs/metrics.md), which the first-order covariance leaves out; at 10 m it is below 1 % of the linear term.
+    """
+    W = np.linalg.inv(J.transpose(0, 2, 1) @ J)
+    G = W @ J.transpose(0, 2, 1)  # (B, 6, 2N): ∂x/∂z at zero residual
+    P = np.eye(J.shape[1]) - J @ G  # residual projector: r₁ = P δ
+    HG = _projection_hessian(R, p, pts_l, K) @ G[:, None]  # (B, 2N, 6, 2N): ∇²hᵢ G
+    # B1_m = Pᵀ · (row i: (W ∇²hᵢ G)[m, :]),  B2_m = −½ Gᵀ (Σᵢ G_mi ∇²hᵢ) G
+    M1 = np.einsum("bis,bmit->bmst", P, np.einsum("bmj,bijt->bmit", W, HG))
+    M2 = -0.5 * np.einsum("bjs,bmjt->bmst", G, np.einsum("bmi,bijt->bmjt", G, HG))
+    Bq = M1 + M2
+    Bq = 0.5 * (Bq + Bq.transpose(0, 1, 3, 2))
+    t = np.einsum("bmss->bm", Bq)
+    S = np.einsum("bmst,bnts->bmn", Bq, Bq)
+    s2 = sigma_px**2
+    return s2 * W + s2 * s2 * (t[:, :, None] * t[:, None, :] + 2.0 * S)  # E[e eᵀ] = σ²(JᵀJ)⁻¹ + σ⁴(t tᵀ + 2S)
+
+
 def refine_lm(
     pts_px: np.ndarray,
     pts_l: np.ndarray,
@@ -172,8 +245,152 @@ def refine_lm(
     if best is None:
         return None
     R, p, info, _ = best
-    cov = np.linalg.inv(info) if with_cov else _nan_cov()  # C = σ² (JᵀJ)⁻¹
+    if with_cov:
+        _, J = projection_jacobian(R, p, pts_l, K)
+        cov = _second_order_mse(R[None], p[None], pts_l, K, sigma_px, J[None])[0]  # σ²(JᵀJ)⁻¹ + σ⁴(t tᵀ + 2S)
+    else:
+        cov = _nan_cov()
     return PoseSolution(R, p, cov, _rms(R, p, pts_px, pts_l, K), "refine_lm")
+
+
+def _rodrigues_batch(th: np.ndarray) -> np.ndarray:
+    """exp([θ]×) (B, 3, 3) of rotation vectors θ (B, 3) (rad), by Rodrigues' formula."""
+    ang = np.sqrt(np.einsum("bi,bi->b", th, th))[:, None, None]
+    S = (th @ SKEW_MAP).reshape(-1, 3, 3)  # [θ]×
+    small = ang < 1e-6
+    safe = np.where(small, 1.0, ang)
+    a = np.where(small, 1.0 - ang**2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - ang**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    return np.eye(3) + a * S + b * (S @ S)
+
+
+def _project_batch(R: np.ndarray, p: np.ndarray, pts_l: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (B, N, 2) and camera-frame points (B, N, 3) of pad points (N, 3) for poses R (B, 3, 3), p (B, 3)."""
+    xc = np.einsum("bnj,bji->bni", pts_l[None] - p[:, None, :], R)  # rows R_padᵀ (X − p)
+    uvw = xc @ K.T
+    return uvw[..., :2] / uvw[..., 2:3], xc
+
+
+def _jacobian_batch(R: np.ndarray, p: np.ndarray, pts_l: np.ndarray, K: np.ndarray, xc: np.ndarray) -> np.ndarray:
+    """`projection_jacobian` for a batch: (B, 2N, 6) with respect to ``[δθ, δp]``, ``R = exp([δθ]×) R₀``."""
+    (fx, s, _), (_, fy, _), _ = K.tolist()
+    iz = 1.0 / xc[..., 2:3]  # (B,N,1)
+    w = (xc[..., :2] * iz) @ np.array([[fx, 0.0], [s, fy]])  # pixel offsets from the principal point (B,N,2)
+    Rt = R.transpose(0, 2, 1)
+    C = np.array([[fx, s, 0.0], [0.0, fy, 0.0]]) @ Rt  # (B,2,3)
+    JpR = (C[:, None] - w[..., None] * Rt[:, None, 2:3, :]) * iz[..., None]  # ∂(u,v)/∂X in the pad frame (B,N,2,3)
+    d = pts_l[None] - p[:, None, :]
+    Sd = (d @ SKEW_MAP).reshape(*d.shape[:2], 3, 3)  # [d]×
+    J = np.concatenate([JpR @ Sd, -JpR], axis=3)  # (B,N,2,6)
+    return J.reshape(len(R), -1, 6)
+
+
+def _lm_batch(R: np.ndarray, p: np.ndarray, pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray,
+              max_iter: int = _MAX_ITER) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`_gauss_newton` without prior on a batch: Levenberg–Marquardt from each (R (B,3,3), p (B,3)) on the frames'
+    pixels (B, N, 2) of the same markers, with the same damping, step and stopping rules per element. Returns R, p
+    and the final cost Σ|z − π(x)|² (px², B) (inf where a start is not in front of the camera)."""
+    B = len(R)
+    uv, xc = _project_batch(R, p, pts_l, K)
+    r = pts_px - uv
+    cost = np.einsum("bni,bni->b", r, r)
+    cost = np.where((xc[..., 2] > 0).all(axis=1), cost, np.inf)
+    active = np.isfinite(cost)
+    mu = np.full(B, 1e-4)
+    for _ in range(max_iter):
+        if not active.any():
+            break
+        a = np.flatnonzero(active)
+        Ra, pa = R[a], p[a]
+        _, xca = _project_batch(Ra, pa, pts_l, K)
+        J = _jacobian_batch(Ra, pa, pts_l, K, xca)
+        info = J.transpose(0, 2, 1) @ J  # JᵀJ (the weight 1/σ² cancels in the step)
+        grad = np.einsum("bki,bk->bi", J, r[a].reshape(len(a), -1))  # Jᵀ r
+        damped = info.copy()
+        damped[:, range(6), range(6)] *= (1.0 + mu[a])[:, None]
+        try:
+            dx = np.linalg.solve(damped, grad[..., None])[..., 0]
+        except np.linalg.LinAlgError:  # a singular element: solve one by one, mark it rejected
+            dx = np.full((len(a), 6), np.nan)
+            for i in range(len(a)):
+                try:
+                    dx[i] = np.linalg.solve(damped[i], grad[i])
+                except np.linalg.LinAlgError:
+                    pass
+        ok = np.isfinite(dx).all(axis=1)
+        dx = np.where(ok[:, None], dx, 0.0)
+        Rn = _rodrigues_batch(dx[:, :3]) @ Ra  # exp([δθ]×) R
+        pn = pa + dx[:, 3:]
+        uvn, xcn = _project_batch(Rn, pn, pts_l, K)
+        rn = pts_px[a] - uvn
+        cn = np.einsum("bni,bni->b", rn, rn)
+        front = (xcn[..., 2] > 0).all(axis=1) & ok
+        c0 = cost[a]
+        same = front & (np.abs(cn - c0) <= 1e-12 * c0 + 1e-20)  # converged: the step changes the cost by round-off
+        acc = front & ~same & (cn <= c0)
+        tiny = (np.einsum("bi,bi->b", dx[:, :3], dx[:, :3]) < 1e-20) & (
+            np.einsum("bi,bi->b", dx[:, 3:], dx[:, 3:]) < 1e-20 * (1.0 + np.einsum("bi,bi->b", pn, pn)))
+        conv = acc & ((c0 - cn <= 1e-12 * c0 + 1e-20) | tiny)
+        ia = a[acc]
+        R[ia], p[ia], cost[ia], r[ia] = Rn[acc], pn[acc], cn[acc], rn[acc]
+        mu[ia] = np.maximum(mu[ia] / 10.0, 1e-12)
+        rej = a[~acc & ~same]
+        mu[rej] *= 10.0
+        active[a[same | conv]] = False
+        active[rej[mu[rej] > 1e12]] = False
+    return R, p, cost
+
+
+def refine_lm_batch(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sigma_px: float, *,
+                    with_cov: bool = True) -> list[PoseSolution | None]:
+    """`refine_lm` on a batch of frames of the same markers, vectorised over the frames (the same estimator: the
+    same starts, damping and stopping rules; the lowest-cost start wins, an earlier one on a tie).
+
+    Args:
+        pts_px: (F, N, 2) undistorted pixels of F frames (px), N ≥ 4.
+        pts_l: (N, 3) the markers in the pad frame (m), z = 0.
+        K, sigma_px: as in `refine_lm`.
+    Returns:
+        One `PoseSolution` (or None) per frame, as `refine_lm` returns it.
+    """
+    pts_px = np.asarray(pts_px, dtype=float)
+    pts_l = np.asarray(pts_l, dtype=float)
+    if pts_px.ndim != 3 or pts_px.shape[2] != 2:
+        raise PoseInputError(f"refine_lm_batch: pts_px must have shape (F, N, 2); got {pts_px.shape}")
+    for f in range(len(pts_px)):
+        _check(pts_px[f], pts_l, K, 4, "refine_lm_batch")
+    F = len(pts_px)
+    if F == 0:
+        return []
+    # Starts, as in refine_lm: the four-point solution over all markers, then both IPPE solutions.
+    Rs = np.tile(np.eye(3), (3, F, 1, 1))
+    ps = np.zeros((3, F, 3))
+    valid = np.zeros((3, F), bool)
+    R4, p4, ok4 = _four_point_core(pts_px, pts_l, K)
+    Rs[0], ps[0], valid[0] = R4, p4, ok4
+    for f in range(F):
+        _, rvecs, tvecs, _ = cv2.solvePnPGeneric(pts_l, pts_px[f], K, None, flags=cv2.SOLVEPNP_IPPE)
+        for s, (rv, tv) in enumerate(zip(rvecs[:2], tvecs[:2]), 1):
+            Rc, _ = cv2.Rodrigues(rv)
+            Rs[s, f], ps[s, f], valid[s, f] = Rc.T, -Rc.T @ tv.ravel(), True
+    ps[~valid] = (0.0, 0.0, -1.0)  # placeholders, dropped below
+    R, p, cost = _lm_batch(Rs.reshape(-1, 3, 3).copy(), ps.reshape(-1, 3).copy(), np.tile(pts_px, (3, 1, 1)),
+                           pts_l, K)
+    cost = np.where(valid.ravel(), cost, np.inf).reshape(3, F)
+    R, p = R.reshape(3, F, 3, 3), p.reshape(3, F, 3)
+    best = np.zeros(F, int)
+    for s in (1, 2):  # strictly lower cost than the best so far (an earlier start wins a tie)
+        better = cost[s] < cost[best, range(F)] - 1e-12 * sigma_px**2  # refine_lm's 1e-12 on the weighted cost
+        best = np.where(better, s, best)
+    ok = np.isfinite(cost[best, range(F)])
+    Rb, pb = R[best, range(F)], p[best, range(F)]
+    covs = np.full((F, 6, 6), np.nan)
+    if with_cov and ok.any():
+        _, xc = _project_batch(Rb[ok], pb[ok], pts_l, K)
+        J = _jacobian_batch(Rb[ok], pb[ok], pts_l, K, xc)
+        covs[ok] = _second_order_mse(Rb[ok], pb[ok], pts_l, K, sigma_px, J)
+    return [PoseSolution(Rb[f], pb[f], covs[f] if with_cov else _nan_cov(), _rms(Rb[f], pb[f], pts_px[f], pts_l, K),
+                         "refine_lm") if ok[f] else None for f in range(F)]
 
 
 def _level_rotation(d: np.ndarray) -> np.ndarray:
