@@ -46,7 +46,7 @@ from landsim.vision.blobs import detect_blobs
 from landsim.vision.detection import Detected, detect_pad
 from landsim.vision.identification import VISIBLE, PadIdentifier, identify_active_markers
 from landsim.vision.pose import PoseInputError, PoseSolution, TiltPrior, crlb, pose_error
-from landsim.vision.refine import SOLVERS
+from landsim.vision.refine import SOLVERS, refine_lm_batch
 
 #: the LED paper's §6 numbers.
 SIGMA_PX = 0.5
@@ -181,7 +181,7 @@ class AhrsTiltError:
 #: trajectory studies they report a covariance, hence a NEES, on every `NUMERIC_COV_EVERY`-th frame only (their
 #: errors on every frame). `refine_lm` and `gravity_aided` have analytic covariances and report them on every frame.
 NUMERIC_COV = frozenset({"modified_four_point", "modified_four_point_all", "homography_cv", "pnp_ippe", "pnp_sqpnp"})
-NUMERIC_COV_EVERY = 4
+NUMERIC_COV_EVERY = 20
 
 
 def _solve_all(px: np.ndarray, pl: np.ndarray, names: list[str], K: np.ndarray, tilt: TiltPrior,
@@ -195,6 +195,24 @@ def _solve_all(px: np.ndarray, pl: np.ndarray, names: list[str], K: np.ndarray, 
                            with_cov=numeric_cov or name not in NUMERIC_COV)
         except PoseInputError:
             out[name] = None  # e.g. A, C, E or G missing for the paper's four-point solver
+    return out
+
+
+def refine_lm_frames(frames: Sequence[tuple[np.ndarray, np.ndarray, Sequence[str]]], K: np.ndarray
+                     ) -> list[PoseSolution | None]:
+    """`refine_lm` on many frames (pixels, pad points, names), vectorised: `refine_lm_batch` on each group of frames
+    that see the same markers; the solutions in the frames' order."""
+    groups: dict[tuple[str, ...], list[int]] = {}
+    for i, (_, _, names) in enumerate(frames):
+        groups.setdefault(tuple(names), []).append(i)
+    out: list[PoseSolution | None] = [None] * len(frames)
+    for idx in groups.values():
+        try:
+            sols = refine_lm_batch(np.stack([frames[i][0] for i in idx]), frames[idx[0]][1], K, SIGMA_PX)
+        except PoseInputError:
+            continue  # fewer than four markers: no solution, as from refine_lm
+        for i, sol in zip(idx, sols):
+            out[i] = sol
     return out
 
 
@@ -362,11 +380,17 @@ def solve_trajectory(setup: Setup, frames: Sequence[TrajectoryFrame], ahrs: Ahrs
                                           for s in solvers}
     failed = {s: {"approach": 0, "descent": 0, "low": 0} for s in solvers}
     R_bc = m.R_bc
+    batched = "refine_lm" in solvers  # solved for all frames at once (the same solutions, vectorised)
+    lm = refine_lm_frames([(f.px, f.pl, f.names) for f in frames], m.K) if batched else []
+    others = [s for s in solvers if s != "refine_lm"]
     for i, f in enumerate(frames):
         tilt = ahrs.prior(f.t, f.R_wb, R_bc)
         phase = "approach" if f.t < CRUISE_TIME_S else "descent"
-        for s, sol in _solve_all(f.px, f.pl, f.names, m.K, tilt, solvers,
-                                    with_nees and i % NUMERIC_COV_EVERY == 0).items():
+        sols = _solve_all(f.px, f.pl, f.names, m.K, tilt, others, with_nees and i % NUMERIC_COV_EVERY == 0)
+        if batched:
+            sols["refine_lm"] = lm[i]
+        for s in solvers:
+            sol = sols[s]
             if sol is None:
                 failed[s][phase] += 1
                 if -f.p_true[2] <= LOW_HEIGHT_M:
@@ -420,7 +444,7 @@ def t_cam_cov(R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, C: np.ndarray) -> np
 
 #: Frames per task of the range study: each range's frames are split into chunks of this many, each with its own
 #: generators spawned from the range's seed, so the result is the same on any number of worker processes.
-RANGE_CHUNK = 250
+RANGE_CHUNK = 500
 #: The independent maximum-likelihood reference of the range study (not one of landsim's solvers).
 ML_REFERENCE = "opencv_ippe_lm"
 
@@ -459,23 +483,29 @@ def range_chunk(setup: Setup, height: float, k0: int, n: int, seed: np.random.Se
     nees: dict[str, list[float]] = {s: [] for s in SOLVERS}
     fails = {s: 0 for s in names_all}
     bounds, bounds_t, n_pts = [], [], []
+    views = []  # (k, state, R_true, p_true, px, pl, names) of the detected frames
     for k in range(k0, k0 + n):
         # Frames at 10 fps plus an irrational offset, so the blink states of X, Y, Z vary from frame to frame.
         state = hover_state(height, k / m.rate_hz + 0.0137 * math.sqrt(2))
         R_true, p_true = setup.truth_pose(state)
         frame = cam.capture(state, [setup.placed], k)
         det = detect_pad(m.undistort_px(frame.points_px), SIGMA_PX, setup.pad)
-        if not isinstance(det, Detected):
-            continue
-        px, pl, names = correspondences(det, setup.pad)
+        if isinstance(det, Detected):
+            views.append((k, state, R_true, p_true, *correspondences(det, setup.pad)))
+    lm = refine_lm_frames([v[4:] for v in views], K)  # refine_lm for all frames at once (vectorised)
+    others = [s for s in SOLVERS if s != "refine_lm"]
+    for (k, state, R_true, p_true, px, pl, names), lm_sol in zip(views, lm):
         n_pts.append(len(px))
         C = crlb(R_true, p_true, pl, K, SIGMA_PX)
         bounds.append(np.diag(C))
         bounds_t.append(np.diag(t_cam_cov(R_true, p_true, C)))
         t_true = -R_true.T @ p_true
         tilt = ahrs.prior(state.t, state.R_wb, m.R_bc)
+        solved = _solve_all(px, pl, names, K, tilt, others, numeric_cov=k % NUMERIC_COV_EVERY == 0)
+        solved["refine_lm"] = lm_sol
         sols: dict[str, tuple[np.ndarray, np.ndarray] | None] = {}
-        for s, sol in _solve_all(px, pl, names, K, tilt, numeric_cov=k % NUMERIC_COV_EVERY == 0).items():
+        for s in SOLVERS:
+            sol = solved[s]
             sols[s] = None if sol is None else (sol.R_pad_cam, sol.p_pad_cam)
             if sol is not None:
                 nees[s].append(_nees(sol, pose_error(R_true, p_true, sol.R_pad_cam, sol.p_pad_cam)))
@@ -899,8 +929,10 @@ def seed_study_trial(setup: Setup, cam_seed: np.random.SeedSequence, ahrs_seed: 
 
 
 def _task(task: tuple) -> tuple:
-    """Run one task of `run_led_paper` (in a worker process or in this one); returns (kind, key, label, result)."""
+    """Run one task of `run_led_paper` (in a worker process or in this one); returns (kind, key, label, result,
+    seconds taken)."""
     kind, key, label, args = task
+    t0 = time.perf_counter()
     setup = _setup()
     if kind == "range":
         res: object = range_chunk(setup, *args)
@@ -912,11 +944,11 @@ def _task(task: tuple) -> tuple:
     else:
         rng_ss, raster, n_rec = args
         res = run_recognition(setup, np.random.default_rng(rng_ss), raster, n_rec)
-    return kind, key, label, res
+    return kind, key, label, res, time.perf_counter() - t0
 
 
 def _run_tasks(tasks: Sequence[tuple], workers: int | None) -> Iterator[tuple]:
-    """Yield each task's (kind, key, label, result) as it completes: in ``workers`` processes (default one per
+    """Yield each task's (kind, key, label, result, seconds) as it completes: in ``workers`` processes (default one per
     core), or in order in this process for ``workers == 1``."""
     n = (os.cpu_count() or 1) if workers is None else workers
     if n <= 1 or len(tasks) <= 1:
@@ -980,8 +1012,10 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
     tasks += [("recognition", "raster", "recognition (raster)", (ch[0], True, n_rec)),
               ("recognition", "geometric", "recognition (geometric)", (ch[1], False, n_rec))]
     results: dict[tuple[str, object], object] = {}
-    for done, (kind, key, label, res) in enumerate(_run_tasks(tasks, workers), 1):
+    task_s: dict[str, float] = {}
+    for done, (kind, key, label, res, sec) in enumerate(_run_tasks(tasks, workers), 1):
         results[(kind, key)] = res
+        task_s[kind] = task_s.get(kind, 0.0) + sec
         if progress is not None:
             progress(label, done / len(tasks))
     setup = _setup()
@@ -1057,6 +1091,8 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
         "curvature_pz_30m": 30.0 * crlb_at(30.0, 0) ** 2,
         "curvature_pz_50m": 50.0 * crlb_at(50.0, 0) ** 2,
     }
+    rep["task_seconds"] = task_s
+    rep["workers"] = (os.cpu_count() or 1) if workers is None else workers
     rep["wall_time_s"] = time.perf_counter() - t_wall
     rep["plots"] = _plots(rep, series, out)
     (out / "report.md").write_text(_markdown(rep))
