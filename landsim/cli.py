@@ -74,7 +74,8 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("study", choices=["led-paper"], help="the study")
     rp.add_argument("--out", type=Path, default=Path("runs/led-paper"), metavar="DIR", help="output directory")
     rp.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the noise (default 0)")
-    rp.add_argument("--frames", type=_pos_int, default=500, help="noisy frames per slant range (default 500)")
+    rp.add_argument("--frames", type=_pos_int, default=2000, help="noisy frames per slant range (default 2000)")
+    rp.add_argument("--workers", type=_pos_int, help="worker processes (default: one per core)")
 
     rv = sub.add_parser("replay", help="open a recording (.rrd) in the Rerun viewer",
                         description="Open a trial recording in the Rerun viewer.")
@@ -312,7 +313,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from landsim.studies.led_paper import run_led_paper
 
-    report = run_led_paper(args.out, seed=args.seed, frames_per_range=args.frames,
+    report = run_led_paper(args.out, seed=args.seed, frames_per_range=args.frames, workers=args.workers,
                            progress=lambda msg, frac: print(f"[{frac:4.0%}] {msg}", file=sys.stderr))
     print(f"wrote {args.out / 'report.md'} and {args.out / 'report.json'}")
     return EXIT_OK if report is not None else EXIT_FAULT

@@ -46,7 +46,7 @@ from landsim.vision.blobs import detect_blobs
 from landsim.vision.detection import Detected, detect_pad
 from landsim.vision.identification import VISIBLE, PadIdentifier, identify_active_markers
 from landsim.vision.pose import PoseInputError, PoseSolution, TiltPrior, crlb, pose_error
-from landsim.vision.refine import SOLVERS, refine_lm_batch
+from landsim.vision.refine import SOLVERS, ml_mse, refine_lm_batch
 
 #: the LED paper's §6 numbers.
 SIGMA_PX = 0.5
@@ -482,7 +482,7 @@ def range_chunk(setup: Setup, height: float, k0: int, n: int, seed: np.random.Se
     errs_t: dict[str, list[np.ndarray]] = {s: [] for s in names_all}
     nees: dict[str, list[float]] = {s: [] for s in SOLVERS}
     fails = {s: 0 for s in names_all}
-    bounds, bounds_t, n_pts = [], [], []
+    bounds, bounds_t, n_pts, mse2, bias2, nees_truth = [], [], [], [], [], []
     views = []  # (k, state, R_true, p_true, px, pl, names) of the detected frames
     for k in range(k0, k0 + n):
         # Frames at 10 fps plus an irrational offset, so the blink states of X, Y, Z vary from frame to frame.
@@ -499,6 +499,12 @@ def range_chunk(setup: Setup, height: float, k0: int, n: int, seed: np.random.Se
         C = crlb(R_true, p_true, pl, K, SIGMA_PX)
         bounds.append(np.diag(C))
         bounds_t.append(np.diag(t_cam_cov(R_true, p_true, C)))
+        M, bias = ml_mse(R_true, p_true, pl, K, SIGMA_PX)  # the ML estimator's second-order MSE at the truth
+        mse2.append(np.diag(M))
+        bias2.append(bias)
+        if lm_sol is not None:
+            e = pose_error(R_true, p_true, lm_sol.R_pad_cam, lm_sol.p_pad_cam)
+            nees_truth.append(float(e @ np.linalg.solve(M, e)))
         t_true = -R_true.T @ p_true
         tilt = ahrs.prior(state.t, state.R_wb, m.R_bc)
         solved = _solve_all(px, pl, names, K, tilt, others, numeric_cov=k % NUMERIC_COV_EVERY == 0)
@@ -520,7 +526,8 @@ def range_chunk(setup: Setup, height: float, k0: int, n: int, seed: np.random.Se
             "errs_t": {s: np.reshape(v, (-1, 3)) for s, v in errs_t.items()},
             "nees": {s: np.array(v, float) for s, v in nees.items()}, "fails": fails,
             "bounds": np.reshape(bounds, (-1, 6)), "bounds_t": np.reshape(bounds_t, (-1, 3)),
-            "n_pts": np.array(n_pts, int)}
+            "mse2": np.reshape(mse2, (-1, 6)), "bias2": np.reshape(bias2, (-1, 6)),
+            "nees_truth": np.array(nees_truth, float), "n_pts": np.array(n_pts, int)}
 
 
 def summarise_range(height: float, n: int, chunks: Sequence[dict]) -> dict:
@@ -534,8 +541,13 @@ def summarise_range(height: float, n: int, chunks: Sequence[dict]) -> dict:
     crlb_sd = np.sqrt(np.mean(bounds, axis=0))  # √ of the mean bound: the floor of the RMS over these frames
     crlb_t_sd = np.sqrt(np.mean(np.concatenate([c["bounds_t"] for c in chunks]), axis=0))
     n_pts = np.concatenate([c["n_pts"] for c in chunks])
+    # The ML estimator's second-order error at the truth (vision.refine.ml_mse): RMS √(mean MSE) and mean bias.
+    ml_sd = np.sqrt(np.mean(np.concatenate([c["mse2"] for c in chunks]), axis=0))
     out = {"height_m": height, "n_frames": n, "n_detected": len(bounds), "mean_points": float(np.mean(n_pts)),
-           "crlb_sd": crlb_sd.tolist(), "crlb_t_cam_sd": crlb_t_sd.tolist(), "solvers": {}}
+           "crlb_sd": crlb_sd.tolist(), "crlb_t_cam_sd": crlb_t_sd.tolist(), "ml_second_order_rms": ml_sd.tolist(),
+           "ml_second_order_bias": np.mean(np.concatenate([c["bias2"] for c in chunks]), axis=0).tolist(),
+           "refine_lm_nees_at_truth": float(np.mean(np.concatenate([c["nees_truth"] for c in chunks]))),
+           "solvers": {}}
     for s in (*SOLVERS, ML_REFERENCE):
         E = np.concatenate([c["errs"][s] for c in chunks])
         Et = np.concatenate([c["errs_t"][s] for c in chunks])
@@ -544,7 +556,8 @@ def summarise_range(height: float, n: int, chunks: Sequence[dict]) -> dict:
         rms_t = np.sqrt(np.mean(Et**2, axis=0)) if len(E) else np.full(3, np.nan)
         r = {"n": len(E), "n_failed": int(sum(c["fails"][s] for c in chunks)), "rms": rms.tolist(),
              "mean": E.mean(0).tolist() if len(E) else [float("nan")] * 6, "efficiency": eff.tolist(),
-             "max_efficiency": float(np.max(eff)), "efficiency_t_cam": (rms_t / crlb_t_sd).tolist()}
+             "max_efficiency": float(np.max(eff)), "efficiency_t_cam": (rms_t / crlb_t_sd).tolist(),
+             "efficiency_ml_second_order": (rms / ml_sd).tolist()}
         if s in SOLVERS:
             ne = np.concatenate([c["nees"][s] for c in chunks])
             ne = ne[np.isfinite(ne)]
@@ -963,7 +976,7 @@ def _run_tasks(tasks: Sequence[tuple], workers: int | None) -> Iterator[tuple]:
             yield f.result()
 
 
-def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
+def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 2000,
                   progress: Callable[[str, float], None] | None = None, trajectory_stride: int = 1,
                   approach_vz: Sequence[float] = APPROACH_VZ_MS, ranges_m: Sequence[float] = RANGES_M,
                   gravity_seeds: int = 20, gravity_sigmas_deg: Sequence[float] = GRAVITY_STUDY_SIGMAS_DEG,
@@ -973,7 +986,7 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
     Args:
         out_dir: output directory (created).
         seed: master seed; every study and noise source gets its own child generator.
-        frames_per_range: noisy frames per range in the range study (the paper-style study uses 500).
+        frames_per_range: noisy frames per range in the range study.
         progress: optional callback ``(stage, fraction done)``.
         trajectory_stride: use every n-th frame in the pose studies (1 = all; >1 only for quick runs).
         approach_vz: approach variants (m/s) to run (the paper: 0, 1, 2, 3).

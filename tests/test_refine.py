@@ -16,7 +16,7 @@ from scipy import stats
 from landsim.core.camera import project
 from landsim.core.rotations import so3_exp
 from landsim.vision.pose import TiltPrior, crlb, pose_error
-from landsim.vision.refine import SOLVERS, gravity_aided, refine_lm
+from landsim.vision.refine import SOLVERS, gravity_aided, ml_mse, refine_lm, refine_lm_batch
 
 
 @pytest.mark.parametrize("name", list(SOLVERS))
@@ -109,3 +109,47 @@ def test_with_cov_false_gives_the_same_pose() -> None:
         b = fn(uv, PTS, K, SIGMA, names=NAMES, tilt=true_tilt(R, 0.0035), with_cov=False)
         assert np.allclose(a.R_pad_cam, b.R_pad_cam, atol=1e-9) and np.allclose(a.p_pad_cam, b.p_pad_cam, atol=1e-7)
         assert np.all(np.isnan(b.cov))
+
+
+@pytest.mark.parametrize("h,x,y,roll,pitch,yaw", [(5.0, 0.5, -0.3, 0, 2, 0), (30.0, 0.0, 0.0, 0, 2, 0),
+                                                  (50.0, 2.0, 5.0, -3, 8, -120)])
+def test_refine_lm_batch_is_refine_lm(h: float, x: float, y: float, roll: float, pitch: float, yaw: float) -> None:
+    """The vectorised solver returns refine_lm's solution and covariance frame by frame. Both stop when a step changes
+    the cost by 1e-12 relative; along the flat tilt/position valley at 50 m that leaves the two within ~1e-4 m of
+    each other (6e-5 m measured over 500 frames), far below the bound (metres there)."""
+    R, p = cam_pose(h, x, y, roll, pitch, yaw)
+    uv = project(R, p, PTS, K)
+    Z = uv[None] + np.random.default_rng(21).normal(0, SIGMA, (12, *uv.shape))
+    batch = refine_lm_batch(Z, PTS, K, SIGMA)
+    for z, b in zip(Z, batch):
+        a = refine_lm(z, PTS, K, SIGMA)
+        d = pose_error(a.R_pad_cam, a.p_pad_cam, b.R_pad_cam, b.p_pad_cam)
+        assert np.all(np.abs(d[:3]) < 1e-5) and np.all(np.abs(d[3:]) < 1e-3), d
+        scale = np.sqrt(np.outer(np.diag(a.cov), np.diag(a.cov)))  # compare entries against σ_i σ_j
+        assert np.all(np.abs(a.cov - b.cov) <= 1e-3 * scale)
+        assert abs(a.reproj_rms_px - b.reproj_rms_px) < 1e-9
+    assert [s.solver for s in batch] == ["refine_lm"] * len(Z)
+
+
+def test_second_order_covariance_is_consistent_at_30_m() -> None:
+    """Over the pad at 30 m the first-order covariance misses the curvature of the tilt/position valley (the camera
+    swings on a sphere about the pad, height r cos|ε|): the height is biased by ≈ −0.07 m against σ_pz ≈ 0.09 m.
+    The second-order MSE of `ml_mse` predicts that bias and the height RMS, and refine_lm's covariance (the same MSE
+    at its solution) gives a mean NEES of 6. Tolerances: 3 standard errors of each sample statistic, taken from the
+    sample itself (the errors are not Gaussian, so σ/√N of a Gaussian would not do)."""
+    n = 200
+    R, p = cam_pose(30.0, 0.0, 0.0, 0, 2, 0)
+    uv = project(R, p, PTS, K)
+    Z = uv[None] + np.random.default_rng(30).normal(0, SIGMA, (n, *uv.shape))
+    sols = refine_lm_batch(Z, PTS, K, SIGMA)
+    E = np.array([pose_error(R, p, s.R_pad_cam, s.p_pad_cam) for s in sols])
+    M, bias = ml_mse(R, p, PTS, K, SIGMA)
+    se = E[:, 5].std() / math.sqrt(n)
+    assert abs(E[:, 5].mean() - bias[5]) < 3 * se and bias[5] < -0.05, (E[:, 5].mean(), bias[5])
+    sq = E[:, 5] ** 2
+    assert abs(sq.mean() - M[5, 5]) < 3 * sq.std() / math.sqrt(n), (sq.mean(), M[5, 5])
+    ne = np.array([e @ np.linalg.solve(s.cov, e) for e, s in zip(E, sols)])
+    assert abs(ne.mean() - 6.0) < 3 * ne.std() / math.sqrt(n), ne.mean()
+    # The first-order covariance σ²(JᵀJ)⁻¹ at the solution is too small there: its NEES is above that band.
+    lin = np.array([e @ np.linalg.solve(crlb(s.R_pad_cam, s.p_pad_cam, PTS, K, SIGMA), e) for e, s in zip(E, sols)])
+    assert lin.mean() > 6.0 + 3 * ne.std() / math.sqrt(n), lin.mean()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -22,7 +23,9 @@ from landsim.studies.led_paper import (
     Setup,
     hover_state,
     paper_trajectory,
+    refine_lm_frames,
     run_led_paper,
+    run_range,
     t_cam_cov,
 )
 from landsim.vision.pose import crlb
@@ -50,9 +53,20 @@ def quick_report(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, object
     out = tmp_path_factory.mktemp("led_paper")
     stages: list[str] = []
     rep = run_led_paper(out, seed=3, frames_per_range=8, trajectory_stride=2, approach_vz=(0.0,), ranges_m=(10.0,),
-                        gravity_seeds=2, progress=lambda s, f: stages.append(s))
-    assert stages[-1] == "seed study" and len(stages) == 5
+                        gravity_seeds=2, progress=lambda s, f: stages.append(s), workers=2)
+    # One task per range chunk, trajectory, seed and recognition mode, reported as each completes.
+    assert sorted(stages) == sorted(["range 10 m", "trajectory 0 m/s", "seed study", "seed study",
+                                     "recognition (raster)", "recognition (geometric)"])
     return rep, out
+
+
+def test_worker_processes_do_not_change_the_result(quick_report) -> None:
+    """The range study's chunk seeds come from the master seed, not from the worker: the same range run in this
+    process gives the report's numbers exactly."""
+    rep, _ = quick_report
+    ss = np.random.SeedSequence(3).spawn(4 + 2 * 1 + 2 * 1)
+    again = run_range(Setup.paper(), 10.0, 8, ss[4 + 2 * 1])
+    assert json.dumps(again, default=float) == json.dumps(rep["ranges"][0], default=float)
 
 
 def test_reproduction_writes_its_report(quick_report) -> None:
@@ -140,3 +154,69 @@ def test_t_cam_cov_matches_the_bound_in_camera_coordinates() -> None:
 def _pose(s):  # noqa: ANN001, ANN202
     """(R_wb, p_w) of a vehicle state."""
     return s.R_wb, s.p_w
+
+
+def _opencv_ml(px: np.ndarray, pl: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Independent maximum-likelihood pose, OpenCV only: both IPPE solutions, each refined by solvePnPRefineLM, the
+    lower reprojection error kept. Returns the camera position in the pad frame (m)."""
+    _, rvecs, tvecs, _ = cv2.solvePnPGeneric(pl, px, K, None, flags=cv2.SOLVEPNP_IPPE)
+    best = None
+    for rv, tv in zip(rvecs, tvecs):
+        rv, tv = cv2.solvePnPRefineLM(pl, px, K, None, rv.copy(), tv.copy())
+        err = float(np.sum((cv2.projectPoints(pl, rv, tv, K, None)[0].reshape(-1, 2) - px) ** 2))
+        if best is None or err < best[0]:
+            best = (err, cv2.Rodrigues(rv)[0], tv.ravel())
+    _, Rc, tc = best
+    return -Rc.T @ tc
+
+
+@pytest.mark.parametrize("height", [20.0, 30.0, 50.0])
+def test_refine_lm_height_matches_an_independent_ml_monte_carlo(height: float) -> None:
+    """From 20 to 50 m the height error is dominated by the curvature bias (≈ 0.75·r·E|ε|²), so the linear bound is
+    no yardstick there; the maximum-likelihood estimator is. At the study's geometry (over the pad, attitude
+    [0, 2°, 0]) and with its marker sets (7 finders plus the active markers lit in each frame, from the study's own
+    detection), pixels are made here with cv2.projectPoints and this test's own noise, and solved by OpenCV's
+    IPPE + LM and by landsim's refine_lm. Their pz RMS must agree within the target's 10 %; both solve the same
+    pixels, so sampling noise cancels and only a solver that misses the ML optimum can fail this."""
+    setup = Setup.paper()
+    K = setup.camera.K
+    n = 120
+    rng = np.random.default_rng(int(height))
+    frames, pz_cv = [], []
+    for k in range(n):
+        state = hover_state(height, k / 10.0 + 0.0137 * math.sqrt(2))
+        R, p = setup.truth_pose(state)
+        frames.append((R, p))
+    # The marker sets the study sees at these times (its GeometricCamera + detection; names only).
+    views = _study_marker_sets(setup, height, n)
+    sets, truth_pz = [], []
+    for (R, p), (names, pl) in zip(frames, views):
+        Rc = R.T  # pad → camera
+        px = cv2.projectPoints(pl, cv2.Rodrigues(Rc)[0], -Rc @ p, K, None)[0].reshape(-1, 2)
+        px = px + rng.normal(0.0, 0.5, px.shape)
+        sets.append((px, pl, names))
+        pz_cv.append(_opencv_ml(px, pl, K)[2] - p[2])
+        truth_pz.append(p[2])
+    sols = refine_lm_frames(sets, K)
+    pz_lm = np.array([s.p_pad_cam[2] for s in sols]) - np.array(truth_pz)
+    rms_lm, rms_cv = np.sqrt(np.mean(pz_lm**2)), np.sqrt(np.mean(np.square(pz_cv)))
+    assert abs(rms_lm / rms_cv - 1.0) <= 0.10, (rms_lm, rms_cv)
+    assert 7 <= np.mean([len(s[2]) for s in sets]) <= 10
+
+
+def _study_marker_sets(setup: Setup, height: float, n: int) -> list[tuple[list[str], np.ndarray]]:
+    """(names, pad points) of the markers the range study identifies in its frames 0 … n − 1 at ``height``."""
+    from landsim.sensors.camera import GeometricCamera
+    from landsim.studies.led_paper import SIGMA_PX, correspondences
+    from landsim.vision.detection import Detected, detect_pad
+
+    m = setup.camera
+    cam = GeometricCamera(m, np.random.default_rng(0), SIGMA_PX)
+    out = []
+    for k in range(n):
+        state = hover_state(height, k / m.rate_hz + 0.0137 * math.sqrt(2))
+        det = detect_pad(m.undistort_px(cam.capture(state, [setup.placed], k).points_px), SIGMA_PX, setup.pad)
+        assert isinstance(det, Detected)
+        _, pl, names = correspondences(det, setup.pad)
+        out.append((names, pl))
+    return out

@@ -170,7 +170,7 @@ def _projection_hessian(R: np.ndarray, p: np.ndarray, pts_l: np.ndarray, K: np.n
 
 
 def _second_order_mse(R: np.ndarray, p: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sigma_px: float,
-                      J: np.ndarray) -> np.ndarray:
+                      J: np.ndarray, with_bias: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Mean squared error (B, 6, 6) of the maximum-likelihood pose to second order in the pixel noise, at B solutions
     (R (B,3,3), p (B,3)) with projection Jacobians J (B, 2N, 6).
 
@@ -181,7 +181,7 @@ def _second_order_mse(R: np.ndarray, p: np.ndarray, pts_l: np.ndarray, K: np.nda
 
         E[e eᵀ] = σ² (JᵀJ)⁻¹ + σ⁴ (t tᵀ + 2 S),   t_m = tr B_m,  S_mn = tr(B_m B_n),   bias = −σ² t
 
-    The σ⁴ part is the curvature of the tilt/position valley (the height bias ≈ 0.75·r·E|ε|² at long range,
+    ``with_bias`` also returns t (B, 6). The σ⁴ part is the curvature of the tilt/position valley (the height bias ≈ 0.75·r·E|ε|² at long range,
     docs/metrics.md), which the first-order covariance leaves out; at 10 m it is below 1 % of the linear term.
     """
     W = np.linalg.inv(J.transpose(0, 2, 1) @ J)
@@ -196,7 +196,21 @@ def _second_order_mse(R: np.ndarray, p: np.ndarray, pts_l: np.ndarray, K: np.nda
     t = np.einsum("bmss->bm", Bq)
     S = np.einsum("bmst,bnts->bmn", Bq, Bq)
     s2 = sigma_px**2
-    return s2 * W + s2 * s2 * (t[:, :, None] * t[:, None, :] + 2.0 * S)  # E[e eᵀ] = σ²(JᵀJ)⁻¹ + σ⁴(t tᵀ + 2S)
+    mse = s2 * W + s2 * s2 * (t[:, :, None] * t[:, None, :] + 2.0 * S)  # E[e eᵀ] = σ²(JᵀJ)⁻¹ + σ⁴(t tᵀ + 2S)
+    return (mse, t) if with_bias else mse
+
+
+def ml_mse(R_pad_cam: np.ndarray, p_pad_cam: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sigma_px: float
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Second-order mean squared error (6, 6) and bias (6,) of the maximum-likelihood pose (`refine_lm`) at a pose seen
+    through markers ``pts_l`` with pixel noise σ (the biased-estimator counterpart of `vision.pose.crlb`; error
+    convention of `vision.pose.pose_error`). Evaluated at the true pose it is what the ML estimator's errors should
+    show; `refine_lm` reports it at its solution as its covariance."""
+    R, p = np.asarray(R_pad_cam, float)[None], np.asarray(p_pad_cam, float)[None]
+    _, xc = _project_batch(R, p, pts_l, K)
+    J = _jacobian_batch(R, p, pts_l, K, xc)
+    mse, t = _second_order_mse(R, p, pts_l, K, sigma_px, J, with_bias=True)
+    return mse[0], -sigma_px**2 * t[0]  # e = −(a + b): mean −σ² t
 
 
 def refine_lm(
