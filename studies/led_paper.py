@@ -449,10 +449,10 @@ RANGE_CHUNK = 500
 ML_REFERENCE = "opencv_ippe_lm"
 
 
-def opencv_ml_pose(px: np.ndarray, pl: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def opencv_ml_pose(px: np.ndarray, pl: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """OpenCV's maximum-likelihood planar pose, independent of landsim's solvers: both IPPE solutions
     (``cv2.solvePnPGeneric``), each refined by ``cv2.solvePnPRefineLM``, the lower reprojection error kept.
-    Returns (R_pad_cam, p_pad_cam)."""
+    Returns (R_pad_cam, p_pad_cam), or None when no solution is finite."""
     import cv2
 
     _, rvecs, tvecs, _ = cv2.solvePnPGeneric(pl, px, K, None, flags=cv2.SOLVEPNP_IPPE)
@@ -461,8 +461,10 @@ def opencv_ml_pose(px: np.ndarray, pl: np.ndarray, K: np.ndarray) -> tuple[np.nd
         rv, tv = cv2.solvePnPRefineLM(pl, px, K, None, rv.copy(), tv.copy())
         proj, _ = cv2.projectPoints(pl, rv, tv, K, None)
         ss = float(np.sum((proj.reshape(-1, 2) - px) ** 2))
-        if best is None or ss < best[0]:
+        if math.isfinite(ss) and np.all(np.isfinite(tv)) and (best is None or ss < best[0]):
             best = (ss, rv, tv)
+    if best is None:
+        return None  # neither IPPE solution refines to a finite pose (rare, far away): counted as a failure
     Rc, _ = cv2.Rodrigues(best[1])
     return Rc.T, -Rc.T @ best[2].ravel()
 
@@ -734,7 +736,8 @@ def _markdown(rep: dict) -> str:
     for rr in rep["ranges"]:
         lm, ml = rr["solvers"]["refine_lm"], rr["solvers"][ML_REFERENCE]
         eps2 = lm["rms"][0] ** 2 + lm["rms"][1] ** 2
-        L.append(f"| {rr['height_m']:g} | {lm['rms'][5]:.3f} | {ml['rms'][5]:.3f} | {lm['rms'][5] / ml['rms'][5]:.3f} "
+        ml_f = f" ({ml['n_failed']} fail)" if ml["n_failed"] else ""
+        L.append(f"| {rr['height_m']:g} | {lm['rms'][5]:.3f} | {ml['rms'][5]:.3f}{ml_f} | {lm['rms'][5] / ml['rms'][5]:.3f} "
                  f"| {rr['crlb_sd'][5]:.3f} | {rr['ml_second_order_rms'][5]:.3f} / {rr['ml_second_order_bias'][5]:.3f} "
                  f"| {lm['mean'][5]:.3f} | {-0.75 * rr['height_m'] * eps2:.3f} | {lm['mean_nees']:.2f} | "
                  f"{rr['refine_lm_nees_at_truth']:.2f} |")
