@@ -779,20 +779,29 @@ def _markdown(rep: dict) -> str:
                       f"{g['slant_range_m']:.1f} m, single-axis tilt bound {g['crlb_tilt_deg']:.1f}°, "
                       f"position bound {g['crlb_pos_m']:.1f} m" for vz, g in ag.items())
     axis = "; ".join(f"{vz:g} m/s: {max(fp[vz]['max_abs_att_axis_deg']):.1f}°" for vz in fp)
+    lm_max = "; ".join(f"{tr['vz_approach_ms']:g} m/s: {tr['stats']['refine_lm']['approach']['max_att_deg']:.1f}° / "
+                       f"{tr['stats']['refine_lm']['approach']['max_pos_m']:.1f} m" for tr in rep["trajectories"])
+    where = "; ".join(f"{float(vz):g} m/s: t = {w['t_s']:.1f} s, height {w['height_m']:.1f} m, {w['horizontal_m']:.1f} m "
+                      "short of the pad" for vz, w in rep.get("four_point_approach_max_at", {}).items())
     ML = tg_["pz_model"]
     L += ["## 5. Where and why our numbers differ from the paper's", "",
           f"- **Approach-phase maxima of the paper's solver** ({cmp_}). A maximum over the ~20–80 noisy frames of one "
           "realisation is a wide statistic (see the seed study above), so agreement within that spread is what a "
           "reproduction can show.",
-          "- **Why the 1–3 m/s variants exceed the paper's errors.** Those approaches start higher (30 m + 10 s × v_z) "
-          "and the pad comes into view earlier and farther away. First detection: " + first + ". Over the pad the "
-          "tilt bound grows as r² and the position bound as r³ (the image of a 6 m pad shrinks as 1/r and the "
-          "tilt/position valley flattens), so the first few frames of a higher approach dominate its maximum, "
-          "and the maximum of ~30–80 heavy-tailed errors is 3–4 bounds. The paper's smaller numbers (9°/7 m at "
-          + (f"1 m/s against our {fp[1.0]['max_att_deg']:.1f}°/{fp[1.0]['max_pos_m']:.0f} m" if 1.0 in fp else "1 m/s")
-          + ") are one realisation each, read off its plots; its X-Plane rendering may "
-          "first show the whole pad later (its timeline does not fit one camera, §1), which removes the farthest "
-          "frames, and its attitude plots are per axis — our largest single-axis approach errors are " + axis + ".",
+          "- **Why the 1–3 m/s variants exceed the paper's errors.** Those approaches start higher (30 m + 10 s × v_z), "
+          "so the pad comes into view earlier, farther away and more obliquely. First detection: " + first + ". "
+          "There the paper's solver is far from the bound: it uses four markers (A, C, E, G) and an algebraic DLT, "
+          "whose error grows with the obliquity and the range, while the maximum-likelihood solve over all markers "
+          "stays near the bound: `refine_lm`'s approach maxima are " + lm_max + ", a third to a half of the "
+          "four-point solver's in every variant. So most of the extra error of the 1–3 m/s variants is the paper's "
+          "four-point solver on the oblique, distant frames these variants add"
+          + (" (where their maxima fall: " + where + ")" if where else "")
+          + ". The paper's smaller numbers ("
+          + (f"9°/7 m at 1 m/s against our {fp[1.0]['max_att_deg']:.1f}°/{fp[1.0]['max_pos_m']:.0f} m" if 1.0 in fp
+             else "9°/7 m at 1 m/s")
+          + ") are one realisation each, read off its plots. Its X-Plane rendering may first show the whole pad "
+          "later (its timeline does not fit one camera, §1), which would drop the most oblique frames. Its attitude "
+          "plots are per axis; our largest single-axis approach errors are " + axis + ".",
           f"- **Tilt and position are one error.** At long range the pad's image hardly changes when the camera swings "
           "on a sphere about the pad (a tilt δθ together with a shift δθ × p), so the lateral position error is "
           f"≈ range × tilt error. Over the pad centre at 30 m the single-axis tilt bound (σ of θx) is "
@@ -1205,6 +1214,18 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 2000,
         "crlb_pz_30m": crlb_at(30.0, 5),
         "crlb_pz_50m": crlb_at(50.0, 5),
     }
+    rep["four_point_approach_max_at"] = {}
+    for tr in series:
+        ser = tr["series"].get("modified_four_point")
+        if not ser or not ser["t"]:
+            continue
+        t_ = np.asarray(ser["t"])
+        att = np.linalg.norm(np.reshape(ser["att"], (-1, 3)), axis=1)
+        if (t_ < CRUISE_TIME_S).any():
+            k = int(np.argmax(np.where(t_ < CRUISE_TIME_S, att, -1.0)))
+            p_t = np.asarray(ser["p_est"][k]) - np.asarray(ser["pos"][k])  # p_true = p_est − (p_est − p_true)
+            rep["four_point_approach_max_at"][str(tr["vz_approach_ms"])] = {
+                "t_s": float(t_[k]), "height_m": float(-p_t[2]), "horizontal_m": float(np.hypot(p_t[0], p_t[1]))}
     rep["approach_geometry"] = {str(tr["vz_approach_ms"]): _first_detection_geometry(tr["vz_approach_ms"],
                                                                                    tr["detected_span_s"][0])
                                 for tr in rep["trajectories"] if math.isfinite(tr["detected_span_s"][0])}
