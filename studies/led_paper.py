@@ -781,6 +781,9 @@ def _markdown(rep: dict) -> str:
     axis = "; ".join(f"{vz:g} m/s: {max(fp[vz]['max_abs_att_axis_deg']):.1f}°" for vz in fp)
     lm_max = "; ".join(f"{tr['vz_approach_ms']:g} m/s: {tr['stats']['refine_lm']['approach']['max_att_deg']:.1f}° / "
                        f"{tr['stats']['refine_lm']['approach']['max_pos_m']:.1f} m" for tr in rep["trajectories"])
+    rat = [tr["stats"]["refine_lm"]["approach"]["max_att_deg"] / fp[tr["vz_approach_ms"]]["max_att_deg"]
+           for tr in rep["trajectories"]]
+    ratio = f"{min(rat):.1f}–{max(rat):.1f}×" if rat else "—"
     where = "; ".join(f"{float(vz):g} m/s: t = {w['t_s']:.1f} s, height {w['height_m']:.1f} m, {w['horizontal_m']:.1f} m "
                       "short of the pad" for vz, w in rep.get("four_point_approach_max_at", {}).items())
     ML = tg_["pz_model"]
@@ -792,8 +795,8 @@ def _markdown(rep: dict) -> str:
           "so the pad comes into view earlier, farther away and more obliquely. First detection: " + first + ". "
           "There the paper's solver is far from the bound: it uses four markers (A, C, E, G) and an algebraic DLT, "
           "whose error grows with the obliquity and the range, while the maximum-likelihood solve over all markers "
-          "stays near the bound: `refine_lm`'s approach maxima are " + lm_max + ", a third to a half of the "
-          "four-point solver's in every variant. So most of the extra error of the 1–3 m/s variants is the paper's "
+          "stays near the bound: `refine_lm`'s approach maxima are " + lm_max + ", " + ratio + " of the "
+          "four-point solver's. So most of the extra error of the 1–3 m/s variants is the paper's "
           "four-point solver on the oblique, distant frames these variants add"
           + (" (where their maxima fall: " + where + ")" if where else "")
           + ". The paper's smaller numbers ("
