@@ -217,6 +217,8 @@ class VisionGuidanceInput:
         identified: a track carries the target's blink codes.
         valid: the validity flag (Eq. 41 height and covariance) holds.
         wind_saturated: the controller's wind-holding authority is spent (its velocity integrator at the limit).
+        unsafe_target: why the vision stage no longer takes the target for a safe one (dead finder markers,
+            `landsim.vision.marker_health`), or None.
     """
 
     t: float
@@ -229,6 +231,7 @@ class VisionGuidanceInput:
     identified: bool
     valid: bool
     wind_saturated: bool = False
+    unsafe_target: str | None = None
 
     def seen_within(self, t_seen: float | None, window: float) -> bool:
         """Whether an event time lies within ``window`` seconds before now."""
@@ -330,6 +333,9 @@ class VisionLandingGuidance(PadLanding):
                 and ph not in (Phase.FINAL, Phase.TOUCHDOWN, Phase.DISARMED, Phase.ABORT)):
             return self._abort(inp, f"the wind is more than the airframe can hold (wind-holding authority saturated for "
                                     f"{c.wind_abort_s:.0f} s)", action="hold")
+        # A target that can no longer be verified is never landed on (docs/faults.md): climb and hold.
+        if inp.unsafe_target is not None and ph not in (Phase.TOUCHDOWN, Phase.DISARMED, Phase.ABORT):
+            return self._abort(inp, inp.unsafe_target, action="hold")
         if ph == Phase.APPROACH:
             if inp.identified and not target_lost:
                 self._hold_here(inp)

@@ -130,7 +130,20 @@ def check(sc: Scenario) -> None:
         if any(b <= a for a, b in zip(ts, ts[1:])):
             raise ConfigError("waypoint times must increase strictly.", path=src, field="kinematic.waypoints.t_s")
     # Every pad file loads and passes its invariants (and Nyquist against the camera, when there is one).
-    load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
+    placed = load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
+    _check_faults(sc, placed)
+
+
+def _check_faults(sc: Scenario, placed: list) -> None:
+    """Every [faults] entry names a pad, marker and rotor the scenario has, and acts on something it flies."""
+    from landsim.airframes.airframe import load_airframe
+
+    pads = {pp.name: pp.model.names for pp, _ in placed}
+    active = {pp.name: tuple(pp.model.names[i] for i in pp.model.active) for pp, _ in placed}
+    bad = sc.faults.check_against(pads, active, load_airframe(sc.scenario.airframe).n_rotors, sc.camera.enabled,
+                                  sc.scenario.vehicle == "jsbsim")
+    if bad is not None:
+        raise ConfigError(bad[1], path=sc.source, field=bad[0])
 
 
 def pad_file(sc: Scenario, i: int) -> Path:

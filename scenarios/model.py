@@ -12,6 +12,8 @@ from landsim.controller.config import ControlConfig
 from landsim.core.config import param
 from landsim.estimator.ahrs import AhrsConfig
 from landsim.estimator.relative_nav import RelNavConfig
+from landsim.faults.calibration import OnboardConfig
+from landsim.faults.config import FaultsConfig
 from landsim.guidance.config import GuidanceConfig
 from landsim.sensors.navigation import CompassConfig, GpsConfig, ImuConfig
 from landsim.vehicle.jsbsim_vehicle import WindConfig
@@ -127,6 +129,8 @@ class Scenario:
     kinematic: KinematicConfig = field(default_factory=KinematicConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     relnav: RelNavConfig = field(default_factory=RelNavConfig)
+    onboard: OnboardConfig = field(default_factory=OnboardConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
     source: str = "<memory>"
 
     @property

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from scipy.special import erfc
@@ -94,13 +94,24 @@ class ExtraLight:
     blink: BlinkCode | None = None
 
 
+#: A hook on the pads' LEDs (the fault injector's `landsim.faults.injector.FaultInjector.lights`): given the exposure
+#: [t0, t1] (s), each light row's pad and marker index and its nominal lit fraction and relative intensity, it returns
+#: the lit fraction and intensity the LEDs really have.
+LightHook = Callable[[float, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+#: Geometric capture: the smallest relative flux I·(30 m / range)² at which a light is reported. A nominal LED
+#: (I = 1) stays visible to 210 m, beyond any landing's range; a dimmed one (I = 0.01) to 21 m.
+GEOMETRIC_MIN_FLUX = 0.02
+
+
 def _exposure(model: CameraModel, state: VehicleState) -> tuple[float, float]:
     e = model.exposure_s
     return state.t - e / 2.0, state.t + e / 2.0
 
 
-def _pad_lights(pads: Sequence[PlacedPad], t0: float, t1: float) -> tuple[np.ndarray, ...]:
-    """Stack every pad marker: world points (M, 3), pad idx, marker idx, lit fraction, diameter, intensity."""
+def _pad_lights(pads: Sequence[PlacedPad], t0: float, t1: float, hook: LightHook | None = None) -> tuple[np.ndarray, ...]:
+    """Stack every pad marker: world points (M, 3), pad idx, marker idx, lit fraction, diameter, intensity; a
+    ``hook`` (LED faults) rewrites the lit fractions and intensities."""
     pw, pi, mi, lit, dia, inten = [], [], [], [], [], []
     for k, pad in enumerate(pads):
         m = pad.model
@@ -113,8 +124,10 @@ def _pad_lights(pads: Sequence[PlacedPad], t0: float, t1: float) -> tuple[np.nda
     if not pw:
         z = np.zeros(0)
         return np.zeros((0, 3)), z.astype(int), z.astype(int), z, z, z
-    return (np.concatenate(pw), np.concatenate(pi), np.concatenate(mi), np.concatenate(lit), np.concatenate(dia),
-            np.concatenate(inten))
+    pi_, mi_, lit_, inten_ = np.concatenate(pi), np.concatenate(mi), np.concatenate(lit), np.concatenate(inten)
+    if hook is not None:
+        lit_, inten_ = hook(t0, t1, pi_, mi_, lit_, inten_)
+    return np.concatenate(pw), pi_, mi_, lit_, np.concatenate(dia), inten_
 
 
 class GeometricCamera:
@@ -131,7 +144,12 @@ class GeometricCamera:
         spurious_rate: mean number (Poisson) of spurious points per frame, uniform over the image.
         led_diameter_m: overrides the pad's LED diameter (m) when given.
         lit_threshold: an active marker shows when lit for more than this fraction of the exposure.
+
+    A light is reported only while its relative flux I·(30 m / range)² is at least `GEOMETRIC_MIN_FLUX` (a dimmed
+    LED fades out with range). ``light_hook`` (None by default) lets the fault injector rewrite the LEDs.
     """
+
+    light_hook: LightHook | None = None
 
     def __init__(self, model: CameraModel, rng: np.random.Generator, sigma_px: float = 0.5, dropout: float = 0.0,
                  spurious_rate: float = 0.0, led_diameter_m: float | None = None, lit_threshold: float = 0.5) -> None:
@@ -150,6 +168,10 @@ class GeometricCamera:
         that on-intervals are sampled half-open and the duty cycle is not biased by one frame."""
         show = lit > self.lit_threshold + 1e-9
         tie = np.flatnonzero(np.abs(lit - self.lit_threshold) <= 1e-9)
+        if len(tie) and self.light_hook is not None:
+            inst = _pad_lights(pads, t_mid, t_mid, self.light_hook)[3]  # the faulty LEDs' state at mid-exposure
+            show[tie] = inst[tie] > 0.5
+            return show
         for k in tie.tolist():
             show[k] = pads[pi[k]].is_lit(int(mi[k]), t_mid) > 0.5
         return show
@@ -159,7 +181,7 @@ class GeometricCamera:
         m = self.model
         t0, t1 = _exposure(m, state)
         R_w_c, p_w_c = m.camera_pose(state.R_wb, state.p_w)
-        pw, pi, mi, lit, dia, _ = _pad_lights(pads, t0, t1)
+        pw, pi, mi, lit, dia, inten = _pad_lights(pads, t0, t1, self.light_hook)
         if self.led_diameter_m is not None:
             dia = np.full_like(dia, self.led_diameter_m)
         p_c = m.world_to_camera(R_w_c, p_w_c, pw)
@@ -167,6 +189,8 @@ class GeometricCamera:
         with np.errstate(invalid="ignore", divide="ignore"):
             r = m.disc_radius_px(dia, p_c[:, 2])
         vis = (p_c[:, 2] > 0) & m.disc_inside(px, r)
+        with np.errstate(divide="ignore"):
+            vis &= inten * (30.0 / np.linalg.norm(p_c, axis=1)) ** 2 >= GEOMETRIC_MIN_FLUX
         keep = vis & self._shows(lit, pads, pi, mi, state.t)
         if self.dropout > 0:
             keep &= self.rng.random(len(keep)) >= self.dropout
@@ -213,6 +237,8 @@ class RasterCamera:
     """
 
     _MARGIN = 32
+    #: LED faults' hook on the pads' lights (`LightHook`), None by default.
+    light_hook: LightHook | None = None
 
     def __init__(self, model: CameraModel, rng: np.random.Generator, *, flux_dn_at_30m: float = 1500.0,
                  psf_sigma_px: float = 0.7, dark_dn: float = 6.0, read_noise_dn: float = 1.5,
@@ -272,7 +298,7 @@ class RasterCamera:
         m = self.model
         t0, t1 = _exposure(m, state)
         R_w_c, p_w_c = m.camera_pose(state.R_wb, state.p_w)
-        pw, pi, mi, lit, dia, inten = _pad_lights(pads, t0, t1)
+        pw, pi, mi, lit, dia, inten = _pad_lights(pads, t0, t1, self.light_hook)
         extra = np.zeros(len(pw), bool)
         if self.extra_lights:
             ex = self.extra_lights

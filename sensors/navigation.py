@@ -98,14 +98,20 @@ class _NormalBlock:
 class Imu:
     """Accelerometer and gyro from the true specific force and body rates.
 
-    Discrete model at rate 1/Δt: ``y = x + b + n``, ``n ~ N(0, σ_n²/Δt)``, ``b ← b + σ_b √Δt w``.
+    Discrete model at rate 1/Δt: ``y = x + b + n``, ``n ~ N(0, σ_n²/Δt)``, ``b ← b + σ_b √Δt w``; with scale-factor
+    errors ``s`` (per axis, `landsim.faults.calibration`) ``y = (1 + s) x + b + n``.
 
     The noise is drawn a block of samples at a time, and the bias random walk is integrated over the block at once
     (`np.cumsum` adds in sequence, exactly as the per-sample update would), so a sample only adds two terms.
     """
 
-    def __init__(self, cfg: ImuConfig, rng: np.random.Generator) -> None:
+    def __init__(self, cfg: ImuConfig, rng: np.random.Generator,
+                 scale_factor: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.cfg = cfg
+        #: 1 + s per accelerometer and gyro axis, or None for ideal scale factors (the fast path).
+        self._k = None
+        if scale_factor is not None and (np.any(scale_factor[0]) or np.any(scale_factor[1])):
+            self._k = tuple((1.0 + np.concatenate([scale_factor[0], scale_factor[1]])).tolist())
         dt = 1.0 / cfg.rate_hz
         # Each scale maps one unit normal to the discrete-time standard deviation of its term.
         self._scale = np.concatenate(
@@ -155,6 +161,9 @@ class Imu:
         self._i += 1
         fx, fy, fz = f_b
         p, q, r = omega_b
+        k = self._k
+        if k is not None:
+            fx, fy, fz, p, q, r = fx * k[0], fy * k[1], fz * k[2], p * k[3], q * k[4], r * k[5]
         return ImuSample(t, (fx + ba0 + na0, fy + ba1 + na1, fz + ba2 + na2), (p + bg0 + ng0, q + bg1 + ng1, r + bg2 + ng2))
 
 

@@ -11,6 +11,7 @@ errors), to scoring and to logging. The estimators, the vision stage, guidance a
 """
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 import time
@@ -28,7 +29,9 @@ from landsim.core.messages import AttitudeEstimate, ImuSample, MarkerPixels, Vis
 from landsim.core.rotations import quat_to_euler, rot_z
 from landsim.estimator.ahrs import Ahrs, ImuNoise
 from landsim.estimator.gps_nav import GpsNav, GpsNavConfig
-from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter
+from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter, RelNavConfig
+from landsim.faults.calibration import Beliefs, draw_beliefs, relnav_noise
+from landsim.faults.injector import FaultInjector
 from landsim.guidance.state_machine import (
     GpsLandingGuidance,
     GuidanceInput,
@@ -47,6 +50,7 @@ from landsim.sensors.navigation import Compass, Gps, Imu
 from landsim.sim.scoring import Scorer, Summary
 from landsim.vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
 from landsim.vehicle.kinematic import KinematicVehicle, Waypoint
+from landsim.vision.marker_health import FrameMonitor, MarkerHealth
 from landsim.vision.pipeline import VisionOutput, VisionPipeline
 
 
@@ -80,12 +84,12 @@ class Trace:
     control flies on), rotor_cmd, wind, p_var (variances of that position, world axes), and for vision landings
     p_l_est (pad-relative estimate), sigma_pos, nis, height_ok, cov_ok,
     vision_mode, nees_pos (the position NEES against the truth, in vision mode only) and bearing_updates (accepted
-    marker-bearing updates so far); NaN where unused."""
+    marker-bearing updates so far); faults_active (injected faults acting, `landsim.faults`); NaN where unused."""
 
     def __init__(self, rows: int, n_rotors: int) -> None:
         widths = {"t": 1, "p_true": 3, "v_true": 3, "q_true": 4, "p_est": 3, "v_est": 3, "q_est": 4, "rotor_cmd": n_rotors,
                   "wind": 3, "p_var": 3, "p_l_est": 3, "sigma_pos": 1, "nis": 1, "height_ok": 1, "cov_ok": 1, "vision_mode": 1,
-                  "nees_pos": 1, "bearing_updates": 1}
+                  "nees_pos": 1, "bearing_updates": 1, "faults_active": 1}
         self._slices: dict[str, slice | int] = {}
         c = 0
         for name, w in widths.items():
@@ -95,6 +99,8 @@ class Trace:
         #: Columns up to the end of the last of `FINITE_COLUMNS` (they lead the row), for the per-row finite check.
         self.n_finite = max(s.stop if isinstance(s, slice) else s + 1 for k, s in self._slices.items() if k in FINITE_COLUMNS)
         self.phase: list[str] = []
+        #: (t, text) of every injected fault's start and end (`landsim.faults.injector`).
+        self.events: list[tuple[float, str]] = []
         self.n = 0
 
     def append(self, row: list[float], phase: str) -> None:
@@ -204,8 +210,14 @@ class Trial:
                 home_lat_deg=sc.scenario.home_lat_deg, home_lon_deg=sc.scenario.home_lon_deg,
             )
         g = self.vehicle.gravity
+        placed = load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
+        self.pads = [pp for pp, _ in placed]
+        # What the vehicle believes (nominal values plus the trial's calibration errors), apart from the truth.
+        self.beliefs, imu_scale = draw_beliefs(sc, camera_model(sc) if sc.camera.enabled else None, self.pads,
+                                               component_rng(seed, "calibration"))
+        b = self.beliefs
         # Sensors: the truth boundary. Each has its own generator.
-        self.imu = Imu(sc.imu, component_rng(seed, "imu"))
+        self.imu = Imu(sc.imu, component_rng(seed, "imu"), imu_scale)
         self.gps = Gps(sc.gps, component_rng(seed, "gps"))
         self.compass = Compass(sc.compass, component_rng(seed, "compass"))
         # Onboard estimators, initialised from the first sensor samples as an autopilot does before take-off.
@@ -213,55 +225,67 @@ class Trial:
         imu0 = self.imu.sample(0.0, self.vehicle.specific_force(), self.vehicle.body_rates())
         fix0 = self.gps.sample(truth0)
         head0 = self.compass.sample(0.0, quat_to_euler(truth0.q_wb)[2])
-        self.ahrs = Ahrs(sc.ahrs, ImuNoise(sc.imu.accel_noise, sc.imu.gyro_noise, sc.imu.accel_bias), sc.compass.noise, gravity=g)
+        self.ahrs = Ahrs(sc.ahrs, ImuNoise(b.accel_noise, b.gyro_noise, b.accel_bias), b.compass_noise, gravity=g)
         self.ahrs.initialise(imu0.f_b, head0.yaw)
         # The filter's GPS noise is the receiver's white noise plus 0.1 m for the part of the drift that varies within
         # its correlation window (the slow drift itself is not observable: it passes into the estimate); the velocity
         # σ has a floor so that an ideal receiver does not make the filter singular.
-        self.nav = GpsNav(GpsNavConfig(gps_pos_sigma=math.hypot(sc.gps.noise_h, 0.1), gps_alt_sigma=sc.gps.noise_v,
-                                       gps_vel_sigma=max(sc.gps.vel_noise, 0.02)), g, fix0.p_w, fix0.v_w)
+        self.nav = GpsNav(GpsNavConfig(gps_pos_sigma=math.hypot(b.gps_noise_h, 0.1), gps_alt_sigma=max(b.gps_noise_v, 0.02),
+                                       gps_vel_sigma=max(b.gps_vel_noise, 0.02)), g, fix0.p_w, fix0.v_w)
         # Control and guidance.
         af = load_airframe(sc.scenario.airframe)
         design = design_gains(sc.scenario.airframe, sc.imu.rate_hz)
         self.controller = FlightController(af, design.gains, limits_for(sc.control, af, g), g)
         pad = sc.target_pad
         p_est0 = tuple(fix0.p_w.tolist())
-        placed = load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
-        self.pads = [pp for pp, _ in placed]
         self.camera = self.vision = self.relnav = None
+        self.marker_health: MarkerHealth | None = None
         self.fit_height_m: float | None = None  # the target pad's fit height with this camera (m), when it has one
+        # The surveyed target (the onboard side's belief of where it lies), and its true placement (scoring, logging).
+        surveyed = next((bp for bp, (_, is_t) in zip(b.pads, placed) if is_t), None)
         if sc.camera.enabled:
-            self._build_vision(sc, next(pp for pp, is_t in placed if is_t))
+            self._build_vision(sc, next(pp for pp, is_t in placed if is_t), surveyed, b)
+        # The fault injector (truth side): its own generator per fault; the camera's LEDs through its light hook.
+        self.faults = FaultInjector(sc.faults, lambda name: component_rng(seed, name), self.pads, self.vehicle,
+                                    sc.camera.rate_hz if sc.camera.enabled else None)
+        if self.camera is not None and self.faults.has_lights:
+            self.camera.light_hook = self.faults.lights
         if sc.guidance.mode == "hold":
             self.guidance: StateMachine = HoldGuidance(tuple(start.position_m), yaw0)
         elif sc.guidance.mode == "vision-landing":
             assert pad is not None
-            self.guidance = VisionLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0,
+            self.guidance = VisionLandingGuidance(sc.guidance, (surveyed.p_w[0], surveyed.p_w[1], 0.0), yaw0,
                                                   p_est0, self.fit_height_m)
         else:
-            assert pad is not None
-            self.guidance = GpsLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0, p_est0)
+            assert pad is not None and surveyed is not None
+            self.guidance = GpsLandingGuidance(sc.guidance, (surveyed.p_w[0], surveyed.p_w[1], 0.0), yaw0, p_est0)
         self.scorer = Scorer(sc, af, self.pads)
         self.n_rotors = af.n_rotors
 
-    def _build_vision(self, sc: Scenario, target: PlacedPad) -> None:
-        """The camera (a sensor: it sees the truth), the vision stage and the pad-relative filter (onboard)."""
+    def _build_vision(self, sc: Scenario, target: PlacedPad, surveyed: PlacedPad, b: Beliefs) -> None:
+        """The camera (a sensor: it sees the truth, with the true calibration), and the vision stage and the
+        pad-relative filter (onboard: the believed camera ``b.camera`` and the surveyed pad)."""
         c = sc.camera
-        model = camera_model(sc)
+        true_model = camera_model(sc)
+        model = b.camera
         rng = component_rng(sc.scenario.seed, "camera")
         if c.mode == "raster":
             lights = [ExtraLight(np.array(s.position_m), s.diameter_m, s.intensity) for s in c.street_lights]
-            self.camera = RasterCamera(model, rng, motion_blur=c.motion_blur, extra_lights=lights)
+            self.camera = RasterCamera(true_model, rng, motion_blur=c.motion_blur, extra_lights=lights)
         else:
-            self.camera = GeometricCamera(model, rng, sigma_px=c.sigma_px, dropout=c.dropout, spurious_rate=c.spurious_rate)
+            self.camera = GeometricCamera(true_model, rng, sigma_px=c.sigma_px, dropout=c.dropout, spurious_rate=c.spurious_rate)
         tilt_extra = sc.relnav.ahrs_tilt_extra_sigma
         # σ has a floor: a noise-free camera would make the pose covariances singular.
-        self.vision = VisionPipeline(model, target.model, max(c.sigma_px, 0.05), c.solver, tilt_extra)
-        # A gravity-aided pose repeats the AHRS tilt, so its tilt is not independent information for the filter.
+        self.vision = VisionPipeline(model, target.model, max(b.sigma_px, 0.05), c.solver, tilt_extra)
+        self.frame_monitor = FrameMonitor()
+        self.marker_health = MarkerHealth(target.model, model)
+        # A gravity-aided pose repeats the AHRS tilt, so its tilt is not independent information for the filter. The
+        # sensor noise follows the beliefs ([gps], [imu] unless [onboard] or [relnav] overrides it).
         rn = dataclasses.replace(sc.relnav, vision_latency_s=c.latency_s,
-                                 vision_tilt_update=sc.relnav.vision_tilt_update and c.solver != "gravity_aided")
+                                 vision_tilt_update=sc.relnav.vision_tilt_update and c.solver != "gravity_aided",
+                                 **relnav_noise(sc, b, RelNavConfig()))
         markers = MarkerView(target.model.pts_l, model.K, model.width, model.height) if c.marker_bearings else None
-        self.relnav = RelativeNavFilter(rn, target.p_w, target.yaw, model.R_bc, model.lever_b, markers)
+        self.relnav = RelativeNavFilter(rn, surveyed.p_w, surveyed.yaw, model.R_bc, model.lever_b, markers)
         self.target_pad = target
         self.cam_model = model
         # The lowest height at which the whole target pad fits the frame: guidance's final height follows from it (the
@@ -284,13 +308,15 @@ class Trial:
         m_log = round(imu_hz / r.log_hz)
         j_end = round(sc.scenario.duration_s * imu_hz)
         dt_imu, dt_outer = 1.0 / imu_hz, m_outer / imu_hz
-        trace = Trace(j_end // m_log + 2, self.n_rotors)
+        trace = self._trace = Trace(j_end // m_log + 2, self.n_rotors)
         cam, relnav = self.camera, self.relnav
         m_cam = round(imu_hz / sc.camera.rate_hz) if cam is not None else 0
         # (arrival time, pose fix or a frame's marker pixels), in arrival order
         fixes: list[tuple[float, VisionFix | MarkerPixels]] = []
         self.vstats = VisionStats()
         vehicle, imu, gps, compass, ahrs, nav = self.vehicle, self.imu, self.gps, self.compass, self.ahrs, self.nav
+        faults = self.faults
+        f_imu, f_gps, f_compass, f_frames = faults.has_imu, faults.has_gps, faults.has_compass, faults.has_frames
         ctrl, guid, scorer, rec = self.controller, self.guidance, self.scorer, self.recorder
         self._sent = 0
         advance, set_rotors = vehicle.advance, vehicle.set_rotor_commands
@@ -319,8 +345,11 @@ class Trial:
                     # An IMU integrates: its accelerometer sample is the mean specific force over the interval (the
                     # delta-velocity), so short contact impulses are not aliased away.
                     s = imu.sample(t, f_true, w_true)
+                    if f_imu:
+                        s = faults.imu(s)
                     if event and j % m_compass == 0:
-                        ahrs.update_heading(compass.sample(t, vehicle.true_yaw()).yaw)
+                        head = compass.sample(t, vehicle.true_yaw())
+                        ahrs.update_heading((faults.heading(head) if f_compass else head).yaw)
                     # --- estimators: onboard signals only from here on ---
                     fb = s.f_b
                     ahrs.update_imu(t, s.omega_b, dt_imu)
@@ -330,23 +359,24 @@ class Trial:
                     if event:
                         if j % m_gps == 0 and j > 0:
                             fix = gps.sample(vehicle.state())
-                            nav.update_gps(fix)
-                            if relnav is not None:
-                                relnav.update_gps(fix)
+                            if f_gps:
+                                fix = faults.gps(fix)
+                            if fix is not None:
+                                nav.update_gps(fix)
+                                if relnav is not None:
+                                    relnav.update_gps(fix)
                         if cam is not None and j % m_cam == 0:
                             # --- camera (truth → sensor) → vision stage (onboard) ---
                             frame = cam.capture(vehicle.state(), self.pads, j // m_cam)
-                            out = self.vision.process(frame.onboard(), att)
-                            self.vstats.update(out)
-                            if out.pose is not None:
-                                p = out.pose
-                                fixes.append((out.t_capture + sc.camera.latency_s,
-                                              VisionFix(out.t_capture, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
-                            elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
-                                fixes.append((out.t_capture + sc.camera.latency_s,
-                                              MarkerPixels(out.t_capture, out.points_px, out.sigma_px)))
-                            if rec is not None:
-                                self._record_frame(frame, out)
+                            if f_frames:
+                                frame = faults.frame(frame)  # lost (None) or frozen frames
+                            if frame is not None and self.frame_monitor.fresh(frame.onboard()):
+                                out = self.vision.process(frame.onboard(), att)
+                                self.vstats.update(out)
+                                self.marker_health.update(out.tracking)
+                                self._queue_fix(out, fixes)
+                                if rec is not None:
+                                    self._record_frame(frame, out)
                         if j % m_outer == 0:
                             f_mean = (fx / m_outer, fy / m_outer, fz / m_outer)
                             fx = fy = fz = 0.0
@@ -360,6 +390,10 @@ class Trial:
                             ahrs.correct(f_mean, dt_outer, a_lp)
                             nav.predict(t, f_mean, ahrs.q_wb, dt_outer)
                             p_nav, v_nav = self._nav_solution()
+                            # --- faults: starts and ends on their schedule (the rotor and gust ones in the physics) ---
+                            if faults:
+                                for ev in faults.step(t, guid.phase):
+                                    self._log_event(*ev)
                             # --- guidance ---
                             if j % m_guid == 0:
                                 sp = guid.step(self._guidance_input(t, ctrl.thrust_ratio))
@@ -398,7 +432,24 @@ class Trial:
                     self._send(trace)  # whatever ended the loop (done, crash, Ctrl-C), the rows so far reach the file
         summary = scorer.summary(guid, j * dt_imu, wall, trace, self.vstats if cam is not None else None,
                                  fault=None if fault is None else str(fault))
+        summary = dataclasses.replace(summary, injected_faults=faults.report(),
+                                      calibration_errors=self.beliefs.errors or None)
         return TrialResult(summary, trace, guid)
+
+    def _queue_fix(self, out: VisionOutput, fixes: list[tuple[float, VisionFix | MarkerPixels]]) -> None:
+        """The frame's pose fix, or without one its marker pixels (marker bearings), into the arrival queue: after
+        the camera's latency, plus any injected jitter (so the queue is kept in arrival order)."""
+        lat = self.sc.camera.latency_s
+        if self.faults.has_latency:
+            lat += self.faults.latency_extra(out.t_capture)
+        if out.pose is not None:
+            p = out.pose
+            msg: VisionFix | MarkerPixels = VisionFix(out.t_capture, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)
+        elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
+            msg = MarkerPixels(out.t_capture, out.points_px, out.sigma_px)
+        else:
+            return
+        bisect.insort(fixes, (out.t_capture + lat, msg), key=lambda f: f[0])
 
     def _relnav_imu(self, t: float, s: ImuSample, fixes: list[tuple[float, VisionFix | MarkerPixels]]) -> AttitudeEstimate:
         """The pad-relative filter's IMU-rate work at tick time ``t`` (s): predict with the IMU sample ``s`` and the
@@ -438,8 +489,8 @@ class Trial:
             Px, Py, Pz = self.nav.P
             p_var = (Px[0], Py[0], Pz[0])
             rel = _NO_REL
-        trace.append([t, *truth, *p_nav, *v_nav, *self.ahrs.q_wb, *rotor, *v.wind_row(), *p_var, *rel],
-                     self.guidance.phase)
+        trace.append([t, *truth, *p_nav, *v_nav, *self.ahrs.q_wb, *rotor, *v.wind_row(), *p_var, *rel,
+                      float(self.faults.active_count(t)) if self.faults else 0.0], self.guidance.phase)
         if not math.isfinite(sum(trace.data[trace.n - 1, : trace.n_finite])):  # one sum: NaN and ±inf propagate
             bad = trace.first_non_finite()
             if bad is not None:
@@ -472,7 +523,8 @@ class Trial:
             if est.mode == "vision":
                 p_l = tuple(est.p_l.tolist())
         return VisionGuidanceInput(t, p, v, thrust_ratio, p_l, st.candidate_seen_t, st.target_seen_t, st.identified, valid,
-                                   self.controller.wind_saturated)
+                                   self.controller.wind_saturated,
+                                   self.marker_health.unsafe_reason if self.marker_health is not None else None)
 
     def _record_frame(self, frame, out: VisionOutput) -> None:  # noqa: ANN001
         """The camera view and what the vision stage made of it."""
@@ -503,12 +555,20 @@ class Trial:
         rec.log_scalars_batch(t, {"wind/north": w[:, 0], "wind/east": w[:, 1], "wind/down": w[:, 2],
                                   "guidance/phase": np.array([PHASE_INDEX[p] for p in trace.phase[a:b]], float)})
         rec.log_rotors_batch(t, trace.rotor_cmd[a:b])
+        if self.faults:
+            rec.log_scalars_batch(t, {"faults/active": trace.faults_active[a:b]})
         if self.relnav is not None:
             rec.log_scalars_batch(t, {"filter/nis": trace.nis[a:b], "filter/nees": trace.nees_pos[a:b],
                                       "filter/sigma_pos": trace.sigma_pos[a:b], "flags/height_ok": trace.height_ok[a:b],
                                       "flags/covariance_ok": trace.cov_ok[a:b], "flags/vision_mode": trace.vision_mode[a:b],
                                       "filter/bearing_updates": trace.bearing_updates[a:b]})
         self._sent = b
+
+    def _log_event(self, t: float, text: str) -> None:
+        """A fault's start or end in the recording's text log (WARN), and in the trace's event list."""
+        self._trace.events.append((t, text))
+        if self.recorder is not None:
+            self.recorder.log_event(t, text, level="WARN")
 
     def _log_transitions(self, guid: StateMachine, start: int) -> None:
         if self.recorder is None:

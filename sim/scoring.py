@@ -67,6 +67,8 @@ class Summary:
     timeout_reason: str | None = None
     fault: str | None = None
     transitions: list[dict[str, Any]] = field(default_factory=list)
+    injected_faults: list[dict[str, Any]] = field(default_factory=list)
+    calibration_errors: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict."""

@@ -92,6 +92,7 @@ class JsbsimVehicle:
         self._cmd = [node(f"fcs/rotor{i}-cmd", True) for i in range(n)]
         self._cmd_set = [c.set_double_value for c in self._cmd]
         self._omega_norm = [node(f"landsim/rotor{i}/omega-norm") for i in range(n)]
+        self._thrust_scale = [node(f"landsim/rotor{i}/thrust-scale") for i in range(n)]
         self._fb = [node(f"forces/fb{a}-total-lbs") for a in "xyz"]
         self._pqr = [node(f"velocities/{a}-rad_sec") for a in "pqr"]
         self._euler = [node(f"attitude/{a}-rad") for a in ("phi", "theta", "psi")]
@@ -152,6 +153,7 @@ class JsbsimVehicle:
     def _set_atmosphere(self, wind: WindConfig, seed: int) -> None:
         fdm = self._fdm
         vn, ve, vd = wind.velocity_ned_mps
+        self._wind_base = (vn, ve, vd)
         fdm["atmosphere/wind-north-fps"], fdm["atmosphere/wind-east-fps"], fdm["atmosphere/wind-down-fps"] = (
             vn / FT,
             ve / FT,
@@ -181,6 +183,19 @@ class JsbsimVehicle:
         for set_cmd in self._cmd_set:
             set_cmd(u[i])
             i += 1
+
+    def set_rotor_scale(self, i: int, scale: float) -> None:
+        """Scale rotor ``i``'s thrust and reaction torque in the physics (a weak motor or a chipped propeller; the
+        airframe XML multiplies both by ``landsim/rotor{i}/thrust-scale``). Truth: the controller is not told."""
+        self._thrust_scale[i].set_double_value(float(scale))
+
+    def set_wind_offset(self, ned_mps: tuple[float, float, float]) -> None:
+        """Add a wind step (m/s, NED) to the scenario's steady wind in JSBSim's atmosphere (a gust fault)."""
+        fdm = self._fdm
+        (bn, be, bd), (gn, ge, gd) = self._wind_base, ned_mps
+        fdm["atmosphere/wind-north-fps"] = (bn + gn) / FT
+        fdm["atmosphere/wind-east-fps"] = (be + ge) / FT
+        fdm["atmosphere/wind-down-fps"] = (bd + gd) / FT
 
     def step(self) -> None:
         """Advance the physics by one step."""

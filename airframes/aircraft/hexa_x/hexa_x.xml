@@ -7,7 +7,8 @@
      body drag CD S = 1.0 x 0.09 m^2.
      Structural frame (JSBSim): x aft, y right, z up, metres. Body FRD = (-x, y, -z).
      Rotor i: normalised command fcs/rotor{i}-cmd in [0,1] -> first-order lag (motor time constant) -> w = w_max * u;
-     thrust T = kT w^2 along body -z at the arm; reaction torque Q = spin * kQ w^2 about body z (spin +1 = CCW seen from above). -->
+     thrust T = s kT w^2 along body -z at the arm; reaction torque Q = spin * s kQ w^2 about body z (spin +1 = CCW seen from above);
+     s = landsim/rotor{i}/thrust-scale, 1 unless a [faults] rotor fault weakens the rotor. -->
 <fdm_config name="hexa_x" version="2.0" release="BETA">
   <fileheader><author>landsim</author><description>hexa X, F550 class, 2.4 kg, 10x4.5 props</description></fileheader>
   <metrics>
@@ -64,21 +65,27 @@
     <property value="0.238157">landsim/rotor0/x-m</property>
     <property value="0.137500">landsim/rotor0/y-m</property>
     <property value="-1">landsim/rotor0/spin</property>
+    <property value="1.0">landsim/rotor0/thrust-scale</property>
     <property value="0.000000">landsim/rotor1/x-m</property>
     <property value="0.275000">landsim/rotor1/y-m</property>
     <property value="1">landsim/rotor1/spin</property>
+    <property value="1.0">landsim/rotor1/thrust-scale</property>
     <property value="-0.238157">landsim/rotor2/x-m</property>
     <property value="0.137500">landsim/rotor2/y-m</property>
     <property value="-1">landsim/rotor2/spin</property>
+    <property value="1.0">landsim/rotor2/thrust-scale</property>
     <property value="-0.238157">landsim/rotor3/x-m</property>
     <property value="-0.137500">landsim/rotor3/y-m</property>
     <property value="1">landsim/rotor3/spin</property>
+    <property value="1.0">landsim/rotor3/thrust-scale</property>
     <property value="-0.000000">landsim/rotor4/x-m</property>
     <property value="-0.275000">landsim/rotor4/y-m</property>
     <property value="-1">landsim/rotor4/spin</property>
+    <property value="1.0">landsim/rotor4/thrust-scale</property>
     <property value="0.238157">landsim/rotor5/x-m</property>
     <property value="-0.137500">landsim/rotor5/y-m</property>
     <property value="1">landsim/rotor5/spin</property>
+    <property value="1.0">landsim/rotor5/thrust-scale</property>
     <channel name="rotor0">
       <lag_filter name="rotor0-omega-norm">
         <input>fcs/rotor0-cmd</input>
@@ -87,11 +94,11 @@
         <output>landsim/rotor0/omega-norm</output>
       </lag_filter>
       <fcs_function name="rotor0-thrust">
-        <function><product><value>2.02890123</value><property>landsim/rotor0/omega-norm</property><property>landsim/rotor0/omega-norm</property></product></function>
+        <function><product><value>2.02890123</value><property>landsim/rotor0/omega-norm</property><property>landsim/rotor0/omega-norm</property><property>landsim/rotor0/thrust-scale</property></product></function>
         <output>landsim/rotor0/thrust-lbs</output>
       </fcs_function>
       <fcs_function name="rotor0-torque">
-        <function><product><value>-0.10650395</value><property>landsim/rotor0/omega-norm</property><property>landsim/rotor0/omega-norm</property></product></function>
+        <function><product><value>-0.10650395</value><property>landsim/rotor0/omega-norm</property><property>landsim/rotor0/omega-norm</property><property>landsim/rotor0/thrust-scale</property></product></function>
         <output>landsim/rotor0/torque-lbsft</output>
       </fcs_function>
     </channel>
@@ -103,11 +110,11 @@
         <output>landsim/rotor1/omega-norm</output>
       </lag_filter>
       <fcs_function name="rotor1-thrust">
-        <function><product><value>2.02890123</value><property>landsim/rotor1/omega-norm</property><property>landsim/rotor1/omega-norm</property></product></function>
+        <function><product><value>2.02890123</value><property>landsim/rotor1/omega-norm</property><property>landsim/rotor1/omega-norm</property><property>landsim/rotor1/thrust-scale</property></product></function>
         <output>landsim/rotor1/thrust-lbs</output>
       </fcs_function>
       <fcs_function name="rotor1-torque">
-        <function><product><value>0.10650395</value><property>landsim/rotor1/omega-norm</property><property>landsim/rotor1/omega-norm</property></product></function>
+        <function><product><value>0.10650395</value><property>landsim/rotor1/omega-norm</property><property>landsim/rotor1/omega-norm</property><property>landsim/rotor1/thrust-scale</property></product></function>
         <output>landsim/rotor1/torque-lbsft</output>
       </fcs_function>
     </channel>
@@ -119,11 +126,11 @@
         <output>landsim/rotor2/omega-norm</output>
       </lag_filter>
       <fcs_function name="rotor2-thrust">
-        <function><product><value>2.02890123</value><property>landsim/rotor2/omega-norm</property><property>landsim/rotor2/omega-norm</property></product></function>
+        <function><product><value>2.02890123</value><property>landsim/rotor2/omega-norm</property><property>landsim/rotor2/omega-norm</property><property>landsim/rotor2/thrust-scale</property></product></function>
         <output>landsim/rotor2/thrust-lbs</output>
       </fcs_function>
       <fcs_function name="rotor2-torque">
-        <function><product><value>-0.10650395</value><property>landsim/rotor2/omega-norm</property><property>landsim/rotor2/omega-norm</property></product></function>
+        <function><product><value>-0.10650395</value><property>landsim/rotor2/omega-norm</property><property>landsim/rotor2/omega-norm</property><property>landsim/rotor2/thrust-scale</property></product></function>
         <output>landsim/rotor2/torque-lbsft</output>
       </fcs_function>
     </channel>
@@ -135,11 +142,11 @@
         <output>landsim/rotor3/omega-norm</output>
       </lag_filter>
       <fcs_function name="rotor3-thrust">
-        <function><product><value>2.02890123</value><property>landsim/rotor3/omega-norm</property><property>landsim/rotor3/omega-norm</property></product></function>
+        <function><product><value>2.02890123</value><property>landsim/rotor3/omega-norm</property><property>landsim/rotor3/omega-norm</property><property>landsim/rotor3/thrust-scale</property></product></function>
         <output>landsim/rotor3/thrust-lbs</output>
       </fcs_function>
       <fcs_function name="rotor3-torque">
-        <function><product><value>0.10650395</value><property>landsim/rotor3/omega-norm</property><property>landsim/rotor3/omega-norm</property></product></function>
+        <function><product><value>0.10650395</value><property>landsim/rotor3/omega-norm</property><property>landsim/rotor3/omega-norm</property><property>landsim/rotor3/thrust-scale</property></product></function>
         <output>landsim/rotor3/torque-lbsft</output>
       </fcs_function>
     </channel>
@@ -151,11 +158,11 @@
         <output>landsim/rotor4/omega-norm</output>
       </lag_filter>
       <fcs_function name="rotor4-thrust">
-        <function><product><value>2.02890123</value><property>landsim/rotor4/omega-norm</property><property>landsim/rotor4/omega-norm</property></product></function>
+        <function><product><value>2.02890123</value><property>landsim/rotor4/omega-norm</property><property>landsim/rotor4/omega-norm</property><property>landsim/rotor4/thrust-scale</property></product></function>
         <output>landsim/rotor4/thrust-lbs</output>
       </fcs_function>
       <fcs_function name="rotor4-torque">
-        <function><product><value>-0.10650395</value><property>landsim/rotor4/omega-norm</property><property>landsim/rotor4/omega-norm</property></product></function>
+        <function><product><value>-0.10650395</value><property>landsim/rotor4/omega-norm</property><property>landsim/rotor4/omega-norm</property><property>landsim/rotor4/thrust-scale</property></product></function>
         <output>landsim/rotor4/torque-lbsft</output>
       </fcs_function>
     </channel>
@@ -167,11 +174,11 @@
         <output>landsim/rotor5/omega-norm</output>
       </lag_filter>
       <fcs_function name="rotor5-thrust">
-        <function><product><value>2.02890123</value><property>landsim/rotor5/omega-norm</property><property>landsim/rotor5/omega-norm</property></product></function>
+        <function><product><value>2.02890123</value><property>landsim/rotor5/omega-norm</property><property>landsim/rotor5/omega-norm</property><property>landsim/rotor5/thrust-scale</property></product></function>
         <output>landsim/rotor5/thrust-lbs</output>
       </fcs_function>
       <fcs_function name="rotor5-torque">
-        <function><product><value>0.10650395</value><property>landsim/rotor5/omega-norm</property><property>landsim/rotor5/omega-norm</property></product></function>
+        <function><product><value>0.10650395</value><property>landsim/rotor5/omega-norm</property><property>landsim/rotor5/omega-norm</property><property>landsim/rotor5/thrust-scale</property></product></function>
         <output>landsim/rotor5/torque-lbsft</output>
       </fcs_function>
     </channel>
