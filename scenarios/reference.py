@@ -8,6 +8,7 @@ import dataclasses
 import typing
 
 from landsim.core.config import describe
+from landsim.faults.config import FaultsConfig
 from landsim.scenarios.model import KinematicConfig, Scenario, WaypointConfig
 
 _INTRO = """# Scenario files
@@ -43,6 +44,9 @@ def render() -> str:
         out.append(_table(title, cls, f.name))
         if cls is KinematicConfig:
             out.append(_table("[[kinematic.waypoints]]", WaypointConfig, "kinematic.waypoints"))
+        if cls is FaultsConfig:  # one array of tables per fault kind
+            for kind, tp in typing.get_type_hints(FaultsConfig).items():
+                out.append(_table(f"[[faults.{kind}]]", typing.get_args(tp)[0], f"faults.{kind}"))
     return "\n".join(out)
 
 
