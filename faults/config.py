@@ -142,7 +142,7 @@ class CompassOffsetFault:
 
 @dataclass(frozen=True)
 class RotorFault:
-    """[[faults.rotor]]: one rotor's thrust and reaction torque scaled in the JSBSim model (a weak motor, a chipped prop)."""
+    """[[faults.rotor]]: one rotor's thrust and torque scaled in JSBSim's physics (a weak motor, a chipped prop)."""
 
     rotor: int = param(0, lo=0, hi=15, doc="rotor index in the airframe (0 … n − 1)")
     thrust_factor: float = param(0.75, lo=0.0, hi=1.5, doc="thrust and torque over the nominal ones")
