@@ -276,9 +276,11 @@ class Trial:
             self.camera = GeometricCamera(true_model, rng, sigma_px=c.sigma_px, dropout=c.dropout, spurious_rate=c.spurious_rate)
         tilt_extra = sc.relnav.ahrs_tilt_extra_sigma
         # σ has a floor: a noise-free camera would make the pose covariances singular.
-        self.vision = VisionPipeline(model, target.model, max(b.sigma_px, 0.05), c.solver, tilt_extra)
+        # The vehicle's pad database: the other pads of the scenario.
+        self.vision = VisionPipeline(model, target.model, max(b.sigma_px, 0.05), c.solver, tilt_extra,
+                                     tuple(p.model for p in self.pads if p.name != target.name))
         self.frame_monitor = FrameMonitor()
-        self.marker_health = MarkerHealth(target.model, model)
+        self.marker_health = self.vision.health
         # A gravity-aided pose repeats the AHRS tilt, so its tilt is not independent information for the filter. The
         # sensor noise follows the beliefs ([gps], [imu] unless [onboard] or [relnav] overrides it).
         rn = dataclasses.replace(sc.relnav, vision_latency_s=c.latency_s,
@@ -373,7 +375,6 @@ class Trial:
                             if frame is not None and self.frame_monitor.fresh(frame.onboard()):
                                 out = self.vision.process(frame.onboard(), att)
                                 self.vstats.update(out)
-                                self.marker_health.update(out.tracking)
                                 self._queue_fix(out, fixes)
                                 if rec is not None:
                                     self._record_frame(frame, out)

@@ -1,6 +1,9 @@
 """Onboard health: stale frames are refused; finder markers that stop showing are declared dead after
-DEAD_AFTER_FRAMES frames in view, and two dead finders end a closed-loop landing in a clean abort with its reason."""
+DEAD_AFTER_FRAMES frames in view, and two dead finders end a closed-loop landing in a clean abort with its reason; a
+dead active marker leaves an identification from the other codes only when they are unique among the known pads."""
 from __future__ import annotations
+
+import tomllib
 
 import numpy as np
 from conftest import SHORT_LED_LANDING, scenario_from_toml
@@ -8,7 +11,7 @@ from conftest import SHORT_LED_LANDING, scenario_from_toml
 from landsim.core.camera import CameraModel
 from landsim.core.messages import AttitudeEstimate, SensorFrame
 from landsim.faults.injector import FaultInjector
-from landsim.pads.pad import PlacedPad, load_default_pad
+from landsim.pads.pad import PlacedPad, decoy_pad_path, default_pad_path, load_default_pad, load_pad, pad_from_dict
 from landsim.sensors.camera import GeometricCamera
 from landsim.sim.loop import component_rng, run_trial
 from landsim.vehicle.state import VehicleState
@@ -26,8 +29,9 @@ def test_a_repeated_frame_is_stale_and_a_new_one_fresh():
     assert mon.stale == 1
 
 
-def _health_after(dead: tuple[str, ...], frames: int) -> MarkerHealth:
-    """Frames of the default pad from 12 m straight above with ``dead`` LEDs, through the real vision stage."""
+def _health_after(dead: tuple[str, ...], frames: int, known=()):  # noqa: ANN001, ANN202
+    """Frames of the default pad from 12 m straight above with ``dead`` LEDs, through the real vision stage (which
+    knows the other pads ``known``): its health, and whether the pad is identified after the last frame."""
     text = SHORT_LED_LANDING.format(compensate="true") + "".join(
         f'[[faults.dead_marker]]\npad = "pad"\nmarker = "{m}"\n' for m in dead)
     sc = scenario_from_toml(text)
@@ -37,22 +41,42 @@ def _health_after(dead: tuple[str, ...], frames: int) -> MarkerHealth:
     model = CameraModel.from_fov()
     cam = GeometricCamera(model, np.random.default_rng(3))
     cam.light_hook = fi.lights
-    vision = VisionPipeline(model, pad.model, 0.5, "refine_lm")
-    health = MarkerHealth(pad.model, model)
+    vision = VisionPipeline(model, pad.model, 0.5, "refine_lm", known_pads=tuple(known))
+    health = vision.health
     q = np.array([1.0, 0.0, 0.0, 0.0])
     for k in range(frames):
         t = k / 10.0
         st = VehicleState(t, np.array([0.3, -0.2, -12.0]), np.zeros(3), q, np.zeros(3), np.array([0, 0, -9.8]), False)
         out = vision.process(cam.capture(st, [pad], k).onboard(), AttitudeEstimate(t, q, np.zeros(3), 0.005, 0.05))
-        health.update(out.tracking)
-    return health
+    return health, out.tracking.target_identified
 
 
 def test_a_finder_that_never_shows_is_declared_dead_after_its_frames():
-    assert _health_after(("B",), DEAD_AFTER_FRAMES - 1).dead == ()
-    h = _health_after(("B",), DEAD_AFTER_FRAMES)
+    assert _health_after(("B",), DEAD_AFTER_FRAMES - 1)[0].dead == ()
+    h, _ = _health_after(("B",), DEAD_AFTER_FRAMES)
     assert h.dead == ("B",) and h.unsafe_reason is None  # one dead finder: the pad is still checked and landed on
-    assert _health_after((), 3 * DEAD_AFTER_FRAMES).dead == ()
+    assert _health_after((), 2 * DEAD_AFTER_FRAMES)[0].dead == ()
+
+
+def test_a_dead_active_marker_identifies_from_the_remaining_codes_only_when_they_are_unique():
+    # X dead: its code never matches, so the pad is not identified until X is declared dead (twice Z's 20-frame
+    # period, 40 frames in view); then Y and Z identify it, since no known pad shows Y's and Z's codes.
+    frames = MarkerHealth(load_default_pad(), CameraModel.from_fov()).dead_active_frames
+    assert frames == 40
+    h, identified = _health_after(("X",), frames - 1)
+    assert h.dead_active == () and not identified
+    decoy = load_pad(decoy_pad_path())
+    h, identified = _health_after(("X",), frames + 5, known=[decoy])
+    assert h.dead_active == (0,) and h.excused == {0} and h.unsafe_reason is None and identified
+    # A known pad that differs from the target only in X's code makes Y and Z ambiguous: never identified, and
+    # guidance is told why.
+    doc = tomllib.loads(default_pad_path().read_text())
+    doc["name"] = "twin"
+    next(m for m in doc["marker"] if m["name"] == "X")["blink"] = {"frequency_hz": 1.25, "duty": 0.4, "phase": 0.0}
+    twin = pad_from_dict(doc)
+    h, identified = _health_after(("X",), frames + 20, known=[decoy, twin])
+    assert h.dead_active == (0,) and h.excused == set() and not identified
+    assert "not unique among the known pads (pad 'twin'" in h.unsafe_reason
 
 
 def test_two_dead_finder_markers_end_the_landing_in_a_clean_abort():

@@ -17,6 +17,7 @@ from landsim.core.messages import AttitudeEstimate, SensorFrame
 from landsim.core.rotations import quat_to_dcm
 from landsim.pads.pad import PadModel
 from landsim.vision.blobs import detect_blobs
+from landsim.vision.marker_health import MarkerHealth
 from landsim.vision.pose import PoseSolution, TiltPrior
 from landsim.vision.refine import gravity_aided, refine_lm
 from landsim.vision.tracker import PadTracker, TrackerOutput
@@ -71,15 +72,19 @@ class VisionPipeline:
             blob detector's own per-frame σ.
         solver: "refine_lm" (all visible markers, maximum likelihood) or "gravity_aided" (adds the AHRS tilt).
         tilt_sigma_extra: tilt error the AHRS does not report, added in quadrature to its σ for the prior (rad).
+        known_pads: the other pad models the vehicle knows (its pad database without the target), against which the
+            codes a dead active marker leaves must be unique (`landsim.vision.marker_health`).
     """
 
     def __init__(self, camera: CameraModel, target: PadModel, sigma_px: float, solver: PoseSolverName = "refine_lm",
-                 tilt_sigma_extra: float = 0.0) -> None:
+                 tilt_sigma_extra: float = 0.0, known_pads: tuple[PadModel, ...] = ()) -> None:
         self.camera, self.target, self.sigma = camera, target, sigma_px
         self.sigma_floor = sigma_px
         self.solver = solver
         self.tilt_extra = tilt_sigma_extra
         self.tracker = PadTracker(target, camera.rate_hz, sigma_px, camera=camera)
+        #: Dead markers and what they leave of the identification (onboard health, `landsim.vision.marker_health`).
+        self.health = MarkerHealth(target, camera, known_pads)
         self._last: tuple[int, PoseSolution, np.ndarray] | None = None  # frame, pose and AHRS R_w_c of the last solve
         #: Camera height (m) below which partial views are tracked: `TRACK_BELOW_FIT` times the target's fit height.
         self.track_below_m = TRACK_BELOW_FIT * camera.fit_height_m(target.half_extent_m)
@@ -103,6 +108,8 @@ class VisionPipeline:
         pts = self.camera.undistort_px(pts) if len(pts) and self.camera.has_distortion else np.asarray(pts, float).reshape(-1, 2)
         R_w_c = quat_to_dcm(att.q_wb) @ self.camera.R_bc
         tr = self.tracker.update(pts, frame.index, R_w_c @ np.linalg.inv(self.camera.K))
+        self.health.update(tr)
+        self.tracker.excused = self.health.excused  # from the next frame on
         pose, names = None, ()
         if tr.target is not None:
             pose, names = self._solve(tr, att)

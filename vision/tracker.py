@@ -118,6 +118,9 @@ class PadTracker:
         self.camera = camera
         self._tracks: list[_Track] = []
         self._next_id = 0
+        #: Active markers (indices into target.active) identification may leave out: declared dead onboard, with the
+        #: remaining codes unique among the known pads (`landsim.vision.marker_health`). Empty: every code must match.
+        self.excused: frozenset[int] = frozenset()
 
     def update(self, points_px: np.ndarray, index: int, ray_to_level: np.ndarray | None = None) -> TrackerOutput:
         """Feed one frame's undistorted blob centres (N, 2) px; ``ray_to_level`` (3×3, R_w_c K⁻¹ from the AHRS)
@@ -192,8 +195,11 @@ class PadTracker:
                 tr.seen += 1
             # Identity is sticky along a track: a later partial period that measures badly does not un-identify it,
             # and a track rejected before it was ever identified stays a decoy until it is lost.
-            rejected = not tr.identified and any(m.matched is False for m in status.markers)
-            tr.identified = tr.identified or (status.identified and not rejected)
+            exc = self.excused
+            rest = [m.matched for a, m in enumerate(status.markers) if a not in exc]
+            rejected = not tr.identified and any(m is False for m in rest)
+            matched = status.identified or (bool(exc) and bool(rest) and all(m is True for m in rest))
+            tr.identified = tr.identified or (matched and not rejected)
             states.append(TrackState(tr.id, det, status, tr.identified, rejected, tr.seen))
         self._tracks = keep
         target = next((s for s in states if s.identified and not s.rejected), None)
