@@ -209,6 +209,10 @@ def _print_summary(s: dict, out: Path) -> None:
         t.add_row("estimator RMS by height", ", ".join(f"{k}: {f(v, ' m')}" for k, v in nav.items()))
         t.add_row("validity flag held", f(s["time_valid_s"], " s", 1))
         t.add_row("vision poses / marker-bearing updates", f"{f(s.get('vision_poses'))} / {f(s.get('bearing_updates'))}")
+    for fl in s.get("injected_faults") or []:  # docs/faults.md
+        when = "never started" if fl["start_s"] is None else f"from {fl['start_s']:.1f} s" + (
+            "" if fl["end_s"] is None else f" to {fl['end_s']:.1f} s")
+        t.add_row(f"fault {fl['kind']}[{fl['index']}]", when + "".join(f", {k} {v}" for k, v in fl["effects"].items()))
     t.add_row("sim time", f(s["sim_time_s"], " s", 1))
     t.add_row("wall time", f(s["wall_time_s"], " s", 2))
     t.add_row("real-time factor", f(s["realtime_factor"], "×", 0))
