@@ -224,7 +224,7 @@ class FaultInjector:
                     code = pad.model.blink[pad.model.index(c.marker)]  # type: ignore[attr-defined]
                     wrong = BlinkCode(code.frequency_hz * c.rate_factor, code.duty, code.phase)  # type: ignore[union-attr, attr-defined]
                     off = pad.clock_offset_s
-                    lit[rows] = blink_on_fraction(wrong, t0 + off, t1 + off) if t1 > t0 else blink_on_fraction(wrong, t0 + off, t0 + off)
+                    lit[rows] = blink_on_fraction(wrong, t0 + off, t1 + off)  # t1 == t0: the state at t0
         return lit, inten
 
     def frame(self, frame):  # noqa: ANN001, ANN201 (a landsim.sensors.camera.CameraFrame)
