@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import traceback
@@ -59,15 +60,31 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run; figures are noisier)")
     b.add_argument("--profile", action="store_true", help="print a cProfile breakdown of one gps-landing trial")
 
-    c = sub.add_parser("campaign", help="many seeded trials of several scenarios, with landing statistics",
-                       description="Run N seeded trials of each scenario in worker processes and print success rate, "
-                       "touchdown error (mean, p95, max), landing time, wrong-pad landings and estimator accuracy.")
+    c = sub.add_parser("campaign", help="many seeded trials of several scenarios on a dask cluster, with landing statistics",
+                       description="Run N seeded trials of each scenario on dask.distributed (a local cluster of worker "
+                       "processes, or --scheduler) and print success rate, touchdown error (mean, p95, max), landing "
+                       "time, wrong-pad landings and estimator accuracy. Each trial's row is appended to "
+                       "DIR/trials.jsonl as it finishes; --resume runs only the trials missing there.")
     c.add_argument("scenarios", nargs="*", metavar="SCENARIO", default=["led-landing-wind", "gps-landing"],
                    help="scenario names or TOML paths (default: led-landing-wind gps-landing)")
     c.add_argument("--trials", type=_pos_int, default=100, help="trials per scenario (default 100)")
     c.add_argument("--seed0", type=_nonneg_int, default=1000, help="first seed (default 1000)")
-    c.add_argument("--workers", type=_pos_int, help="worker processes (default: one per core)")
-    c.add_argument("--json", type=Path, metavar="PATH", help="also write the statistics as JSON to PATH")
+    _cluster_args(c)
+    c.add_argument("--json", type=Path, metavar="PATH", help="also write the statistics and the trials as JSON to PATH")
+
+    sw = sub.add_parser("sweep", help="a grid of scenario settings, the same seeds at every point, with statistics",
+                        description="Run N seeded trials at every point of a grid over scenario keys (the same seeds at "
+                        "every point: common random numbers) and print per point the success rate, touchdown error "
+                        "mean and p95, landing time and NEES in band; writes DIR/sweep.json, DIR/sweep.csv and PNG "
+                        "plots (each metric against the parameter; heat maps for two parameters).")
+    sw.add_argument("scenario", metavar="SCENARIO", help="a scenario TOML path or a built-in name")
+    sw.add_argument("--set", dest="sets", action="append", required=True, metavar="KEY=V1,V2,…",
+                    help="a dotted scenario key and its values, as in the TOML file (guidance.v3_pct=40,60; "
+                    "camera.latency_s=0.02,0.05,0.1; control.w_rate=16,24,32); repeat for a grid")
+    sw.add_argument("--trials", type=_pos_int, default=20, help="trials per grid point (default 20)")
+    sw.add_argument("--seed0", type=_nonneg_int, default=1000, help="first seed (default 1000)")
+    _cluster_args(sw)
+    sw.add_argument("--json", type=Path, metavar="PATH", help="also write the per-point statistics as JSON to PATH")
 
     rp = sub.add_parser("reproduce", help="reproduce a paper's study (led-paper)",
                         description="Reproduce the LED paper's simulation study in kinematic mode and write a report.")
@@ -80,6 +97,19 @@ def _parser() -> argparse.ArgumentParser:
                         description="Open a trial recording in the Rerun viewer.")
     rv.add_argument("file", type=Path, metavar="FILE", help="an .rrd file written by `landsim run`")
     return p
+
+
+def _cluster_args(p: argparse.ArgumentParser) -> None:
+    """The options shared by `campaign` and `sweep`: where the trials run and where their rows go."""
+    p.add_argument("--workers", type=_pos_int, help="local worker processes (default: one per core; at most one per "
+                   "core and one per trial)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this existing dask cluster (`dask scheduler`, "
+                   "`dask worker`) instead of a local one")
+    p.add_argument("--out", type=Path, metavar="DIR", help="output directory: trials.jsonl (one row per trial, appended "
+                   "as each finishes), trials.csv, the statistics and plots (default runs/<command>-<scenario>)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--resume", action="store_true", help="keep the trials already in DIR/trials.jsonl, run the rest")
+    g.add_argument("--overwrite", action="store_true", help="replace the trials already in DIR")
 
 
 def _nonneg_int(s: str) -> int:
@@ -110,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
             "bench": _cmd_bench,
             "reproduce": _cmd_reproduce,
             "campaign": _cmd_campaign,
+            "sweep": _cmd_sweep,
             "replay": _cmd_replay,
         }[args.command](args)
     except ConfigError as e:
@@ -265,18 +296,62 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _checked_json(path: Path | None) -> None:
+    """Refuse an unwritable --json before any work starts."""
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"cannot create its directory: {e.strerror}. Pass a writable --json PATH.", path=str(path)) from None
+    if path.is_dir() or not os.access(path.parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ConfigError("cannot be written. Pass a writable file path to --json.", path=str(path))
+
+
+def _run_rows(args: argparse.Namespace, jobs, out: Path):  # noqa: ANN001, ANN202
+    """Run the jobs with a progress bar, each row appended to out/trials.jsonl as it finishes; the rows."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from landsim.sim.campaign import RowLog, local_workers, run_jobs
+
+    log = RowLog(out, args.resume, args.overwrite)
+    console = Console(stderr=True)
+    if args.scheduler is None and args.workers is not None and local_workers(args.workers, len(jobs)) < args.workers:
+        console.print(f"--workers {args.workers}: running {local_workers(args.workers, len(jobs))} local workers (at "
+                      "most one per core and one per trial)")
+    try:
+        with Progress(TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                      TimeRemainingColumn(), console=console, transient=True, disable=not console.is_terminal) as prog:
+            task = prog.add_task("trials", total=len(jobs))
+            return run_jobs(jobs, log, args.scheduler, args.workers,
+                            progress=lambda done, total: prog.update(task, completed=done))
+    except KeyboardInterrupt:
+        print(f"landsim: interrupted; {len(log.rows)} finished trials are in {log.path} (`--resume` runs the rest)",
+              file=sys.stderr)
+        raise SystemExit(EXIT_INTERRUPTED) from None
+    finally:
+        log.close()
+
+
+def _default_out(command: str, scenarios: list[str]) -> Path:
+    return Path("runs") / f"{command}-{'+'.join(Path(s).stem for s in scenarios)}"
+
+
 def _cmd_campaign(args: argparse.Namespace) -> int:
     from rich.console import Console
-    from rich.progress import Progress
     from rich.table import Table
 
-    from landsim.sim.campaign import NEES_TRIALS, run_campaign, stats, to_json, trial_rows
+    from landsim.sim.campaign import (CSV_FILE, NEES_TRIALS, STATS_FILE, jobs_for, record, stats, to_json, trial_rows,
+                                      write_csv, write_json)
 
-    console = Console(stderr=True)
-    with Progress(console=console, transient=True, disable=not console.is_terminal) as prog:
-        task = prog.add_task("trials", total=len(args.scenarios) * args.trials)
-        recs = run_campaign(args.scenarios, args.trials, args.seed0, args.workers,
-                            progress=lambda done, total: prog.update(task, completed=done))
+    jobs = jobs_for(args.scenarios, args.trials, args.seed0)  # every scenario validated before anything starts
+    out: Path = args.out or _default_out("campaign", args.scenarios)
+    _checked_json(args.json)
+    rows = _run_rows(args, jobs, out)
+    recs: dict[str, list] = {name: [] for name in args.scenarios}
+    for r in rows:
+        recs[r["key"]].append(record(r))
     st = [stats(name, r) for name, r in recs.items()]
     t = Table(title=f"campaign: {args.trials} trials per scenario, seeds {args.seed0}…{args.seed0 + args.trials - 1}")
     for col in ("scenario", "landed on target", "wrong pad", "other outcomes", "error mean / p95 / max (m)", "landing time mean / max (s)",
@@ -300,12 +375,30 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             why = s_.get("abort_reason") or s_.get("timeout_reason") or s_.get("fault")
             if s_["outcome"] != "landed":
                 print(f"{name} seed {s_['seed']}: {s_['outcome']}" + (f": {why}" if why else ""))
-    if len(st) >= 2 and st[0].error_mean_m > 0:
+    if len(st) >= 2 and st[0].error_mean_m and st[-1].error_mean_m is not None:
         print(f"mean touchdown error ratio {st[-1].scenario} / {st[0].scenario}: {st[-1].error_mean_m / st[0].error_mean_m:.1f}×")
+    doc = {"stats": [to_json(s) for s in st], "trials": trial_rows(recs)}
+    write_csv(out / CSV_FILE, doc["trials"])
+    write_json(out / STATS_FILE, doc)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        doc = {"stats": [to_json(s) for s in st], "trials": trial_rows(recs)}
-        args.json.write_text(json.dumps(doc, indent=2) + "\n")
+        write_json(args.json, doc)
+    print(f"wrote {out / STATS_FILE}, {out / CSV_FILE} and {out / 'trials.jsonl'}")
+    return EXIT_OK
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from landsim.sim.sweep import grid, parse_set, print_table, sweep_jobs, sweep_stats, write_outputs
+
+    axes = [parse_set(s) for s in args.sets]
+    points = grid(axes)
+    jobs = sweep_jobs(args.scenario, points, args.trials, args.seed0)  # every grid point validated first
+    out: Path = args.out or _default_out("sweep", [args.scenario])
+    _checked_json(args.json)
+    rows = _run_rows(args, jobs, out)
+    st = sweep_stats(points, rows)
+    print_table(args.scenario, axes, st, args.trials, args.seed0)
+    written = write_outputs(out, axes, st, rows, args.json, args.scenario, args.trials, args.seed0)
+    print("wrote " + ", ".join(str(p) for p in written))
     return EXIT_OK
 
 

@@ -4,8 +4,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,8 +51,10 @@ def resolve(name_or_path: str) -> Path:
     )
 
 
-def load_scenario(name_or_path: str, seed: int | None = None) -> Scenario:
-    """Parse, validate and return a scenario; ``seed`` overrides the file's seed."""
+def load_scenario(name_or_path: str, seed: int | None = None, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Parse, validate and return a scenario; ``seed`` overrides the file's seed. ``overrides`` maps dotted keys
+    (``guidance.v3_pct``, ``pads.0.position_m``) to TOML values set in the file's document before it is validated,
+    so they get exactly the checks and messages a value in the file gets."""
     path = resolve(name_or_path)
     src = str(path)
     try:
@@ -60,6 +63,10 @@ def load_scenario(name_or_path: str, seed: int | None = None) -> Scenario:
         raise ConfigError(f"is not valid TOML: {e}. Fix the syntax at that line.", path=src) from None
     except (OSError, UnicodeDecodeError) as e:
         raise ConfigError(f"cannot be read: {e}.", path=src) from None
+    if overrides:
+        src = f"{src} with --set"
+        for key, value in overrides.items():
+            set_dotted(doc, key, value, src)
     if "source" in doc:
         raise ConfigError("unknown key 'source' (it is set by landsim).", path=src, field="source")
     if "scenario" not in doc:
@@ -70,6 +77,28 @@ def load_scenario(name_or_path: str, seed: int | None = None) -> Scenario:
     sc = dataclasses.replace(sc, source=src)
     check(sc)
     return sc
+
+
+def set_dotted(doc: dict, key: str, value: Any, src: str) -> None:
+    """Set ``doc[a][b]… = value`` for the dotted ``key`` (a whole-number part indexes an array of tables), making
+    the tables on the way; the schema then judges the key and the value."""
+    parts = key.split(".")
+    node: Any = doc
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ConfigError(f"'{part}' is not an index of this array (it has {len(node)} entries, from 0).",
+                                  path=src, field=".".join(parts[:i + 1]))
+            part = int(part)  # type: ignore[assignment]
+        elif not isinstance(node, dict) or not part:
+            raise ConfigError(f"cannot set '{key}': '{'.'.join(parts[:i])}' is a value, not a table.", path=src, field=key)
+        if last:
+            node[part] = value
+        else:
+            if isinstance(node, dict) and part not in node:
+                node[part] = {}
+            node = node[part]
 
 
 def check(sc: Scenario) -> None:
