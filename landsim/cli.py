@@ -49,9 +49,13 @@ def _parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("tune", help="design and print each control loop's gains, margins and step metrics",
                        description="Design the cascaded controller's gains on the linearised hover model (python-control) "
-                       "and print each loop's gains, gain and phase margins and closed-loop step metrics.")
+                       "from the [control] design knobs (crossovers, their ratios, the margins aimed for, explicit "
+                       "gains) and print each loop's gains, gain and phase margins and closed-loop step metrics.")
     t.add_argument("airframe", metavar="AIRFRAME", help="airframe name (quad_x, hexa_x)")
-    t.add_argument("--rate", type=float, default=200.0, help="inner-loop (IMU) rate in Hz (default 200)")
+    t.add_argument("--scenario", metavar="FILE", help="take [control] and the IMU rate from this scenario (a TOML path "
+                   "or a built-in name; default: the [control] defaults)")
+    t.add_argument("--rate", type=float, help="inner-loop (IMU) rate in Hz (default: the scenario's, or 200)")
+    t.add_argument("--plots", type=Path, metavar="DIR", help="write a Bode and a step-response PNG per loop to DIR")
 
     b = sub.add_parser("bench", help="speed and accuracy benchmarks, measured side by side",
                        description="Run the benchmarks: bare JSBSim against the whole gps-landing trial, and the "
@@ -265,21 +269,47 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from landsim.airframes.airframe import load_airframe
-    from landsim.controller.tuning import design_gains
+    from landsim.controller.config import ControlConfig
+    from landsim.controller.tuning import design_for
 
     load_airframe(args.airframe)  # ConfigError for an unknown name
-    if not 50.0 <= args.rate <= 2000.0:
-        raise ConfigError(f"--rate must be from 50 to 2000 Hz, got {args.rate}.", field="--rate")
-    d = design_gains(args.airframe, args.rate)
-    t = Table(title=f"{args.airframe}: loop-shaping design at {args.rate:g} Hz (targets GM ≥ 6 dB, PM ≥ 45°)")
-    for col in ("loop", "Kp", "Ki", "Kd", "ω_c rad/s", "GM dB", "PM °", "rise s", "overshoot %", "settle s"):
+    cfg, rate = ControlConfig(), 200.0
+    if args.scenario is not None:
+        from landsim.scenarios.loader import load_scenario
+
+        sc = load_scenario(args.scenario)
+        cfg, rate = sc.control, sc.imu.rate_hz
+    rate = rate if args.rate is None else args.rate
+    if not 50.0 <= rate <= 2000.0:
+        raise ConfigError(f"--rate must be from 50 to 2000 Hz, got {rate}.", field="--rate")
+    if args.plots is not None:
+        try:
+            args.plots.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(f"cannot create the directory: {e.strerror}. Pass a writable --plots DIR.",
+                              path=str(args.plots)) from None
+    d = design_for(cfg, args.airframe, rate)
+    gm_min, pm_min = d.targets
+    t = Table(title=f"{args.airframe}: loop-shaping design at {rate:g} Hz (targets GM ≥ {gm_min:g} dB, PM ≥ {pm_min:g}°)")
+    for col in ("loop", "Kp", "Ki", "Kd", "ω_c rad/s", "asked", "GM dB", "PM °", "rise s", "overshoot %", "settle s"):
         t.add_column(col, justify="right" if col != "loop" else "left")
     for lp in d.loops:
-        ok = lp.gain_margin_db >= 6 and lp.phase_margin_deg >= 45
-        t.add_row(lp.name, f"{lp.kp:.3f}", f"{lp.ki:.3f}", f"{lp.kd:.3f}", f"{lp.crossover:.2f}", f"{lp.gain_margin_db:.1f}",
-                  f"{'' if ok else '[red]'}{lp.phase_margin_deg:.1f}", f"{lp.rise_time_s:.2f}", f"{lp.overshoot_pct:.1f}",
-                  f"{lp.settling_time_s:.2f}")
+        bad = lambda ok: "" if ok else "[red]"  # noqa: E731
+        asked = "given gains" if lp.explicit else ("" if abs(lp.crossover - lp.crossover_asked) < 1e-9 * lp.crossover_asked
+                                                   else f"{lp.crossover_asked:.2f}")
+        t.add_row(lp.name, f"{lp.kp:.3f}", f"{lp.ki:.3f}", f"{lp.kd:.3f}", f"{lp.crossover:.2f}", asked,
+                  f"{bad(lp.gain_margin_db >= gm_min)}{lp.gain_margin_db:.1f}",
+                  f"{bad(lp.phase_margin_deg >= pm_min)}{lp.phase_margin_deg:.1f}", f"{lp.rise_time_s:.2f}",
+                  f"{lp.overshoot_pct:.1f}", f"{lp.settling_time_s:.2f}")
     Console(width=max(140, Console().width)).print(t)
+    if any(abs(lp.crossover - lp.crossover_asked) > 1e-9 * lp.crossover_asked and not lp.explicit for lp in d.loops):
+        print("a loop with an 'asked' crossover missed the margin targets there; it is designed at the highest lower "
+              "crossover that meets them")
+    if args.plots is not None:
+        from landsim.sim.tune_plots import write_tune_plots
+
+        paths = write_tune_plots(args.plots, d, args.airframe)
+        print(f"wrote {len(paths)} plots (Bode and step response per loop) to {args.plots}")
     return EXIT_OK
 
 

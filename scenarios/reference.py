@@ -41,6 +41,10 @@ def render() -> str:
         else:
             title = f"[{f.name}]"
         out.append(_table(title, cls, f.name))
+        for sub in dataclasses.fields(cls):  # a table inside the section, such as [control.gains]
+            sub_cls = typing.get_type_hints(cls)[sub.name]
+            if dataclasses.is_dataclass(sub_cls):
+                out.append(_table(f"[{f.name}.{sub.name}]", sub_cls, f"{f.name}.{sub.name}"))
         if cls is KinematicConfig:
             out.append(_table("[[kinematic.waypoints]]", WaypointConfig, "kinematic.waypoints"))
     return "\n".join(out)
@@ -49,9 +53,10 @@ def render() -> str:
 def _table(title: str, cls: type, prefix: str) -> str:
     doc = (cls.__doc__ or "").strip().splitlines()[0]
     lines = [f"## `{title}`", "", doc, "", "| key | type | default | meaning |", "|---|---|---|---|"]
+    hints = typing.get_type_hints(cls)
     for key, tp, default, meaning in describe(cls, ""):
-        if cls is KinematicConfig and key == "waypoints":
-            continue
+        if (cls is KinematicConfig and key == "waypoints") or dataclasses.is_dataclass(hints[key]):
+            continue  # a table of its own
         lines.append(f"| `{key}` | {tp.replace('|', '∣')} | `{default}` | {meaning} |")
     return "\n".join(lines) + "\n"
 

@@ -23,7 +23,7 @@ import numpy as np
 from landsim.airframes.airframe import load_airframe
 from landsim.controller.config import limits_for
 from landsim.controller.flight_control import FlightController
-from landsim.controller.tuning import design_gains
+from landsim.controller.tuning import design_for
 from landsim.core.messages import AttitudeEstimate, ImuSample, MarkerPixels, VisionFix
 from landsim.core.rotations import quat_to_euler, rot_z
 from landsim.estimator.ahrs import Ahrs, ImuNoise
@@ -222,7 +222,7 @@ class Trial:
                                        gps_vel_sigma=max(sc.gps.vel_noise, 0.02)), g, fix0.p_w, fix0.v_w)
         # Control and guidance.
         af = load_airframe(sc.scenario.airframe)
-        design = design_gains(sc.scenario.airframe, sc.imu.rate_hz)
+        design = design_for(sc.control, sc.scenario.airframe, sc.imu.rate_hz)
         self.controller = FlightController(af, design.gains, limits_for(sc.control, af, g), g)
         pad = sc.target_pad
         p_est0 = tuple(fix0.p_w.tolist())
