@@ -217,11 +217,14 @@ def local_workers(requested: int | None, n_jobs: int) -> int:
 
 
 @contextmanager
-def dask_client(scheduler: str | None = None, workers: int | None = None, n_jobs: int = 1) -> Iterator[Any]:
-    """A `distributed.Client`: on the cluster at ``scheduler`` (tcp://HOST:PORT), or on a LocalCluster of
-    `local_workers` processes with one thread each, closed on exit."""
+def dask_client(scheduler: Any = None, workers: int | None = None, n_jobs: int = 1) -> Iterator[Any]:
+    """A `distributed.Client`: on the cluster at ``scheduler`` (tcp://HOST:PORT; or a caller's `Client`, used as
+    it is), or on a LocalCluster of `local_workers` processes with one thread each; closed on exit when made here."""
     from distributed import Client, LocalCluster
 
+    if isinstance(scheduler, Client):  # a caller's own client: used, not closed
+        yield scheduler
+        return
     if scheduler is not None:
         if workers is not None:
             raise ConfigError("--workers sizes a local cluster; a cluster at --scheduler has the workers started on it "
@@ -254,7 +257,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, n_jobs
 def run_jobs(
     jobs: Sequence[Job],
     log: RowLog | None = None,
-    scheduler: str | None = None,
+    scheduler: Any = None,
     workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[dict]:
@@ -317,7 +320,7 @@ def run_campaign(
     seed0: int = 1000,
     workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
-    scheduler: str | None = None,
+    scheduler: Any = None,
     out: Path | None = None,
     resume: bool = False,
     overwrite: bool = False,
@@ -327,7 +330,7 @@ def run_campaign(
     Args:
         scenarios: built-in names or TOML paths; every one is validated before any trial starts.
         workers: local worker processes (default one per core; capped at one per trial and per core).
-        scheduler: tcp://HOST:PORT of an existing dask cluster, instead of a local one.
+        scheduler: tcp://HOST:PORT of an existing dask cluster (or a `distributed.Client`), instead of a local one.
         out: directory whose trials.jsonl receives each trial's row as it finishes (none: rows kept in memory).
         resume: keep the rows already in ``out`` and run only the missing trials.
         overwrite: replace the rows already in ``out``.

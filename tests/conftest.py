@@ -55,3 +55,58 @@ def scenario_from_toml(text: str, source: str = "<test>") -> Scenario:
 def make_scenario():
     """Factory fixture: TOML text → Scenario."""
     return scenario_from_toml
+
+
+#: A hover at 10 m in still air: the cheapest full trial (JSBSim, sensors, estimators, controller). ``{duration}``
+#: sets its length in s.
+HOVER = """
+[scenario]
+name = "hover-short"
+duration_s = {duration}
+seed = 4
+[start]
+position_m = [0.0, 0.0, -10.0]
+[guidance]
+mode = "hold"
+"""
+
+
+@pytest.fixture(scope="session")
+def dask_scheduler(tmp_path_factory):
+    """A real dask cluster over loopback TCP, as the README's multi-machine recipe starts one: a `dask scheduler`
+    process and a `dask worker` process with two worker processes of one thread each (each under a nanny, which
+    restarts a worker that dies). Yields the scheduler's tcp:// address; the processes are stopped at the end."""
+    import json
+    import subprocess
+    import sys
+    import time
+
+    d = tmp_path_factory.mktemp("dask")
+    sched_file = d / "scheduler.json"
+    env_cli = [sys.executable, "-m"]
+    procs = [subprocess.Popen(env_cli + ["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+                                         "--no-dashboard", "--scheduler-file", str(sched_file)],
+                              stdout=subprocess.DEVNULL, stderr=open(d / "scheduler.log", "w"))]
+    try:
+        deadline = time.monotonic() + 60
+        while not (sched_file.exists() and sched_file.stat().st_size):
+            assert time.monotonic() < deadline and procs[0].poll() is None, (d / "scheduler.log").read_text()
+            time.sleep(0.05)
+        time.sleep(0.05)  # the file is written whole, but give the writer its close
+        address = json.loads(sched_file.read_text())["address"]
+        procs.append(subprocess.Popen(env_cli + ["distributed.cli.dask_worker", address, "--nworkers", "2",
+                                                 "--nthreads", "1", "--no-dashboard"],
+                                      stdout=subprocess.DEVNULL, stderr=open(d / "worker.log", "w")))
+        from distributed import Client
+
+        with Client(address, timeout="30s") as c:
+            c.wait_for_workers(2, timeout=60)
+        yield address
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in reversed(procs):
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()

@@ -1,16 +1,22 @@
-"""`landsim campaign`: the NEES band against scipy, the statistics of a tiny real campaign, and determinism across
-worker counts."""
+"""`landsim campaign`: the NEES band against scipy, the statistics of a tiny real campaign, determinism across
+worker counts and machines (a local cluster against a real TCP cluster), rows streamed to disk and resumed, a
+worker killed mid-trial, strict JSON and the worker cap."""
 from __future__ import annotations
 
+import json
 import math
+import os
+import signal
 
 import numpy as np
 import pytest
-from conftest import SHORT_LED_LANDING
+from conftest import HOVER, SHORT_LED_LANDING
 from scipy.stats import chi2
 
 from landsim.core.errors import ConfigError
-from landsim.sim.campaign import TrialRecord, nees_band, nees_fraction, run_campaign, stats, to_json, trial_rows
+from landsim.sim.campaign import (ROWS_FILE, RowLog, TrialRecord, dask_client, jobs_for, local_workers,
+                                  max_local_workers, nees_band, nees_fraction, run_campaign, run_jobs, stats, strict,
+                                  to_json, trial_rows)
 from landsim.sim.scoring import TIMING_FIELDS
 
 SEED0 = 500
@@ -75,7 +81,7 @@ def test_tiny_campaign_stats_match_the_trial_summaries(serial):
     recs, calls = serial
     (name, records), = recs.items()
     assert [r.seed for r in records] == [SEED0, SEED0 + 1]
-    assert calls == [(1, 2), (2, 2)]
+    assert calls == [(0, 2), (1, 2), (2, 2)]
     st = stats(name, records)
     s = [r.summary for r in records]
     landed = [x for x in s if x["outcome"] == "landed"]
@@ -112,9 +118,9 @@ def test_tiny_campaign_stats_match_the_trial_summaries(serial):
     assert all(r["vision_poses"] > 0 for r in rows)
 
 
-def test_same_seeds_give_identical_summaries_with_one_or_two_workers(serial, short_path):
-    recs1, _ = serial
-    recs2 = run_campaign([short_path], 2, seed0=SEED0, workers=2)
+def test_same_seeds_give_identical_summaries_on_one_local_worker_or_two_remote_ones(serial, short_path, dask_scheduler):
+    recs1, _ = serial  # a LocalCluster of one worker process
+    recs2 = run_campaign([short_path], 2, seed0=SEED0, scheduler=dask_scheduler)  # two workers over TCP
     a, b = recs1[short_path], recs2[short_path]
     assert [r.seed for r in b] == [r.seed for r in a]
     for ra, rb in zip(a, b):
@@ -130,3 +136,95 @@ def test_same_seeds_give_identical_summaries_with_one_or_two_workers(serial, sho
 def test_unknown_scenario_fails_before_any_trial_runs():
     with pytest.raises(ConfigError, match="no-such-scenario"):
         run_campaign(["no-such-scenario"], 1, workers=1)
+
+
+def _deterministic(row):
+    return {**row, "summary": {k: v for k, v in row["summary"].items() if k not in TIMING_FIELDS}}
+
+
+@pytest.fixture(scope="module")
+def hover_path(tmp_path_factory):
+    p = tmp_path_factory.mktemp("hover") / "hover-short.toml"
+    p.write_text(HOVER.format(duration=2.0), encoding="utf-8")
+    return str(p)
+
+
+def test_rows_stream_to_disk_and_resume_runs_only_the_missing_trials(hover_path, dask_scheduler, tmp_path):
+    full = run_jobs(jobs_for([hover_path], 3, 40), RowLog(tmp_path / "full"), dask_scheduler)
+    lines = (tmp_path / "full" / ROWS_FILE).read_text().splitlines()
+    assert len(lines) == 3  # one strict-JSON line per trial
+    assert sorted(json.loads(x)["seed"] for x in lines) == [40, 41, 42]
+    # A campaign killed after one trial, in the middle of writing the second row.
+    out = tmp_path / "cut"
+    out.mkdir()
+    (out / ROWS_FILE).write_text(lines[0] + "\n" + lines[1][: len(lines[1]) // 2])
+    with pytest.raises(ConfigError, match="--resume"):
+        RowLog(out)  # rows of two campaigns never mix
+    calls = []
+    log = RowLog(out, resume=True)
+    rows = run_jobs(jobs_for([hover_path], 3, 40), log, dask_scheduler, progress=lambda d, n: calls.append((d, n)))
+    log.close()
+    assert calls[0] == (1, 3) and calls[-1] == (3, 3) and len(calls) == 3  # two trials run, the kept one skipped
+    assert [_deterministic(r) for r in rows] == [_deterministic(r) for r in full]
+    kept = [json.loads(x) for x in (out / ROWS_FILE).read_text().splitlines()]  # the torn line is gone
+    assert sorted(r["seed"] for r in kept) == [40, 41, 42]
+    assert rows[[r["seed"] for r in rows].index(json.loads(lines[0])["seed"])]["summary"]["wall_time_s"] == \
+        json.loads(lines[0])["summary"]["wall_time_s"]  # the kept trial was read back, not flown again
+    # Resuming with other settings is refused: the rows were flown with the old ones.
+    changed = tmp_path / "hover-changed.toml"
+    changed.write_text(HOVER.format(duration=2.5), encoding="utf-8")
+    jobs = [j.__class__(hover_path, j.scenario, j.seed) for j in jobs_for([str(changed)], 3, 40)]
+    with pytest.raises(ConfigError, match="other settings"):
+        run_jobs(jobs, RowLog(out, resume=True), dask_scheduler)
+
+
+def test_a_worker_killed_mid_trial_loses_nothing(tmp_path_factory, dask_scheduler):
+    from distributed import Client
+
+    path = tmp_path_factory.mktemp("kill") / "hover-long.toml"
+    path.write_text(HOVER.format(duration=25.0), encoding="utf-8")  # long enough to be killed while flying
+    jobs = jobs_for([str(path)], 4, 60)
+    killed = {}
+    with Client(dask_scheduler) as c:
+        pids = c.run(os.getpid)  # worker address → its process id
+
+        def kill_a_busy_worker(done, total):
+            if done == 1 and not killed:
+                busy = {w: ts for w, ts in c.processing().items() if ts}
+                w = sorted(busy)[0]
+                killed.update(worker=w, keys=busy[w])
+                os.kill(pids[w], signal.SIGKILL)
+
+        rows = run_jobs(jobs, None, c, progress=kill_a_busy_worker)
+    assert killed and killed["keys"], "no worker was busy when the first trial finished"
+    # Every trial came back once, the one on the killed worker included, with the rows the pure function gives.
+    assert [r["seed"] for r in rows] == [60, 61, 62, 63]
+    assert all(r["summary"]["outcome"] == "timeout" and r["summary"]["sim_time_s"] >= 25.0 for r in rows)
+    from landsim.sim.campaign import run_job
+
+    again = run_job(jobs[0])
+    assert _deterministic(again) == _deterministic(rows[0])
+
+
+def test_strict_json_when_nothing_lands(hover_path):
+    rec = TrialRecord("h", 1, {"outcome": "timeout", "nav_error_rms_m": {}}, np.arange(3.0), np.full(3, np.nan))
+    st = stats("h", [rec])
+    assert st.error_mean_m is None and st.error_p95_m is None and st.landing_time_mean_s is None
+    json.dumps(to_json(st), allow_nan=False)  # no NaN anywhere
+    assert strict({"a": [math.nan, 1.0, math.inf], "b": np.float64("nan")}) == {"a": [None, 1.0, None], "b": None}
+
+
+def test_worker_count_is_capped_by_trials_and_cores():
+    cores = max_local_workers()
+    assert local_workers(1000, 2) == min(2, cores)
+    assert local_workers(1000, 10_000) == cores
+    assert local_workers(None, 10_000) == cores and local_workers(None, 1) == 1
+    with pytest.raises(ConfigError, match="--workers"):
+        with dask_client("tcp://127.0.0.1:1", workers=2):
+            pass
+
+
+def test_unreachable_scheduler_is_bad_input():
+    with pytest.raises(ConfigError, match="cannot reach a dask scheduler"):
+        with dask_client("tcp://127.0.0.1:9"):
+            pass

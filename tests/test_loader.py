@@ -52,3 +52,19 @@ def test_raster_only_options_are_refused_with_the_geometric_camera(tmp_path, ext
     with pytest.raises(ConfigError) as e:
         load_scenario(str(p))
     assert e.value.field == field and 'mode = "raster"' in str(e.value) and str(p) in str(e.value)
+
+
+def test_overrides_set_dotted_keys_before_validation():
+    sc = load_scenario("led-landing", overrides={"guidance.v3_pct": 20, "camera.latency_s": 0.1,
+                                                 "pads.0.position_m": [1.0, 2.0], "control.gains.pos_xy": 0.5})
+    assert (sc.guidance.v3_pct, sc.camera.latency_s, sc.pads[0].position_m) == (20.0, 0.1, (1.0, 2.0))
+    assert sc.control.gains.pos_xy == 0.5  # a table the file does not have is made on the way
+    assert load_scenario("led-landing").guidance.v3_pct != 20.0  # the file itself is untouched
+    with pytest.raises(ConfigError, match=r"with --set: field 'guidance.v3pct': unknown key. Did you mean 'v3_pct'\?"):
+        load_scenario("led-landing", overrides={"guidance.v3pct": 20})
+    with pytest.raises(ConfigError, match="'5' is not an index of this array"):
+        load_scenario("led-landing", overrides={"pads.5.position_m": [0.0, 0.0]})
+    with pytest.raises(ConfigError, match="'scenario.name' is a value, not a table"):
+        load_scenario("led-landing", overrides={"scenario.name.x": 1})
+    with pytest.raises(ConfigError, match=r"field 'guidance.v3_pct': must be a finite number, got \{'x': 1\}"):
+        load_scenario("led-landing", overrides={"guidance.v3_pct.x": 1})  # a table where the schema wants a number

@@ -119,3 +119,12 @@ def test_the_heights_that_depend_on_the_pad_follow_its_size(name, fit):
 def test_a_timeout_says_why():
     s = run_trial(load_scenario("hover", seed=1)).summary
     assert s.outcome == "timeout" and "duration ran out in phase" in s.timeout_reason
+
+
+def test_the_controller_flies_the_gains_of_the_scenarios_control_section():
+    from landsim.controller.tuning import design_for
+
+    sc = load_scenario("hover", seed=1, overrides={"control.rate_crossover_radps": 30.0, "control.gains.pos_xy": 0.6})
+    k = Trial(sc).controller.k
+    assert k == design_for(sc.control, "quad_x", sc.imu.rate_hz).gains
+    assert k.pos_xy == 0.6 and k.rate_rp != Trial(load_scenario("hover", seed=1)).controller.k.rate_rp
