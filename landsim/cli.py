@@ -350,12 +350,17 @@ def _run_rows(args: argparse.Namespace, jobs, out: Path):  # noqa: ANN001, ANN20
     if args.scheduler is None and args.workers is not None and local_workers(args.workers, len(jobs)) < args.workers:
         console.print(f"--workers {args.workers}: running {local_workers(args.workers, len(jobs))} local workers (at "
                       "most one per core and one per trial)")
+    info: dict = {}
     try:
         with Progress(TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                       TimeRemainingColumn(), console=console, transient=True, disable=not console.is_terminal) as prog:
             task = prog.add_task("trials", total=len(jobs))
-            return run_jobs(jobs, log, args.scheduler, args.workers,
-                            progress=lambda done, total: prog.update(task, completed=done))
+            rows = run_jobs(jobs, log, args.scheduler, args.workers,
+                            progress=lambda done, total: prog.update(task, completed=done), info=info)
+        if info.get("ran"):
+            print(f"{info['ran']} trials in {info['elapsed_s']:.1f} s on {info['workers']} workers "
+                  f"({info['ran'] / info['elapsed_s']:.2f} trials/s, cluster start included)", file=sys.stderr)
+        return rows
     except KeyboardInterrupt:
         print(f"landsim: interrupted; {len(log.rows)} finished trials are in {log.path} (`--resume` runs the rest)",
               file=sys.stderr)

@@ -245,8 +245,11 @@ def dask_client(scheduler: Any = None, workers: int | None = None, n_jobs: int =
         finally:
             client.close()
         return
+    # No dashboard; the scheduler's small HTTP server (health, metrics) takes any free port, not 8787, which another
+    # cluster on the machine may hold.
     cluster = LocalCluster(n_workers=local_workers(workers, n_jobs), threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
+                           silence_logs=logging.ERROR)
     try:
         with Client(cluster) as client:
             yield client
@@ -260,9 +263,14 @@ def run_jobs(
     scheduler: Any = None,
     workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    info: dict | None = None,
 ) -> list[dict]:
     """Run every job not already in ``log`` on the cluster; return the rows of all jobs, in the jobs' order.
-    Each row reaches ``log`` as its trial finishes, and ``progress(done, total)`` is called after each."""
+    Each row reaches ``log`` as its trial finishes, and ``progress(done, total)`` is called after each. ``info``,
+    when given, receives ``ran`` (trials run), ``workers`` (the cluster's, at the start) and ``elapsed_s`` (from
+    the cluster's start to the last row, s)."""
+    import time
+
     from distributed import as_completed
 
     rows: dict[tuple[str, int], dict] = {}
@@ -283,7 +291,10 @@ def run_jobs(
     if todo:
         from distributed import KilledWorker
 
+        t0 = time.perf_counter()
         with dask_client(scheduler, workers, len(todo)) as client:
+            if info is not None:
+                info["workers"] = len(client.scheduler_info(n_workers=-1)["workers"])
             futures = client.map(run_job, todo, pure=False)
             pending = {fut.key: j for fut, j in zip(futures, todo)}
             finished = as_completed(futures)
@@ -300,6 +311,8 @@ def run_jobs(
                     log.write(row)
                 if progress is not None:
                     progress(len(rows), total)
+            if info is not None:
+                info.update(ran=len(todo), elapsed_s=time.perf_counter() - t0)
     return [rows[(j.key, j.seed)] for j in jobs]
 
 

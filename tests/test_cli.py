@@ -70,3 +70,26 @@ def test_bad_scenario_file_names_file_and_field(tmp_path, capsys):
     err = capsys.readouterr().err
     assert str(p) in err and "wind.severity" in err and "out of range" in err
     assert not (tmp_path / "o").exists()  # nothing written for bad input
+
+
+def test_campaign_streams_rows_writes_strict_json_and_refuses_to_mix_runs(tmp_path, capsys, dask_scheduler):
+    from conftest import HOVER
+
+    sc = tmp_path / "hover.toml"
+    sc.write_text(HOVER.format(duration=1.0), encoding="utf-8")
+    out, js = tmp_path / "c", tmp_path / "c.json"
+    argv = ["campaign", str(sc), "--trials", "2", "--seed0", "5", "--scheduler", dask_scheduler, "--out", str(out)]
+    assert main(argv + ["--json", str(js)]) == 0
+    strict = lambda p: json.loads(p.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict JSON {c}"))  # noqa: E731
+    doc = strict(js)
+    assert doc == strict(out / "stats.json")
+    (st,) = doc["stats"]
+    assert st["trials"] == 2 and st["landed_on_target"] == 0 and st["error_mean_m"] is None  # nothing lands: null
+    assert [t["seed"] for t in doc["trials"]] == [5, 6]
+    assert len((out / "trials.jsonl").read_text().splitlines()) == 2
+    assert (out / "trials.csv").read_text().splitlines()[0].startswith("scenario,seed,outcome")
+    capsys.readouterr()
+    assert main(argv) == 2 and "--resume" in capsys.readouterr().err  # two runs' rows never mix
+    assert main(argv + ["--resume"]) == 0 and "trials in" not in capsys.readouterr().err  # nothing left to run
+    assert main(argv + ["--workers", "2"]) == 2 and "--workers" in capsys.readouterr().err
+    assert main(argv + ["--resume", "--overwrite"]) == 2  # argparse: one or the other
