@@ -128,22 +128,27 @@ def run_job(job: Job) -> dict:
     """Fly one trial and return its row (strict-JSON-ready). A pure function of the job: the same job gives the
     same row on any worker, except the wall-clock fields. An exception in the trial is a `fault` row, not a lost
     campaign."""
+    import time
+
     from landsim.sim.loop import run_trial
 
     sc = dataclasses.replace(job.scenario, scenario=dataclasses.replace(job.scenario.scenario, seed=job.seed))
     nees: list[float | None] = []
+    cpu0 = time.process_time()
     try:
         res = run_trial(sc)
         summary = strict(res.summary.to_dict())
         nees = [float(f"{v:.{NEES_DIGITS}g}") if math.isfinite(v) else None for v in res.trace.nees_pos.tolist()]
     except Exception as e:  # noqa: BLE001 — an internal fault of one trial is reported in its row
         summary = _fault_summary(job, f"internal error: {type(e).__name__}: {e}")
-    return _row(job, summary, nees)
+    return _row(job, summary, nees, time.process_time() - cpu0)
 
 
-def _row(job: Job, summary: dict, nees: list) -> dict:
+def _row(job: Job, summary: dict, nees: list, cpu_s: float | None = None) -> dict:
+    """A trial's row; ``cpu_s`` is the CPU time the worker spent on it (s: a machine figure, like the summary's
+    wall_time_s, and unlike them not affected by other processes sharing the cores)."""
     return {"key": job.key, "seed": job.seed, "fingerprint": job.fingerprint, "point": dict(job.point),
-            "log_hz": job.scenario.rates.log_hz, "summary": summary, "nees": nees}
+            "log_hz": job.scenario.rates.log_hz, "cpu_s": cpu_s, "summary": summary, "nees": nees}
 
 
 def _fault_summary(job: Job, why: str) -> dict:
@@ -249,7 +254,7 @@ def dask_client(scheduler: Any = None, workers: int | None = None, n_jobs: int =
     # cluster on the machine may hold.
     cluster = LocalCluster(n_workers=local_workers(workers, n_jobs), threads_per_worker=1, processes=True,
                            dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
-                           silence_logs=logging.ERROR)
+                           silence_logs=logging.CRITICAL)
     try:
         with Client(cluster) as client:
             yield client

@@ -139,7 +139,7 @@ def test_unknown_scenario_fails_before_any_trial_runs():
 
 
 def _deterministic(row):
-    return {**row, "summary": {k: v for k, v in row["summary"].items() if k not in TIMING_FIELDS}}
+    return {**row, "cpu_s": None, "summary": {k: v for k, v in row["summary"].items() if k not in TIMING_FIELDS}}
 
 
 @pytest.fixture(scope="module")

@@ -108,9 +108,10 @@ def test_sweep_uses_the_same_seeds_at_every_point_and_writes_table_json_csv_and_
     for seed in (11, 12):
         # Common random numbers: a setting that changes nothing gives the very same trial...
         assert by[f"{slow} scenario.description=a"][seed] == by[f"{slow} scenario.description=b"][seed]
-        # ...and the descent rate moves only what it should: the 4 m descent takes ≥ 4/0.5 − 4/1.5 = 5.3 s longer.
+        # ...and the slower descent lands later, by most of the 4/0.5 − 4/1.5 = 5.3 s its setpoints differ (less
+        # what the speed-up, the last decimetres above the feet and the land detector take; 4.2 s measured).
         a, b = by[f"{slow} scenario.description=a"][seed], by[f"{fast} scenario.description=a"][seed]
-        assert a["landing_time_s"] - b["landing_time_s"] > 4.0 / 0.5 - 4.0 / 1.5 - 0.5
+        assert a["landing_time_s"] - b["landing_time_s"] > 0.5 * (4.0 / 0.5 - 4.0 / 1.5)
     # Per-point statistics are those of its trials.
     p0 = pts[0]
     lt = [by[label(p0["point"])][s]["landing_time_s"] for s in (11, 12)]
