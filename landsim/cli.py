@@ -343,8 +343,9 @@ def _run_rows(args: argparse.Namespace, jobs, out: Path):  # noqa: ANN001, ANN20
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    from landsim.sim.campaign import RowLog, local_workers, run_jobs
+    from landsim.sim.campaign import RowLog, check_cluster_args, local_workers, run_jobs
 
+    check_cluster_args(args.scheduler, args.workers)
     log = RowLog(out, args.resume, args.overwrite)
     console = Console(stderr=True)
     if args.scheduler is None and args.workers is not None and local_workers(args.workers, len(jobs)) < args.workers:

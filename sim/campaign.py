@@ -221,6 +221,13 @@ def local_workers(requested: int | None, n_jobs: int) -> int:
     return max(1, min(requested or max_local_workers(), n_jobs, max_local_workers()))
 
 
+def check_cluster_args(scheduler: Any, workers: int | None) -> None:
+    """`ConfigError` for --workers with --scheduler (the cluster's workers are its own)."""
+    if scheduler is not None and workers is not None:
+        raise ConfigError("--workers sizes a local cluster; a cluster at --scheduler has the workers started on it "
+                          "(`dask worker ADDRESS`). Leave one of them out.", field="--workers")
+
+
 @contextmanager
 def dask_client(scheduler: Any = None, workers: int | None = None, n_jobs: int = 1) -> Iterator[Any]:
     """A `distributed.Client`: on the cluster at ``scheduler`` (tcp://HOST:PORT; or a caller's `Client`, used as
@@ -230,10 +237,8 @@ def dask_client(scheduler: Any = None, workers: int | None = None, n_jobs: int =
     if isinstance(scheduler, Client):  # a caller's own client: used, not closed
         yield scheduler
         return
+    check_cluster_args(scheduler, workers)
     if scheduler is not None:
-        if workers is not None:
-            raise ConfigError("--workers sizes a local cluster; a cluster at --scheduler has the workers started on it "
-                              "(`dask worker ADDRESS`). Leave one of them out.", field="--workers")
         try:
             client = Client(scheduler, timeout="10s")
         except (OSError, TimeoutError, ValueError) as e:
