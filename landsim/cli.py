@@ -359,8 +359,8 @@ def _run_rows(args: argparse.Namespace, jobs, out: Path):  # noqa: ANN001, ANN20
             rows = run_jobs(jobs, log, args.scheduler, args.workers,
                             progress=lambda done, total: prog.update(task, completed=done), info=info)
         if info.get("ran"):
-            print(f"{info['ran']} trials in {info['elapsed_s']:.1f} s on {info['workers']} workers "
-                  f"({info['ran'] / info['elapsed_s']:.2f} trials/s, cluster start included)", file=sys.stderr)
+            print(f"{info['ran']} trials in {info['elapsed_s']:.1f} s on {info['workers']} workers, "
+                  f"{info['start_s']:.1f} s of it starting the cluster", file=sys.stderr)
         return rows
     except KeyboardInterrupt:
         print(f"landsim: interrupted; {len(log.rows)} finished trials are in {log.path} (`--resume` runs the rest)",

@@ -277,8 +277,8 @@ def run_jobs(
 ) -> list[dict]:
     """Run every job not already in ``log`` on the cluster; return the rows of all jobs, in the jobs' order.
     Each row reaches ``log`` as its trial finishes, and ``progress(done, total)`` is called after each. ``info``,
-    when given, receives ``ran`` (trials run), ``workers`` (the cluster's, at the start) and ``elapsed_s`` (from
-    the cluster's start to the last row, s)."""
+    when given, receives ``ran`` (trials run), ``workers`` (the cluster's, at the start), ``start_s`` (until the
+    cluster was up, s) and ``elapsed_s`` (from the cluster's start to the last row, s)."""
     import time
 
     from distributed import as_completed
@@ -305,6 +305,7 @@ def run_jobs(
         with dask_client(scheduler, workers, len(todo)) as client:
             if info is not None:
                 info["workers"] = len(client.scheduler_info(n_workers=-1)["workers"])
+                info["start_s"] = time.perf_counter() - t0
             futures = client.map(run_job, todo, pure=False)
             pending = {fut.key: j for fut, j in zip(futures, todo)}
             finished = as_completed(futures)
