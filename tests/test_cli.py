@@ -92,4 +92,4 @@ def test_campaign_streams_rows_writes_strict_json_and_refuses_to_mix_runs(tmp_pa
     assert main(argv) == 2 and "--resume" in capsys.readouterr().err  # two runs' rows never mix
     assert main(argv + ["--resume"]) == 0 and "trials in" not in capsys.readouterr().err  # nothing left to run
     assert main(argv + ["--workers", "2"]) == 2 and "--workers" in capsys.readouterr().err
-    assert main(argv + ["--resume", "--overwrite"]) == 2  # argparse: one or the other
+    assert _status(argv + ["--resume", "--overwrite"]) == 2  # argparse: one or the other
