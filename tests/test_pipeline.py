@@ -22,7 +22,7 @@ from landsim.pads.pad import PlacedPad, default_pad_path, load_default_pad, load
 from landsim.sensors.camera import GeometricCamera, RasterCamera
 from landsim.vehicle.state import VehicleState
 from landsim.vision.blobs import detect_blobs
-from landsim.vision.pipeline import TRACK_MIN_MARKERS, VisionPipeline
+from landsim.vision.pipeline import POSE_COST_P, TRACK_MIN_MARKERS, VisionPipeline
 from landsim.vision.pose import nees
 
 SIGMA_PX = 0.5  # the LED paper's §6 blob-centre noise σ of the geometric camera, also what the pipeline assumes
@@ -89,17 +89,15 @@ def test_geometric_pose_is_consistent_with_its_covariance(pad_model, solver):
 
 
 def test_raster_frames_through_opencv_blob_detection_give_a_consistent_pose(pad_model):
-    # Rendered night frames; the blobs come from OpenCV thresholding and moments. The pipeline is told the largest
-    # centroid σ the blob detector itself reports for this view (its shot- and read-noise propagation), so the
-    # NEES checks the detector's uncertainty model and the pose covariance together.
+    # Rendered night frames; the blobs come from OpenCV thresholding and moments. The pipeline is configured with
+    # the night scenario's 0.3 px (its detection tolerance) and gives the pose each blob's own centroid σ (its
+    # shot- and read-noise propagation), so the two-sided NEES checks the detector's uncertainty model and the
+    # weighted pose covariance together.
     pad = PlacedPad("target", pad_model, np.zeros(3))
     cm = CameraModel.from_fov(1024, 768, 90.0)
     cam = RasterCamera(cm, np.random.default_rng(21))
     s0 = _state(0.0, (1.0, -0.5, -20.0), (0.02, -0.03, 0.2))
-    blobs = detect_blobs(cam.capture(s0, [pad], 0).image)
-    assert len(blobs) >= 7  # every finder marker at least (always lit)
-    sigma = float(blobs.sigma_px.max())
-    vp = VisionPipeline(cm, pad_model, sigma, "gravity_aided")
+    vp = VisionPipeline(cm, pad_model, 0.3, "gravity_aided")
     rng = np.random.default_rng(22)
     ne = []
     for k in range(IDENT_FRAMES + 20):
@@ -107,13 +105,16 @@ def test_raster_frames_through_opencv_blob_detection_give_a_consistent_pose(pad_
         frame = cam.capture(s, [pad], k)
         assert frame.points_px is None  # only pixels: the pipeline must detect the blobs itself
         out = vp.process(frame.onboard(), _ahrs(s, rng))
-        assert out.sigma_px >= sigma  # the σ handed on with the pixels: the detector's, floored at the configured one
+        blobs = detect_blobs(frame.image)
+        np.testing.assert_array_equal(out.points_sigma_px, blobs.sigma_px)  # each blob's own σ, nothing clipped
+        assert out.sigma_px == blobs.sigma_px.max() and out.sigma_px < 0.05  # far below the configured 0.3 px
         if out.pose is not None:
             ne.append(nees(out.pose, *_truth_pose(cm, s, pad)))
+            assert out.cost < chi2.isf(POSE_COST_P, 2 * len(out.pose_markers) - 4)
     assert len(ne) >= 20
-    ceiling, _, hi = _nees_bounds(len(ne))
+    ceiling, lo, hi = _nees_bounds(len(ne))
     assert max(ne) < ceiling
-    assert np.mean(ne) < hi  # upper side only: the detector's σ is a conservative per-view maximum
+    assert lo < np.mean(ne) < hi
 
 
 @pytest.mark.parametrize("solver,min_markers", [("gravity_aided", TRACK_MIN_MARKERS), ("refine_lm", 4)])

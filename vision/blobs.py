@@ -7,8 +7,13 @@ uncertainty follows from propagating the pixel noise through the weighted mean:
     x̄ = Σ wᵢ xᵢ / W,   var(x̄) = Σ (xᵢ − x̄)² var(wᵢ) / W²,   var(wᵢ) = σ_read² + wᵢ / g
 
 with σ_read the read noise (estimated from the frame) and g the sensor gain (electrons per DN, shot noise).
-Saturated pixels carry no shot-noise information; they are kept with their clipped value, which for the
-symmetric spots rendered here leaves the centroid unbiased.
+Saturated pixels are kept with their clipped value, which for the symmetric spots rendered here leaves the centroid
+unbiased; their value no longer fluctuates (the clip holds it), so they add no variance: a saturated disc's centroid
+is as good as its unsaturated rim. Measured against the renderer's truth (tests/test_blobs.py) this σ is consistent,
+χ² per axis ≈ 1, from faint 40 m spots to saturated discs at 2 m.
+
+A blob whose window reaches the image border has lost part of its light, and its centroid is pulled inward by up to
+the spot's radius: it is flagged ``clipped`` (its σ says nothing about that bias), and the pose leaves it out.
 """
 from __future__ import annotations
 
@@ -17,9 +22,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-#: Floor added in quadrature to every centroid σ (px): what the noise propagation does not model (spot asymmetry,
-#: quantisation of the pixel values).
-SIGMA_FLOOR_PX = 0.03
+#: Floor added in quadrature to every centroid σ (px): what the noise propagation does not model (spot asymmetry
+#: on the pixel grid, the motion-blur path's curvature). Against the renderer's truth the propagated σ alone gives
+#: χ² ≈ 0.9 per axis; a floor of 0.03 px (once used) made the σ of most spots three times too large.
+SIGMA_FLOOR_PX = 0.003
+#: A blob is ``clipped`` when its thresholded component comes within this many pixels (beyond ``grow_px``) of the
+#: image border: the spot's PSF tail below the threshold reaches about that far, and the border cuts it off.
+CLIP_MARGIN_PX = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,6 +41,8 @@ class Blobs:
         intensity: summed background-subtracted intensity (N,) (DN).
         area: component area (N,) (px).
         peak: maximum pixel value (N,) (DN); 255 means saturated.
+        clipped: the blob's window reaches the image border (N,) bool: part of its light is lost and its centroid
+            is biased inward.
         background_dn: background level used (DN).
         noise_dn: background noise σ used (DN).
     """
@@ -41,6 +52,7 @@ class Blobs:
     intensity: np.ndarray
     area: np.ndarray
     peak: np.ndarray
+    clipped: np.ndarray
     background_dn: float
     noise_dn: float
 
@@ -84,7 +96,8 @@ def detect_blobs(image: np.ndarray, threshold_dn: float | None = None, k_sigma: 
     # External contours are ~20× faster than full connected-component labelling on a sparse 1024×768 frame;
     # each contour is filled into a patch mask to recover its component's pixels.
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    cents, sig, inten, area, peak = [], [], [], [], []
+    cents, sig, inten, area, peak, clip = [], [], [], [], [], []
+    sat = np.iinfo(image.dtype).max if image.dtype.kind in "ui" else np.inf
     H, Wimg = image.shape
     kernel = np.ones((2 * grow_px + 1, 2 * grow_px + 1), np.uint8) if grow_px > 0 else None
     for cnt in contours:
@@ -104,25 +117,36 @@ def detect_blobs(image: np.ndarray, threshold_dn: float | None = None, k_sigma: 
         patch = image[y0:y1, x0:x1]
         wgt = np.maximum(patch.astype(np.float32) - np.float32(bg), 0.0)
         wgt *= lab8
-        # Raw moments in C: of the weights (centroid, shot-noise term) and of the window mask (read-noise term).
+        # Raw moments in C: of the weights (centroid) and, over the unsaturated pixels only, of the weights
+        # (shot-noise term) and of the window mask (read-noise term).
         mw = cv2.moments(wgt)
         W = mw["m00"]
         if W <= 0:
             continue
         mx, my = mw["m10"] / W, mw["m01"] / W  # x̄ = Σ wᵢ xᵢ / W, in patch coordinates
-        ml = cv2.moments(lab8, binaryImage=True)
-        # var(x̄) = Σ (xᵢ − x̄)² var(wᵢ) / W² with var(wᵢ) = σ_read² + wᵢ/g over the window's pixels:
-        # Σ (xᵢ − x̄)² wᵢ = mu20 of the weights; Σ_window (xᵢ − x̄)² = m20 − 2x̄·m10 + x̄²·m00 of the mask.
+        pk = patch[core].max()
+        if pk >= sat:
+            live = lab8 * (patch < sat).view(np.uint8)  # a saturated pixel's value is held by the clip
+            mv = cv2.moments(wgt * live)
+        else:
+            live, mv = lab8, mw
+        ml = cv2.moments(live, binaryImage=True)
+        # var(x̄) = Σ (xᵢ − x̄)² var(wᵢ) / W² with var(wᵢ) = σ_read² + wᵢ/g over the window's unsaturated pixels:
+        # Σ (xᵢ − x̄)² wᵢ = m20 − 2x̄·m10 + x̄²·m00 of the weights, Σ (xᵢ − x̄)² the same of the mask.
         sx_l = ml["m20"] - 2 * mx * ml["m10"] + mx * mx * ml["m00"]
         sy_l = ml["m02"] - 2 * my * ml["m01"] + my * my * ml["m00"]
-        vx = (noise**2 * sx_l + mw["mu20"] / gain_e_per_dn) / W**2
-        vy = (noise**2 * sy_l + mw["mu02"] / gain_e_per_dn) / W**2
+        sx_w = mv["m20"] - 2 * mx * mv["m10"] + mx * mx * mv["m00"]
+        sy_w = mv["m02"] - 2 * my * mv["m01"] + my * my * mv["m00"]
+        vx = (noise**2 * sx_l + sx_w / gain_e_per_dn) / W**2
+        vy = (noise**2 * sy_l + sy_w / gain_e_per_dn) / W**2
+        m = grow_px + CLIP_MARGIN_PX
+        clip.append(bx < m or by < m or bx + bw > Wimg - m or by + bh > H - m)
         cents.append((x0 + mx, y0 + my))
         sig.append(float(np.sqrt(0.5 * (vx + vy) + SIGMA_FLOOR_PX**2)))
         inten.append(W)
         area.append(a)
-        peak.append(float(patch[core].max()))
+        peak.append(float(pk))
     order = np.argsort(-np.asarray(inten)) if inten else np.zeros(0, int)
     c = np.asarray(cents, float).reshape(-1, 2)[order]
     return Blobs(c, np.asarray(sig, float)[order], np.asarray(inten, float)[order], np.asarray(area, int)[order],
-                 np.asarray(peak, float)[order], bg, noise)
+                 np.asarray(peak, float)[order], np.asarray(clip, bool)[order], bg, noise)

@@ -4,15 +4,26 @@ frame → (raster: blob detection) → undistortion → pad tracking and identif
 to two finder markers missed or out of the frame) → pose solve on the target's visible markers; once identified, a
 view with fewer finders (the pad overflowing the frame near the ground) is tracked marker by marker from the last
 pose. It reads the frame's pixels and the AHRS estimate only; the frame's truth record is never touched.
+
+Pixel noise per marker. A rendered frame's blobs differ: a faint 40 m spot has a centroid σ near 0.025 px, a
+saturated disc at 3 m near 0.01 px (`landsim.vision.blobs`). The pose is therefore the weighted maximum-likelihood
+solution ``min Σ |zᵢ − π(x)|² / σᵢ²`` (+ the tilt prior), the solver's result refined by Gauss–Newton with each
+blob's own σ, and its covariance is ``(Jᵀ W J + J_gᵀ C_g⁻¹ J_g)⁻¹`` with ``W = diag(1/σᵢ²)``. A blob cut by the image
+border is biased by up to its radius, which no σ describes: it has σ = ∞, so the pose leaves it out. A solution
+whose weighted cost is far beyond its χ² distribution (``POSE_COST_P``) does not fit the quadratic model the
+covariance assumes (a wrong association, a blob merged with another): it is refused rather than fused with a
+covariance that would be wrong.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Literal
 
+import cv2
 import numpy as np
+from scipy.stats import chi2
 
-from landsim.core.camera import CameraModel
+from landsim.core.camera import CameraModel, projection_jacobian
 from landsim.core.messages import AttitudeEstimate, SensorFrame
 from landsim.core.rotations import quat_to_dcm
 from landsim.pads.pad import PadModel
@@ -34,7 +45,12 @@ TRACK_MIN_MARKERS = 3
 #: so 6 m): above it the whole pad is in view, and a frame without a full detection is better skipped than solved
 #: from a guess. The margin over h_fit covers the pad off the image centre and the vehicle's tilt.
 TRACK_BELOW_FIT = 1.5
-TRACK_MAX_RMS_SIGMA = 3.0
+#: A pose is refused when its weighted cost Σ rᵢ²/σᵢ² (+ prior) exceeds the χ² quantile of this upper-tail
+#: probability for its degrees of freedom (2N − 6, + 2 with the tilt prior): one good fix in 10⁴ is lost.
+POSE_COST_P = 1e-4
+#: Gauss–Newton steps of the per-blob-σ refinement from the solver's (equal-weight) solution; it moves the
+#: solution by a fraction of its σ, and two steps reach the weighted minimum to round-off.
+REWEIGHT_STEPS = 3
 
 
 
@@ -45,8 +61,11 @@ class VisionOutput:
     Attributes:
         t_capture: mid-exposure time of the frame (s): the time the pose refers to.
         index: frame index.
-        points_px: undistorted blob centres (N, 2) px.
-        sigma_px: 1-σ noise of each coordinate of ``points_px`` that detection and pose assumed for this frame (px).
+        points_px: undistorted blob centres (N, 2) px, blobs cut by the image border left out (biased).
+        sigma_px: the largest 1-σ noise of a coordinate of ``points_px`` in this frame (px): the one σ the marker
+            bearings take.
+        points_sigma_px: each point's own 1-σ noise per coordinate (N,) (px), the blob detector's on rendered frames.
+        cost: the pose's weighted cost Σ rᵢ²/σᵢ² (+ the tilt prior's term), NaN without a pose.
         tracking: pad tracking and identification.
         pose: camera pose relative to the target pad, when the identified target was detected; else None.
         pose_markers: names of the markers the pose used.
@@ -59,6 +78,8 @@ class VisionOutput:
     tracking: TrackerOutput
     pose: PoseSolution | None
     pose_markers: tuple[str, ...]
+    points_sigma_px: np.ndarray | None = None
+    cost: float = float("nan")
 
 
 class VisionPipeline:
@@ -67,8 +88,8 @@ class VisionPipeline:
     Args:
         camera: the camera model (intrinsics, distortion, mount).
         target: the target pad's model.
-        sigma_px: blob-centre noise σ assumed by detection and pose (px); with rendered frames, the floor under the
-            blob detector's own per-frame σ.
+        sigma_px: blob-centre noise σ (px) of the detection tolerances, and of the pose with point frames; rendered
+            frames give the pose each blob's own σ.
         solver: "refine_lm" (all visible markers, maximum likelihood) or "gravity_aided" (adds the AHRS tilt).
         tilt_sigma_extra: tilt error the AHRS does not report, added in quadrature to its σ for the prior (rad).
     """
@@ -83,23 +104,24 @@ class VisionPipeline:
         self._last: tuple[int, PoseSolution, np.ndarray] | None = None  # frame, pose and AHRS R_w_c of the last solve
         #: Camera height (m) below which partial views are tracked: `TRACK_BELOW_FIT` times the target's fit height.
         self.track_below_m = TRACK_BELOW_FIT * camera.fit_height_m(target.half_extent_m)
+        self._sig = np.zeros(0)  # this frame's per-point σ (px), ∞ for a clipped blob
+        self._cost = float("nan")
 
     def process(self, frame: SensorFrame, att: AttitudeEstimate) -> VisionOutput:
         """Run the stage on one frame with the AHRS estimate at its capture time. It reads the pixels, the time and
         the index only; the loop hands it the camera frame's onboard part, which carries no truth."""
         if not isinstance(frame, SensorFrame):  # the truth boundary: a frame with its truth attached is refused
             raise TypeError(f"VisionPipeline.process takes a SensorFrame (the onboard part of a frame), not {type(frame).__name__}")
-        sigma = self.sigma_floor
         if frame.image is not None:
             blobs = detect_blobs(frame.image)
             pts = blobs.centroids
-            if len(pts):
-                # Rendered frames: the blob detector's own centroid σ (its largest in the frame: one σ serves all
-                # points of the solve), not a nominal one.
-                sigma = max(float(np.max(blobs.sigma_px)), self.sigma_floor)
+            sig = np.where(blobs.clipped, np.inf, blobs.sigma_px)
         else:
             pts = frame.points_px if frame.points_px is not None else np.zeros((0, 2))
-        self.sigma = sigma
+            sig = np.full(len(pts), self.sigma_floor)
+        self._sig, self._cost = sig, float("nan")
+        ok = np.isfinite(sig)
+        self.sigma = float(np.max(sig[ok])) if ok.any() else self.sigma_floor
         pts = self.camera.undistort_px(pts) if len(pts) and self.camera.has_distortion else np.asarray(pts, float).reshape(-1, 2)
         R_w_c = quat_to_dcm(att.q_wb) @ self.camera.R_bc
         tr = self.tracker.update(pts, frame.index, R_w_c @ np.linalg.inv(self.camera.K))
@@ -111,7 +133,8 @@ class VisionPipeline:
             pose, names = self._track_markers(pts, att, R_w_c)
         if pose is not None:
             self._last = (frame.index, pose, R_w_c)
-        return VisionOutput(frame.t, frame.index, pts, self.sigma, tr, pose, names)
+        return VisionOutput(frame.t, frame.index, pts[ok], self.sigma, tr, pose, names, sig[ok],
+                            self._cost if pose is not None else float("nan"))
 
     def _track_markers(self, pts: np.ndarray, att: AttitudeEstimate, R_w_c: np.ndarray) -> tuple[PoseSolution | None, tuple[str, ...]]:
         """Pose from a partial view of the identified pad: when the full finder pattern is no longer in the frame
@@ -134,15 +157,12 @@ class VisionPipeline:
         near_marker = np.argmin(d, axis=0)
         # A marker takes its nearest blob when that blob's nearest marker is this one (mutual), within the gate.
         ok = [m for m in range(len(pc)) if inside[m] and d[m, near_blob[m]] <= TRACK_GATE_PX and near_marker[near_blob[m]] == m]
-        # With the AHRS tilt three markers over-determine yaw and position; without it the pose needs four, no three
-        # on a line.
-        if self.solver != "gravity_aided":
-            if len(ok) < 4 or (len(ok) == 4 and _three_collinear(pad.pts_l[ok, :2])):
-                return None, ()
-        elif len(ok) < TRACK_MIN_MARKERS:
+        ok = [m for m in ok if np.isfinite(self._sig[near_blob[m]])]  # a clipped blob is biased: left out
+        if not self._enough(ok):
             return None, ()
-        sol = self._pose(pts[[near_blob[m] for m in ok]], pad.pts_l[ok], att)
-        if sol is None or sol.reproj_rms_px > TRACK_MAX_RMS_SIGMA * self.sigma:
+        blob = [near_blob[m] for m in ok]
+        sol = self._pose(pts[blob], pad.pts_l[ok], att, self._sig[blob])
+        if sol is None:
             return None, ()
         return sol, tuple(pad.names[m] for m in ok)
 
@@ -150,25 +170,116 @@ class VisionPipeline:
         det = tr.target
         pad = self.target
         idx = [i for i in pad.finders if det.finder_idx[i] >= 0]  # the finders found (up to two may be missing)
-        px = [det.px_by_marker[i] for i in idx]
+        src = [int(det.finder_idx[i]) for i in idx]  # their points
         state = next(s for s in tr.tracks if s.det is det)
         obs = state.status.observation
         for a, m in enumerate(pad.active):
             if obs.status[a] == 1:  # a lit active marker, found on its line: one more point for the pose
                 idx.append(m)
-                px.append(obs.px[a])
-        return self._pose(np.array(px), pad.pts_l[idx], att), tuple(pad.names[i] for i in idx)
+                src.append(int(obs.point_idx[a]))
+        keep = [k for k, j in enumerate(src) if np.isfinite(self._sig[j])]  # a clipped blob is biased: left out
+        idx, src = [idx[k] for k in keep], [src[k] for k in keep]
+        if not self._enough(idx):
+            return None, ()
+        sol = self._pose(det.points_px[src], pad.pts_l[idx], att, self._sig[src])
+        return sol, (tuple(pad.names[i] for i in idx) if sol is not None else ())
 
-    def _pose(self, pts_px: np.ndarray, pts_l: np.ndarray, att: AttitudeEstimate) -> PoseSolution | None:
-        """The configured solver on named marker pixels (N, 2) and their pad-frame positions (N, 3)."""
+    def _enough(self, idx: list[int]) -> bool:
+        """Whether the markers ``idx`` fix a pose: with the AHRS tilt three over-determine yaw and position; without
+        it the pose needs four, no three on a line."""
+        if self.solver == "gravity_aided":
+            return len(idx) >= TRACK_MIN_MARKERS
+        return len(idx) > 4 or (len(idx) == 4 and not _three_collinear(self.target.pts_l[idx, :2]))
+
+    def _pose(self, pts_px: np.ndarray, pts_l: np.ndarray, att: AttitudeEstimate,
+              sig: np.ndarray | None = None) -> PoseSolution | None:
+        """The configured solver on named marker pixels (N, 2) and their pad-frame positions (N, 3), then the
+        weighted refinement with each point's σ ``sig`` (N,) px and the χ² check of its cost; None when the solve
+        fails or the cost refuses it."""
         K = self.camera.K
+        sig = np.full(len(pts_px), self.sigma) if sig is None else np.asarray(sig, float)
+        s_eq = float(np.sqrt(np.mean(sig**2)))  # the equal-weight solve's σ (its covariance is replaced below)
+        prior = None
         if self.solver == "gravity_aided":
             sigma_t = float(np.hypot(att.tilt_sigma, self.tilt_extra))
             prior = TiltPrior.from_ahrs(quat_to_dcm(att.q_wb), sigma_t, self.camera.R_bc)
-            return gravity_aided(pts_px, pts_l, K, self.sigma, tilt=prior)
-        if len(pts_px) < 4:
+            sol = gravity_aided(pts_px, pts_l, K, s_eq, tilt=prior, with_cov=False)
+        elif len(pts_px) < 4:
             return None
-        return refine_lm(pts_px, pts_l, K, self.sigma)
+        else:
+            sol = refine_lm(pts_px, pts_l, K, s_eq, with_cov=False)
+        if sol is None:
+            return None
+        Ci = None if prior is None else np.linalg.inv(prior.cov)
+        out = weighted_pose(sol, pts_px, pts_l, K, sig, None if prior is None else (prior.down_cam, Ci))
+        if out is None:
+            return None
+        sol, cost = out
+        dof = 2 * len(pts_px) - 6 + (2 if prior is not None else 0)
+        self._cost = cost
+        if dof > 0 and cost > chi2.isf(POSE_COST_P, dof):
+            return None
+        return sol
+
+
+def weighted_pose(sol: PoseSolution, pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sig: np.ndarray,
+                  prior: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[PoseSolution, float] | None:
+    """Refine a pose to the weighted least-squares minimum ``Σ |zᵢ − π(x)|²/σᵢ² + r_gᵀ C_g⁻¹ r_g`` by Gauss–Newton
+    from ``sol`` (the same model and conventions as `landsim.vision.refine`: ``R = exp([δθ]×) R₀``, ``p = p₀ + δp``;
+    the prior ``(down_cam (3,), C_g⁻¹ (2, 2))`` has the residual ``r_g = (m_y, −m_x)``, ``m = R down_cam``).
+
+    Args: the pose, pixels (N, 2), pad points (N, 3), intrinsics (3, 3), per-point σ (N,) px, the tilt prior.
+    Returns the refined `PoseSolution` with covariance ``(Jᵀ W J + J_gᵀ C_g⁻¹ J_g)⁻¹`` and its weighted cost, or
+    None when the information is singular.
+    """
+    w = np.repeat(1.0 / np.asarray(sig, float) ** 2, 2)  # W = diag(1/σᵢ²), rows u₀, v₀, u₁, …
+    Jg = np.zeros((2, 6))
+    Jg[0, 0] = Jg[1, 1] = -1.0  # ∂r_g/∂δθ
+
+    def cost_res(R: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray, np.ndarray | None]:
+        xc = (pts_l - p) @ R
+        if (xc[:, 2] <= 0).any():
+            return np.inf, np.zeros(0), None
+        uvw = xc @ K.T
+        r = (pts_px - uvw[:, :2] / uvw[:, 2:3]).ravel()  # r = z − h(x)
+        c = float(r @ (w * r))
+        rg = None
+        if prior is not None:
+            m = R @ prior[0]
+            rg = np.array([m[1], -m[0]])
+            c += float(rg @ prior[1] @ rg)
+        return c, r, rg
+
+    R, p = sol.R_pad_cam, sol.p_pad_cam
+    cost, r, rg = cost_res(R, p)
+    if not np.isfinite(cost):
+        return None
+    for step in range(REWEIGHT_STEPS + 1):
+        _, J = projection_jacobian(R, p, pts_l, K)
+        JtW = J.T * w
+        info = JtW @ J  # Jᵀ W J
+        grad = JtW @ r
+        if prior is not None:
+            info = info + Jg.T @ prior[1] @ Jg
+            grad = grad - Jg.T @ prior[1] @ rg
+        if step == REWEIGHT_STEPS:
+            break
+        try:
+            dx = np.linalg.solve(info, grad)  # (Jᵀ W J + J_gᵀ C_g⁻¹ J_g) δ = Jᵀ W r − J_gᵀ C_g⁻¹ r_g
+        except np.linalg.LinAlgError:
+            return None
+        Rn, pn = cv2.Rodrigues(dx[:3])[0] @ R, p + dx[3:]  # R ← exp([δθ]×) R
+        cn, rn, rgn = cost_res(Rn, pn)
+        if not cn < cost:
+            break  # at the minimum to round-off (or the step left the basin): keep the current point
+        R, p, cost, r, rg = Rn, pn, cn, rn, rgn
+    try:
+        cov = np.linalg.inv(info)  # C = (Jᵀ W J + J_gᵀ C_g⁻¹ J_g)⁻¹
+    except np.linalg.LinAlgError:
+        return None
+    rms = float(np.sqrt(np.mean(r**2)))
+    tilt_info = None if prior is None else prior[1].copy()
+    return PoseSolution(R, p, cov, rms, sol.solver, tilt_info), cost
 
 
 def _three_collinear(xy: np.ndarray, tol_m2: float = 1e-3) -> bool:
