@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.stats import chi2
 
 from landsim.core.camera import CameraModel
 from landsim.core.rotations import euler_to_quat
@@ -29,14 +30,20 @@ def match(blobs, truth_px, gate=3.0):
     return j, d[np.arange(len(truth_px)), j] <= gate
 
 
-@pytest.mark.parametrize("height", [5.0, 15.0, 40.0])
-def test_centroids_match_truth_within_their_sigma(setup, height):
+@pytest.mark.parametrize("height,blur", [(3.0, False), (8.0, True), (15.0, False), (40.0, True)])
+def test_centroid_sigma_passes_a_chi2_test_against_the_renderer(setup, height, blur):
+    # From saturated discs (3 m, 8 m, 15 m: most spots clip at 255) to faint 40 m spots, with and without motion
+    # blur: the normalised centroid errors against the renderer's truth are χ² distributed with one degree of
+    # freedom per axis. Two-sided 99.9 % band of the mean of n χ²₁, so an optimistic σ fails as surely as a
+    # conservative one (the old 0.03 px floor gave a mean of 0.1).
     cam, pad = setup
-    rc = RasterCamera(cam, np.random.default_rng(int(height)))
+    rc = RasterCamera(cam, np.random.default_rng(int(height)), motion_blur=blur)
     rng = np.random.default_rng(100 + int(height))
     z = []
-    for k in range(10):
-        s = state([*rng.uniform(-1, 1, 2), -height], rpy=tuple(rng.uniform(-0.05, 0.05, 3)))
+    for k in range(12):
+        v, w = (np.array([2.0, 1.0, 0.5]), np.array([0.3, -0.2, 0.1])) if blur else (np.zeros(3), np.zeros(3))
+        s = VehicleState(0.1, np.array([*rng.uniform(-1, 1, 2), -height]), v, euler_to_quat(*rng.uniform(-0.05, 0.05, 3)),
+                         w, np.zeros(3), False)
         f = rc.capture(s, [pad], k)
         b = detect_blobs(f.image)
         lit = f.truth.lit_fraction > 0
@@ -46,13 +53,31 @@ def test_centroids_match_truth_within_their_sigma(setup, height):
         assert np.all(d_all <= 12.0)
         j, ok = match(b, tp)
         assert ok.all() and len(set(j.tolist())) == len(tp)
-        z.append((b.centroids[j] - tp) / b.sigma_px[j, None])
-    z = np.concatenate(z)
-    # Normalised errors: the predicted σ must not be optimistic (RMS of z ≤ 1.2 over ≥ 200 samples) nor useless
-    # (RMS ≥ 0.1, i.e. within a factor 10), and no error beyond 4.5 σ.
-    rms = math.sqrt(float(np.mean(z**2)))
-    assert 0.1 <= rms <= 1.2
-    assert np.max(np.abs(z)) <= 4.5
+        keep = ~b.clipped[j]
+        z.append((b.centroids[j[keep]] - tp[keep]) / b.sigma_px[j[keep], None])
+    z2 = np.concatenate(z).ravel() ** 2
+    lo, hi = chi2.ppf([0.0005, 0.9995], len(z2)) / len(z2)
+    assert len(z2) >= 100
+    assert lo <= z2.mean() <= hi
+    assert z2.max() <= chi2.isf(0.001 / len(z2), 1)  # no outlier beyond a Bonferroni 0.1 % gate
+
+
+def test_blobs_cut_by_the_border_are_flagged_clipped(setup):
+    # At 2.5 m the 6 m pad overflows the frame: the corner markers' discs are cut by the border. Those blobs are
+    # biased inward (by up to their radius) and flagged; the markers whose disc lies well inside are not.
+    cam, pad = setup
+    rc = RasterCamera(cam, np.random.default_rng(5))
+    f = rc.capture(state([0.4, 0.3, -2.5]), [pad], 0)
+    b = detect_blobs(f.image)
+    lit = f.truth.lit_fraction > 0
+    d = np.linalg.norm(b.centroids[:, None] - f.truth.px[None, lit], axis=2)
+    near = d.argmin(axis=1)
+    cut = ~f.truth.visible[lit][near]  # truth: the blob's disc is not wholly in the frame
+    assert cut.any() and (~cut).any()
+    assert np.all(b.clipped[cut])
+    err = d[np.arange(len(b)), near]
+    assert np.all(err[~b.clipped] <= 6 * b.sigma_px[~b.clipped])  # what is kept is unbiased
+    assert np.max(err[b.clipped]) > 0.3  # what is flagged is off by far more than any σ
 
 
 def test_background_only_gives_no_blobs(setup):
