@@ -341,6 +341,33 @@ def test_detect_near_with_two_finders_missing(model, cam):
     assert n_tried >= 36
 
 
+def test_detect_near_with_three_finders_missing_names_right_or_refuses(model, cam):
+    # A tracked pad (the tracker's max_missing=3) with any three finders missing: the four left and the lit active
+    # markers must name five points that fix the homography and leave its residual two degrees of freedom; then
+    # every named blob is the right marker, otherwise the frame is refused. The default (two) refuses them all.
+    rng = np.random.default_rng(24)
+    g = GeometricCamera(cam, np.random.default_rng(25), sigma_px=0.5)
+    pad = PlacedPad("t", model, np.zeros(3), 0.4)
+    c, s_ = math.cos(0.017), math.sin(0.017)
+    turn = np.array([[c, -s_, 10.0 + 512 * (1 - c)], [s_, c, 10.0 - 512 * s_], [0.0, 0.0, 1.0]])
+    n_ok = n_refused = 0
+    for k, gone in enumerate(itertools.combinations(model.finders, 3)):
+        for t in (0.1, 0.45, 0.95):  # X, Y, Z lit; X off; X and Y off
+            st = state([rng.uniform(-2, 2), rng.uniform(-2, 2), -rng.uniform(10.0, 25.0)], (0.05, -0.04, 0.3), t=t)
+            f = g.capture(st, [pad], k)
+            keep = ~np.isin(f.truth.marker, gone)
+            H = turn @ true_homography(cam, st, pad)
+            assert isinstance(detect_near(f.points_px[keep], 0.5, model, H), Invalid)
+            det = detect_near(f.points_px[keep], 0.5, model, H, max_missing=3)
+            if isinstance(det, Invalid):
+                n_refused += 1
+                continue
+            n_ok += 1
+            assert set(det.missing) == {model.names[i] for i in gone}
+            assert_named_right(det, f.truth.marker[keep])
+    assert n_ok >= 40 and n_refused >= 1
+
+
 def test_more_blobs_than_a_bitmask_holds(model, cam):
     # A night frame with street lights: the pad and 140 other blobs (the detector once packed a frame's points
     # into an int64, 62 at most). The pad is found and named right.

@@ -554,7 +554,8 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
 
 
 def detect_near(points_px: np.ndarray, sigma_px: float, pad: PadModel, H_pred: np.ndarray,
-                taken: np.ndarray | None = None, k_sigma: float = K_SIGMA) -> Detected | Invalid:
+                taken: np.ndarray | None = None, k_sigma: float = K_SIGMA,
+                max_missing: int = MAX_MISSING_FINDERS) -> Detected | Invalid:
     """Detect a tracked pad where its predicted homography puts it, with up to :data:`MAX_MISSING_FINDERS` finder
     markers missing.
 
@@ -575,6 +576,8 @@ def detect_near(points_px: np.ndarray, sigma_px: float, pad: PadModel, H_pred: n
             the camera's rotation since then taken out.
         taken: points (N,) already claimed by other detections this frame; None: none.
         k_sigma: tolerance in σ.
+        max_missing: finder markers that may be missing; beyond `MAX_MISSING_FINDERS` the fit must still name five
+            markers (lit active ones count), so that its residual keeps two degrees of freedom to check.
     """
     pts = np.asarray(points_px, float).reshape(-1, 2)
     sigma = max(float(sigma_px), 1e-3)
@@ -602,8 +605,8 @@ def detect_near(points_px: np.ndarray, sigma_px: float, pad: PadModel, H_pred: n
         idx = associate(pred + np.median(pts[idx[idx >= 0]] - pred[idx >= 0], axis=0), gate)
     fin = list(pad.finders)
     n_found = int(np.sum(idx[fin] >= 0))
-    if n_found < len(fin) - MAX_MISSING_FINDERS:
-        return Invalid(f"{n_found} finder markers near the prediction, need {len(fin) - MAX_MISSING_FINDERS}",
+    if n_found < len(fin) - max_missing or int(np.sum(idx >= 0)) < 5:
+        return Invalid(f"{n_found} finder markers near the prediction, need {len(fin) - max_missing}",
                        "too_few_finders")
     # The lit active markers found join the fit: with both missing finders from one set, the five left are a line
     # and one point, which do not fix a homography without them.

@@ -350,10 +350,11 @@ class PadIdentifier:
         """Dropout rate estimated from the finder markers (always lit): missed / expected over the frames the pad was
         detected in, with a Jeffreys prior (half a miss in one marker) so that it is never exactly 0 or 1.
 
-        A detection needs five of the seven finders, so the misses it counts are a binomial truncated at two: the
-        estimate reads low at high dropout (0.15 at p = 0.2, 0.089 at 0.1), which makes an "off" sample weigh
-        ln(1/0.15) instead of ln(1/0.2), 16 % more. The decoder's margins absorb that (tests/test_identification.py
-        decodes at the true p and through the tracker at the estimate)."""
+        A detection needs five of the seven finders (four for a tracked pad, `landsim.vision.tracker`), so the
+        misses it counts are a binomial truncated at two or three: the estimate reads low at high dropout (0.15 at
+        p = 0.2 truncated at two, about 0.18 at three), which makes an "off" sample weigh a little more than
+        ln(1/p). The decoder's margins absorb that (tests/test_identification.py decodes at the true p and through
+        the tracker at the estimate)."""
         return (self._finders_missed + 0.5) / (self._finders_expected + 1.0)
 
     def update(self, det: Detected | Invalid, index: int) -> IdentificationStatus:
