@@ -83,7 +83,7 @@ class CameraConfig:
     exposure_s: float = param(0.01, lo=1e-5, hi=0.1, unit="s", doc="exposure time")
     distortion: tuple[float, float, float, float, float] = param((0.0, 0.0, 0.0, 0.0, 0.0), lo=-1.0, hi=1.0, doc="k1, k2, p1, p2, k3")
     lever_arm_m: tuple[float, float, float] = param((0.0, 0.0, 0.05), lo=-2.0, hi=2.0, unit="m", doc="camera centre in the body frame")
-    sigma_px: float = param(0.5, lo=0.0, hi=20.0, unit="px", doc="geometric: blob-centre noise σ; both: σ the vision stage assumes")
+    sigma_px: float = param(0.5, lo=0.0, hi=20.0, unit="px", doc="geometric: blob-centre noise σ, assumed by detection and pose; raster: σ of the detection tolerances (the pose takes each blob's own centroid σ)")
     dropout: float = param(0.0, lo=0.0, hi=0.9, doc="geometric: probability a visible marker is missed")
     spurious_rate: float = param(0.0, lo=0.0, hi=30.0, doc="geometric: mean spurious points per frame")
     motion_blur: bool = param(False, doc="raster: smear spots with the motion during the exposure")
