@@ -74,7 +74,8 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("study", choices=["led-paper"], help="the study")
     rp.add_argument("--out", type=Path, default=Path("runs/led-paper"), metavar="DIR", help="output directory")
     rp.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the noise (default 0)")
-    rp.add_argument("--frames", type=_pos_int, default=500, help="noisy frames per slant range (default 500)")
+    rp.add_argument("--frames", type=_pos_int, default=2000, help="noisy frames per slant range (default 2000)")
+    rp.add_argument("--workers", type=_pos_int, help="worker processes (default: one per core)")
 
     rv = sub.add_parser("replay", help="open a recording (.rrd) in the Rerun viewer",
                         description="Open a trial recording in the Rerun viewer.")
@@ -209,6 +210,10 @@ def _print_summary(s: dict, out: Path) -> None:
         t.add_row("estimator RMS by height", ", ".join(f"{k}: {f(v, ' m')}" for k, v in nav.items()))
         t.add_row("validity flag held", f(s["time_valid_s"], " s", 1))
         t.add_row("vision poses / marker-bearing updates", f"{f(s.get('vision_poses'))} / {f(s.get('bearing_updates'))}")
+    for fl in s.get("injected_faults") or []:  # docs/faults.md
+        when = "never started" if fl["start_s"] is None else f"from {fl['start_s']:.1f} s" + (
+            "" if fl["end_s"] is None else f" to {fl['end_s']:.1f} s")
+        t.add_row(f"fault {fl['kind']}[{fl['index']}]", when + "".join(f", {k} {v}" for k, v in fl["effects"].items()))
     t.add_row("sim time", f(s["sim_time_s"], " s", 1))
     t.add_row("wall time", f(s["wall_time_s"], " s", 2))
     t.add_row("real-time factor", f(s["realtime_factor"], "×", 0))
@@ -312,7 +317,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from landsim.studies.led_paper import run_led_paper
 
-    report = run_led_paper(args.out, seed=args.seed, frames_per_range=args.frames,
+    report = run_led_paper(args.out, seed=args.seed, frames_per_range=args.frames, workers=args.workers,
                            progress=lambda msg, frac: print(f"[{frac:4.0%}] {msg}", file=sys.stderr))
     print(f"wrote {args.out / 'report.md'} and {args.out / 'report.json'}")
     return EXIT_OK if report is not None else EXIT_FAULT
