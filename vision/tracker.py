@@ -7,11 +7,10 @@ codes have been measured and do not match is rejected: a decoy never becomes the
 
 A track is followed first by its own prediction: the last detection's homography, turned by the camera's rotation
 since then (from the AHRS), puts every marker in the new frame, and `detect_near` names the blobs there — with up to
-three finder markers missing (missed blobs, the frame edge) as long as five markers, lit active ones included, fix
-and check the homography. A detection from scratch needs five finders; a tracked pad needs only four because the
-prediction has already told which blob is which. At 20 % dropout that keeps the pad, and its blink samples, in 97 %
-of the frames instead of 85 %. The points no prediction claims are searched from
-scratch, and those candidates continue the unseen tracks nearest their centre marker D, or start new ones.
+two finder markers missing (missed blobs, the frame edge). Three (`TRACK_MAX_MISSING` = 3, five named markers with
+the lit active ones) would keep the pad's blink samples in 97 % of the frames at 20 % dropout instead of 85 %, but in
+the closed-loop decoy test (tests/test_vision_landing.py) it let a decoy's markers be named as the target's: left
+at two until that is understood.
 """
 from __future__ import annotations
 
@@ -28,9 +27,9 @@ from landsim.vision.identification import IdentificationStatus, PadIdentifier
 #: rotation but not its translation: 2 m/s of drift at 30 m moves the pad about 3 px per frame at 10 fps, against a
 #: gate of half the markers' image spacing (12 px there).
 PREDICT_MAX_GAP = 3
-#: Finder markers a tracked pad may miss in a frame (`detect_near`'s ``max_missing``); one more than a detection from
-#: scratch.
-TRACK_MAX_MISSING = 3
+#: Finder markers a tracked pad may miss in a frame (`detect_near`'s ``max_missing``); see the module docstring for
+#: why not three.
+TRACK_MAX_MISSING = 2
 
 
 @dataclass(frozen=True)
