@@ -228,3 +228,54 @@ class Setpoint:
     v_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
     yaw: float = 0.0
     max_speed_xy: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class OffboardSetpoint:
+    """A setpoint from an external program (offboard control), already in world NED (the frame of the navigation
+    solution). Each axis is either a position, a velocity, or both (the velocity then a feed-forward).
+
+    Attributes:
+        t: time it was received (s, simulated).
+        p_w: position NED (m); only the axes in ``use_p`` are meaningful.
+        v_w: velocity NED (m/s); only the axes in ``use_v`` are meaningful.
+        use_p: which position axes (x, y, z) are set.
+        use_v: which velocity axes are set.
+        yaw: heading (rad), None to keep the current one.
+    """
+
+    t: float
+    p_w: tuple[float, float, float]
+    v_w: tuple[float, float, float]
+    use_p: tuple[bool, bool, bool]
+    use_v: tuple[bool, bool, bool]
+    yaw: float | None = None
+
+
+OffboardCommandKind = Literal["arm", "disarm", "takeoff", "land", "mode", "link_lost"]
+
+
+@dataclass(frozen=True, slots=True)
+class OffboardCommand:
+    """A command from an external program, or the news that it is gone.
+
+    Attributes:
+        t: time it was received (s, simulated).
+        kind: "arm", "disarm", "takeoff" (``value``: height above home, m), "land" (here), "mode" (``value``: the
+            guidance phase to enter, "offboard", "hold" or "descend"), or "link_lost" (the peer disconnected).
+        value: the command's argument, as above; None otherwise.
+        force: a disarm in flight (MAVLink's 21196 magic number), which stops the rotors wherever the vehicle is.
+    """
+
+    t: float
+    kind: OffboardCommandKind
+    value: float | str | None = None
+    force: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class CommandReply:
+    """Guidance's answer to an `OffboardSetpoint` or `OffboardCommand`: accepted or not, and why in words."""
+
+    accepted: bool
+    reason: str = ""

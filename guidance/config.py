@@ -16,8 +16,9 @@ FINAL_HEIGHT_FIT = 1.125
 class GuidanceConfig:
     """[guidance]: the mission and every threshold of the landing state machine."""
 
-    mode: Literal["gps-landing", "vision-landing", "hold"] = param(
-        "gps-landing", doc="GPS-only landing (ArUco paper baseline), vision-guided landing, or hold position")
+    mode: Literal["gps-landing", "vision-landing", "hold", "offboard"] = param(
+        "gps-landing", doc="GPS-only landing (ArUco paper baseline), vision-guided landing, hold position, or offboard "
+                           "(an external program flies it over MAVLink: docs/mavlink.md)")
     cruise_height_m: float = param(20.0, lo=1.0, hi=500.0, unit="m", doc="approach height above ground")
     cruise_speed_mps: float = param(4.0, lo=0.1, hi=15.0, unit="m/s", doc="approach speed")
     arrive_radius_m: float = param(0.5, lo=0.05, hi=20.0, unit="m", doc="horizontal distance that counts as over the pad")
@@ -57,6 +58,10 @@ class GuidanceConfig:
     h_th_m: float = param(35.0, lo=0.5, hi=500.0, unit="m", doc="LED paper Eq. 41 height threshold of the validity flag")
     wind_abort_s: float = param(5.0, lo=0.5, hi=120.0, unit="s", doc="abort a vision landing (climb and hold, never land) when the controller's wind-holding authority stays saturated this long")
     sigma_max_m: float = param(0.5, lo=0.001, hi=50.0, unit="m", doc="covariance flag: largest position σ that is valid")
+    # Offboard control (mode = "offboard"): the failsafe when the external program's setpoints stop.
+    offboard_timeout_s: float = param(1.0, lo=0.1, hi=30.0, unit="s", doc="offboard: setpoints older than this have stopped: the failsafe holds")
+    offboard_hold_s: float = param(5.0, lo=0.0, hi=300.0, unit="s", doc="offboard failsafe: hold this long, then land where the vehicle is")
+    offboard_start_s: float = param(30.0, lo=1.0, hi=3600.0, unit="s", doc="offboard: no program takes control this long after the start: land")
 
     def final_height(self, fit_height_m: float | None) -> float:
         """The final-phase height (m) for a pad of fit height ``fit_height_m`` (m): ``final_height_m`` when set, else

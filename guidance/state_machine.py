@@ -29,6 +29,9 @@ class Phase(StrEnum):
     TOUCHDOWN = "touchdown"
     DISARMED = "disarmed"
     ABORT = "abort"
+    OFFBOARD = "offboard"  # an external program's setpoints (guidance/offboard.py)
+    FAILSAFE = "failsafe"  # the offboard setpoints stopped: hold, then land
+    TAKEOFF = "takeoff"
 
 
 @dataclass(frozen=True, slots=True)

@@ -42,6 +42,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--viewer", action="store_true", help="stream the trial live to a spawned Rerun viewer")
     r.add_argument("--plots", action="store_true", help="write PNG plots to DIR")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
+    _mavlink_args(r)
 
     sub.add_parser("scenarios", help="list the built-in scenarios, one line each",
                    description="List the built-in scenarios.")
@@ -80,6 +81,26 @@ def _parser() -> argparse.ArgumentParser:
                         description="Open a trial recording in the Rerun viewer.")
     rv.add_argument("file", type=Path, metavar="FILE", help="an .rrd file written by `landsim run`")
     return p
+
+
+def _mavlink_args(r: argparse.ArgumentParser) -> None:
+    """`landsim run`'s MAVLink options (docs/mavlink.md)."""
+    g = r.add_argument_group("MAVLink", "telemetry to a ground station, offboard control from a companion program")
+    g.add_argument("--mavlink", metavar="URL", help="speak MAVLink 2 on udpout:HOST:PORT, udpin:HOST:PORT, tcpin:HOST:PORT "
+                   "or tcp:HOST:PORT (HOST defaults to 127.0.0.1; binding another address prints a warning)")
+    g.add_argument("--mavlink-key", type=Path, metavar="FILE", help="sign with the key in FILE (64 hex digits or a "
+                   "passphrase) and refuse unsigned or wrongly signed commands")
+    g.add_argument("--realtime", type=float, default=1.0, metavar="FACTOR",
+                   help="with a peer attached, pace the trial at FACTOR × wall time (default 1; no peer: as fast as it can)")
+    lk = g.add_mutually_exclusive_group()
+    lk.add_argument("--lockstep", dest="lockstep", action="store_true", default=None,
+                    help="wait for the peer's reply at every guidance tick (deterministic offboard trials)")
+    lk.add_argument("--no-lockstep", dest="lockstep", action="store_false", help="never wait for the peer's reply")
+    g.add_argument("--landing-target", choices=["position", "angle"],
+                   help="LANDING_TARGET in PX4's position form or ArduPilot's angle form (default: the scenario's [mavlink])")
+    g.add_argument("--mavlink-wait", type=float, default=30.0, metavar="S",
+                   help="offboard or lockstep: wait up to S seconds for the peer before the clock starts (default 30)")
+    g.add_argument("--no-tlog", action="store_true", help="do not write DIR/trial.tlog")
 
 
 def _nonneg_int(s: str) -> int:
@@ -175,15 +196,25 @@ def _fly(sc, out: Path, args: argparse.Namespace, console, show: bool):  # noqa:
     from landsim.sim.loop import Trial
     from landsim.sim.outputs import open_recorder
 
-    with open_recorder(sc, out, rrd=not args.no_rrd, viewer=args.viewer) as rec:
-        trial = Trial(sc, rec)
+    from landsim.mavlink.run import open_link
+
+    with open_recorder(sc, out, rrd=not args.no_rrd, viewer=args.viewer) as rec, open_link(
+            sc, out, url=args.mavlink, key_file=args.mavlink_key, realtime=args.realtime, lockstep=args.lockstep,
+            landing_target=args.landing_target, wait_s=args.mavlink_wait, tlog=not args.no_tlog) as link:
+        trial = Trial(sc, rec, link)
+        if link is not None and link.transport is not None and (link.opts.lockstep or sc.guidance.mode == "offboard"):
+            link.wait_for_peer(lambda msg: print(f"landsim: {msg}", file=sys.stderr, flush=True))
         if not show:
-            return trial.run()
-        with Progress(TextColumn(f"[bold]{sc.scenario.name}[/] seed {sc.scenario.seed}"), BarColumn(),
-                      TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"), TimeElapsedColumn(),
-                      console=console, transient=True) as prog:
-            task = prog.add_task("fly", total=sc.scenario.duration_s)
-            return trial.run(lambda t, _total: prog.update(task, completed=t))
+            result = trial.run()
+        else:
+            with Progress(TextColumn(f"[bold]{sc.scenario.name}[/] seed {sc.scenario.seed}"), BarColumn(),
+                          TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"), TimeElapsedColumn(),
+                          console=console, transient=True) as prog:
+                task = prog.add_task("fly", total=sc.scenario.duration_s)
+                result = trial.run(lambda t, _total: prog.update(task, completed=t))
+        if link is not None and link.transport is not None:
+            (out / "mavlink.json").write_text(json.dumps(link.stats(), indent=2) + "\n")
+        return result
 
 
 def _print_summary(s: dict, out: Path) -> None:

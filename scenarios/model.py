@@ -110,6 +110,17 @@ class KinematicConfig:
 
 
 @dataclass(frozen=True)
+class MavlinkConfig:
+    """[mavlink]: how `landsim run --mavlink URL` talks to a peer (docs/mavlink.md); the command line overrides it."""
+
+    landing_target: Literal["position", "angle"] = param(
+        "position", doc="LANDING_TARGET in PX4's position form (position_valid = 1, MAV_FRAME_LOCAL_NED, x y z) or "
+                        "ArduPilot's angle form (MAV_FRAME_BODY_FRD, angle_x, angle_y, distance)")
+    lockstep: bool = param(False, doc="wait for the peer's reply at every guidance tick, on simulated time: a "
+                                      "deterministic offboard trial (the handshake: docs/mavlink.md)")
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A whole trial. `source` is the file it came from (for messages)."""
 
@@ -127,6 +138,7 @@ class Scenario:
     kinematic: KinematicConfig = field(default_factory=KinematicConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     relnav: RelNavConfig = field(default_factory=RelNavConfig)
+    mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
     source: str = "<memory>"
 
     @property

@@ -38,7 +38,9 @@ from landsim.guidance.state_machine import (
     VisionGuidanceInput,
     VisionLandingGuidance,
 )
+from landsim.guidance.offboard import OffboardGuidance
 from landsim.guidance.validity import validity
+from landsim.mavlink.telemetry import OnboardState, TargetEstimate
 from landsim.pads.pad import PlacedPad
 from landsim.scenarios.loader import camera_model, load_pads
 from landsim.scenarios.model import Scenario
@@ -184,11 +186,13 @@ class Trial:
     Args:
         sc: the validated scenario.
         recorder: optional `landsim.sim.recording.TrialRecorder`-like sink, fed at the log rate.
+        link: optional `landsim.mavlink.link.MavlinkLink`, ticked before every guidance step with the onboard state.
     """
 
-    def __init__(self, sc: Scenario, recorder=None) -> None:  # noqa: ANN001 (recorder is duck-typed)
+    def __init__(self, sc: Scenario, recorder=None, link=None) -> None:  # noqa: ANN001 (recorder, link duck-typed)
         self.sc = sc
         self.recorder = recorder
+        self.link = link
         seed = sc.scenario.seed
         r = sc.rates
         self.dt = 1.0 / r.physics_hz
@@ -234,6 +238,8 @@ class Trial:
             self._build_vision(sc, next(pp for pp, is_t in placed if is_t))
         if sc.guidance.mode == "hold":
             self.guidance: StateMachine = HoldGuidance(tuple(start.position_m), yaw0)
+        elif sc.guidance.mode == "offboard":  # an external program flies it, through `link` (landsim.mavlink)
+            self.guidance = OffboardGuidance(sc.guidance, p_est0, yaw0)
         elif sc.guidance.mode == "vision-landing":
             assert pad is not None
             self.guidance = VisionLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0,
@@ -292,6 +298,8 @@ class Trial:
         self.vstats = VisionStats()
         vehicle, imu, gps, compass, ahrs, nav = self.vehicle, self.imu, self.gps, self.compass, self.ahrs, self.nav
         ctrl, guid, scorer, rec = self.controller, self.guidance, self.scorer, self.recorder
+        link = self.link
+        handler = guid.handle if isinstance(guid, OffboardGuidance) else None
         self._sent = 0
         advance, set_rotors = vehicle.advance, vehicle.set_rotor_commands
         # Mean true specific force over the last IMU interval and the body rates at its end (at t = 0: now).
@@ -362,6 +370,8 @@ class Trial:
                             p_nav, v_nav = self._nav_solution()
                             # --- guidance ---
                             if j % m_guid == 0:
+                                if link is not None:  # MAVLink: the onboard state out, the peer's commands in
+                                    link.tick(self._onboard_state(t), handler)
                                 sp = guid.step(self._guidance_input(t, ctrl.thrust_ratio))
                                 if len(guid.transitions) > n_trans:
                                     self._log_transitions(guid, n_trans)
@@ -457,6 +467,18 @@ class Trial:
             return est.p_w.tolist(), est.v_w.tolist()
         return self.nav.p, self.nav.v
 
+    def _onboard_state(self, t: float) -> OnboardState:
+        """What the autopilot knows at ``t`` (s), for the MAVLink link: the AHRS, the navigation solution, the guidance
+        phase and, with the pad-relative filter in vision mode, the landing target. Onboard estimates only."""
+        p, v = self._nav_solution()
+        relnav, tgt = self.relnav, None
+        if relnav is not None and relnav.initialized:
+            est = relnav.estimate()
+            if est.mode == "vision":
+                tgt = TargetEstimate.from_nav(est, self.target_pad.model.half_extent_m)
+        g = self.guidance
+        return OnboardState(t, self.ahrs.q_wb, self.ahrs.omega_b, p, v, g.phase, g.transitions, tgt)
+
     def _guidance_input(self, t: float, thrust_ratio: float) -> GuidanceInput | VisionGuidanceInput:
         """The guidance step's input, from onboard estimates only."""
         p_nav, v_nav = self._nav_solution()
@@ -517,9 +539,9 @@ class Trial:
             self.recorder.log_event(tr.t, f"{tr.src} → {tr.dst}: {tr.reason}")
 
 
-def run_trial(sc: Scenario, progress: ProgressFn | None = None, recorder=None) -> TrialResult:  # noqa: ANN001
-    """Build and fly one trial."""
-    return Trial(sc, recorder).run(progress)
+def run_trial(sc: Scenario, progress: ProgressFn | None = None, recorder=None, link=None) -> TrialResult:  # noqa: ANN001
+    """Build and fly one trial (with an optional recorder and MAVLink link)."""
+    return Trial(sc, recorder, link).run(progress)
 
 
 __all__ = ["Trial", "TrialResult", "Trace", "run_trial", "component_rng", "Phase"]
