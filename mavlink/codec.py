@@ -54,9 +54,9 @@ class _Layout:
         self.st = cls.unpacker
         # (declaration index, is a numeric array) in wire order; char arrays are one bytes item in struct.
         self.fields = []
-        for name in cls.ordered_fieldnames:
+        for j, name in enumerate(cls.ordered_fieldnames):  # array_lengths are in wire order, fieldtypes in declaration order
             i = cls.fieldnames.index(name)
-            self.fields.append((i, cls.array_lengths[i] > 0 and cls.fieldtypes[i] != "char"))
+            self.fields.append((i, cls.array_lengths[j] > 0 and cls.fieldtypes[i] != "char"))
         self.perm = None if any(a for _, a in self.fields) else [i for i, _ in self.fields]
         self.crc_extra = bytes([cls.crc_extra])
         self.msgid = cls.id

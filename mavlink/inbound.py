@@ -125,7 +125,7 @@ class Inbound:
         if mid == M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST:
             self.counts["taken"] += 1
             mt = m.mission_type if 0 <= m.mission_type <= 255 else 0
-            return [self.pk.pack(M.MAVLink_mission_count_message, src[0], src[1], 0, mt, 0)]
+            return [self.pk.pack(M.MAVLink_mission_count_message, src[0], src[1], 0, mt)]
         if mid not in COMMAND_IDS:
             self.counts["ignored"] += 1
             return []

@@ -16,6 +16,9 @@ CASES = [
     ("landing_target", (1234000, 0, M.MAV_FRAME_LOCAL_NED, 0.1, -0.2, 9.5, 0.3, 0.3, 1.0, 2.0, 0.0, (1.0, 0.0, 0.0, 0.0), 0, 1)),
     ("statustext", (M.MAV_SEVERITY_INFO, b"approach -> descend: over the pad", 0, 0)),
     ("sys_status", (1, 2, 3, 0, 65535, -1, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0)),
+    ("param_value", (b"LS_GUIDANCE_HZ", 10.0, M.MAV_PARAM_TYPE_REAL32, 4, 0)),
+    ("mission_count", (255, 190, 0, 0)),
+    ("extended_sys_state", (0, M.MAV_LANDED_STATE_IN_AIR)),
     ("command_ack", (M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_RESULT_DENIED, 0, 0, 255, 190)),
 ]
 
