@@ -81,8 +81,9 @@ class Packer:
         lay = self._layouts.get(cls)
         if lay is None:
             lay = self._layouts[cls] = _Layout(cls)
-        if lay.perm is not None:
-            wire = [values[i] for i in lay.perm]
+        perm = lay.perm
+        if perm is not None:
+            payload = lay.st.pack(*[values[i] for i in perm])
         else:
             wire = []
             for i, is_array in lay.fields:
@@ -90,12 +91,14 @@ class Packer:
                     wire.extend(values[i])
                 else:
                     wire.append(values[i])
-        payload = lay.st.pack(*wire).rstrip(b"\x00") or b"\x00"  # MAVLink 2 trims trailing zeros (one byte stays)
+            payload = lay.st.pack(*wire)
+        payload = payload.rstrip(b"\x00") or b"\x00"  # MAVLink 2 trims trailing zeros (one byte stays)
         sg = self.signing
         mid = lay.msgid
-        buf = _HEADER.pack(MAGIC_V2, len(payload), IFLAG_SIGNED if sg else 0, 0, self.seq, self.sysid, self.compid,
+        seq = self.seq
+        self.seq = (seq + 1) & 0xFF
+        buf = _HEADER.pack(MAGIC_V2, len(payload), IFLAG_SIGNED if sg else 0, 0, seq, self.sysid, self.compid,
                            mid & 0xFFFF, mid >> 16) + payload
-        self.seq = (self.seq + 1) & 0xFF
         buf += _CRC.pack(_mcrf4xx(buf[1:] + lay.crc_extra))
         if sg is not None:
             buf += _SIG_HEAD.pack(sg.link_id, sg.timestamp)[:7]

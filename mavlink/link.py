@@ -36,6 +36,10 @@ from landsim.mavlink.transport import Transport, bind_warning, parse_url
 
 TLOG = "trial.tlog"
 _STAMP = struct.Struct(">Q")
+#: With no peer heard yet, packets are sent once this many bytes are queued (under a 1500-byte MTU).
+BATCH_BYTES = 1200
+#: With no peer heard yet, the socket is read every this many ticks (twice a second at 10 Hz), not at every one.
+POLL_IDLE_TICKS = 5
 #: Signature timestamps count 10 µs units from 2015-01-01 (the MAVLink signing epoch), in seconds since 1970.
 SIGNING_EPOCH_S = 1420070400
 
@@ -132,6 +136,9 @@ class MavlinkLink:
         self.packets_out = 0
         self.packets_in = 0
         self.lockstep_ticks = 0
+        self._n_ticks = 0
+        self._out: list[bytes] = []
+        self._out_bytes = 0
 
     # -- the loop's hook ---------------------------------------------------------------------------------------------------
     def tick(self, st: OnboardState, handler: Handler | None) -> None:
@@ -141,6 +148,10 @@ class MavlinkLink:
         tr = self.transport
         if tr is None:
             return
+        # With a peer, every tick's packets go at once; with none heard yet the trial runs as fast as it can, and a
+        # few ticks (a few ms of wall time) share one datagram: the same packets in the same order, fewer sends.
+        if self._peer_active or self._out_bytes >= BATCH_BYTES:
+            self._flush()
         if self._peer_active and self.opts.lockstep:
             ms = int(round(st.t * 1e3))
             t_end = time.perf_counter() + self.opts.peer_timeout_s
@@ -152,8 +163,9 @@ class MavlinkLink:
                 tr.wait(left)
             else:
                 self.lockstep_ticks += 1
-        else:
+        elif self._peer_active or self._n_ticks % POLL_IDLE_TICKS == 0:  # no peer yet: listen for one now and then
             self._poll(handler)
+        self._n_ticks += 1
         if self._peer_active and not self.opts.lockstep:
             if self._wall0 is None:
                 self._wall0 = time.perf_counter() - st.t / self.opts.realtime
@@ -179,6 +191,7 @@ class MavlinkLink:
             now = time.perf_counter()
             if now >= next_hb and tr.connected:  # a udpout peer or a TCP peer hears a heartbeat while it waits
                 self._emit([self.telemetry.heartbeat(st)], tlog=False)
+                self._flush()
                 next_hb = now + 1.0
             tr.wait(min(left, 0.2))
             self._poll(None)
@@ -186,14 +199,23 @@ class MavlinkLink:
 
     # -- in and out --------------------------------------------------------------------------------------------------------
     def _emit(self, packets: list[bytes], tlog: bool = True) -> None:
+        """Queue packets for the peer (`_flush` sends them) and write them to the .tlog."""
         if not packets:
             return
         self.packets_out += len(packets)
         if self.transport is not None:
-            self.transport.send(b"".join(packets))
+            self._out.extend(packets)
+            self._out_bytes += sum(map(len, packets))
         if tlog and self._tlog is not None:
-            stamp = _STAMP.pack(int(round(self._t * 1e6)))
-            self._tlog.write(b"".join(stamp + p for p in packets))
+            stamp = _STAMP.pack(int(self._t * 1e6 + 0.5))
+            self._tlog.write(stamp + stamp.join(packets))  # [stamp][packet] for each packet
+
+    def _flush(self) -> None:
+        """Send the queued packets in one write."""
+        if self._out:
+            self.transport.send(b"".join(self._out))
+            self._out.clear()
+            self._out_bytes = 0
 
     def _poll(self, handler: Handler | None, lockstep_ms: int | None = None) -> bool:
         """Take what has arrived; True if it holds the lockstep reply for the tick of ``lockstep_ms``."""
@@ -217,10 +239,12 @@ class MavlinkLink:
         for m in msgs:
             self.packets_in += 1
             if self._tlog is not None:
-                self._tlog.write(_STAMP.pack(int(round(self._t * 1e6))) + bytes(m.get_msgbuf()))
+                self._tlog.write(_STAMP.pack(int(self._t * 1e6 + 0.5)) + bytes(m.get_msgbuf()))
             self._emit(inb.handle(m, st, handler))
             if lockstep_ms is not None and is_lockstep_reply(m, lockstep_ms, inb.commander):
                 reply = True
+        if self.transport is not None:
+            self._flush()
         return reply
 
     def _check_alive(self, handler: Handler | None) -> None:
@@ -241,6 +265,7 @@ class MavlinkLink:
         self._peer_active, self._lost = False, True
         self.inbound.counts["link_lost"] += 1
         self._emit(self.telemetry.text(f"MAVLink peer lost: {why}", M.MAV_SEVERITY_WARNING))
+        self._flush()
         if handler is not None:
             handler(OffboardCommand(self._t, "link_lost"))
 
@@ -255,6 +280,7 @@ class MavlinkLink:
     def close(self) -> None:
         """Close the socket and the .tlog (its packets are all on disk after this)."""
         if self.transport is not None:
+            self._flush()
             self.transport.close()
             self.transport = None
         if self._tlog is not None:

@@ -18,6 +18,7 @@ follow common.xml (docs/mavlink.md has the table):
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -176,7 +177,7 @@ class Telemetry:
     def tick(self, st: OnboardState) -> list[bytes]:
         """The packets of one tick, LOCAL_POSITION_NED last (the lockstep handshake's cue, docs/mavlink.md)."""
         pk, t = self.pk, st.t
-        ms = _i(t * 1e3, 0, 2**32 - 1)
+        ms = int(t * 1e3 + 0.5) if 0.0 <= t < 4e6 else _i(t * 1e3, 0, 2**32 - 1)
         out = []
         if t >= self._next_1hz - 1e-9:
             self._next_1hz = t + 1.0
@@ -195,10 +196,16 @@ class Telemetry:
         lat = self.lat0 + math.degrees(p[0] / EARTH_RADIUS_M)
         lon = self.lon0 + math.degrees(p[1] / (EARTH_RADIUS_M * self._coslat))
         hdg = math.degrees(yaw) % 360.0
-        out.append(pk.pack(M.MAVLink_global_position_int_message, ms, _i(lat * 1e7, -900000000, 900000000),
-                           _i(lon * 1e7, -1800000000, 1800000000), _i((self.alt0 - p[2]) * 1e3, -2**31, 2**31 - 1),
-                           _i(-p[2] * 1e3, -2**31, 2**31 - 1), _i(v[0] * 100, -32768, 32767),
-                           _i(v[1] * 100, -32768, 32767), _i(v[2] * 100, -32768, 32767), _i(hdg * 100, 0, 35999)))
+        alt_mm, vz = -p[2] * 1e3, v[2] * 100
+        try:  # the usual case, in plain int() (this runs every tick); out of range or non-finite: saturated below
+            gp = pk.pack(M.MAVLink_global_position_int_message, ms, int(lat * 1e7), int(lon * 1e7),
+                         int(self.alt0 * 1e3 + alt_mm), int(alt_mm), int(v[0] * 100), int(v[1] * 100), int(vz), int(hdg * 100))
+        except (ValueError, OverflowError, struct.error):
+            gp = pk.pack(M.MAVLink_global_position_int_message, ms, _i(lat * 1e7, -900000000, 900000000),
+                         _i(lon * 1e7, -1800000000, 1800000000), _i(self.alt0 * 1e3 + alt_mm, -2**31, 2**31 - 1),
+                         _i(alt_mm, -2**31, 2**31 - 1), _i(v[0] * 100, -32768, 32767), _i(v[1] * 100, -32768, 32767),
+                         _i(vz, -32768, 32767), _i(hdg * 100, 0, 35999))
+        out.append(gp)
         if st.target is not None:
             out.append(self.landing_target(st, st.target))
         out.append(pk.pack(M.MAVLink_local_position_ned_message, ms, p[0], p[1], p[2], v[0], v[1], v[2]))

@@ -81,6 +81,9 @@ def run_all(quick: bool = False) -> list[BenchRow]:
     rows += bench_frontend(quick=quick)
     rows += bench_pose(quick=quick)
     rows += bench_recording(quick=quick)
+    from landsim.studies.bench_mavlink import bench_mavlink
+
+    rows += bench_mavlink(quick=quick)
     return rows
 
 

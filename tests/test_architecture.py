@@ -1,7 +1,7 @@
 """The layout's rules, read from the source with `ast` (docs/architecture.md).
 
 Layers, bottom to top: core; pads and airframes; the truth side (vehicle, sensors) and the onboard side (vision,
-estimator, guidance, control); scenarios; sim; studies; the API and the CLI (landsim/). Every import points down.
+estimator, guidance, control); scenarios; mavlink; sim; studies; the API and the CLI (landsim/). Every import points down.
 The truth boundary is the rule that no onboard package imports the truth side, nor anything above it: the
 estimators, the vision stage, guidance and control can only see the typed messages of `landsim.core.messages`.
 """
@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 #: Subpackage → layer; a module may import its own subpackage and any subpackage of a lower layer.
 LAYER = {"core": 0, "pads": 1, "airframes": 1, "vehicle": 2, "sensors": 2, "vision": 2, "estimator": 2,
-         "guidance": 2, "controller": 2, "scenarios": 3, "sim": 4, "studies": 5, "landsim": 6}
+         "guidance": 2, "controller": 2, "scenarios": 3, "mavlink": 3.5, "sim": 4, "studies": 5, "landsim": 6}
 TRUTH = {"vehicle", "sensors"}
 ONBOARD = {"vision", "estimator", "guidance", "controller"}
 SHARED = {"core", "pads", "airframes"}

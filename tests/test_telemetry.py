@@ -70,7 +70,7 @@ def test_positions_attitude_and_landed_state_in_common_xml_units():
     lp, = by_type(msgs, "LOCAL_POSITION_NED")
     assert (lp.x, lp.y, lp.z, lp.vx) == pytest.approx((111.0, -50.0, -20.0, 1.0))
     gp, = by_type(msgs, "GLOBAL_POSITION_INT")
-    assert gp.lat == round((47.0 + math.degrees(111.0 / EARTH_RADIUS_M)) * 1e7)  # degE7
+    assert gp.lat == int((47.0 + math.degrees(111.0 / EARTH_RADIUS_M)) * 1e7)  # degE7
     assert gp.lon < 8.0e7 and gp.relative_alt == 20000 and gp.alt == 20000  # mm
     assert (gp.vx, gp.vy, gp.vz, gp.hdg) == (100, -50, 25, 9000)  # cm/s, cdeg
     ess, = by_type(msgs, "EXTENDED_SYS_STATE")

@@ -1,0 +1,76 @@
+"""`landsim bench`, MAVLink section: what the telemetry costs a trial that runs as fast as it can.
+
+Trials with the link off and on are interleaved in one process (off, on, off, on, ...), so that machine load affects
+both alike, and the best of each is compared. "On" is what `landsim run --mavlink udpout:127.0.0.1:PORT` pays with
+no peer listening (so no pacing): every tick's telemetry packed, sent on a real UDP socket and written to the
+.tlog, the socket polled. The trial's construction is the same in both and left out.
+"""
+from __future__ import annotations
+
+import socket
+import tempfile
+import time
+from pathlib import Path
+
+from landsim.mavlink.link import TLOG, LinkOptions, MavlinkLink
+from landsim.scenarios.loader import load_scenario
+from landsim.sim.loop import Trial
+from landsim.studies.bench_vision import BenchRow
+
+#: Trials timed: the GPS landing (no camera: the cheapest trial, the worst case for a fixed cost per tick) and the
+#: vision landing (LANDING_TARGET streamed too).
+SCENARIOS = ("gps-landing", "led-landing")
+#: Target: telemetry adds at most this fraction of the trial's wall time.
+MAX_OVERHEAD = 0.10
+
+
+def _unused_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def time_trial(scenario: str, out_dir: Path | None) -> tuple[float, int]:
+    """(wall time of run() in s, packets sent) of one trial, with the link (and ``out_dir/trial.tlog``) unless
+    ``out_dir`` is None."""
+    sc = load_scenario(scenario)
+    if out_dir is None:
+        trial = Trial(sc)
+        t0 = time.perf_counter()
+        trial.run()
+        return time.perf_counter() - t0, 0
+    out_dir.mkdir(parents=True, exist_ok=True)
+    opts = LinkOptions(url=f"udpout:127.0.0.1:{_unused_udp_port()}", tlog=out_dir / TLOG)
+    with MavlinkLink(opts, 4, sc.scenario.home_lat_deg, sc.scenario.home_lon_deg) as link:
+        trial = Trial(sc, link=link)
+        t0 = time.perf_counter()
+        trial.run()
+        link.close()  # the .tlog's last bytes reach the disk: part of the cost
+        return time.perf_counter() - t0, link.packets_out
+
+
+def bench_scenario(scenario: str, pairs: int) -> list[BenchRow]:
+    """Link off and on, alternating ``pairs`` times; best of each; the overhead (on − off) / off with its target."""
+    off, on = [], []
+    with tempfile.TemporaryDirectory(prefix="landsim-bench-mavlink-") as tmp:
+        for i in range(pairs):
+            off.append(time_trial(scenario, None)[0])
+            on.append(time_trial(scenario, Path(tmp) / f"run{i}"))
+    best_off = min(off)
+    best_on, packets = min(on)
+    ratio = best_on / best_off - 1.0
+    sec, n = "mavlink", f"best of {pairs}"
+    return [
+        BenchRow(sec, f"{scenario} trial, no link ({n})", best_off, "s wall"),
+        BenchRow(sec, f"{scenario} trial, telemetry to udpout and .tlog ({n}, {packets} packets)", best_on, "s wall"),
+        BenchRow(sec, f"{scenario}: telemetry overhead (on − off) / off", ratio, "ratio", f"≤ {MAX_OVERHEAD:g}",
+                 ratio <= MAX_OVERHEAD),
+    ]
+
+
+def bench_mavlink(quick: bool = False) -> list[BenchRow]:
+    """Telemetry overhead for `gps-landing` (5 pairs, 2 with ``quick``) and `led-landing` (3 pairs, 1 with ``quick``)."""
+    return bench_scenario(SCENARIOS[0], 2 if quick else 5) + bench_scenario(SCENARIOS[1], 1 if quick else 3)
+
+
+__all__ = ["bench_mavlink", "bench_scenario", "time_trial", "MAX_OVERHEAD"]
