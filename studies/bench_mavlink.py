@@ -68,9 +68,32 @@ def bench_scenario(scenario: str, pairs: int) -> list[BenchRow]:
     ]
 
 
+def bench_tick(ticks: int) -> list[BenchRow]:
+    """The link's cost per guidance tick (building the onboard state, packing, the .tlog, the socket), timed over
+    ``ticks`` ticks of the gps-landing start state, against a whole gps-landing trial's wall time per guidance tick:
+    the overhead without the trial-to-trial noise of the comparison above."""
+    sc = load_scenario(SCENARIOS[0])
+    trial = Trial(sc)
+    with tempfile.TemporaryDirectory(prefix="landsim-bench-mavlink-") as tmp:
+        opts = LinkOptions(url=f"udpout:127.0.0.1:{_unused_udp_port()}", tlog=Path(tmp) / TLOG)
+        with MavlinkLink(opts, 4) as link:
+            t0 = time.perf_counter()
+            for k in range(ticks):
+                link.tick(trial._onboard_state(k / sc.rates.guidance_hz), None)
+            per_tick = (time.perf_counter() - t0) / ticks
+    t0 = time.perf_counter()
+    res = Trial(sc).run()
+    trial_per_tick = (time.perf_counter() - t0) / (res.summary.sim_time_s * sc.rates.guidance_hz)
+    return [BenchRow("mavlink", "link cost per guidance tick (state, packing, .tlog, socket)", per_tick * 1e6, "µs"),
+            BenchRow("mavlink", "link cost / gps-landing trial time per guidance tick", per_tick / trial_per_tick, "ratio",
+                     f"≤ {MAX_OVERHEAD:g}", per_tick / trial_per_tick <= MAX_OVERHEAD)]
+
+
 def bench_mavlink(quick: bool = False) -> list[BenchRow]:
-    """Telemetry overhead for `gps-landing` (5 pairs, 2 with ``quick``) and `led-landing` (3 pairs, 1 with ``quick``)."""
-    return bench_scenario(SCENARIOS[0], 2 if quick else 5) + bench_scenario(SCENARIOS[1], 1 if quick else 3)
+    """Telemetry overhead for `gps-landing` (5 pairs, 2 with ``quick``) and `led-landing` (3 pairs, 1 with ``quick``),
+    and the link's cost per tick (`bench_tick`)."""
+    return (bench_scenario(SCENARIOS[0], 2 if quick else 5) + bench_scenario(SCENARIOS[1], 1 if quick else 3)
+            + bench_tick(1000 if quick else 5000))
 
 
 __all__ = ["bench_mavlink", "bench_scenario", "time_trial", "MAX_OVERHEAD"]
