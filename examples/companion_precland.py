@@ -62,8 +62,8 @@ def rel_from_angles(lt, att) -> tuple[float, float, float]:  # noqa: ANN001
 
 
 def main(url: str) -> int:
-    # retries: a tcp: connection is tried once a second for a minute (the simulator may not be listening yet)
-    conn = mavutil.mavlink_connection(url, source_system=1, source_component=M.MAV_COMP_ID_ONBOARD_COMPUTER, retries=60)
+    # retries: a tcp: connection is tried once a second for two minutes (the simulator may not be listening yet)
+    conn = mavutil.mavlink_connection(url, source_system=1, source_component=M.MAV_COMP_ID_ONBOARD_COMPUTER, retries=120)
     conn.mav.heartbeat_send(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE)
     vehicle = conn.wait_heartbeat(timeout=60)
     if vehicle is None:

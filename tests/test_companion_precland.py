@@ -37,7 +37,7 @@ def test_the_companion_lands_on_the_target_from_landing_target_alone(tmp_path):
     comp = subprocess.Popen([sys.executable, str(EXAMPLE), f"tcp:127.0.0.1:{port}"], stderr=subprocess.PIPE, text=True)
     try:
         assert main(["run", "offboard-landing", "--mavlink", f"tcpin:127.0.0.1:{port}", "--out", str(out), "--no-rrd",
-                     "--quiet"]) == 0
+                     "--quiet", "--mavlink-wait", "120"]) == 0  # a loaded machine may start the example slowly
         _, err = comp.communicate(timeout=60)
     finally:
         if comp.poll() is None:

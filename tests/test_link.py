@@ -203,3 +203,20 @@ def test_the_tlog_holds_the_packets_stamped_with_simulated_time(tmp_path):
     lp = [m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"]
     assert len(lp) == 25 and all(m._timestamp == pytest.approx(m.time_boot_ms * 1e-3, abs=1e-6) for m in lp)
     assert [m.type for m in msgs if m.get_type() == "HEARTBEAT"] == [M.MAV_TYPE_HEXAROTOR] * 3
+
+
+def test_with_a_peer_the_trial_is_paced_to_the_wall_clock_and_without_one_it_is_not(link_on):
+    fast, _ = link_on(realtime=10.0)
+    t0 = time.perf_counter()
+    for k in range(20):  # 2 s of simulated time, no peer: as fast as it can
+        fast.tick(state(k * 0.1), None)
+    assert time.perf_counter() - t0 < 0.15
+    link, port = link_on(realtime=10.0)
+    gcs = peer(port, 255, 190)
+    gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    pump(link, None, lambda: link._peer_active)
+    t0, t_sim0 = time.perf_counter(), link._t
+    for k in range(1, 21):  # 2 s of simulated time at 10× real time: about 0.2 s of wall time
+        link.tick(state(t_sim0 + k * 0.1), None)
+    now = time.perf_counter()
+    assert now >= link._wall0 + link._t / 10.0 and now - t0 >= 0.15  # the clock started at the peer's first tick
