@@ -16,8 +16,10 @@ FINAL_HEIGHT_FIT = 1.125
 class GuidanceConfig:
     """[guidance]: the mission and every threshold of the landing state machine."""
 
-    mode: Literal["gps-landing", "vision-landing", "hold"] = param(
-        "gps-landing", doc="GPS-only landing (ArUco paper baseline), vision-guided landing, or hold position")
+    mode: Literal["gps-landing", "vision-landing", "hold", "aruco-static", "aruco-adaptive"] = param(
+        "gps-landing", doc="GPS-only landing (ArUco paper baseline), vision-guided landing, hold position, or the ArUco "
+                           "paper's Algorithm 1 (aruco-static) or Algorithm 2 (aruco-adaptive) on a fiducial pad "
+                           "(docs/aruco_landing.md)")
     cruise_height_m: float = param(20.0, lo=1.0, hi=500.0, unit="m", doc="approach height above ground")
     cruise_speed_mps: float = param(4.0, lo=0.1, hi=15.0, unit="m/s", doc="approach speed")
     arrive_radius_m: float = param(0.5, lo=0.05, hi=20.0, unit="m", doc="horizontal distance that counts as over the pad")
@@ -57,6 +59,14 @@ class GuidanceConfig:
     h_th_m: float = param(35.0, lo=0.5, hi=500.0, unit="m", doc="LED paper Eq. 41 height threshold of the validity flag")
     wind_abort_s: float = param(5.0, lo=0.5, hi=120.0, unit="s", doc="abort a vision landing (climb and hold, never land) when the controller's wind-holding authority stays saturated this long")
     sigma_max_m: float = param(0.5, lo=0.001, hi=50.0, unit="m", doc="covariance flag: largest position σ that is valid")
+
+    # The ArUco paper's Algorithms 1 and 2 (guidance/aruco.py, docs/aruco_landing.md).
+    z1_m: float = param(0.30, lo=0.05, hi=10.0, unit="m", doc="ArUco Alg. 1/2: below this altitude the flight controller lands (Table 1)")
+    marker_timeout_s: float = param(30.0, lo=1.0, hi=600.0, unit="s", doc="ArUco Alg. 1/2: abort after this long without a marker")
+    recovery_climb_m: float = param(1.0, lo=0.0, hi=20.0, unit="m", doc="ArUco Alg. 2: climb this much when the marker is lost")
+    static_move_pct: float = param(5.0, lo=0.1, hi=100.0, unit="%", doc="ArUco Alg. 1: roll and pitch stick while moving (§5: 5 %)")
+    static_descent_pct: float = param(10.0, lo=0.1, hi=100.0, unit="%", doc="ArUco Alg. 1: throttle lowered by this while descending (§5: 10 %)")
+    land_speed_mps: float = param(0.5, lo=0.1, hi=3.0, unit="m/s", doc="ArUco: the flight controller's land descent below z1 (ArduCopter LAND_SPEED)")
 
     def final_height(self, fit_height_m: float | None) -> float:
         """The final-phase height (m) for a pad of fit height ``fit_height_m`` (m): ``final_height_m`` when set, else

@@ -295,6 +295,14 @@ def _pad_from_bytes(data: bytes, source: str, camera_rate_hz: float | None) -> P
         doc = tomllib.loads(data.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ConfigError(f"not valid TOML ({e}). Fix the syntax.", path=source) from e
+    kind = doc.get("kind", "led")
+    if kind not in ("led", "fiducial"):
+        raise ConfigError(f"'kind' must be \"led\" (the default) or \"fiducial\" (ArUco markers), got {kind!r}.",
+                          path=source, field="kind")
+    if kind == "fiducial":  # an ArUco pad (docs/pad_format.md, "Fiducial pads")
+        from landsim.pads.fiducial import fiducial_from_dict
+
+        return fiducial_from_dict(doc, source=source)
     return pad_from_dict(doc, source=source, camera_rate_hz=camera_rate_hz)
 
 

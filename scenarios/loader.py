@@ -104,12 +104,19 @@ def check(sc: Scenario) -> None:
             raise ConfigError(
                 f"{sc.camera.rate_hz} Hz does not divide imu.rate_hz = {imu} Hz; pick a camera rate such that "
                 f"{imu}/rate is an integer.", path=src, field="camera.rate_hz")
+    if sc.camera.mode == "daylight" and sc.camera.street_lights:
+        raise ConfigError("street lights are drawn by the night raster camera, not the daylight one: remove them or "
+                          "set `mode = \"raster\"`.", path=src, field="camera.street_lights")
     if sc.camera.mode == "geometric":
         for fld, used in (("camera.street_lights", bool(sc.camera.street_lights)),
                           ("camera.motion_blur", sc.camera.motion_blur)):
             if used:
                 raise ConfigError(f"`{fld.split('.')[1]}` needs rendered frames, and the geometric camera renders none: "
                                   "set `mode = \"raster\"` in [camera] or remove it.", path=src, field=fld)
+    if sc.guidance.mode in ("aruco-static", "aruco-adaptive") and not (sc.camera.enabled and sc.camera.mode == "daylight"):
+        raise ConfigError(f"mode \"{sc.guidance.mode}\" flies on ArUco markers: add `[camera]` with `enabled = true` and "
+                          "`mode = \"daylight\"`, and a fiducial target pad (e.g. file = \"aruco_default\").",
+                          path=src, field="guidance.mode")
     if sc.guidance.mode == "vision-landing" and not sc.camera.enabled:
         raise ConfigError("a vision-landing needs the camera: add `[camera]` with `enabled = true`.", path=src,
                           field="camera.enabled")
@@ -130,7 +137,18 @@ def check(sc: Scenario) -> None:
         if any(b <= a for a, b in zip(ts, ts[1:])):
             raise ConfigError("waypoint times must increase strictly.", path=src, field="kinematic.waypoints.t_s")
     # Every pad file loads and passes its invariants (and Nyquist against the camera, when there is one).
-    load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
+    placed = load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
+    if sc.camera.enabled:
+        target = next(pp for pp, is_t in placed if is_t)
+        fiducial = getattr(target.model, "kind", "led") == "fiducial"
+        if fiducial != (sc.camera.mode == "daylight"):
+            i = next(k for k, p in enumerate(sc.pads) if p.target)
+            raise ConfigError(
+                f"the target pad '{target.name}' is {'a fiducial (ArUco)' if fiducial else 'an LED'} pad and the camera "
+                f"mode is \"{sc.camera.mode}\": " + ("fiducial pads are seen by the daylight camera, set `mode = "
+                "\"daylight\"` in [camera]" if fiducial else "LED pads are seen by the geometric or raster camera, set "
+                "`mode = \"geometric\"` or \"raster\" in [camera], or use a fiducial pad file") + ".",
+                path=src, field=f"pads[{i}].file")
 
 
 def pad_file(sc: Scenario, i: int) -> Path:
@@ -147,7 +165,7 @@ def pad_file(sc: Scenario, i: int) -> Path:
     if not p.is_file():
         raise ConfigError(
             f"pad file '{pad.file}' not found (looked for the built-in pads and {p}). Give a built-in pad name "
-            f"(led_default, led_decoy) or a path relative to the scenario.",
+            f"(led_default, led_decoy, aruco_default) or a path relative to the scenario.",
             path=sc.source,
             field=f"pads[{i}].file",
         )

@@ -45,7 +45,7 @@ class PadConfig:
     """[[pads]]: one landing pad placed in the world."""
 
     name: str = param(doc="unique pad name")
-    file: str = param("led_default", doc="built-in pad (`led_default`, `led_decoy`) or a pad TOML path relative to the scenario")
+    file: str = param("led_default", doc="built-in pad (`led_default`, `led_decoy`, `aruco_default`) or a pad TOML path relative to the scenario")
     position_m: tuple[float, float] = param((0.0, 0.0), lo=-5000.0, hi=5000.0, unit="m", doc="surveyed centre, north and east")
     yaw_deg: float = param(0.0, lo=-360.0, hi=360.0, unit="deg", doc="pad heading (its x axis from north)")
     target: bool = param(False, doc="the pad to land on; exactly one pad is the target")
@@ -75,7 +75,9 @@ class CameraConfig:
     """[camera]: the synthetic camera and the onboard vision stage (LED paper §6 defaults)."""
 
     enabled: bool = param(False, doc="fly with the camera and the vision stage (needed by vision-landing)")
-    mode: Literal["geometric", "raster"] = param("geometric", doc="marker centres plus noise, or rendered frames plus blob detection")
+    mode: Literal["geometric", "raster", "daylight"] = param(
+        "geometric", doc="marker centres plus noise, rendered night frames plus blob detection (LED pads), or rendered "
+                         "daylight frames plus ArUco detection (fiducial pads; docs/daylight_camera.md)")
     width: int = param(1024, lo=16, hi=8192, unit="px", doc="image width")
     height: int = param(768, lo=16, hi=8192, unit="px", doc="image height")
     hfov_deg: float = param(90.0, lo=10.0, hi=170.0, unit="deg", doc="horizontal field of view")
@@ -91,6 +93,7 @@ class CameraConfig:
     solver: Literal["refine_lm", "gravity_aided"] = param("gravity_aided", doc="pose solver of the vision stage")
     marker_bearings: bool = param(True, doc="frames without a pose hand their marker pixels to the filter, which fuses the markers it can associate (near the pad, in vision mode)")
     street_lights: list[StreetLightConfig] = param([], doc="extra lights (raster)")
+    illuminance_lux: float = param(10000.0, lo=1e-4, hi=2e5, unit="lx", doc="daylight: scene illuminance (10⁴ overcast day, 10⁵ sun, 0.1 full moon)")
 
 
 @dataclass(frozen=True)

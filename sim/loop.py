@@ -29,6 +29,7 @@ from landsim.core.rotations import quat_to_euler, rot_z
 from landsim.estimator.ahrs import Ahrs, ImuNoise
 from landsim.estimator.gps_nav import GpsNav, GpsNavConfig
 from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter
+from landsim.guidance.aruco import ArucoGuidanceInput, ArucoLandingGuidance, MarkerSighting
 from landsim.guidance.state_machine import (
     GpsLandingGuidance,
     GuidanceInput,
@@ -39,14 +40,17 @@ from landsim.guidance.state_machine import (
     VisionLandingGuidance,
 )
 from landsim.guidance.validity import validity
+from landsim.pads.fiducial import FiducialPad
 from landsim.pads.pad import PlacedPad
 from landsim.scenarios.loader import camera_model, load_pads
 from landsim.scenarios.model import Scenario
 from landsim.sensors.camera import ExtraLight, GeometricCamera, RasterCamera
+from landsim.sensors.daylight import DaylightCamera
 from landsim.sensors.navigation import Compass, Gps, Imu
 from landsim.sim.scoring import Scorer, Summary
 from landsim.vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
 from landsim.vehicle.kinematic import KinematicVehicle, Waypoint
+from landsim.vision.aruco import ArucoOutput, ArucoVision
 from landsim.vision.pipeline import VisionOutput, VisionPipeline
 
 
@@ -149,6 +153,8 @@ class VisionStats:
         self.frames = 0
         self.poses = 0
         self.bearing_updates = 0  # frames without a pose whose marker pixels the filter fused (accepted updates)
+        self.first_seen_by_id: dict[int, float] = {}  # fiducial pads: first detection of each marker id (s)
+        self.aruco_frames: list[tuple[float, tuple[int, ...]]] = []  # fiducial pads: (capture time, ids) per frame
 
     def update(self, out: VisionOutput) -> None:
         """Take one frame's output."""
@@ -166,6 +172,22 @@ class VisionStats:
         if out.pose is not None:  # the identified target, seen whole or tracked in a partial view
             self.target_seen_t = t
             self.poses += 1
+
+    def update_aruco(self, out: ArucoOutput) -> None:
+        """Take one ArUco frame's output: a marker of the target pad is its identification (the dictionary's codes)."""
+        t = out.t_capture
+        self.frames += 1
+        self.identified = bool(out.markers)
+        if out.markers:
+            if self.first_detection_s is None:
+                self.first_detection_s = t
+            if self.identified_s is None:
+                self.identified_s, self.latency_frames = t, 0
+            self.candidate_seen_t = self.target_seen_t = t
+            self.poses += len(out.markers)
+            for m in out.markers:
+                self.first_seen_by_id.setdefault(m.id, t)
+        self.aruco_frames.append((t, out.ids))
 
 #: Time constant of the low-pass on the navigation filter's acceleration that the AHRS subtracts (s).
 ACCEL_LP_TAU_S = 0.3
@@ -228,12 +250,21 @@ class Trial:
         p_est0 = tuple(fix0.p_w.tolist())
         placed = load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
         self.pads = [pp for pp, _ in placed]
-        self.camera = self.vision = self.relnav = None
+        self.camera = self.vision = self.relnav = self.cam_model = None
         self.fit_height_m: float | None = None  # the target pad's fit height with this camera (m), when it has one
         if sc.camera.enabled:
             self._build_vision(sc, next(pp for pp, is_t in placed if is_t))
+        #: The ArUco paper's algorithms fly on the GPS/INS solution, as its ArduCopter did (the pad-relative filter
+        #: still runs on the marker fixes, for its accuracy figures).
+        self.fly_on_gps = sc.guidance.mode in ("aruco-static", "aruco-adaptive")
+        #: The last few ArUco frames with their arrival times (capture + latency), oldest first.
+        self._aruco_out: list[tuple[float, ArucoOutput]] = []
         if sc.guidance.mode == "hold":
             self.guidance: StateMachine = HoldGuidance(tuple(start.position_m), yaw0)
+        elif self.fly_on_gps:
+            assert pad is not None and self.cam_model is not None
+            self.guidance = ArucoLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0, p_est0,
+                                                 self.cam_model.R_bc, adaptive=sc.guidance.mode == "aruco-adaptive")
         elif sc.guidance.mode == "vision-landing":
             assert pad is not None
             self.guidance = VisionLandingGuidance(sc.guidance, (pad.position_m[0], pad.position_m[1], 0.0), yaw0,
@@ -249,18 +280,24 @@ class Trial:
         c = sc.camera
         model = camera_model(sc)
         rng = component_rng(sc.scenario.seed, "camera")
-        if c.mode == "raster":
+        tilt_extra = sc.relnav.ahrs_tilt_extra_sigma
+        if isinstance(target.model, FiducialPad):
+            # The fiducial pad: daylight frames, ArUco detection, one pose per marker.
+            self.camera = DaylightCamera(model, rng, illuminance_lux=c.illuminance_lux, motion_blur=c.motion_blur)
+            self.vision = ArucoVision(model, target.model, solver=c.solver, tilt_sigma_extra=tilt_extra)
+        elif c.mode == "raster":
             lights = [ExtraLight(np.array(s.position_m), s.diameter_m, s.intensity) for s in c.street_lights]
             self.camera = RasterCamera(model, rng, motion_blur=c.motion_blur, extra_lights=lights)
         else:
             self.camera = GeometricCamera(model, rng, sigma_px=c.sigma_px, dropout=c.dropout, spurious_rate=c.spurious_rate)
-        tilt_extra = sc.relnav.ahrs_tilt_extra_sigma
-        # σ has a floor: a noise-free camera would make the pose covariances singular.
-        self.vision = VisionPipeline(model, target.model, max(c.sigma_px, 0.05), c.solver, tilt_extra)
+        if not isinstance(target.model, FiducialPad):
+            # σ has a floor: a noise-free camera would make the pose covariances singular.
+            self.vision = VisionPipeline(model, target.model, max(c.sigma_px, 0.05), c.solver, tilt_extra)
         # A gravity-aided pose repeats the AHRS tilt, so its tilt is not independent information for the filter.
         rn = dataclasses.replace(sc.relnav, vision_latency_s=c.latency_s,
                                  vision_tilt_update=sc.relnav.vision_tilt_update and c.solver != "gravity_aided")
-        markers = MarkerView(target.model.pts_l, model.K, model.width, model.height) if c.marker_bearings else None
+        markers = (MarkerView(target.model.pts_l, model.K, model.width, model.height)
+                   if c.marker_bearings and not isinstance(target.model, FiducialPad) else None)
         self.relnav = RelativeNavFilter(rn, target.p_w, target.yaw, model.R_bc, model.lever_b, markers)
         self.target_pad = target
         self.cam_model = model
@@ -337,14 +374,20 @@ class Trial:
                             # --- camera (truth → sensor) → vision stage (onboard) ---
                             frame = cam.capture(vehicle.state(), self.pads, j // m_cam)
                             out = self.vision.process(frame.onboard(), att)
-                            self.vstats.update(out)
-                            if out.pose is not None:
-                                p = out.pose
-                                fixes.append((out.t_capture + sc.camera.latency_s,
-                                              VisionFix(out.t_capture, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
-                            elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
-                                fixes.append((out.t_capture + sc.camera.latency_s,
-                                              MarkerPixels(out.t_capture, out.points_px, out.sigma_px)))
+                            if isinstance(out, ArucoOutput):  # fiducial pad: one fix per marker
+                                self.vstats.update_aruco(out)
+                                arrive = out.t_capture + sc.camera.latency_s
+                                fixes.extend((arrive, mo.fix(out.t_capture)) for mo in out.markers)
+                                self._aruco_out = [*self._aruco_out[-3:], (arrive, out)]
+                            else:
+                                self.vstats.update(out)
+                                if out.pose is not None:
+                                    p = out.pose
+                                    fixes.append((out.t_capture + sc.camera.latency_s,
+                                                  VisionFix(out.t_capture, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
+                                elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
+                                    fixes.append((out.t_capture + sc.camera.latency_s,
+                                                  MarkerPixels(out.t_capture, out.points_px, out.sigma_px)))
                             if rec is not None:
                                 self._record_frame(frame, out)
                         if j % m_outer == 0:
@@ -452,7 +495,7 @@ class Trial:
         it is the better solution (after the hand-over it carries the vision fixes and its own GPS-drift estimate).
         """
         relnav = self.relnav
-        if relnav is not None and relnav.initialized:
+        if relnav is not None and relnav.initialized and not self.fly_on_gps:
             est = relnav.estimate()
             return est.p_w.tolist(), est.v_w.tolist()
         return self.nav.p, self.nav.v
@@ -461,6 +504,15 @@ class Trial:
         """The guidance step's input, from onboard estimates only."""
         p_nav, v_nav = self._nav_solution()
         p, v = tuple(p_nav), tuple(v_nav)
+        if isinstance(self.guidance, ArucoLandingGuidance):
+            # The latest ArUco frame that has reached guidance (after the vision latency).
+            arrived = [o for arrive, o in self._aruco_out if arrive <= t + 1e-9]
+            frame, marks = -1, ()
+            if arrived:
+                frame = arrived[-1].index
+                marks = tuple(MarkerSighting(m.id, tuple(m.p_level_marker.tolist())) for m in arrived[-1].markers)
+            yaw = quat_to_euler(self.ahrs.q_wb)[2]
+            return ArucoGuidanceInput(t, p, v, thrust_ratio, yaw, frame, marks)
         if not isinstance(self.guidance, VisionLandingGuidance):
             return GuidanceInput(t, p, v, thrust_ratio)
         relnav, st = self.relnav, self.vstats
@@ -474,8 +526,11 @@ class Trial:
         return VisionGuidanceInput(t, p, v, thrust_ratio, p_l, st.candidate_seen_t, st.target_seen_t, st.identified, valid,
                                    self.controller.wind_saturated)
 
-    def _record_frame(self, frame, out: VisionOutput) -> None:  # noqa: ANN001
+    def _record_frame(self, frame, out: VisionOutput | ArucoOutput) -> None:  # noqa: ANN001
         """The camera view and what the vision stage made of it."""
+        if isinstance(out, ArucoOutput):
+            self.recorder.log_aruco_frame(frame.t, out.index, frame.image, out)
+            return
         labels = ["?"] * len(out.points_px)
         tgt = out.tracking.target
         if tgt is not None:

@@ -44,6 +44,7 @@ COVARIANCE = "world/vehicle/est_cov"
 CAMERA = "world/vehicle/true/camera"
 CAMERA_IMAGE = "world/vehicle/true/camera/image"
 CAMERA_DETECTIONS = "world/vehicle/true/camera/detections"
+CAMERA_ARUCO = "world/vehicle/true/camera/aruco"
 TRAJ_TRUE = "world/trajectory/true"
 TRAJ_EST = "world/trajectory/est"
 PADS = "world/pads"
@@ -517,6 +518,28 @@ class TrialRecorder:
         self._n_cam += 1
         if self._n_cam >= self.flush_every:
             self.flush()
+
+    def log_aruco_frame(self, t: float, index: int, image: np.ndarray, out) -> None:  # noqa: ANN001
+        """One daylight frame with each detected marker's outline, id and pose (``out``: `vision.aruco.ArucoOutput`).
+
+        The outlines (distorted pixels, as in the frame) go to ``camera/aruco`` labelled ``id N``; each marker's
+        camera position in the pad frame to the scalars ``aruco/id<N>/{x,y,z}`` and, with its tvec, to the
+        identification panel."""
+        if self._closed:
+            return
+        self._at(t, index)
+        self.rec.log(CAMERA_IMAGE, self._image(image))
+        strips = [np.vstack([m.corners_px, m.corners_px[:1]]) for m in out.markers]
+        self.rec.log(CAMERA_ARUCO, rr.LineStrips2D(strips, labels=[f"id {m.id}" for m in out.markers],
+                                                   colors=[_GREEN] * len(strips)))
+        lines = [f"**frame {index}**: {len(out.markers)} marker(s)" + ("" if out.roi is None else f", region {out.roi}")]
+        for m in out.markers:
+            p = m.fused.p_pad_cam if m.fused is not None else m.p_pad_cam
+            lines.append(f"- id {m.id}: camera at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m in the pad frame; "
+                         f"tvec ({m.p_cam_marker[0]:.2f}, {m.p_cam_marker[1]:.2f}, {m.p_cam_marker[2]:.2f}) m")
+            for k, ax in enumerate("xyz"):
+                self.rec.log(f"{PLOTS}/aruco/id{m.id}/{ax}", rr.Scalars(float(p[k])))
+        self.rec.log(IDENT, rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
 
     def _flush_camera(self) -> None:
         """Detections (one row per frame, M points each) and marker blink colours as partitioned columns."""

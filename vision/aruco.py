@@ -1,0 +1,272 @@
+"""The onboard ArUco vision stage: a daylight frame in, each detected marker's id, corners and camera pose out.
+
+frame → ``cv2.aruco.ArucoDetector`` (the pad's dictionary, sub-pixel corner refinement) in a region around where the
+markers were last seen, or the whole frame when none was seen lately and every `FULL_FRAME_EVERY` frames (so a
+marker entering the view is found) → undistorted corners → per marker ``cv2.solvePnPGeneric(...,
+SOLVEPNP_IPPE_SQUARE)``; of its two solutions the one whose gravity direction agrees with the AHRS → the pose of the
+camera in the pad frame through the marker's place on the pad, with the covariance σ_c² (JᵀJ)⁻¹ of the corner noise
+(J the 8×6 Jacobian of the four corner projections, `landsim.core.camera.projection_jacobian`).
+
+Corner noise σ_c: `corner_sigma_px`, measured on rendered frames (docs/daylight_camera.md): sub-pixel-refined corners
+scatter by 0.17–0.2 px on markers of 80 px and by 0.33–0.37 px on markers of 19–24 px, fitted by 0.15 + 4/side px.
+
+It reads the frame's pixels and the AHRS estimate only (the truth boundary).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from landsim.core.camera import CameraModel, projection_jacobian
+from landsim.core.messages import AttitudeEstimate, SensorFrame, VisionFix
+from landsim.core.rotations import quat_to_dcm
+from landsim.pads.fiducial import FiducialPad
+from landsim.vision.pose import PoseSolution, TiltPrior
+from landsim.vision.refine import gravity_aided
+
+#: Between full-frame searches while markers are tracked in a region (frames): 1 s at 10 fps.
+FULL_FRAME_EVERY = 10
+#: A region is searched while a marker was seen within this many frames.
+ROI_MAX_GAP = 2
+#: The region: the last corners' box widened by this many marker sides, and at least `ROI_MIN_MARGIN_PX`.
+ROI_MARGIN_SIDES = 1.0
+ROI_MIN_MARGIN_PX = 40
+#: Corner-noise model σ_c = a + b / side (px), fitted on rendered frames (module docstring).
+CORNER_SIGMA_A_PX = 0.15
+CORNER_SIGMA_B_PX2 = 4.0
+#: OpenCV's default smallest marker perimeter, as a fraction of the frame's larger side; kept in absolute pixels
+#: when the detector runs on a region, so a region finds exactly the markers the whole frame would.
+MIN_PERIMETER_RATE = 0.03
+
+
+def corner_sigma_px(side_px: float) -> float:
+    """1-σ noise of one refined corner coordinate (px) of a marker whose image side is ``side_px``."""
+    return CORNER_SIGMA_A_PX + CORNER_SIGMA_B_PX2 / max(side_px, 1.0)
+
+
+@dataclass(frozen=True, eq=False)
+class MarkerObservation:
+    """One detected marker.
+
+    Attributes:
+        id: marker id.
+        index: the marker's index in the pad file.
+        corners_px: detected corners, distorted pixels as in the frame (4, 2), ArUco order.
+        side_px: mean side of the detected quadrilateral (px).
+        sigma_px: corner noise σ assumed for the pose (px).
+        R_pad_cam: camera → pad rotation (3, 3).
+        p_pad_cam: camera origin in the pad frame (m), (3,).
+        cov: (6, 6) covariance of [δθ, δp] (`core.messages.VisionFix` convention).
+        p_cam_marker: the marker centre in the camera frame (m), (3,): the ArUco library's tvec.
+        p_level_marker: the same vector in the camera frame levelled with the AHRS tilt (x right and y back in the
+            horizontal plane at the vehicle's heading, z down), (3,): the ArUco paper's P(x, y, z) as a hovering
+            vehicle's downward camera sees it (docs/aruco_landing.md).
+        reproj_rms_px: RMS reprojection residual of the chosen solution (px).
+        fused: the pose handed to the relative-navigation filter: the IPPE pose above (solver ``"refine_lm"``), or
+            the same corners solved with the AHRS tilt prior (``"gravity_aided"``, `vision.refine.gravity_aided`):
+            a single marker fixes its tilt poorly from far (several degrees at 15–25 m, hence metres of position
+            through the range), and the AHRS knows it to a fraction of a degree.
+    """
+
+    id: int
+    index: int
+    corners_px: np.ndarray
+    side_px: float
+    sigma_px: float
+    R_pad_cam: np.ndarray
+    p_pad_cam: np.ndarray
+    cov: np.ndarray
+    p_cam_marker: np.ndarray
+    reproj_rms_px: float
+    fused: PoseSolution | None = None
+    p_level_marker: np.ndarray | None = None
+
+    def fix(self, t_capture: float) -> VisionFix:
+        """This marker's pose as a fix for the relative-navigation filter."""
+        f = self.fused
+        if f is None:
+            return VisionFix(t_capture, self.R_pad_cam, self.p_pad_cam, self.cov, None)
+        return VisionFix(t_capture, f.R_pad_cam, f.p_pad_cam, f.cov, f.tilt_info)
+
+
+@dataclass(frozen=True, eq=False)
+class ArucoOutput:
+    """The ArUco stage's result for one frame.
+
+    Attributes:
+        t_capture: mid-exposure time (s).
+        index: frame index.
+        markers: the pad's markers detected with a pose, in id order.
+        roi: the searched region (u0, v0, u1, v1) in pixels, or None for the whole frame.
+    """
+
+    t_capture: float
+    index: int
+    markers: tuple[MarkerObservation, ...]
+    roi: tuple[int, int, int, int] | None
+
+    @property
+    def ids(self) -> tuple[int, ...]:
+        """Detected ids."""
+        return tuple(m.id for m in self.markers)
+
+    def by_id(self, marker_id: int) -> MarkerObservation | None:
+        """The observation of ``marker_id``, or None."""
+        return next((m for m in self.markers if m.id == marker_id), None)
+
+
+class ArucoVision:
+    """Detection and per-marker pose of a fiducial pad, frame by frame.
+
+    Args:
+        camera: camera model (intrinsics, distortion, mount).
+        pad: the target fiducial pad.
+        roi: search a region around the last detections (``False``: always the whole frame).
+        solver: the pose the filter gets (`MarkerObservation.fused`): ``"gravity_aided"`` or ``"refine_lm"`` (the
+            IPPE pose itself).
+        tilt_sigma_extra: tilt error the AHRS does not report, added in quadrature to its σ for the prior (rad).
+    """
+
+    def __init__(self, camera: CameraModel, pad: FiducialPad, roi: bool = True, solver: str = "gravity_aided",
+                 tilt_sigma_extra: float = 0.0) -> None:
+        self.camera, self.pad, self.use_roi = camera, pad, roi
+        self.solver, self.tilt_extra = solver, tilt_sigma_extra
+        self._dict = cv2.aruco.getPredefinedDictionary(int(getattr(cv2.aruco, pad.dictionary)))
+        self._params = cv2.aruco.DetectorParameters()
+        self._params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        self._detector = cv2.aruco.ArucoDetector(self._dict, self._params)
+        self._min_perimeter_px = MIN_PERIMETER_RATE * max(camera.width, camera.height)
+        #: frame, the last corners' bounding box as world-frame rays (4, 3), the largest marker side (px)
+        self._last: tuple[int, np.ndarray, float] | None = None
+        self._last_ids: set[int] = set()
+        self._last_full = -10**9
+        self._K = camera.K
+
+    def _region(self, index: int, R_w_c: np.ndarray) -> tuple[int, int, int, int] | None:
+        """The region to search: where the last seen corners' directions (kept in the world frame) fall with the
+        current attitude, widened; None for the whole frame."""
+        if not self.use_roi or self._last is None or index - self._last[0] > ROI_MAX_GAP:
+            return None
+        if index - self._last_full >= FULL_FRAME_EVERY:
+            return None
+        _, rays_w, side = self._last
+        uvw = (rays_w @ R_w_c) @ self._K.T  # world ray → camera → pinhole pixel
+        if np.any(uvw[:, 2] <= 1e-6):
+            return None
+        uv = uvw[:, :2] / uvw[:, 2:3]
+        m = max(ROI_MIN_MARGIN_PX, ROI_MARGIN_SIDES * side)
+        W, H = self.camera.width, self.camera.height
+        u0, v0 = max(int(uv[:, 0].min() - m), 0), max(int(uv[:, 1].min() - m), 0)
+        u1, v1 = min(int(uv[:, 0].max() + m) + 1, W), min(int(uv[:, 1].max() + m) + 1, H)
+        if u1 - u0 < 16 or v1 - v0 < 16:
+            return None
+        if (u1 - u0) * (v1 - v0) > 0.6 * W * H:
+            return None  # the region is most of the frame: search it all
+        return u0, v0, u1, v1
+
+    def _run(self, image: np.ndarray, roi: tuple[int, int, int, int] | None) -> list[tuple[int, np.ndarray]]:
+        if roi is None:
+            sub, off = image, np.zeros(2)
+            self._params.minMarkerPerimeterRate = MIN_PERIMETER_RATE
+        else:
+            u0, v0, u1, v1 = roi
+            sub, off = image[v0:v1, u0:u1], np.array([u0, v0], float)
+            self._params.minMarkerPerimeterRate = min(self._min_perimeter_px / max(sub.shape), 4.0)
+        self._detector.setDetectorParameters(self._params)
+        corners, ids, _ = self._detector.detectMarkers(sub)
+        out = []
+        if ids is not None:
+            for c, i in zip(corners, ids.ravel()):
+                if self.pad.by_id(int(i)) is not None:
+                    out.append((int(i), c.reshape(4, 2).astype(float) + off))
+        return out
+
+    def detect(self, image: np.ndarray, index: int, R_w_c: np.ndarray | None = None
+               ) -> tuple[list[tuple[int, np.ndarray]], tuple[int, int, int, int] | None]:
+        """The pad's markers in ``image``: [(id, corners (4, 2) distorted px)], and the region searched (None: the
+        whole frame). ``R_w_c`` (camera → world, from the AHRS) carries the region with the vehicle's rotation; a
+        region that finds none of the markers last seen is followed by a whole-frame search of the same image."""
+        R_w_c = np.eye(3) if R_w_c is None else R_w_c
+        roi = self._region(index, R_w_c)
+        out = self._run(image, roi)
+        if roi is not None and not {i for i, _ in out} & self._last_ids:
+            roi = None
+            out = self._run(image, None)
+        if roi is None:
+            self._last_full = index
+        if out:
+            allc = np.concatenate([c for _, c in out])
+            side = max(float(np.mean(np.linalg.norm(np.roll(c, -1, 0) - c, axis=1))) for _, c in out)
+            box = np.array([[allc[:, 0].min(), allc[:, 1].min()], [allc[:, 0].max(), allc[:, 1].min()],
+                            [allc[:, 0].max(), allc[:, 1].max()], [allc[:, 0].min(), allc[:, 1].max()]])
+            rays_c = np.column_stack([box, np.ones(4)]) @ np.linalg.inv(self._K).T
+            self._last = (index, rays_c @ R_w_c.T, side)
+            self._last_ids = {i for i, _ in out}
+        return out, roi
+
+    def process(self, frame: SensorFrame, att: AttitudeEstimate) -> ArucoOutput:
+        """Detect and solve one frame with the AHRS estimate at its capture time (pixels, time and index only)."""
+        if not isinstance(frame, SensorFrame) or frame.image is None:
+            raise TypeError("ArucoVision.process takes a SensorFrame with an image (the onboard part of a frame)")
+        R_wb = quat_to_dcm(att.q_wb)
+        R_w_c = R_wb @ self.camera.R_bc
+        found, roi = self.detect(frame.image, frame.index, R_w_c)
+        g_cam = R_w_c[2]  # world down in the camera frame (the AHRS's gravity direction), (3,)
+        prior = None
+        if self.solver == "gravity_aided":
+            prior = TiltPrior.from_ahrs(R_wb, float(np.hypot(att.tilt_sigma, self.tilt_extra)), self.camera.R_bc)
+        # The levelled camera frame: the mount's x (right) and y (back) at the vehicle's heading, horizontal; z down.
+        fwd = R_wb[:, 0].copy()
+        fwd[2] = 0.0
+        fwd /= max(float(np.linalg.norm(fwd)), 1e-9)
+        R_lev_w = np.array([[-fwd[1], fwd[0], 0.0], [-fwd[0], -fwd[1], 0.0], [0.0, 0.0, 1.0]])
+        R_lev_c = R_lev_w @ R_w_c
+        obs = []
+        for mid, c in sorted(found):
+            o = self.solve(mid, c, g_cam, prior)
+            if o is not None:
+                obs.append(dataclasses.replace(o, p_level_marker=R_lev_c @ o.p_cam_marker))
+        return ArucoOutput(frame.t, frame.index, tuple(obs), roi)
+
+    def solve(self, marker_id: int, corners_px: np.ndarray, g_cam: np.ndarray | None = None,
+              prior: TiltPrior | None = None) -> MarkerObservation | None:
+        """IPPE-square pose of one marker from its distorted corners (4, 2); ``g_cam`` (world down in the camera
+        frame, from the AHRS) picks between the two planar solutions, else the lower residual. With ``prior`` the
+        corners are also solved with the AHRS tilt (`MarkerObservation.fused`)."""
+        pad = self.pad
+        i = pad.by_id(marker_id)
+        if i is None:
+            return None
+        und = self.camera.undistort_px(corners_px)
+        side = float(np.mean(np.linalg.norm(np.roll(und, -1, 0) - und, axis=1)))
+        sigma = corner_sigma_px(side)
+        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(pad.object_points_m(i), und.reshape(-1, 1, 2), self._K, None,
+                                                    flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        if n == 0:
+            return None
+        R_pm = pad.R_pad_marker(i)
+        c_l = pad.pts_l[i]
+        best = None
+        for rv, tv, e in zip(rvecs, tvecs, np.ravel(errs)):
+            R_cm, _ = cv2.Rodrigues(rv)
+            R_pad_cam = R_pm @ R_cm.T  # camera → marker → pad
+            p_pad_cam = c_l + R_pm @ (-R_cm.T @ tv.ravel())
+            # Agreement with the AHRS: the pad's down axis (the world's) seen in the camera frame.
+            score = float(R_pad_cam[2] @ g_cam) if g_cam is not None else -float(e)
+            if best is None or score > best[0]:
+                best = (score, R_pad_cam, p_pad_cam, tv.ravel().copy(), float(e))
+        _, R_pad_cam, p_pad_cam, t_cm, rms = best
+        if not np.all(np.isfinite(p_pad_cam)) or p_pad_cam[2] >= 0:  # the camera must be above the pad
+            return None
+        pts = pad.corners_l(i)
+        _, J = projection_jacobian(R_pad_cam, p_pad_cam, pts, self._K)
+        try:
+            cov = sigma**2 * np.linalg.inv(J.T @ J)  # C = σ² (JᵀJ)⁻¹
+        except np.linalg.LinAlgError:
+            return None
+        cov = 0.5 * (cov + cov.T)
+        fused = gravity_aided(und, pts, self._K, sigma, tilt=prior) if prior is not None else None
+        return MarkerObservation(marker_id, i, corners_px, side, sigma, R_pad_cam, p_pad_cam, cov, t_cm, rms, fused)
