@@ -60,7 +60,7 @@ class GuidanceConfig:
     wind_abort_s: float = param(5.0, lo=0.5, hi=120.0, unit="s", doc="abort a vision landing (climb and hold, never land) when the controller's wind-holding authority stays saturated this long")
     sigma_max_m: float = param(0.5, lo=0.001, hi=50.0, unit="m", doc="covariance flag: largest position σ that is valid")
 
-    # The ArUco paper's Algorithms 1 and 2 (guidance/aruco.py, docs/aruco_landing.md).
+    # The ArUco paper's Algorithms 1 and 2 (guidance/aruco_landing.py, docs/aruco_landing.md).
     z1_m: float = param(0.30, lo=0.05, hi=10.0, unit="m", doc="ArUco Alg. 1/2: below this altitude the flight controller lands (Table 1)")
     marker_timeout_s: float = param(30.0, lo=1.0, hi=600.0, unit="s", doc="ArUco Alg. 1/2: abort after this long without a marker")
     recovery_climb_m: float = param(1.0, lo=0.0, hi=20.0, unit="m", doc="ArUco Alg. 2: climb this much when the marker is lost")

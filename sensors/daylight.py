@@ -27,6 +27,7 @@ logging only; the vision stage gets `DaylightFrame.onboard` (pixels and time).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -53,10 +54,18 @@ GROUND_TILE = 512
 GROUND_DOWNSCALE = 4
 #: Marker texture pyramid: cells of 1, 2, 4, … texels up to this.
 MAX_CELL_TEXELS = 64
+#: Ground (north, east, 1) → ground-texture (col, row, 1): col = east / texel, row = north / texel.
+_TEXEL = np.array([[0.0, 1.0 / GROUND_TEXEL_M, 0.0], [1.0 / GROUND_TEXEL_M, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
-def ground_texture(rng: np.random.Generator, n: int = GROUND_TILE) -> np.ndarray:
-    """A tileable albedo texture (n×n float32, 0.08–0.35): three octaves of wrapped, blurred noise."""
+#: The ground is scenery, not noise: one texture (from this seed) for every trial and camera.
+GROUND_SEED = 2019
+
+
+@functools.lru_cache(maxsize=2)
+def ground_texture(seed: int = GROUND_SEED, n: int = GROUND_TILE) -> np.ndarray:
+    """A tileable albedo texture (n×n float32, 0.08–0.35, read-only): three octaves of wrapped, blurred noise."""
+    rng = np.random.default_rng(seed)
     tex = np.zeros((n, n), np.float32)
     for sigma, weight in ((24.0, 0.6), (6.0, 0.3), (1.5, 0.1)):
         w = rng.standard_normal((n, n)).astype(np.float32)
@@ -66,8 +75,23 @@ def ground_texture(rng: np.random.Generator, n: int = GROUND_TILE) -> np.ndarray
         big = cv2.GaussianBlur(big, (0, 0), sigma)
         layer = big[k:k + n, k:k + n]
         tex += weight * layer / max(float(layer.std()), 1e-6)
-    tex = 0.2 + 0.05 * tex
-    return np.clip(tex, 0.08, 0.35).astype(np.float32)
+    tex = np.clip(0.2 + 0.05 * tex, 0.08, 0.35).astype(np.float32)
+    tex.setflags(write=False)
+    return tex
+
+
+@functools.lru_cache(maxsize=4)
+def _pinhole_grid(model_key: tuple) -> np.ndarray:
+    """Where each distorted pixel of a W×H frame lies in the pinhole image, (H, W, 2) float32 (read-only)."""
+    W, H, fx, fy, cx, cy, dist = model_key
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    px = np.stack([u, v], -1)
+    if any(dist):
+        px = cv2.undistortPoints(px.reshape(-1, 1, 2), K, np.array(dist), P=K).reshape(H, W, 2)
+    out = px.astype(np.float32)
+    out.setflags(write=False)
+    return out
 
 
 def marker_pyramid(dictionary: int, marker_id: int) -> list[np.ndarray]:
@@ -147,7 +171,7 @@ class DaylightCamera:
     Args:
         model: camera geometry (the default scenario camera for ArUco pads is a Raspberry Pi camera v2 in its binned
             640×480 full-field mode: 62.2° × 48.8°, 10 fps).
-        rng: this camera's own generator (ground texture, noise bank, frame offsets).
+        rng: this camera's own generator (noise bank, frame offsets, the markers' shot noise).
         illuminance_lux: scene illuminance (lx): ~10⁴ overcast day, 10⁵ sun, 0.1 full moon, 10⁻³ moonless night.
         motion_blur: smear the frame with the motion during the exposure.
         q_e_per_lux_s: electrons per pixel per lux-second per unit albedo (sensor sensitivity with the optics).
@@ -183,7 +207,7 @@ class DaylightCamera:
         #: electrons per pixel per unit albedo, and DN per electron
         self.e_per_albedo = q_e_per_lux_s * self.illuminance_lux * self.exposure_s
         self.dn_per_e = self.gain / e_per_dn0
-        self._ground = ground_texture(rng)
+        self._ground = ground_texture()
         H, W, M = model.height, model.width, self._MARGIN
         # The ground pre-exposed, in DN less the noise offset: DN = albedo · e/albedo · DN/e + black.
         self._noise_offset = int(min(16, self.black_level_dn))
@@ -195,23 +219,15 @@ class DaylightCamera:
         self.ground_sigma_dn = math.sqrt(n_g + self.read_noise_e ** 2) * self.dn_per_e
         bank = np.rint(rng.standard_normal((noise_bank, H + M, W + M)) * self.ground_sigma_dn) + self._noise_offset
         self._bank = np.clip(bank, 0, 255).astype(np.uint8)
+        #: standard-normal frames for the marker boxes' signal-dependent noise
+        self._zbank = rng.standard_normal((noise_bank, H + M, W + M), dtype=np.float32)
         self._markers: dict[tuple[str, int], list[np.ndarray]] = {}
         # Where each distorted pixel lies in the pinhole image (the lens), once: full resolution for the marker boxes,
         # and the centres of the 4×4 blocks the ground is drawn at.
-        u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
-        self._pin = self._undistort(np.stack([u, v], -1)).astype(np.float32)  # (H, W, 2)
+        self._pin = _pinhole_grid((W, H, model.fx, model.fy, model.cx, model.cy, tuple(float(d) for d in model.dist)))  # (H, W, 2)
         gs = GROUND_DOWNSCALE
-        us, vs = np.meshgrid(np.arange(W // gs) * gs + (gs - 1) / 2.0, np.arange(H // gs) * gs + (gs - 1) / 2.0)
-        pin_s = self._undistort(np.stack([us, vs], -1))
-        self._pin_small_h = np.concatenate([pin_s, np.ones(pin_s.shape[:2] + (1,))], -1)  # (h, w, 3) homogeneous
-
-    def _undistort(self, px: np.ndarray) -> np.ndarray:
-        """Distorted pixels (..., 2) → pinhole pixels (..., 2) (identity without distortion)."""
-        if not self.model.has_distortion:
-            return px.astype(np.float64)
-        shp = px.shape
-        out = cv2.undistortPoints(px.reshape(-1, 1, 2).astype(np.float64), self.model.K, self.model.dist, P=self.model.K)
-        return out.reshape(shp)
+        # ground-draw pixel → full-resolution pixel (block centres line up after the upscale)
+        self._small_to_full = np.array([[gs, 0.0, (gs - 1) / 2.0], [0.0, gs, (gs - 1) / 2.0], [0.0, 0.0, 1.0]])
 
     # -- geometry -----------------------------------------------------------------------------------------------------
     def _pose(self, state: VehicleState, s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -247,12 +263,16 @@ class DaylightCamera:
         H, W = m.height, m.width
         R_w_c, p_w_c = self._pose(state)
         Hg = self._ground_h(R_w_c, p_w_c)
-        # Ground: each 4×4 block's pinhole centre → ground (north, east) → texel (east, north)/texel; the tile wraps.
+        # Ground: pinhole pixel → ground (north, east) → texel (east, north)/texel, drawn at a quarter of the
+        # resolution; the tile wraps. The ground skips the lens distortion: it is a random texture, so its bending is
+        # invisible, while the markers below are drawn through the lens exactly.
+        gs = GROUND_DOWNSCALE
         if abs(R_w_c[2, 2]) < 0.05 or p_w_c[2] >= -1e-3:  # horizon in view or camera at the ground: no ground model
             img = np.full((H, W), int(self._ground_dn.mean()), np.uint8)
         else:
-            mx, my = self._texel_map(self._pin_small_h, Hg)
-            small = cv2.remap(self._ground_dn, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+            M = _TEXEL @ np.linalg.inv(Hg) @ self._small_to_full
+            small = cv2.warpPerspective(self._ground_dn, M, (W // gs, H // gs),
+                                        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_WRAP)
             img = cv2.resize(small, (W, H), interpolation=cv2.INTER_LINEAR)
         blur_k = self._blur_kernel(state, Hg) if self.motion_blur else None
         rows_pad, rows_id, rows_c, rows_side = [], [], [], []
@@ -277,20 +297,24 @@ class DaylightCamera:
         if blur_k is not None:
             img = cv2.filter2D(img, -1, blur_k, borderType=cv2.BORDER_REPLICATE)
         # The ground-level noise (its offset is taken off the pre-exposed ground).
+        ground = img  # the noise-free ground (DN less the noise offset), for the marker boxes' margins
         img = cv2.add(img, self._noise_field(H, W))
+        # DN (less the offset) → albedo, for the boxes: albedo = (DN − black + offset) / (e/albedo · DN/e)
+        k_dn = self.e_per_albedo * self.dn_per_e
         # Marker boxes (overlapping ones merged): composite in float and expose with the exact shot noise.
         pad_px = 2 + (0 if blur_k is None else blur_k.shape[0] // 2)
         for (a0, a1, b0, b1), group in _boxes(quads, pad_px, W, H):
-            pin = self._pin[b0:b1, a0:a1]
-            pin_h = np.concatenate([pin, np.ones(pin.shape[:2] + (1,), np.float32)], -1)
-            mx, my = self._texel_map(pin_h, Hg)
-            roi = cv2.remap(self._ground, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+            pin = self._pin[b0:b1, a0:a1]  # (h, w, 2) pinhole coordinates of the box's distorted pixels
+            # Ground around the markers: the frame's own (a quiet zone covers the ground inside the box's quads).
+            roi = ground[b0:b1, a0:a1].astype(np.float32)
+            roi -= np.float32(self.black_level_dn - self._noise_offset)
+            roi *= np.float32(1.0 / max(k_dn, 1e-12))
             for _, uv, tex in group:
                 n = tex.shape[0]
-                src = np.array([[0, 0], [n, 0], [n, n], [0, n]], np.float64) - 0.5  # texel edges, TL TR BR BL
-                Hm = cv2.getPerspectiveTransform(uv.astype(np.float32), src.astype(np.float32))  # pinhole → texel
-                tx, ty = _apply_h(pin_h, Hm)
-                cv2.remap(tex, tx, ty, cv2.INTER_LINEAR, dst=roi, borderMode=cv2.BORDER_TRANSPARENT)
+                src = np.array([[0, 0], [n, 0], [n, n], [0, n]], np.float32) - 0.5  # texel edges, TL TR BR BL
+                Hm = cv2.getPerspectiveTransform(uv.astype(np.float32), src)  # pinhole → texel
+                txy = cv2.perspectiveTransform(pin, Hm)
+                cv2.remap(tex, txy, None, cv2.INTER_LINEAR, dst=roi, borderMode=cv2.BORDER_TRANSPARENT)
             if self.psf_sigma_px > 0:
                 roi = cv2.GaussianBlur(roi, (0, 0), self.psf_sigma_px)
             if blur_k is not None:
@@ -327,13 +351,6 @@ class DaylightCamera:
         edge = np.concatenate([p_c[k] + s_ * (p_c[(k + 1) % 4] - p_c[k]) for k in range(4)])
         return m.project(edge), uv, pyr[level]
 
-    @staticmethod
-    def _texel_map(pin_h: np.ndarray, Hg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Ground-texture coordinates (col, row) of homogeneous pinhole pixels (h, w, 3): ground = Hg⁻¹ pixel, then
-        col = east / texel, row = north / texel."""
-        T = np.array([[0.0, 1.0 / GROUND_TEXEL_M, 0.0], [1.0 / GROUND_TEXEL_M, 0.0, 0.0], [0.0, 0.0, 1.0]])
-        return _apply_h(pin_h, T @ np.linalg.inv(Hg))
-
     def _blur_kernel(self, state: VehicleState, Hg: np.ndarray) -> np.ndarray | None:
         """Linear motion-blur kernel: the path of the ground point under the frame centre over the exposure, or None
         below half a pixel."""
@@ -367,23 +384,20 @@ class DaylightCamera:
 
     def _expose(self, alb: np.ndarray) -> np.ndarray:
         """Albedo box (float32) → uint8 DN with the exact noise: N = e/albedo · albedo electrons,
-        DN = g/e_dn0 · (N + √(N + σ_r²) z) + black."""
-        n_e = alb * np.float32(self.e_per_albedo)
-        z = self.rng.standard_normal(alb.shape, dtype=np.float32)
-        sig = np.sqrt(n_e + np.float32(self.read_noise_e ** 2))
-        dn = (n_e + sig * z) * np.float32(self.dn_per_e) + np.float32(self.black_level_dn)
-        return np.clip(dn + 0.5, 0, 255).astype(np.uint8)
+        DN = g/e_dn0 · (N + √(N + σ_r²) z) + black, z from the standard-normal bank at a random offset."""
+        h, w = alb.shape
+        Mg = self._MARGIN
+        k = int(self.rng.integers(len(self._zbank)))
+        dy, dx = (int(v) for v in self.rng.integers(0, Mg, 2))
+        z = self._zbank[k, dy:dy + h, dx:dx + w]
+        n_e = cv2.multiply(alb, self.e_per_albedo)
+        sig = cv2.sqrt(cv2.add(n_e, self.read_noise_e ** 2))
+        dn = cv2.add(n_e, cv2.multiply(sig, z))
+        return cv2.convertScaleAbs(dn, alpha=self.dn_per_e, beta=self.black_level_dn)
 
     def marker_side_px(self, side_m: float, height_m: float) -> float:
         """Image side (px) of a marker of ``side_m`` seen straight down from ``height_m`` (m): fx·s/h."""
         return self.model.fx * side_m / height_m
-
-
-def _apply_h(pts_h: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A homography applied to homogeneous points (h, w, 3): the (x, y) maps as float32 (for cv2.remap)."""
-    q = pts_h @ M.T.astype(pts_h.dtype)
-    iz = 1.0 / q[..., 2]
-    return (q[..., 0] * iz).astype(np.float32), (q[..., 1] * iz).astype(np.float32)
 
 
 def _boxes(quads: list[tuple[np.ndarray, np.ndarray, np.ndarray]], pad_px: int, W: int, H: int

@@ -29,7 +29,7 @@ from landsim.core.rotations import quat_to_euler, rot_z
 from landsim.estimator.ahrs import Ahrs, ImuNoise
 from landsim.estimator.gps_nav import GpsNav, GpsNavConfig
 from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter
-from landsim.guidance.aruco import ArucoGuidanceInput, ArucoLandingGuidance, MarkerSighting
+from landsim.guidance.aruco_landing import ArucoGuidanceInput, ArucoLandingGuidance, MarkerSighting
 from landsim.guidance.state_machine import (
     GpsLandingGuidance,
     GuidanceInput,
@@ -284,7 +284,13 @@ class Trial:
         if isinstance(target.model, FiducialPad):
             # The fiducial pad: daylight frames, ArUco detection, one pose per marker.
             self.camera = DaylightCamera(model, rng, illuminance_lux=c.illuminance_lux, motion_blur=c.motion_blur)
-            self.vision = ArucoVision(model, target.model, solver=c.solver, tilt_sigma_extra=tilt_extra)
+            # The paper's algorithms read the markers, not the filter: no filter fixes to solve for, no filter.
+            paper = sc.guidance.mode in ("aruco-static", "aruco-adaptive")
+            self.vision = ArucoVision(model, target.model, solver=None if paper else c.solver, tilt_sigma_extra=tilt_extra)
+            if paper:
+                self.target_pad, self.cam_model = target, model
+                self.fit_height_m = model.fit_height_m(target.model.half_extent_m)
+                return
         elif c.mode == "raster":
             lights = [ExtraLight(np.array(s.position_m), s.diameter_m, s.intensity) for s in c.street_lights]
             self.camera = RasterCamera(model, rng, motion_blur=c.motion_blur, extra_lights=lights)
@@ -373,7 +379,7 @@ class Trial:
                         if cam is not None and j % m_cam == 0:
                             # --- camera (truth → sensor) → vision stage (onboard) ---
                             frame = cam.capture(vehicle.state(), self.pads, j // m_cam)
-                            out = self.vision.process(frame.onboard(), att)
+                            out = self.vision.process(frame.onboard(), att if relnav is not None else ahrs.estimate())
                             if isinstance(out, ArucoOutput):  # fiducial pad: one fix per marker
                                 self.vstats.update_aruco(out)
                                 arrive = out.t_capture + sc.camera.latency_s

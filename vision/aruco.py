@@ -125,12 +125,12 @@ class ArucoVision:
         camera: camera model (intrinsics, distortion, mount).
         pad: the target fiducial pad.
         roi: search a region around the last detections (``False``: always the whole frame).
-        solver: the pose the filter gets (`MarkerObservation.fused`): ``"gravity_aided"`` or ``"refine_lm"`` (the
-            IPPE pose itself).
+        solver: the pose the filter gets (`MarkerObservation.fused`): ``"gravity_aided"``, ``"refine_lm"`` (the
+            IPPE pose itself), or None when no filter listens (the ArUco paper's algorithms read the markers only).
         tilt_sigma_extra: tilt error the AHRS does not report, added in quadrature to its σ for the prior (rad).
     """
 
-    def __init__(self, camera: CameraModel, pad: FiducialPad, roi: bool = True, solver: str = "gravity_aided",
+    def __init__(self, camera: CameraModel, pad: FiducialPad, roi: bool = True, solver: str | None = "gravity_aided",
                  tilt_sigma_extra: float = 0.0) -> None:
         self.camera, self.pad, self.use_roi = camera, pad, roi
         self.solver, self.tilt_extra = solver, tilt_sigma_extra
