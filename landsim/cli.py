@@ -69,10 +69,15 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--workers", type=_pos_int, help="worker processes (default: one per core)")
     c.add_argument("--json", type=Path, metavar="PATH", help="also write the statistics as JSON to PATH")
 
-    rp = sub.add_parser("reproduce", help="reproduce a paper's study (led-paper)",
-                        description="Reproduce the LED paper's simulation study in kinematic mode and write a report.")
-    rp.add_argument("study", choices=["led-paper"], help="the study")
-    rp.add_argument("--out", type=Path, default=Path("runs/led-paper"), metavar="DIR", help="output directory")
+    rp = sub.add_parser("reproduce", help="reproduce a paper's study (led-paper, aruco-paper)",
+                        description="Reproduce a paper's study and write a report: led-paper (the LED paper's "
+                        "simulation study in kinematic mode) or aruco-paper (the ArUco paper's flights closed loop: "
+                        "detection range, GPS only, Algorithms 1 and 2, Algorithm 1 in a wind sweep).")
+    rp.add_argument("study", choices=["led-paper", "aruco-paper"], help="the study")
+    rp.add_argument("--out", type=Path, metavar="DIR", help="output directory (default: runs/<study>)")
+    rp.add_argument("--seeds", type=_pos_int, default=10, help="aruco-paper: seeded trials per algorithm (default 10)")
+    rp.add_argument("--seed0", type=_nonneg_int, default=1000, help="aruco-paper: first seed (default 1000)")
+    rp.add_argument("--workers", type=_pos_int, help="aruco-paper: worker processes (default: one per core)")
     rp.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the noise (default 0)")
     rp.add_argument("--frames", type=_pos_int, default=500, help="noisy frames per slant range (default 500)")
 
@@ -310,6 +315,14 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    args.out = args.out or Path("runs") / args.study
+    if args.study == "aruco-paper":
+        from landsim.studies.aruco_paper import run_aruco_paper
+
+        run_aruco_paper(args.out, seeds=args.seeds, seed0=args.seed0, workers=args.workers,
+                        progress=lambda msg, frac: print(f"[{frac:4.0%}] {msg}", file=sys.stderr))
+        print(f"wrote {args.out / 'report.md'} and {args.out / 'report.json'}")
+        return EXIT_OK
     from landsim.studies.led_paper import run_led_paper
 
     report = run_led_paper(args.out, seed=args.seed, frames_per_range=args.frames,

@@ -81,6 +81,9 @@ def run_all(quick: bool = False) -> list[BenchRow]:
     rows += bench_frontend(quick=quick)
     rows += bench_pose(quick=quick)
     rows += bench_recording(quick=quick)
+    from landsim.studies.bench_aruco import bench_aruco
+
+    rows += bench_aruco(quick=quick)
     return rows
 
 
