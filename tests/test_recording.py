@@ -564,3 +564,31 @@ def test_scalar_batches_match_what_send_columns_writes(tmp_path: Path) -> None:
     (f_ref, t_ref), (f_ours, t_ours) = scalar_field(ref), scalar_field(ours)
     assert f_ours.type == f_ref.type and t_ours == t_ref
     assert f_ours.metadata == f_ref.metadata
+
+
+def test_aruco_frames_carry_outlines_ids_and_poses(tmp_path: Path) -> None:
+    """A daylight frame with its detected markers: image, outline (labelled with the id) and the pose scalars."""
+    from landsim.pads.pad import PlacedPad, default_pad_path, load_pad
+    from landsim.sensors.daylight import DaylightCamera
+    from landsim.vehicle.state import VehicleState
+    from landsim.vision.aruco import ArucoVision
+    from landsim.core.messages import AttitudeEstimate
+
+    fp = load_pad(default_pad_path().parent / "aruco_default.toml")
+    model = CameraModel.from_fov(640, 480, 62.2, rate_hz=10.0)
+    cam, vis = DaylightCamera(model, np.random.default_rng(0)), ArucoVision(model, fp, solver=None)
+    pad = PlacedPad("pad", fp, np.zeros(3))
+    path = tmp_path / "aruco.rrd"
+    with TrialRecorder(path, recording_name="aruco") as rec:
+        for k in range(3):
+            st = VehicleState(0.1 * k, np.array([0.0, -0.2, -2.0]), np.zeros(3), Q_LEVEL, np.zeros(3), np.zeros(3), False)
+            f = cam.capture(st, [pad], k)
+            out = vis.process(f.onboard(), AttitudeEstimate(st.t, Q_LEVEL, np.zeros(3), 0.005, 0.02))
+            assert out.ids == (3, 7)
+            rec.log_aruco_frame(f.t, k, f.image, out)
+    s = read_back(path)
+    assert {"world/vehicle/true/camera/image", "world/vehicle/true/camera/aruco", "plots/aruco/id7/z"} <= s.entity_paths
+    _, labels = read_column(path, "world/vehicle/true/camera/aruco", "LineStrips2D:labels", "camera_frame")
+    assert [list(x) for x in labels] == [["id 3", "id 7"]] * 3
+    t, z = read_scalars(path, "plots/aruco/id7/z")
+    assert np.allclose(z, -2.0, atol=0.1)  # the camera 2 m above the pad
