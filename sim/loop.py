@@ -383,7 +383,8 @@ class Trial:
                             if isinstance(out, ArucoOutput):  # fiducial pad: one fix per marker
                                 self.vstats.update_aruco(out)
                                 arrive = out.t_capture + sc.camera.latency_s
-                                fixes.extend((arrive, mo.fix(out.t_capture)) for mo in out.markers)
+                                if relnav is not None:
+                                    fixes.extend((arrive, mo.fix(out.t_capture)) for mo in out.markers)
                                 self._aruco_out = [*self._aruco_out[-3:], (arrive, out)]
                             else:
                                 self.vstats.update(out)
