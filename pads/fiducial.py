@@ -107,6 +107,11 @@ class FiducialPad:
         return self._pts_l  # type: ignore[attr-defined]
 
     @property
+    def active(self) -> tuple[int, ...]:
+        """Printed markers have no active (blinking) markers."""
+        return ()
+
+    @property
     def blink(self) -> tuple[None, ...]:
         """Printed markers do not blink."""
         return (None,) * len(self.markers)

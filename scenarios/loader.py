@@ -138,7 +138,6 @@ def check(sc: Scenario) -> None:
             raise ConfigError("waypoint times must increase strictly.", path=src, field="kinematic.waypoints.t_s")
     # Every pad file loads and passes its invariants (and Nyquist against the camera, when there is one).
     placed = load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
-<<<<<<< HEAD
     if sc.camera.enabled:
         target = next(pp for pp, is_t in placed if is_t)
         fiducial = getattr(target.model, "kind", "led") == "fiducial"
@@ -150,7 +149,6 @@ def check(sc: Scenario) -> None:
                 "\"daylight\"` in [camera]" if fiducial else "LED pads are seen by the geometric or raster camera, set "
                 "`mode = \"geometric\"` or \"raster\" in [camera], or use a fiducial pad file") + ".",
                 path=src, field=f"pads[{i}].file")
-=======
     _check_faults(sc, placed)
 
 
@@ -164,7 +162,6 @@ def _check_faults(sc: Scenario, placed: list) -> None:
                                   sc.scenario.vehicle == "jsbsim")
     if bad is not None:
         raise ConfigError(bad[1], path=sc.source, field=bad[0])
->>>>>>> main
 
 
 def pad_file(sc: Scenario, i: int) -> Path:

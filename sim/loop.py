@@ -29,14 +29,10 @@ from landsim.core.messages import AttitudeEstimate, ImuSample, MarkerPixels, Vis
 from landsim.core.rotations import quat_to_euler, rot_z
 from landsim.estimator.ahrs import Ahrs, ImuNoise
 from landsim.estimator.gps_nav import GpsNav, GpsNavConfig
-<<<<<<< HEAD
-from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter
-from landsim.guidance.aruco_landing import ArucoGuidanceInput, ArucoLandingGuidance, MarkerSighting
-=======
 from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter, RelNavConfig
 from landsim.faults.calibration import Beliefs, draw_beliefs, relnav_noise
 from landsim.faults.injector import FaultInjector
->>>>>>> main
+from landsim.guidance.aruco_landing import ArucoGuidanceInput, ArucoLandingGuidance, MarkerSighting
 from landsim.guidance.state_machine import (
     GpsLandingGuidance,
     GuidanceInput,
@@ -57,11 +53,8 @@ from landsim.sensors.navigation import Compass, Gps, Imu
 from landsim.sim.scoring import Scorer, Summary
 from landsim.vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
 from landsim.vehicle.kinematic import KinematicVehicle, Waypoint
-<<<<<<< HEAD
 from landsim.vision.aruco import ArucoOutput, ArucoVision
-=======
 from landsim.vision.marker_health import FrameMonitor, MarkerHealth
->>>>>>> main
 from landsim.vision.pipeline import VisionOutput, VisionPipeline
 
 
@@ -267,33 +260,22 @@ class Trial:
         self.controller = FlightController(af, design.gains, limits_for(sc.control, af, g), g)
         pad = sc.target_pad
         p_est0 = tuple(fix0.p_w.tolist())
-<<<<<<< HEAD
-        placed = load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
-        self.pads = [pp for pp, _ in placed]
         self.camera = self.vision = self.relnav = self.cam_model = None
-=======
-        self.camera = self.vision = self.relnav = None
         self.marker_health: MarkerHealth | None = None
->>>>>>> main
         self.fit_height_m: float | None = None  # the target pad's fit height with this camera (m), when it has one
         # The surveyed target (the onboard side's belief of where it lies), and its true placement (scoring, logging).
         surveyed = next((bp for bp, (_, is_t) in zip(b.pads, placed) if is_t), None)
         if sc.camera.enabled:
-<<<<<<< HEAD
-            self._build_vision(sc, next(pp for pp, is_t in placed if is_t))
-        #: The ArUco paper's algorithms fly on the GPS/INS solution, as its ArduCopter did (the pad-relative filter
-        #: still runs on the marker fixes, for its accuracy figures).
-        self.fly_on_gps = sc.guidance.mode in ("aruco-static", "aruco-adaptive")
-        #: The last few ArUco frames with their arrival times (capture + latency), oldest first.
-        self._aruco_out: list[tuple[float, ArucoOutput]] = []
-=======
             self._build_vision(sc, next(pp for pp, is_t in placed if is_t), surveyed, b)
         # The fault injector (truth side): its own generator per fault; the camera's LEDs through its light hook.
         self.faults = FaultInjector(sc.faults, lambda name: component_rng(seed, name), self.pads, self.vehicle,
                                     sc.camera.rate_hz if sc.camera.enabled else None)
         if self.camera is not None and self.faults.has_lights:
             self.camera.light_hook = self.faults.lights
->>>>>>> main
+        #: The ArUco paper's algorithms fly on the GPS/INS solution, as its ArduCopter did.
+        self.fly_on_gps = sc.guidance.mode in ("aruco-static", "aruco-adaptive")
+        #: The last few ArUco frames with their arrival times (capture + latency), oldest first.
+        self._aruco_out: list[tuple[float, ArucoOutput]] = []
         if sc.guidance.mode == "hold":
             self.guidance: StateMachine = HoldGuidance(tuple(start.position_m), yaw0)
         elif self.fly_on_gps:
@@ -318,9 +300,10 @@ class Trial:
         model = b.camera
         rng = component_rng(sc.scenario.seed, "camera")
         tilt_extra = sc.relnav.ahrs_tilt_extra_sigma
+        self.frame_monitor = FrameMonitor()
         if isinstance(target.model, FiducialPad):
-            # The fiducial pad: daylight frames, ArUco detection, one pose per marker.
-            self.camera = DaylightCamera(model, rng, illuminance_lux=c.illuminance_lux, motion_blur=c.motion_blur)
+            # The fiducial pad: daylight frames (the true camera), ArUco detection (the believed one), one pose per marker.
+            self.camera = DaylightCamera(true_model, rng, illuminance_lux=c.illuminance_lux, motion_blur=c.motion_blur)
             # The paper's algorithms read the markers, not the filter: no filter fixes to solve for, no filter.
             paper = sc.guidance.mode in ("aruco-static", "aruco-adaptive")
             self.vision = ArucoVision(model, target.model, solver=None if paper else c.solver, tilt_sigma_extra=tilt_extra)
@@ -332,34 +315,21 @@ class Trial:
             lights = [ExtraLight(np.array(s.position_m), s.diameter_m, s.intensity) for s in c.street_lights]
             self.camera = RasterCamera(true_model, rng, motion_blur=c.motion_blur, extra_lights=lights)
         else:
-<<<<<<< HEAD
-            self.camera = GeometricCamera(model, rng, sigma_px=c.sigma_px, dropout=c.dropout, spurious_rate=c.spurious_rate)
+            self.camera = GeometricCamera(true_model, rng, sigma_px=c.sigma_px, dropout=c.dropout, spurious_rate=c.spurious_rate)
         if not isinstance(target.model, FiducialPad):
             # σ has a floor: a noise-free camera would make the pose covariances singular.
-            self.vision = VisionPipeline(model, target.model, max(c.sigma_px, 0.05), c.solver, tilt_extra)
-        # A gravity-aided pose repeats the AHRS tilt, so its tilt is not independent information for the filter.
-        rn = dataclasses.replace(sc.relnav, vision_latency_s=c.latency_s,
-                                 vision_tilt_update=sc.relnav.vision_tilt_update and c.solver != "gravity_aided")
-        markers = (MarkerView(target.model.pts_l, model.K, model.width, model.height)
-                   if c.marker_bearings and not isinstance(target.model, FiducialPad) else None)
-        self.relnav = RelativeNavFilter(rn, target.p_w, target.yaw, model.R_bc, model.lever_b, markers)
-=======
-            self.camera = GeometricCamera(true_model, rng, sigma_px=c.sigma_px, dropout=c.dropout, spurious_rate=c.spurious_rate)
-        tilt_extra = sc.relnav.ahrs_tilt_extra_sigma
-        # σ has a floor: a noise-free camera would make the pose covariances singular.
-        # The vehicle's pad database: the other pads of the scenario.
-        self.vision = VisionPipeline(model, target.model, max(b.sigma_px, 0.05), c.solver, tilt_extra,
-                                     tuple(p.model for p in self.pads if p.name != target.name))
-        self.frame_monitor = FrameMonitor()
-        self.marker_health = self.vision.health
+            # The vehicle's pad database: the other pads of the scenario.
+            self.vision = VisionPipeline(model, target.model, max(b.sigma_px, 0.05), c.solver, tilt_extra,
+                                         tuple(p.model for p in self.pads if p.name != target.name))
+            self.marker_health = self.vision.health
         # A gravity-aided pose repeats the AHRS tilt, so its tilt is not independent information for the filter. The
         # sensor noise follows the beliefs ([gps], [imu] unless [onboard] or [relnav] overrides it).
         rn = dataclasses.replace(sc.relnav, vision_latency_s=c.latency_s,
                                  vision_tilt_update=sc.relnav.vision_tilt_update and c.solver != "gravity_aided",
                                  **relnav_noise(sc, b, RelNavConfig()))
-        markers = MarkerView(target.model.pts_l, model.K, model.width, model.height) if c.marker_bearings else None
+        markers = (MarkerView(target.model.pts_l, model.K, model.width, model.height)
+                   if c.marker_bearings and not isinstance(target.model, FiducialPad) else None)
         self.relnav = RelativeNavFilter(rn, surveyed.p_w, surveyed.yaw, model.R_bc, model.lever_b, markers)
->>>>>>> main
         self.target_pad = target
         self.cam_model = model
         # The lowest height at which the whole target pad fits the frame: guidance's final height follows from it (the
@@ -442,35 +412,21 @@ class Trial:
                         if cam is not None and j % m_cam == 0:
                             # --- camera (truth → sensor) → vision stage (onboard) ---
                             frame = cam.capture(vehicle.state(), self.pads, j // m_cam)
-<<<<<<< HEAD
-                            out = self.vision.process(frame.onboard(), att if relnav is not None else ahrs.estimate())
-                            if isinstance(out, ArucoOutput):  # fiducial pad: one fix per marker
-                                self.vstats.update_aruco(out)
-                                arrive = out.t_capture + sc.camera.latency_s
-                                if relnav is not None:
-                                    fixes.extend((arrive, mo.fix(out.t_capture)) for mo in out.markers)
-                                self._aruco_out = [*self._aruco_out[-3:], (arrive, out)]
-                            else:
-                                self.vstats.update(out)
-                                if out.pose is not None:
-                                    p = out.pose
-                                    fixes.append((out.t_capture + sc.camera.latency_s,
-                                                  VisionFix(out.t_capture, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)))
-                                elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
-                                    fixes.append((out.t_capture + sc.camera.latency_s,
-                                                  MarkerPixels(out.t_capture, out.points_px, out.sigma_px)))
-                            if rec is not None:
-                                self._record_frame(frame, out)
-=======
                             if f_frames:
                                 frame = faults.frame(frame)  # lost (None) or frozen frames
                             if frame is not None and self.frame_monitor.fresh(frame.onboard()):
-                                out = self.vision.process(frame.onboard(), att)
-                                self.vstats.update(out)
-                                self._queue_fix(out, fixes)
+                                out = self.vision.process(frame.onboard(), att if relnav is not None else ahrs.estimate())
+                                if isinstance(out, ArucoOutput):  # fiducial pad: one fix per marker
+                                    self.vstats.update_aruco(out)
+                                    arrive = out.t_capture + sc.camera.latency_s
+                                    if relnav is not None:
+                                        fixes.extend((arrive, mo.fix(out.t_capture)) for mo in out.markers)
+                                    self._aruco_out = [*self._aruco_out[-3:], (arrive, out)]
+                                else:
+                                    self.vstats.update(out)
+                                    self._queue_fix(out, fixes)
                                 if rec is not None:
                                     self._record_frame(frame, out)
->>>>>>> main
                         if j % m_outer == 0:
                             f_mean = (fx / m_outer, fy / m_outer, fz / m_outer)
                             fx = fy = fz = 0.0
