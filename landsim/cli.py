@@ -98,7 +98,6 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", type=Path, metavar="DIR", help="output directory (default: runs/<study>)")
     rp.add_argument("--seeds", type=_pos_int, default=10, help="aruco-paper: seeded trials per algorithm (default 10)")
     rp.add_argument("--seed0", type=_nonneg_int, default=1000, help="aruco-paper: first seed (default 1000)")
-    rp.add_argument("--workers", type=_pos_int, help="aruco-paper: worker processes (default: one per core)")
     rp.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the noise (default 0)")
     rp.add_argument("--frames", type=_pos_int, default=2000, help="noisy frames per slant range (default 2000)")
     rp.add_argument("--workers", type=_pos_int, help="worker processes (default: one per core)")
