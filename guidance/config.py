@@ -16,9 +16,11 @@ FINAL_HEIGHT_FIT = 1.125
 class GuidanceConfig:
     """[guidance]: the mission and every threshold of the landing state machine."""
 
-    mode: Literal["gps-landing", "vision-landing", "hold", "offboard"] = param(
-        "gps-landing", doc="GPS-only landing (ArUco paper baseline), vision-guided landing, hold position, or offboard "
-                           "(an external program flies it over MAVLink: docs/mavlink.md)")
+    mode: Literal["gps-landing", "vision-landing", "hold", "offboard", "aruco-static", "aruco-adaptive"] = param(
+        "gps-landing", doc="GPS-only landing (ArUco paper baseline), vision-guided landing, hold position, offboard "
+                           "(an external program flies it over MAVLink: docs/mavlink.md), or the ArUco paper's "
+                           "Algorithm 1 (aruco-static) or Algorithm 2 (aruco-adaptive) on a fiducial pad "
+                           "(docs/aruco_landing.md)")
     cruise_height_m: float = param(20.0, lo=1.0, hi=500.0, unit="m", doc="approach height above ground")
     cruise_speed_mps: float = param(4.0, lo=0.1, hi=15.0, unit="m/s", doc="approach speed")
     arrive_radius_m: float = param(0.5, lo=0.05, hi=20.0, unit="m", doc="horizontal distance that counts as over the pad")
@@ -62,6 +64,14 @@ class GuidanceConfig:
     offboard_timeout_s: float = param(1.0, lo=0.1, hi=30.0, unit="s", doc="offboard: setpoints older than this have stopped: the failsafe holds")
     offboard_hold_s: float = param(5.0, lo=0.0, hi=300.0, unit="s", doc="offboard failsafe: hold this long, then land where the vehicle is")
     offboard_start_s: float = param(30.0, lo=1.0, hi=3600.0, unit="s", doc="offboard: no program takes control this long after the start: land")
+
+    # The ArUco paper's Algorithms 1 and 2 (guidance/aruco_landing.py, docs/aruco_landing.md).
+    z1_m: float = param(0.30, lo=0.05, hi=10.0, unit="m", doc="ArUco Alg. 1/2: below this altitude the flight controller lands (Table 1)")
+    marker_timeout_s: float = param(30.0, lo=1.0, hi=600.0, unit="s", doc="ArUco Alg. 1/2: abort after this long without a marker")
+    recovery_climb_m: float = param(1.0, lo=0.0, hi=20.0, unit="m", doc="ArUco Alg. 2: climb this much when the marker is lost")
+    static_move_pct: float = param(5.0, lo=0.1, hi=100.0, unit="%", doc="ArUco Alg. 1: roll and pitch stick while moving (§5: 5 %)")
+    static_descent_pct: float = param(10.0, lo=0.1, hi=100.0, unit="%", doc="ArUco Alg. 1: throttle lowered by this while descending (§5: 10 %)")
+    land_speed_mps: float = param(0.5, lo=0.1, hi=3.0, unit="m/s", doc="ArUco: the flight controller's land descent below z1 (ArduCopter LAND_SPEED)")
 
     def final_height(self, fit_height_m: float | None) -> float:
         """The final-phase height (m) for a pad of fit height ``fit_height_m`` (m): ``final_height_m`` when set, else

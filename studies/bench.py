@@ -84,6 +84,10 @@ def run_all(quick: bool = False) -> list[BenchRow]:
     from landsim.studies.bench_mavlink import bench_mavlink
 
     rows += bench_mavlink(quick=quick)
+
+    from landsim.studies.bench_aruco import bench_aruco
+
+    rows += bench_aruco(quick=quick)
     return rows
 
 
