@@ -18,40 +18,57 @@ from landsim.vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
 
 
 def bare_jsbsim_rtf(airframe: str, physics_hz: float, sim_seconds: float, wind=None) -> float:  # noqa: ANN001
-    """Real-time factor of JSBSim alone stepping the airframe at the physics rate with hover commands."""
+    """Real-time factor (simulated s per CPU s) of JSBSim alone stepping the airframe at the physics rate with hover
+    commands."""
     kw = {"wind": wind} if wind is not None else {}
     v = JsbsimVehicle(airframe, 1.0 / physics_hz, InitialState((0.0, 0.0, -20.0)), **kw)
     v.set_rotor_commands([hover_command(v.airframe, v.gravity)] * v.airframe.n_rotors)
     n = int(sim_seconds * physics_hz)
     step = v.step
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for _ in range(n):
         step()
-    return sim_seconds / (time.perf_counter() - t0)
+    return sim_seconds / (time.process_time() - t0)
 
 
 def trial_rtf(scenario: str) -> tuple[float, float]:
-    """(real-time factor, simulated seconds) of a whole trial, construction excluded."""
+    """(real-time factor, simulated seconds) of a whole trial, construction excluded.
+
+    The factor is simulated seconds per CPU second of the process (OpenCV's threads count too): what the trial
+    costs, undisturbed by waiting for a core on a shared machine (as `landsim.studies.bench_vision` measures)."""
     tr = Trial(load_scenario(scenario))
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     res = tr.run()
-    wall = time.perf_counter() - t0
-    return res.summary.sim_time_s / wall, res.summary.sim_time_s
+    cpu = time.process_time() - t0
+    return res.summary.sim_time_s / cpu, res.summary.sim_time_s
+
+
+#: Trial real-time-factor targets as fractions: (numerator, denominator, target).
+TRIAL_TARGETS = (
+    ("gps-landing", "bare JSBSim", 0.45),
+    ("led-landing", "gps-landing", 0.5),
+    ("led-landing-night", "gps-landing", 0.25),
+)
 
 
 def bench_core(repeats: int = 3) -> list[BenchRow]:
-    """Bare JSBSim against the whole `gps-landing` trial, interleaved `repeats` times; best of each."""
+    """Bare JSBSim, the whole `gps-landing` trial and the vision trials `led-landing` (geometric camera) and
+    `led-landing-night` (raster camera), interleaved `repeats` times; best of each, and their ratios with targets."""
     sc = load_scenario("gps-landing")
-    bare, full = [], []
+    names = ("gps-landing", "led-landing", "led-landing-night")
+    best = {k: 0.0 for k in ("bare JSBSim", *names)}
     for _ in range(repeats):
-        bare.append(bare_jsbsim_rtf(sc.scenario.airframe, sc.rates.physics_hz, 20.0, sc.wind))
-        full.append(trial_rtf("gps-landing")[0])
-    b, f = max(bare), max(full)
-    return [
-        BenchRow("core", "bare JSBSim stepping (gps-landing airframe and wind)", b, "× real time"),
-        BenchRow("core", "whole gps-landing trial", f, "× real time", "≥ 100", f >= 100.0),
-        BenchRow("core", "trial / bare JSBSim", f / b, "ratio", "≥ 0.40", f / b >= 0.40),
-    ]
+        best["bare JSBSim"] = max(best["bare JSBSim"],
+                                  bare_jsbsim_rtf(sc.scenario.airframe, sc.rates.physics_hz, 20.0, sc.wind))
+        for n in names:
+            best[n] = max(best[n], trial_rtf(n)[0])
+    rows = [BenchRow("core", "bare JSBSim stepping (gps-landing airframe and wind)", best["bare JSBSim"],
+                     "× real time (CPU)")]
+    rows += [BenchRow("core", f"whole {n} trial", best[n], "× real time (CPU)") for n in names]
+    for num, den, target in TRIAL_TARGETS:
+        r = best[num] / best[den]
+        rows.append(BenchRow("core", f"{num} trial / {den}", r, "ratio", f"≥ {target}", r >= target))
+    return rows
 
 
 def profile_core(top: int = 12) -> str:

@@ -1,7 +1,7 @@
 """Benchmark of the vision front-end (not a test): speed per frame and blob accuracy against the known truth.
 
 Run ``python -m landsim.studies.bench_vision`` (add ``--quick`` for a short run). Targets: the whole vision step
-≤ 2 ms per frame in geometric mode and ≤ 10 ms in raster mode.
+≤ 0.5 ms per frame in geometric mode (`GEOMETRIC_STEP_MS`) and ≤ 10 ms in raster mode.
 """
 from __future__ import annotations
 
@@ -14,6 +14,9 @@ import numpy as np
 
 from landsim.core.rotations import euler_to_quat
 from landsim.vehicle.state import VehicleState
+
+#: Target of the geometric vision step (capture + detect + identify), ms of CPU per frame.
+GEOMETRIC_STEP_MS = 0.5
 
 
 @dataclass(frozen=True)
@@ -103,7 +106,7 @@ def bench_frontend(quick: bool = False) -> list[BenchRow]:
 
     ms = _ms_per_call(geo_step, n)
     rows.append(BenchRow("geometric", "vision step (capture + detect + identify), 10 markers", ms, "ms CPU/frame",
-                         "≤ 2", ms <= 2.0))
+                         f"≤ {GEOMETRIC_STEP_MS}", ms <= GEOMETRIC_STEP_MS))
     g30 = GeometricCamera(cam, np.random.default_rng(4), spurious_rate=20.0)
     ident30 = PadIdentifier(model, fs)
 
@@ -112,8 +115,8 @@ def bench_frontend(quick: bool = False) -> list[BenchRow]:
         ident30.update(detect_pad(f.points_px, g30.sigma_px, model), k)
 
     ms = _ms_per_call(geo_step30, n)
-    rows.append(BenchRow("geometric", "vision step, 10 markers + Poisson(20) spurious", ms, "ms CPU/frame", "≤ 2",
-                         ms <= 2.0))
+    rows.append(BenchRow("geometric", "vision step, 10 markers + Poisson(20) spurious", ms, "ms CPU/frame",
+                         f"≤ {GEOMETRIC_STEP_MS}", ms <= GEOMETRIC_STEP_MS))
 
     # Detection rate and wrong namings with 20 spurious blobs over random views.
     rng = np.random.default_rng(5)
