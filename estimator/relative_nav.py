@@ -14,9 +14,19 @@ State (15), nominal ``x`` and error ``δx`` share the layout::
 
 Why this design:
 
-- The AHRS supplies the attitude, so the filter is linear in the error state and uses ``filterpy.kalman.KalmanFilter``
-  for the covariance propagation and the Joseph-form update (an error-state filter: the nominal state is propagated
-  nonlinearly, the filterpy error state is injected into it and reset to zero after every update).
+- The AHRS supplies the attitude, so the filter is linear in the error state: an error-state filter whose nominal
+  state is propagated nonlinearly and whose error state is injected into it after every update (so it is always zero
+  between updates and is never propagated). It does its own algebra rather than filterpy's ``KalmanFilter``, which
+  holds a full state: it would propagate a zero error state, and its update would factor S = H P Hᵀ + R again after
+  the NIS gate has (``_kalman_update`` reuses the gate's solve for the gain).
+- The filter steps at ``filter_rate_hz`` (50 Hz, the outer control rate), not at the IMU rate, as PX4's EKF2 does:
+  between two steps the IMU samples are accumulated in the pad frame with the AHRS attitude of each sample (the
+  delta-velocity ∑ R_lb f dt and delta-position ∑ (u dt + ½ R_lb f dt²), `predict_imu`), so the nominal state is
+  integrated as finely as the IMU samples it; the covariance is propagated once per step with the transition of the
+  whole interval (F over T with the interval's mean specific force, `_predict`). Steps fall on a grid of whole
+  multiples of 1/filter_rate_hz, so camera captures and GPS fixes at multiples of the step are fused at their times
+  exactly; a measurement between two steps is fused on the nearest step with its model evaluated at its own time
+  (the position moved by v δt, the AHRS attitude of that IMU sample).
 - The AHRS's tilt and yaw errors are modelled as first-order Gauss–Markov processes whose σ is what the AHRS
   reports (``tilt_sigma``, ``yaw_sigma``) plus, in quadrature, what it does not report (config): a tilt error of
   1° is a 0.17 m/s² horizontal acceleration error, far above the accelerometer noise. The reported tilt σ grows in
@@ -35,8 +45,9 @@ Why this design:
 - GPS noise is not white: its drift (σ ≈ 0.6 m per horizontal axis, τ ≈ 60 s) is a state, so once the pad is seen the
   vision fixes observe the drift and the GPS no longer pulls the pad-relative solution toward its bias.
 - Vision fixes arrive late (latency, default 50 ms in the simulator). Every measurement is fused at the time it was
-  taken: the filter keeps a short history of (state, covariance, input) records, rewinds to the capture time, fuses,
-  and re-propagates through the stored IMU samples and later measurements (``_fuse_at``).
+  taken: the filter keeps a short history of (state, covariance, input) records, one per step and per measurement,
+  rewinds to the capture time, fuses, and re-propagates through the stored steps (accumulated IMU intervals) and
+  later measurements (``_fuse_at``): with 50 ms of latency that is two or three steps per fix.
 - Near the pad the pose fixes stop (below ~2 m for the default pad too few markers are in view for a pose), but the
   markers still in view are information: with `update_bearings` the filter predicts each known marker's pixel from its
   own state (camera pose from p, the corrected attitude exp([θ]×) R_AHRS, the mount R_bc and the lever arm),
@@ -63,7 +74,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
 from landsim.core.camera import fit_height_m, projection_jacobian
@@ -115,6 +125,10 @@ class RelNavConfig:
         vision_latency_s: expected vision latency, capture to arrival (s); the loop sets it from the camera's.
             The history must hold at least twice it.
         history_s: length of the state history (s); must exceed the largest measurement latency.
+        filter_rate_hz: rate of the filter's propagation step (Hz): the nominal state and the covariance are
+            propagated once per 1/filter_rate_hz over the IMU samples accumulated since the last step (see the
+            module docstring). The default is the outer control rate, so every estimate control, guidance and the
+            log read is a step's; at or above the IMU rate it steps on every sample.
         compensate_latency: fuse vision at its capture time (True) or, as the classic bug does, at arrival (False).
         vision_timeout_s: time without an accepted vision fix after which the mode falls back to ``"gps"`` (s).
         reset_after_rejects: after this many consecutive rejected vision fixes the filter resets its position and
@@ -153,6 +167,7 @@ class RelNavConfig:
     nis_gate_prob: float = param(0.999, lo=0.51, hi=0.999999)
     vision_latency_s: float = param(0.05, lo=0.0, hi=0.25, unit="s")
     history_s: float = param(0.5, lo=0.05, hi=10.0, unit="s")
+    filter_rate_hz: float = param(50.0, lo=1.0, hi=2000.0, unit="Hz")
     compensate_latency: bool = param(True)
     vision_timeout_s: float = param(2.0, lo=0.1, hi=60.0, unit="s")
     reset_after_rejects: int = param(10, lo=0, hi=1000)
@@ -219,7 +234,8 @@ class BearingResult:
 
 @dataclass(slots=True)
 class _Record:
-    """State after one event, kept for re-propagation: time (s), nominal x (15,), P (15, 15), AHRS input, event."""
+    """State after one event, kept for re-propagation: time (s), nominal x (15,), P (15, 15), AHRS input, event,
+    and for a measurement the AHRS attitude at its own time and its offset from the record's time (s)."""
 
     t: float
     x: np.ndarray
@@ -227,6 +243,20 @@ class _Record:
     att: AttitudeEstimate | None
     kind: str
     payload: object = field(default=None)
+    meas: tuple[AttitudeEstimate | None, float] = (None, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class _Interval:
+    """The IMU samples of one filter step, accumulated in the pad frame with the AHRS attitude (not yet corrected by
+    θ nor the bias): end time t (s), length T (s), delta-velocity dv = ∑ R̂_lb f dt (m/s, (3,)), delta-position
+    dp = ∑ (u dt + ½ R̂_lb f dt²) with u the delta-velocity so far (m, (3,)), and the AHRS estimate at the end."""
+
+    t: float
+    T: float
+    dv: np.ndarray
+    dp: np.ndarray
+    att: AttitudeEstimate
 
 
 def marker_pixel_model(
@@ -294,9 +324,24 @@ class RelativeNavFilter:
         #: Height above the pad (m) below which marker bearings are fused (`RelNavConfig.bearing_height_m`).
         self.bearing_below_m = 0.0 if markers is None else cfg.bearing_height_m(markers.fit_height_m)
         self._R_lw = rot_z(self.pad_yaw).T
+        self._cos_yaw, self._sin_yaw = math.cos(self.pad_yaw), math.sin(self.pad_yaw)
         self._g_l = self._R_lw @ np.array([0.0, 0.0, G0])
-        self._kf = KalmanFilter(dim_x=self.N, dim_z=6)
         self._x = np.zeros(self.N)
+        self._P = np.zeros((self.N, self.N))
+        self._I = np.eye(self.N)
+        self._inv_tau = 1.0 / np.array([cfg.tilt_tau_s, cfg.tilt_tau_s, cfg.yaw_tau_s, *[cfg.gps_drift_tau_s] * 3])
+        # The step grid and the IMU accumulation since the last step (see `predict_imu`).
+        self._T = 1.0 / cfg.filter_rate_hz
+        self._t_next = math.inf
+        self._t_acc: float | None = None  # time of the last accumulated sample
+        self._acc = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # u (3), dp (3)
+        self._att_acc: AttitudeEstimate | None = None
+        # The AHRS estimate of every IMU sample over the history, for measurement models at their own times.
+        self._att_t: list[float] = []
+        self._att_h: list[AttitudeEstimate] = []
+        self._meas_att: AttitudeEstimate | None = None  # the measurement being applied: its AHRS attitude and
+        self._meas_dt = 0.0  # its time minus the record's (s)
+        self._meas: tuple[AttitudeEstimate | None, float] = (None, 0.0)  # the new measurement's (`_fuse_at`)
         self._est: NavEstimate | None = None  # the estimate of the current state, built on demand
         self._t: float | None = None
         self._att: AttitudeEstimate | None = None
@@ -339,14 +384,59 @@ class RelativeNavFilter:
         return self._mode
 
     def predict_imu(self, imu: ImuSample, att: AttitudeEstimate) -> None:
-        """Propagate to ``imu.t``: specific force ``imu.f_b`` held over (t_prev, imu.t], attitude from the AHRS."""
+        """Take one IMU sample: specific force ``imu.f_b`` held over (t_prev, imu.t], attitude ``att`` from the AHRS.
+
+        The sample is accumulated; when ``imu.t`` reaches the next step of the filter's grid (``filter_rate_hz``)
+        the filter propagates over the accumulated interval (`_predict`). The estimate is the last step's.
+        """
+        t = float(imu.t)
+        ah, at = self._att_h, self._att_t
+        ah.append(att)
+        at.append(t)
+        if at[0] < t - 1.25 * self.cfg.history_s:  # trim in chunks, not every sample
+            k = bisect.bisect_left(at, t - self.cfg.history_s)
+            del ah[:k]
+            del at[:k]
         self._est = None
         if not self._initialized:
-            self._att, self._t = att, float(imu.t)
+            self._att, self._t, self._t_acc = att, t, t
             return
-        self._predict(imu, att)
-        self._record("imu", imu)
+        dt = t - self._t_acc
+        if dt <= 0.0:
+            return
+        # a = R̂_lb f = R_lw R_wb(q) f, written out: this runs at the IMU rate.
+        q = att.q_wb
+        w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
+        f0, f1, f2 = imu.f_b
+        ax = (1 - 2 * (y * y + z * z)) * f0 + 2 * (x * y - w * z) * f1 + 2 * (x * z + w * y) * f2
+        ay = 2 * (x * y + w * z) * f0 + (1 - 2 * (x * x + z * z)) * f1 + 2 * (y * z - w * x) * f2
+        az = 2 * (x * z - w * y) * f0 + 2 * (y * z + w * x) * f1 + (1 - 2 * (x * x + y * y)) * f2
+        c, sn = self._cos_yaw, self._sin_yaw
+        ax, ay = c * ax + sn * ay, c * ay - sn * ax  # R_lw = rot_z(ψ_pad)ᵀ
+        ux, uy, uz, px, py, pz = self._acc
+        h = 0.5 * dt * dt
+        # dp ← dp + u dt + ½ a dt², u ← u + a dt (u, dp: delta-velocity and delta-position since the last step)
+        self._acc = (ux + ax * dt, uy + ay * dt, uz + az * dt,
+                     px + ux * dt + ax * h, py + uy * dt + ay * h, pz + uz * dt + az * h)
+        self._t_acc, self._att_acc = t, att
+        if t >= self._t_next - 1e-9:
+            self._step()
+
+    def _step(self) -> None:
+        """Propagate over the accumulated interval, record it and start the next one."""
+        a = self._acc
+        iv = _Interval(self._t_acc, self._t_acc - self._t, np.array(a[0:3]), np.array(a[3:6]), self._att_acc)
+        self._restart_interval(iv.t)
+        self._est = None
+        self._predict(iv)
+        self._record("imu", iv)
         self._check_timeout()
+
+    def _restart_interval(self, t: float) -> None:
+        """An empty accumulation from ``t`` (s), to the next whole multiple of the step."""
+        self._acc = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._t_acc = t
+        self._t_next = (math.floor(t / self._T + 1e-6) + 1) * self._T
 
     def update_gps(self, gps: GpsSample) -> bool:
         """Fuse one GPS fix at its time ``gps.t``; returns whether it passed the NIS gate.
@@ -431,10 +521,18 @@ class RelativeNavFilter:
             raise RuntimeError(
                 "RelativeNavFilter.estimate() needs one AHRS sample (predict_imu) and one GPS or vision fix first"
             )
-        x, P = self._x, self._kf.P
-        R_l_b = self._R_l_b(self._att)
+        x, P, t, att = self._x, self._P, self._t, self._att
+        if self._t_acc > t:
+            # Output predictor: the nominal state carried from the last step over the samples accumulated since
+            # (the covariance is the step's, at most one step old).
+            a = self._acc
+            iv = _Interval(self._t_acc, self._t_acc - t, np.array(a[0:3]), np.array(a[3:6]), self._att_acc)
+            x = x.copy()
+            self._nominal(x, iv)
+            t, att = iv.t, iv.att
+        R_l_b = so3_exp(x[9:12]) @ (self._R_lw @ quat_to_dcm(att.q_wb))
         self._est = NavEstimate(
-            t=float(self._t),
+            t=float(t),
             p_l=x[self.P_].copy(),
             v_l=x[self.V_].copy(),
             P_pos=P[self.P_, self.P_].copy(),
@@ -458,17 +556,26 @@ class RelativeNavFilter:
 
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Copies of the full nominal state (15,) and covariance (15, 15), layout as in the module docstring."""
-        return self._x.copy(), self._kf.P.copy()
+        """Copies of the full nominal state (15,) and covariance (15, 15) at the last IMU sample, layout as in the
+        module docstring: the last step's, carried over the samples accumulated since by a step that is not kept."""
+        if not self._initialized or self._t_acc <= self._t:
+            return self._x.copy(), self._P.copy()
+        kept = self._x, self._P, self._att, self._t
+        a = self._acc
+        self._x = self._x.copy()
+        self._predict(_Interval(self._t_acc, self._t_acc - self._t, np.array(a[0:3]), np.array(a[3:6]), self._att_acc))
+        out = self._x, self._P.copy()
+        self._x, self._P, self._att, self._t = kept
+        return out
 
     # ------------------------------------------------------------------ initialisation
 
     def _start(self, x: np.ndarray, P: np.ndarray, t: float) -> None:
         self._x = x
-        self._kf.x = np.zeros((self.N, 1))
-        self._kf.P = P
+        self._P = P
         self._t = t
         self._initialized = True
+        self._restart_interval(t)
         self._record("init", None)
 
     def _prior_common(self, P: np.ndarray) -> None:
@@ -500,8 +607,9 @@ class RelativeNavFilter:
         """Start on a vision fix (no GPS yet): position, and with an AHRS sample the attitude correction, from it."""
         P = np.zeros((self.N, self.N))
         self._prior_common(P)
-        self._x, self._kf.P = np.zeros(self.N), P
+        self._x, self._P = np.zeros(self.N), P
         if self._att is not None:
+            self._meas_att, self._meas_dt = self._att_at(float(fix.t_capture)), 0.0
             self._vision_reset(fix)
         else:
             z, _, Rz, _ = self._vision_model(fix)
@@ -509,7 +617,7 @@ class RelativeNavFilter:
             P[self.P_, self.P_] = Rz[:3, :3]
             P[self.V_, self.V_] = np.eye(3) * self.cfg.init_vel_sigma**2
         t = float(fix.t_capture) if self._t is None else self._t
-        self._start(self._x, self._kf.P, t)
+        self._start(self._x, self._P, t)
 
     # ------------------------------------------------------------------ propagation
 
@@ -550,20 +658,32 @@ class RelativeNavFilter:
         self._trans_key, self._trans = key, (F, Q, phi_t, phi_y)
         return self._trans
 
-    def _predict(self, imu: ImuSample, att: AttitudeEstimate) -> None:
-        """One IMU step of the nominal state and of the error covariance (filterpy predict)."""
-        dt = float(imu.t) - self._t
-        att_prev, self._att = self._att, att
-        if dt <= 0.0:
+    def _nominal(self, x: np.ndarray, iv: _Interval) -> tuple[np.ndarray, np.ndarray]:
+        """Propagate the nominal state ``x`` (15,) in place over the interval ``iv``; returns R_lb at the interval's end and the interval's mean specific force a_f (m/s², pad frame)."""
+        T = iv.T
+        E = so3_exp(x[9:12])
+        R_lb = E @ (self._R_lw @ quat_to_dcm(iv.att.q_wb))  # R_lb = exp([θ]×) R_lw R_wb(AHRS), at the interval's end
+        b_l = R_lb @ x[self.B_]
+        # Corrected delta-velocity and delta-position: ∫ a_f dt = exp([θ]×) ∑ R̂_lb f dt − R_lb b_a T (θ and b_a are
+        # constant over the interval; the bias term takes the end attitude, its turn within 20 ms is negligible).
+        dv = E @ iv.dv - b_l * T
+        dp = E @ iv.dp - b_l * (0.5 * T * T)
+        x[self.P_] += x[self.V_] * T + dp + (0.5 * T * T) * self._g_l  # p ← p + v T + ∬ a_f + ½ g T²
+        x[self.V_] += dv + T * self._g_l  # v ← v + ∫ a_f + g T
+        x[9:15] *= np.exp(-T * self._inv_tau)  # θ ← φ θ, d ← φ_d d (Gauss–Markov mean decay, φ = e^(−T/τ))
+        return R_lb, dv / T
+
+    def _predict(self, iv: _Interval) -> None:
+        """One filter step over the accumulated interval ``iv``: nominal state and error covariance."""
+        T = iv.T
+        att_prev, self._att = self._att, iv.att
+        self._t = iv.t
+        if T <= 0.0:
             return
-        x = self._x
-        R_lb = self._R_l_b(att)
-        a_f = R_lb @ (imu.f_b - x[self.B_])  # specific force in l: a_f = R_lb (f_m − b_a)
-        a = a_f + self._g_l  # a = a_f + g_l
-        x[self.P_] += x[self.V_] * dt + 0.5 * a * dt * dt  # p ← p + v dt + ½ a dt²
-        x[self.V_] += a * dt  # v ← v + a dt
+        dt = T
+        att = iv.att
         F0, Q0, phi_t, phi_y = self._transition(dt)
-        x[9:15] *= F0.diagonal()[9:15]  # θ ← φ θ, d ← φ_d d (Gauss–Markov mean decay)
+        R_lb, a_f = self._nominal(self._x, iv)
         sig = self._ahrs_sigmas(att)
         ts0 = self._ahrs_sigmas(att_prev)[0]
         key = (sig, ts0, self._trans_key)
@@ -577,27 +697,32 @@ class RelativeNavFilter:
             self._q_key, self._Q = key, Q
         Q = self._Q
 
-        # Error dynamics, first order in dt: δv' = −R_lb δb − [a_f]× δθ, δp' = δv.
+        # Error dynamics: δv' = −R_lb δb − [a_f]× δθ, δp' = δv, over the interval with its mean a_f (the interval's
+        # transition to first order in T: the product of the per-sample transitions, tests/test_relative_nav.py).
         F = F0.copy()
         M = np.concatenate((R_lb, skew(a_f)), axis=1)  # [R_lb | [a_f]×], the columns of δb and δθ
         F[0:3, 6:12] = (-0.5 * dt * dt) * M
         F[3:6, 6:12] = -dt * M
-        self._kf.predict(F=F, Q=Q)  # P = F P Fᵀ + Q (the error state stays zero)
-        self._t = float(imu.t)
+        self._P = F @ self._P @ F.T + Q  # P = F P Fᵀ + Q (the error state is zero between updates)
 
     # ------------------------------------------------------------------ measurement updates
 
     def _kalman_update(self, y: np.ndarray, R: np.ndarray, H: np.ndarray, gate: float) -> tuple[float, bool]:
-        """Gate by NIS, then filterpy's update on the error state and injection into the nominal state."""
-        P = self._kf.P
-        S = H @ P @ H.T + R  # S = H P Hᵀ + R
-        nis = float(y @ np.linalg.solve(S, y))  # NIS = yᵀ S⁻¹ y ~ χ²_m
+        """Gate by NIS, then the Joseph-form update of the error state and its injection into the nominal state.
+
+        One solve gives both the NIS and the gain: S⁻¹ [y, H P] (S and P symmetric, so K = P Hᵀ S⁻¹ = (S⁻¹ H P)ᵀ).
+        """
+        P = self._P
+        PHt = P @ H.T  # P Hᵀ (15, m)
+        S = H @ PHt + R  # S = H P Hᵀ + R
+        sol = np.linalg.solve(S, np.concatenate((y[:, None], PHt.T), axis=1))  # [S⁻¹ y | S⁻¹ H P]
+        nis = float(y @ sol[:, 0])  # NIS = yᵀ S⁻¹ y ~ χ²_m
         if not math.isfinite(nis) or nis > gate:
             return nis, False
-        self._kf.x = np.zeros((self.N, 1))
-        self._kf.update(y.reshape(-1, 1), R=R, H=H)  # K = P Hᵀ S⁻¹, δx = K y, P = (I−KH) P (I−KH)ᵀ + K R Kᵀ
-        self._x += self._kf.x.ravel()  # inject: x ← x ⊕ δx (θ additive, see module docstring)
-        self._kf.x = np.zeros((self.N, 1))  # reset the error state
+        K = sol[:, 1:].T  # K = P Hᵀ S⁻¹
+        self._x += PHt @ sol[:, 0]  # inject: x ← x ⊕ δx, δx = K y = P Hᵀ S⁻¹ y (θ additive, see module docstring)
+        IKH = self._I - K @ H
+        self._P = IKH @ P @ IKH.T + K @ R @ K.T  # P = (I − K H) P (I − K H)ᵀ + K R Kᵀ (Joseph form)
         return nis, True
 
     def _gps_update_now(self, gps: GpsSample) -> bool:
@@ -606,12 +731,14 @@ class RelativeNavFilter:
         z_v = self._R_lw @ np.asarray(gps.v_w)  # z_v = R_lw v_gps = v_l + n
         use_pos = self._mode == "gps" or c.gps_position_in_vision_mode
         Rn = np.diag([c.gps_noise_h**2, c.gps_noise_h**2, c.gps_noise_v**2])  # rotation about z keeps it diagonal
+        dt = self._meas_dt  # the fix's time minus the record's: p(t_fix) = p + v δt
         if use_pos:
             H = np.zeros((6, self.N))
             H[0:3, self.P_] = np.eye(3)
+            H[0:3, self.V_] = dt * np.eye(3)
             H[0:3, self.D_] = self._R_lw
             H[3:6, self.V_] = np.eye(3)
-            y = np.concatenate([z_p - (x[self.P_] + self._R_lw @ x[self.D_]), z_v - x[self.V_]])
+            y = np.concatenate([z_p - (x[self.P_] + dt * x[self.V_] + self._R_lw @ x[self.D_]), z_v - x[self.V_]])
             R = np.zeros((6, 6))
             R[0:3, 0:3] = Rn
             R[3:6, 3:6] = np.eye(3) * gps.sigma_v**2
@@ -667,9 +794,13 @@ class RelativeNavFilter:
         R_lb_vis = np.asarray(fix.R_pad_cam) @ self.R_bc.T
         # Residual y = z − h(x̂), h(x) = [p; θ] + G θ_xy: the attitude part log(R_vis R̂_lbᵀ) ≈ θ_true − θ̂ already
         # subtracts θ̂ (multiplicative, in the pad frame); the prior's term subtracts G θ̂_xy.
-        y = np.concatenate([z_p - x[self.P_], so3_log(R_lb_vis @ self._R_l_b(self._att).T)]) - G @ x[self.TILT_]
+        # The model at the capture time: p(t_c) = p + v δt, the AHRS attitude of the capture's IMU sample.
+        dt = self._meas_dt
+        y = (np.concatenate([z_p - x[self.P_] - dt * x[self.V_], so3_log(R_lb_vis @ self._R_l_b(self._meas_att).T)])
+             - G @ x[self.TILT_])
         H = np.zeros((6, self.N))
         H[0:3, self.P_] = np.eye(3)
+        H[0:3, self.V_] = dt * np.eye(3)
         H[3:6, self.TH_] = np.eye(3)
         H[:, self.TILT_] += G  # H = [[I, 0, 0, G_p, 0], [0, 0, 0, I + [G_θ 0], 0]] over [p, v, b, θ, d]
         if self.cfg.vision_tilt_update:
@@ -693,16 +824,21 @@ class RelativeNavFilter:
         ``bearing_gate_prob``), the pairs are stacked (2 rows each, R = σ² I) and the whole update is gated by NIS
         like a pose fix.
         """
-        mv, x, P = self.markers, self._x, self._kf.P
-        R_lb = self._R_l_b(self._att)
+        mv, x, P = self.markers, self._x, self._P
+        # The model at the capture time: p(t_c) = p + v δt, the AHRS attitude of the capture's IMU sample.
+        dt = self._meas_dt
+        R_lb = self._R_l_b(self._meas_att)
+        p_c = x[self.P_] + dt * x[self.V_]
         X = np.asarray(mv.pts_l, dtype=float)
-        front = (X - x[self.P_] - R_lb @ self.lever_b) @ (R_lb @ self.R_bc[:, 2]) > 1e-3  # depth z_c > 0
+        front = (X - p_c - R_lb @ self.lever_b) @ (R_lb @ self.R_bc[:, 2]) > 1e-3  # depth z_c > 0
         if not front.any():
             return self._bearing_done(pix, 0, 0, math.nan, False)
-        uv, H_p, H_th = marker_pixel_model(x[self.P_], R_lb, self.R_bc, self.lever_b, X[front], mv.K)
+        uv, H_p, H_th = marker_pixel_model(p_c, R_lb, self.R_bc, self.lever_b, X[front], mv.K)
         inside = (uv[:, 0] >= -0.5) & (uv[:, 0] <= mv.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= mv.height - 0.5)
         H = np.zeros((len(H_p), self.N))
         H[:, self.P_] = H_p
+        if dt:
+            H[:, self.V_] = dt * H_p
         H[:, self.TH_] = H_th
         m = np.flatnonzero(inside)
         s2 = float(pix.sigma_px) ** 2
@@ -740,8 +876,8 @@ class RelativeNavFilter:
 
     # ------------------------------------------------------------------ history and delayed fusion
 
-    def _record(self, kind: str, payload: object) -> None:
-        self._hist.append(_Record(self._t, self._x.copy(), self._kf.P.copy(), self._att, kind, payload))
+    def _record(self, kind: str, payload: object, meas: tuple[AttitudeEstimate | None, float] = (None, 0.0)) -> None:
+        self._hist.append(_Record(self._t, self._x.copy(), self._P.copy(), self._att, kind, payload, meas))
         self._hist_t.append(self._t)
         horizon = self._t - self.cfg.history_s
         if self._hist_t[0] < horizon - 0.25 * self.cfg.history_s:  # trim in chunks, not every step
@@ -749,7 +885,20 @@ class RelativeNavFilter:
             del self._hist[:k]
             del self._hist_t[:k]
 
-    def _apply(self, kind: str, payload: object) -> bool:
+    def _att_at(self, t: float) -> AttitudeEstimate | None:
+        """The AHRS estimate of the IMU sample nearest ``t`` (s) in the history (the current one when there is none)."""
+        at = self._att_t
+        j = bisect.bisect_left(at, t)
+        if j == len(at):
+            return self._att if not at else self._att_h[-1]
+        if j > 0 and t - at[j - 1] <= at[j] - t:
+            j -= 1
+        return self._att_h[j]
+
+    def _apply(self, kind: str, payload: object, meas: tuple[AttitudeEstimate | None, float] = (None, 0.0)) -> bool:
+        """Apply a measurement to the current record; ``meas``: its AHRS attitude and time offset (`_Record.meas`)."""
+        self._meas_att = self._att if meas[0] is None else meas[0]
+        self._meas_dt = meas[1]
         if kind == "gps":
             return self._gps_update_now(payload)  # type: ignore[arg-type]
         if kind == "vision":
@@ -766,7 +915,7 @@ class RelativeNavFilter:
 
         Returns whether it was used and the event kind to record (a reset replays as a reset).
         """
-        ok = self._apply(kind, payload)
+        ok = self._apply(kind, payload, self._meas)
         n = self.cfg.reset_after_rejects
         if kind == "vision" and not ok and n > 0 and self._reject_streak + 1 >= n:
             self._vision_reset(payload)  # type: ignore[arg-type]
@@ -784,27 +933,28 @@ class RelativeNavFilter:
         prior's share of the fix error is taken as unknown rather than through θ; a reset is rare and counted."""
         z_p, _, R, _ = self._vision_model(fix)
         R_lb_vis = np.asarray(fix.R_pad_cam) @ self.R_bc.T
-        x, P = self._x, self._kf.P.copy()
-        theta = so3_log(R_lb_vis @ (self._R_lw @ quat_to_dcm(self._att.q_wb)).T)  # exp([θ]×) R̂ = R_vis
+        x, P = self._x, self._P.copy()
+        theta = so3_log(R_lb_vis @ (self._R_lw @ quat_to_dcm(self._meas_att.q_wb)).T)  # exp([θ]×) R̂ = R_vis
         # Without the vision tilt (see vision_tilt_update) only the yaw of θ comes from the fix.
         meas = [0, 1, 2, 3, 4, 5] if self.cfg.vision_tilt_update else [0, 1, 2, 5]
         states = np.array([0, 1, 2, 9, 10, 11])[meas]
-        x[self.P_] = z_p
+        x[self.P_] = z_p - self._meas_dt * x[self.V_]  # the fix's position moved to the record's time
         x[states[3:]] = theta[np.array(meas[3:]) - 3]
         reset = np.r_[states, 3:6]
         P[reset, :] = 0.0
         P[:, reset] = 0.0
         P[np.ix_(states, states)] = R[np.ix_(meas, meas)]  # R is ordered [p, θ] like the measurement
         P[self.V_, self.V_] = np.eye(3) * self.cfg.init_vel_sigma**2
-        self._kf.P = P
+        self._P = P
 
     def _fuse_at(self, t_meas: float, kind: str, payload: object) -> bool:
         """Fuse a measurement taken at ``t_meas``: rewind, update, re-propagate.
 
-        The measurement is applied to the record nearest in time (the last one among equal times), which places it
-        within half an IMU period of its true time. Later records are then recomputed by replaying their events
-        (IMU prediction, GPS and vision updates) on top of the corrected state, so the result equals that of a filter
-        that had the measurement on time.
+        The measurement is applied to the record nearest in time (the last one among equal times), with its model
+        evaluated at ``t_meas`` (`_Record.meas`: the offset from the record, at most half a step, and the AHRS
+        attitude of that IMU sample). Later records are then recomputed by replaying their events (filter steps,
+        GPS and vision updates) on top of the corrected state, so the result equals that of a filter that had the
+        measurement on time.
         """
         ts = self._hist_t
         if t_meas >= ts[-1]:
@@ -816,29 +966,30 @@ class RelativeNavFilter:
                     self._last_vision_result = (math.nan, False)
                 return False  # older than the history: cannot be placed
             k = j - 1 if (t_meas - ts[j - 1]) <= (ts[j] - t_meas) else bisect.bisect_right(ts, ts[j]) - 1
+        self._meas = (self._att_at(t_meas), t_meas - ts[k])
         if k == len(ts) - 1:
             ok, kind = self._apply_new(kind, payload)
-            self._record(kind, payload)
+            self._record(kind, payload, self._meas)
             return ok
         # Rewind to record k.
         rec = self._hist[k]
         t_now = self._t
-        self._x, self._kf.P, self._att, self._t = rec.x.copy(), rec.P.copy(), rec.att, rec.t
+        self._x, self._P, self._att, self._t = rec.x.copy(), rec.P.copy(), rec.att, rec.t
         ok, kind = self._apply_new(kind, payload)
         later = self._hist[k + 1 :]
         del self._hist[k + 1 :]
         del self._hist_t[k + 1 :]
-        self._hist.append(_Record(self._t, self._x.copy(), self._kf.P.copy(), self._att, kind, payload))
+        self._hist.append(_Record(self._t, self._x.copy(), self._P.copy(), self._att, kind, payload, self._meas))
         self._hist_t.append(self._t)
         # Re-propagate: replay every later event on the corrected state.
         self._replaying = True
         try:
             for r in later:
                 if r.kind == "imu":
-                    self._predict(r.payload, r.att)  # type: ignore[arg-type]
+                    self._predict(r.payload)  # type: ignore[arg-type]
                 else:
-                    self._apply(r.kind, r.payload)
-                self._hist.append(_Record(self._t, self._x.copy(), self._kf.P.copy(), self._att, r.kind, r.payload))
+                    self._apply(r.kind, r.payload, r.meas)
+                self._hist.append(_Record(self._t, self._x.copy(), self._P.copy(), self._att, r.kind, r.payload, r.meas))
                 self._hist_t.append(self._t)
         finally:
             self._replaying = False
@@ -850,7 +1001,7 @@ class RelativeNavFilter:
     def _set_vision_accepted(self, t: float) -> None:
         if self._mode != "vision":
             self._mode = "vision"
-            self._handover_t = float(self._t)
+            self._handover_t = float(max(self._t, self._t_acc))  # now: the last IMU sample, not the last step
         self._t_last_vision = t if self._t_last_vision is None else max(self._t_last_vision, t)
 
     def _check_timeout(self) -> None:

@@ -488,3 +488,89 @@ def test_tilt_variance_follows_a_rising_ahrs_sigma_at_once_and_a_falling_one_slo
     # 10 s after σ fell back, P has covered 1 − e^(−2·10/τ) of the way down (stationary Q = σ²(1 − φ²))
     frac = math.exp(-2 * 2000 * 0.005 / tau)
     assert var[-1] == pytest.approx(lo**2 + extra**2 + frac * (hi**2 - lo**2), rel=1e-3)
+
+
+def _gps_started(yaw: float = 0.3) -> tuple[RelativeNavFilter, np.ndarray]:
+    f = RelativeNavFilter(RelNavConfig(), np.zeros(3), yaw)
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    f.predict_imu(ImuSample(0.0, (0.0, 0.0, -9.80665), (0.0, 0.0, 0.0)), AttitudeEstimate(0.0, q, np.zeros(3), 0.01, 0.02))
+    f.update_gps(GpsSample(0.0, np.array([1.0, -2.0, -10.0]), np.array([0.5, 0.2, 0.0]), 0.6, 0.05))
+    return f, q
+
+
+def test_step_over_accumulated_samples_matches_the_per_sample_filter():
+    # One 50 Hz step over 4 IMU samples of a turning (0.5 rad/s), accelerating vehicle against the plain per-sample
+    # error-state filter: x ← x + per-sample kinematics, P = F_k P F_kᵀ + Q_k with F_k of each sample's attitude.
+    # The nominal state is integrated from the same samples (equal to rounding); the covariance differs by the turn
+    # of R_lb and a_f within the step in its δb, δθ columns (≈ ω T / 2 = 0.5 % of those terms), so 1e-3 relative
+    # on P with the tiny off-diagonal terms measured against the diagonal scale.
+    from landsim.core.rotations import euler_to_quat, quat_to_dcm, skew, so3_exp
+
+    f, _ = _gps_started()
+    x0, P0 = f.state
+    dt, omega = 0.005, 0.5
+    cfg = f.cfg
+    x, P = x0.copy(), P0.copy()
+    R_lw = rot_z(0.3).T
+    for k in range(1, 5):
+        t = k * dt
+        q = euler_to_quat(0.05, -0.03, omega * t)
+        fb = (0.8, -0.4, -9.6)
+        att = AttitudeEstimate(t, q, np.zeros(3), 0.01, 0.02)
+        f.predict_imu(ImuSample(t, fb, (0.0, 0.0, omega)), att)
+        # the reference: one sample of the per-sample filter
+        R_lb = so3_exp(x[9:12]) @ R_lw @ quat_to_dcm(q)
+        a_f = R_lb @ (np.array(fb) - x[6:9])
+        a = a_f + R_lw @ np.array([0.0, 0.0, 9.80665])
+        x[0:3] += x[3:6] * dt + 0.5 * a * dt * dt
+        x[3:6] += a * dt
+        phi = np.exp(-dt / np.array([cfg.tilt_tau_s] * 2 + [cfg.yaw_tau_s] + [cfg.gps_drift_tau_s] * 3))
+        x[9:15] *= phi
+        F = np.eye(15)
+        F[0:3, 3:6] = np.eye(3) * dt
+        F[9:15, 9:15] = np.diag(phi)
+        M = np.concatenate((R_lb, skew(a_f)), axis=1)
+        F[0:3, 6:12] = -0.5 * dt * dt * M
+        F[3:6, 6:12] = -dt * M
+        Q = np.zeros((15, 15))
+        qa = cfg.accel_noise**2
+        Q[0:3, 0:3] = np.eye(3) * qa * dt**3 / 3
+        Q[0:3, 3:6] = Q[3:6, 0:3] = np.eye(3) * qa * dt**2 / 2
+        Q[3:6, 3:6] = np.eye(3) * qa * dt
+        Q[6:9, 6:9] = np.eye(3) * cfg.accel_bias_walk**2 * dt
+        ts = math.hypot(0.01, cfg.ahrs_tilt_extra_sigma)
+        ys = math.hypot(0.02, cfg.ahrs_yaw_extra_sigma)
+        Q[9, 9] = Q[10, 10] = ts**2 * (1 - phi[0] ** 2)
+        Q[11, 11] = ys**2 * (1 - phi[2] ** 2)
+        Q[12, 12] = Q[13, 13] = cfg.gps_drift_h**2 * (1 - phi[3] ** 2)
+        Q[14, 14] = cfg.gps_drift_v**2 * (1 - phi[5] ** 2)
+        P = F @ P @ F.T + Q  # P = F P Fᵀ + Q, per sample
+    x_f, P_f = f.state
+    assert f.estimate().t == pytest.approx(0.02)
+    np.testing.assert_allclose(x_f, x, rtol=1e-12, atol=1e-12)
+    scale = np.sqrt(np.outer(np.diag(P), np.diag(P)))
+    assert np.max(np.abs(P_f - P) / scale) < 1e-3
+    assert np.max(np.abs(P_f - P0) / scale) > 1e-2  # and the step did move P
+
+
+def test_kalman_update_equals_the_textbook_form():
+    # The update reuses the gate's solve, S⁻¹ [y | H P], for the gain; against K = P Hᵀ inv(S), δx = K y and the
+    # Joseph form P = (I − KH) P (I − KH)ᵀ + K R Kᵀ written out.
+    f, _ = _gps_started()
+    rng = np.random.default_rng(7)
+    x0, P0 = f.state
+    H = rng.normal(size=(4, 15))
+    R = np.diag([0.2, 0.3, 0.1, 0.4])
+    y = rng.normal(size=4) * 0.1
+    nis, ok = f._kalman_update(y, R, H, 1e9)
+    S = H @ P0 @ H.T + R
+    K = P0 @ H.T @ np.linalg.inv(S)
+    IKH = np.eye(15) - K @ H
+    assert ok and nis == pytest.approx(float(y @ np.linalg.inv(S) @ y), rel=1e-9)
+    x1, P1 = f.state
+    np.testing.assert_allclose(x1, x0 + K @ y, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(P1, IKH @ P0 @ IKH.T + K @ R @ K.T, rtol=1e-9, atol=1e-12)
+    # gated out: nothing changes
+    nis2, ok2 = f._kalman_update(y * 1e4, R, H, 10.0)
+    assert not ok2 and nis2 > 10.0
+    np.testing.assert_array_equal(f.state[0], x1)
