@@ -314,6 +314,8 @@ class RelativeNavFilter:
     ) -> None:
         self.cfg = cfg
         self.pad_p_w = np.asarray(pad_p_w, dtype=float).reshape(3)
+        self._pad_p_w_out = self.pad_p_w.copy()  # the estimates' copy (read-only)
+        self._pad_p_w_out.flags.writeable = False
         self.pad_yaw = float(pad_yaw)
         self.R_bc = np.asarray(R_bc, dtype=float).reshape(3, 3)
         self.lever_b = np.zeros(3) if lever_b is None else np.asarray(lever_b, dtype=float).reshape(3)
@@ -330,6 +332,7 @@ class RelativeNavFilter:
         self._P = np.zeros((self.N, self.N))
         self._I = np.eye(self.N)
         self._inv_tau = 1.0 / np.array([cfg.tilt_tau_s, cfg.tilt_tau_s, cfg.yaw_tau_s, *[cfg.gps_drift_tau_s] * 3])
+        self._decay: dict[float, np.ndarray] = {}  # e^(−T/τ) of θ and d by interval length T
         # The step grid and the IMU accumulation since the last step (see `predict_imu`).
         self._T = 1.0 / cfg.filter_rate_hz
         self._t_next = math.inf
@@ -530,25 +533,28 @@ class RelativeNavFilter:
             x = x.copy()
             self._nominal(x, iv)
             t, att = iv.t, iv.att
+        else:
+            x = x.copy()  # one copy; the estimate's vectors are views of it
+        Ppv = P[0:6, 0:6].copy()
         R_l_b = so3_exp(x[9:12]) @ (self._R_lw @ quat_to_dcm(att.q_wb))
         self._est = NavEstimate(
             t=float(t),
-            p_l=x[self.P_].copy(),
-            v_l=x[self.V_].copy(),
-            P_pos=P[self.P_, self.P_].copy(),
-            P_vel=P[self.V_, self.V_].copy(),
+            p_l=x[self.P_],
+            v_l=x[self.V_],
+            P_pos=Ppv[0:3, 0:3],
+            P_vel=Ppv[3:6, 3:6],
             yaw_rel=math.atan2(R_l_b[1, 0], R_l_b[0, 0]),
             yaw_sigma=math.sqrt(P[11, 11]),
             R_l_b=R_l_b,
             mode=self._mode,
-            b_acc=x[self.B_].copy(),
-            gps_drift_w=x[self.D_].copy(),
+            b_acc=x[self.B_],
+            gps_drift_w=x[self.D_],
             nis_last=self._nis_last,
             accepted_last=self._accepted_last,
             handover_t=self._handover_t,
             t_last_vision=self._t_last_vision,
             resets=self._resets,
-            p_w_pad=self.pad_p_w.copy(),
+            p_w_pad=self._pad_p_w_out,
             pad_yaw=self.pad_yaw,
             bearing_updates=self._bearing_count,
         )
@@ -670,7 +676,12 @@ class RelativeNavFilter:
         dp = E @ iv.dp - b_l * (0.5 * T * T)
         x[self.P_] += x[self.V_] * T + dp + (0.5 * T * T) * self._g_l  # p ← p + v T + ∬ a_f + ½ g T²
         x[self.V_] += dv + T * self._g_l  # v ← v + ∫ a_f + g T
-        x[9:15] *= np.exp(-T * self._inv_tau)  # θ ← φ θ, d ← φ_d d (Gauss–Markov mean decay, φ = e^(−T/τ))
+        phi = self._decay.get(T)
+        if phi is None:  # T is the step but for the first and the output predictor's partial ones
+            if len(self._decay) > 32:
+                self._decay.clear()
+            phi = self._decay[T] = np.exp(-T * self._inv_tau)
+        x[9:15] *= phi  # θ ← φ θ, d ← φ_d d (Gauss–Markov mean decay, φ = e^(−T/τ))
         return R_lb, dv / T
 
     def _predict(self, iv: _Interval) -> None:
