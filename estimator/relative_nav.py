@@ -536,7 +536,7 @@ class RelativeNavFilter:
         else:
             x = x.copy()  # one copy; the estimate's vectors are views of it
         Ppv = P[0:6, 0:6].copy()
-        R_l_b = so3_exp(x[9:12]) @ (self._R_lw @ quat_to_dcm(att.q_wb))
+        R_l_b = so3_exp(x[9:12]) @ self._R_hat(att.q_wb)
         self._est = NavEstimate(
             t=float(t),
             p_l=x[self.P_],
@@ -635,8 +635,18 @@ class RelativeNavFilter:
 
     def _R_l_b(self, att: AttitudeEstimate) -> np.ndarray:
         """Corrected attitude R_l_b = exp([θ]×) R_l_w R_w_b(AHRS)."""
-        E = so3_exp(self._x[9:12])
-        return E @ (self._R_lw @ quat_to_dcm(att.q_wb))
+        return so3_exp(self._x[9:12]) @ self._R_hat(att.q_wb)
+
+    def _R_hat(self, q: np.ndarray) -> np.ndarray:
+        """The AHRS attitude in the pad frame, R̂_lb = R_lw R_wb(q) (3, 3), for q = [w, x, y, z] (in scalars: this
+        runs on every step and estimate)."""
+        w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
+        r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+        r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+        c, s = self._cos_yaw, self._sin_yaw  # R_lw = rot_z(ψ_pad)ᵀ: rows (c, s, 0), (−s, c, 0), (0, 0, 1)
+        return np.array([[c * r00 + s * r10, c * r01 + s * r11, c * r02 + s * r12],
+                         [c * r10 - s * r00, c * r11 - s * r01, c * r12 - s * r02],
+                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
     def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray, float, float]:
         """Constant part of F (15, 15), the process noise Q (15, 15) without the AHRS terms, and the AHRS error's
@@ -668,7 +678,7 @@ class RelativeNavFilter:
         """Propagate the nominal state ``x`` (15,) in place over the interval ``iv``; returns R_lb at the interval's end and the interval's mean specific force a_f (m/s², pad frame)."""
         T = iv.T
         E = so3_exp(x[9:12])
-        R_lb = E @ (self._R_lw @ quat_to_dcm(iv.att.q_wb))  # R_lb = exp([θ]×) R_lw R_wb(AHRS), at the interval's end
+        R_lb = E @ self._R_hat(iv.att.q_wb)  # R_lb = exp([θ]×) R_lw R_wb(AHRS), at the interval's end
         b_l = R_lb @ x[self.B_]
         # Corrected delta-velocity and delta-position: ∫ a_f dt = exp([θ]×) ∑ R̂_lb f dt − R_lb b_a T (θ and b_a are
         # constant over the interval; the bias term takes the end attitude, its turn within 20 ms is negligible).
