@@ -161,8 +161,9 @@ def _line_fit(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     eigenvector of each 2×2 scatter matrix, in closed form.
     """
     px, py = p[..., 0], p[..., 1]
-    qx = px - px.mean(axis=1, keepdims=True)
-    qy = py - py.mean(axis=1, keepdims=True)
+    k = p.shape[1]
+    qx = px - px.sum(axis=1, keepdims=True) / k  # the mean (what .mean computes, without its Python wrapper)
+    qy = py - py.sum(axis=1, keepdims=True) / k
     sxx, syy, sxy = (qx * qx).sum(axis=1), (qy * qy).sum(axis=1), (qx * qy).sum(axis=1)
     ang = 0.5 * np.arctan2(2 * sxy, sxx - syy)
     ux, uy = np.cos(ang)[:, None], np.sin(ang)[:, None]
@@ -244,9 +245,11 @@ def homography_dlt(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
 
     def norm(p):
         """Points centred on their mean c and scaled by s to a mean distance of √2 from it: (points, c, s)."""
-        c = p.mean(axis=-2, keepdims=True)
-        s = math.sqrt(2.0) / np.maximum(np.linalg.norm(p - c, axis=-1).mean(axis=-1, keepdims=True), 1e-12)
-        return (p - c) * s[..., None], c[..., 0, :], s
+        k = p.shape[-2]
+        c = p.sum(axis=-2, keepdims=True) / k  # sums, not .mean and linalg.norm: this runs on every detection
+        q = p - c
+        s = math.sqrt(2.0) / np.maximum(np.sqrt((q * q).sum(axis=-1)).sum(axis=-1, keepdims=True) / k, 1e-12)
+        return q * s[..., None], c[..., 0, :], s
 
     a, ca, sa = norm(np.asarray(src, float))
     b, cb, sb = norm(np.asarray(dst, float))
@@ -599,7 +602,10 @@ def detect_near(points_px: np.ndarray, sigma_px: float, pad: PadModel, H_pred: n
 
     idx = associate(pred, 2.0 * gate)
     if np.any(idx >= 0):
-        idx = associate(pred + np.median(pts[idx[idx >= 0]] - pred[idx >= 0], axis=0), gate)
+        off = np.sort(pts[idx[idx >= 0]] - pred[idx >= 0], axis=0)
+        m = len(off)
+        # The median offset per axis (as np.median: the middle one, or the mean of the two middle ones).
+        idx = associate(pred + 0.5 * (off[(m - 1) // 2] + off[m // 2]), gate)
     fin = list(pad.finders)
     n_found = int(np.sum(idx[fin] >= 0))
     if n_found < len(fin) - MAX_MISSING_FINDERS:
