@@ -233,7 +233,7 @@ def collinear_sets(pts: np.ndarray, sigma_px: float, k_sigma: float = K_SIGMA,
     q = np.array(sorted(quads), int)
     _, res = _line_fit(pts[q])
     # TLS residuals of 4 points have σ ≤ σ_px (leverage only shrinks them).
-    good = np.max(np.abs(res), axis=1) <= k_sigma * sigma_px
+    good = np.abs(res).max(axis=1) <= k_sigma * sigma_px
     return q[good], most
 
 
@@ -321,8 +321,8 @@ def _fit(pts: np.ndarray, sigma: float, pad: PadModel, idx: np.ndarray,
     H = homography_dlt(pad.pts_2d[f], dst)
     pred, w = apply_homography(H, pad.pts_2d)  # (h, N_m, 2), (h, N_m)
     r = dst - np.take_along_axis(pred, f[..., None], axis=1)
-    score = np.sum(r * r, axis=(1, 2)) / sigma**2
-    ok = (np.all(w > 0, axis=1) & (score <= _chi2_gate(2 * f.shape[1] - 8, k_sigma))
+    score = (r * r).sum(axis=(1, 2)) / sigma**2
+    ok = ((w > 0).all(axis=1) & (score <= _chi2_gate(2 * f.shape[1] - 8, k_sigma))
           & _clockwise(pad, pred, sigma, k_sigma))
     return H, pred, score, ok
 
@@ -334,7 +334,7 @@ def _fixes_homography(p: np.ndarray) -> bool:
     u = p[j] - p[i]  # (pairs, 2): every line through two of the points
     off = np.abs(cross2(u[:, None, :], p[None, :, :] - p[i][:, None, :])) > 1e-6 * float(np.ptp(p)) * np.hypot(
         u[:, 0], u[:, 1])[:, None]
-    return bool(np.all(off.sum(axis=1) > 1))
+    return bool((off.sum(axis=1) > 1).all())
 
 
 def _near_free_point(pts: np.ndarray, idx: np.ndarray, pred: np.ndarray, markers: list[int], sigma: float,
@@ -582,16 +582,16 @@ def detect_near(points_px: np.ndarray, sigma_px: float, pad: PadModel, H_pred: n
     pts = np.asarray(points_px, float).reshape(-1, 2)
     sigma = max(float(sigma_px), 1e-3)
     pred, w = apply_homography(H_pred, pad.pts_2d)
-    if np.any(w <= 0):
+    if (w <= 0).any():
         return Invalid("the prediction puts part of the pad behind the camera", "behind")
     spacing = np.linalg.norm(pred[:, None, :] - pred[None, :, :], axis=2)
-    gate = 0.5 * float(np.min(spacing[np.triu_indices(len(pred), 1)]))
+    gate = 0.5 * float(spacing[_pairs(len(pred))].min())
     free = np.ones(len(pts), bool) if taken is None else ~np.asarray(taken, bool)
 
     def associate(at: np.ndarray, within: float) -> np.ndarray:
         """Per marker predicted at ``at`` (N_m, 2), the mutually nearest free point within ``within`` px, else −1."""
         idx = np.full(pad.n_markers, -1)
-        if not np.any(free):
+        if not free.any():
             return idx
         d = np.linalg.norm(at[:, None, :] - pts[None, :, :], axis=2)  # (markers, points)
         d[:, ~free] = np.inf
@@ -601,13 +601,13 @@ def detect_near(points_px: np.ndarray, sigma_px: float, pad: PadModel, H_pred: n
         return idx
 
     idx = associate(pred, 2.0 * gate)
-    if np.any(idx >= 0):
+    if (idx >= 0).any():
         off = np.sort(pts[idx[idx >= 0]] - pred[idx >= 0], axis=0)
         m = len(off)
         # The median offset per axis (as np.median: the middle one, or the mean of the two middle ones).
         idx = associate(pred + 0.5 * (off[(m - 1) // 2] + off[m // 2]), gate)
     fin = list(pad.finders)
-    n_found = int(np.sum(idx[fin] >= 0))
+    n_found = int((idx[fin] >= 0).sum())
     if n_found < len(fin) - MAX_MISSING_FINDERS:
         return Invalid(f"{n_found} finder markers near the prediction, need {len(fin) - MAX_MISSING_FINDERS}",
                        "too_few_finders")
@@ -618,7 +618,8 @@ def detect_near(points_px: np.ndarray, sigma_px: float, pad: PadModel, H_pred: n
     H, pred, score, ok = _fit(pts, sigma, pad, idx[None], k_sigma)
     if not ok[0]:
         return Invalid("the finder markers near the prediction fail the homography's self-check", "homography")
-    finder = np.isin(np.arange(pad.n_markers), pad.finders)
+    finder = np.zeros(pad.n_markers, bool)
+    finder[list(pad.finders)] = True
     nan2 = np.full(2, np.nan)
     return _detected(pts, sigma, pad, np.where(finder, idx, -1), H[0], pred[0], nan2, nan2, float(score[0]))
 
