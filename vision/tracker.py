@@ -140,8 +140,9 @@ class PadTracker:
             # blink samples. Its points: those within a marker spacing of where it is predicted.
             pred = det.pred_px if isinstance(det, Detected) else apply_homography(H, self.target.pts_2d)[0]
             spacing = np.linalg.norm(pred[:, None, :] - pred[None, :, :], axis=2)
+            np.fill_diagonal(spacing, np.inf)  # the smallest distance between two markers (spacing is symmetric)
             d = np.linalg.norm(pts[:, None, :] - pred[None, :, :], axis=2)
-            tracked |= d.min(axis=1) <= np.min(spacing[np.triu_indices(len(pred), 1)])
+            tracked |= d.min(axis=1) <= spacing.min()
         found = detect_pads(pts, self.sigma, self.target, taken=taken | tracked)
         dets = [] if isinstance(found, Invalid) else list(found)
 
