@@ -317,10 +317,11 @@ def _fit(pts: np.ndarray, sigma: float, pad: PadModel, idx: np.ndarray,
         (H (h, 3, 3), predicted pixels of every marker (h, N_m, 2), χ² (h,), passed (h,) bool).
     """
     f = np.nonzero(idx >= 0)[1].reshape(len(idx), -1)  # (h, n) named markers
-    dst = pts[np.take_along_axis(idx, f, axis=1)]  # (h, n, 2)
+    rows = np.arange(len(idx))[:, None]
+    dst = pts[idx[rows, f]]  # (h, n, 2)
     H = homography_dlt(pad.pts_2d[f], dst)
     pred, w = apply_homography(H, pad.pts_2d)  # (h, N_m, 2), (h, N_m)
-    r = dst - np.take_along_axis(pred, f[..., None], axis=1)
+    r = dst - pred[rows, f]
     score = (r * r).sum(axis=(1, 2)) / sigma**2
     ok = ((w > 0).all(axis=1) & (score <= _chi2_gate(2 * f.shape[1] - 8, k_sigma))
           & _clockwise(pad, pred, sigma, k_sigma))
