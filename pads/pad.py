@@ -19,10 +19,10 @@ coordinates; in pixel coordinates (y down) a clockwise rotation on screen has th
 """
 from __future__ import annotations
 
+import difflib
 import functools
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -30,7 +30,8 @@ from typing import Sequence
 
 import numpy as np
 
-from landsim.core.errors import ConfigError
+from landsim.core.config import MAX_FILE_BYTES, check_text, parse_toml
+from landsim.core.errors import ConfigError, show
 from landsim.core.rotations import rot_z
 
 ROLE_FINDER = "finder"
@@ -39,6 +40,30 @@ ROLE_ACTIVE = "active"
 #: Default LED diameter (m) when a pad file gives none: the paper does not say; 15 cm spotlights are plausible for a
 #: 6 m pad and give 2.6 px discs at 30 m with the LED paper's camera.
 DEFAULT_LED_DIAMETER_M = 0.15
+
+#: The keys of a pad file at each level (docs/pad_format.md); any other key is refused, so a typo such as
+#: ``unit = "a"`` cannot silently change the pad's scale.
+PAD_KEYS = ("name", "units", "a_m", "led_diameter_m", "marker")
+MARKER_KEYS = ("name", "role", "x", "y", "z", "led_diameter_m", "intensity", "blink")
+BLINK_KEYS = ("frequency_hz", "duty", "phase")
+
+#: Ranges of a pad file's numbers, (lo, hi, unit): wide enough for any pad a multirotor lands on, narrow enough that
+#: a slip (1e9 m LEDs, a blink once in 1e300 s) is refused. ``x``/``y`` are in the file's units (m, or units of a);
+#: every marker must also lie within `MAX_HALF_EXTENT_M` of D once scaled.
+PAD_RANGES = {
+    "a_m": (0.01, 100.0, "m"),
+    "x": (-1000.0, 1000.0, ""),
+    "y": (-1000.0, 1000.0, ""),
+    "led_diameter_m": (0.001, 5.0, "m"),
+    "intensity": (0.01, 100.0, ""),
+    # The slowest blink must repeat within a trial's identification hold: 0.05 Hz is one period in 20 s.
+    "frequency_hz": (0.05, 100.0, "Hz"),
+}
+MAX_HALF_EXTENT_M = 500.0
+
+#: Longest pad or marker name (characters), and most markers on one pad (the layout checks grow as N³).
+MAX_NAME_CHARS = 64
+MAX_MARKERS = 64
 
 
 @dataclass(frozen=True, slots=True)
@@ -281,9 +306,17 @@ def load_pad(path: str | Path, camera_rate_hz: float | None = None) -> PadModel:
     """
     path = Path(path)
     try:
+        if not path.is_file():
+            raise ConfigError("cannot read the pad file: no such file, or not a regular file. Check the path.",
+                              path=str(path))
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ConfigError(f"is larger than {MAX_FILE_BYTES} bytes; a pad file is a few kB. Check that this is "
+                              "the right file.", path=str(path))
         data = path.read_bytes()
-    except OSError as e:
-        raise ConfigError(f"cannot read the pad file ({e}). Check the path.", path=str(path)) from e
+    except (OSError, ValueError) as e:  # ValueError: a path the OS cannot take (an embedded NUL)
+        if isinstance(e, ConfigError):
+            raise
+        raise ConfigError(f"cannot read the pad file ({e}). Check the path.", path=str(path)) from None
     return _pad_from_bytes(data, str(path), camera_rate_hz)
 
 
@@ -292,21 +325,52 @@ def _pad_from_bytes(data: bytes, source: str, camera_rate_hz: float | None) -> P
     """`load_pad` after the read, memoised on the file's bytes: a trial and its recorder load the same pads, and
     deriving the layout costs milliseconds. Errors are raised, never cached."""
     try:
-        doc = tomllib.loads(data.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ConfigError(f"not valid TOML ({e}). Fix the syntax.", path=source) from e
-    return pad_from_dict(doc, source=source, camera_rate_hz=camera_rate_hz)
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"not valid TOML ({e}). Save it as UTF-8 text.", path=source) from None
+    return pad_from_dict(parse_toml(text, source), source=source, camera_rate_hz=camera_rate_hz)
 
 
 def _num(d: dict, key: str, src: str, fld: str, default: float | None = None) -> float:
+    """The number ``d[key]`` (or ``default`` when absent), finite and, for a key of `PAD_RANGES`, in its range."""
     if key not in d:
         if default is not None:
             return default
         raise ConfigError(f"missing number '{key}'. Add it.", path=src, field=fld)
     v = d[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ConfigError(f"'{key}' must be a finite number, got {v!r}. Fix the value.", path=src, field=fld)
-    return float(v)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"'{key}' must be a finite number, got {show(v)}. Fix the value.", path=src, field=fld)
+    try:
+        x = float(v)
+    except OverflowError:  # an integer beyond ±1.8e308
+        x = math.inf
+    if not math.isfinite(x):
+        raise ConfigError(f"'{key}' must be a finite number, got {show(v)}. Fix the value.", path=src, field=fld)
+    if key in PAD_RANGES:
+        lo, hi, unit = PAD_RANGES[key]
+        u = f" {unit}" if unit else ""
+        if not lo <= x <= hi:
+            raise ConfigError(f"'{key}' = {show(v)}{u} is out of range; it must be from {lo} to {hi}{u}.", path=src,
+                              field=fld)
+    return x
+
+
+def _known_keys(d: dict, known: Sequence[str], src: str, fld: str) -> None:
+    """Refuse a key of table ``d`` that is not in ``known``, suggesting the closest known key."""
+    for key in d:
+        if key not in known:
+            close = difflib.get_close_matches(str(key), known, n=1)
+            hint = f" Did you mean '{close[0]}'?" if close else ""
+            raise ConfigError(f"unknown key '{key}'.{hint} Known keys here: {', '.join(known)}.", path=src,
+                              field=f"{fld}.{key}" if fld else str(key))
+
+
+def _name(v: object, src: str, fld: str, what: str, example: str) -> str:
+    """A pad or marker name: a non-empty printable string of at most `MAX_NAME_CHARS` characters."""
+    if not isinstance(v, str) or not v:
+        raise ConfigError(f"missing {what} (a non-empty string). Add e.g. name = \"{example}\".", path=src, field=fld)
+    check_text(v, src, fld, {"lo": 1, "hi": MAX_NAME_CHARS})
+    return v
 
 
 def pad_from_dict(doc: dict, source: str = "<dict>", camera_rate_hz: float | None = None) -> PadModel:
@@ -316,24 +380,27 @@ def pad_from_dict(doc: dict, source: str = "<dict>", camera_rate_hz: float | Non
         ConfigError: naming the file, the field and the broken invariant.
     """
     src = source
-    name = doc.get("name")
-    if not isinstance(name, str) or not name:
-        raise ConfigError("missing pad 'name' (a non-empty string). Add e.g. name = \"led_default\".", path=src,
-                          field="name")
+    if not isinstance(doc, dict):
+        raise ConfigError("a pad file is a TOML document of keys and [[marker]] tables.", path=src)
+    _known_keys(doc, PAD_KEYS, src, "")
+    name = _name(doc.get("name"), src, "name", "pad 'name'", "led_default")
     units = doc.get("units", "m")
     if units == "a":
         scale = _num(doc, "a_m", src, "a_m")
-        if scale <= 0:
-            raise ConfigError(f"'a_m' must be > 0, got {scale}. Give the pad scale a in metres.", path=src,
-                              field="a_m")
     elif units == "m":
+        if "a_m" in doc:
+            raise ConfigError("'a_m' scales x and y only with units = \"a\". Add units = \"a\" or remove a_m.",
+                              path=src, field="a_m")
         scale = 1.0
     else:
-        raise ConfigError(f"'units' must be \"m\" or \"a\", got {units!r}.", path=src, field="units")
+        raise ConfigError(f"'units' must be \"m\" or \"a\", got {show(units)}.", path=src, field="units")
     led_d = _num(doc, "led_diameter_m", src, "led_diameter_m", DEFAULT_LED_DIAMETER_M)
     markers = doc.get("marker")
     if not isinstance(markers, list) or not markers:
         raise ConfigError("no [[marker]] tables. List every marker with name, role, x, y.", path=src, field="marker")
+    if len(markers) > MAX_MARKERS:
+        raise ConfigError(f"{len(markers)} markers; a pad has at most {MAX_MARKERS} (the LED pad has 10).", path=src,
+                          field="marker")
 
     names: list[str] = []
     roles: list[str] = []
@@ -345,9 +412,8 @@ def pad_from_dict(doc: dict, source: str = "<dict>", camera_rate_hz: float | Non
         fld = f"marker[{k}]"
         if not isinstance(m, dict):
             raise ConfigError("each marker must be a table.", path=src, field=fld)
-        nm = m.get("name")
-        if not isinstance(nm, str) or not nm:
-            raise ConfigError("missing marker 'name'.", path=src, field=fld)
+        _known_keys(m, MARKER_KEYS, src, fld)
+        nm = _name(m.get("name"), src, fld + ".name", "marker 'name'", "D")
         fld = f"marker '{nm}'"
         if nm in names:
             raise ConfigError(f"duplicate marker name '{nm}'. Every marker needs a unique name.", path=src, field=fld)
@@ -360,10 +426,11 @@ def pad_from_dict(doc: dict, source: str = "<dict>", camera_rate_hz: float | Non
         if z != 0.0:
             raise ConfigError(f"z = {z}: every marker lies on the pad surface (z = 0). Remove z or set it to 0.",
                               path=src, field=fld + ".z")
+        if max(abs(x), abs(y)) > MAX_HALF_EXTENT_M:
+            raise ConfigError(f"the marker lies {max(abs(x), abs(y)):g} m from D; a pad is at most "
+                              f"{2 * MAX_HALF_EXTENT_M:g} m across. Check x, y and a_m.", path=src, field=fld)
         d_i = _num(m, "led_diameter_m", src, fld + ".led_diameter_m", led_d)
         i_i = _num(m, "intensity", src, fld + ".intensity", 1.0)
-        if d_i <= 0 or i_i <= 0:
-            raise ConfigError("led_diameter_m and intensity must be > 0.", path=src, field=fld)
         b = m.get("blink")
         if role == ROLE_FINDER:
             if b is not None:
@@ -374,11 +441,10 @@ def pad_from_dict(doc: dict, source: str = "<dict>", camera_rate_hz: float | Non
             if not isinstance(b, dict):
                 raise ConfigError("an active marker needs blink = { frequency_hz = ..., duty = ..., phase = ... }.",
                                   path=src, field=fld + ".blink")
+            _known_keys(b, BLINK_KEYS, src, fld + ".blink")
             f = _num(b, "frequency_hz", src, fld + ".blink.frequency_hz")
             duty = _num(b, "duty", src, fld + ".blink.duty")
             ph = _num(b, "phase", src, fld + ".blink.phase", 0.0)
-            if f <= 0:
-                raise ConfigError(f"frequency_hz = {f} must be > 0.", path=src, field=fld + ".blink.frequency_hz")
             if not 0.0 < duty < 1.0:
                 raise ConfigError(f"duty = {duty} must be strictly between 0 and 1 (a fraction, not percent).",
                                   path=src, field=fld + ".blink.duty")
@@ -399,6 +465,17 @@ def pad_from_dict(doc: dict, source: str = "<dict>", camera_rate_hz: float | Non
 
     p2 = np.array(pts, float)
     derived = derive_layout(p2, roles, names, src)
+    if ROLE_ACTIVE not in roles:
+        raise ConfigError("the pad has no active marker, so its blink codes cannot identify it (nor tell it from "
+                          "a decoy). Add at least one [[marker]] with role = \"active\" and a blink code.", path=src,
+                          field="marker")
+    # Two LEDs wider than the gap between them would merge into one blob.
+    gap = min(float(np.hypot(*(p2[i] - p2[j]))) for i, j in itertools.combinations(range(len(p2)), 2))
+    for k, d_k in enumerate(diam):
+        if d_k >= gap:
+            raise ConfigError(f"led_diameter_m = {d_k:g} m is not smaller than the closest two markers' spacing "
+                              f"({gap:g} m), so neighbouring LEDs would merge. Use smaller LEDs.", path=src,
+                              field=f"marker '{names[k]}'.led_diameter_m")
     pts_l = np.column_stack([p2, np.zeros(len(p2))])
     return PadModel(
         name=name, names=tuple(names), roles=tuple(roles), pts_l=pts_l, blink=tuple(blinks),

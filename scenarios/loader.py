@@ -3,16 +3,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from landsim.airframes.airframe import airframe_names
-from landsim.core.config import build
-from landsim.core.errors import ConfigError
-from landsim.scenarios.model import Scenario
+from landsim.core.config import build, check_value, read_toml
+from landsim.core.errors import ConfigError, show
+from landsim.scenarios.model import Scenario, ScenarioMeta
 
 if TYPE_CHECKING:
     from landsim.core.camera import CameraModel
@@ -33,8 +32,15 @@ def builtin_descriptions() -> list[tuple[str, str]]:
 
 def resolve(name_or_path: str) -> Path:
     """The file of a built-in name or a path; `ConfigError` if neither exists."""
+    if not name_or_path or not name_or_path.isprintable():
+        raise ConfigError(f"{show(name_or_path)} is not a scenario: give a TOML path or a built-in name "
+                          f"({', '.join(builtin_names())}), without control characters.")
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    try:
+        exists = p.exists()
+    except (OSError, ValueError):
+        exists = False
+    if p.suffix == ".toml" or exists:
         if not p.is_file():
             raise ConfigError(
                 f"no such scenario file. Give a TOML path that exists, or one of the built-ins: {', '.join(builtin_names())}.",
@@ -54,18 +60,14 @@ def load_scenario(name_or_path: str, seed: int | None = None) -> Scenario:
     """Parse, validate and return a scenario; ``seed`` overrides the file's seed."""
     path = resolve(name_or_path)
     src = str(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"is not valid TOML: {e}. Fix the syntax at that line.", path=src) from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"cannot be read: {e}.", path=src) from None
+    doc = read_toml(path, "scenario")
     if "source" in doc:
         raise ConfigError("unknown key 'source' (it is set by landsim).", path=src, field="source")
     if "scenario" not in doc:
         raise ConfigError("is required but missing. Add a [scenario] table with at least `name = ...`.", path=src, field="scenario")
     sc: Scenario = build(Scenario, doc, src, "")
     if seed is not None:
+        seed = check_value(ScenarioMeta, "seed", seed, None, "seed (given on the command line)")
         sc = dataclasses.replace(sc, scenario=dataclasses.replace(sc.scenario, seed=seed))
     sc = dataclasses.replace(sc, source=src)
     check(sc)
@@ -122,6 +124,14 @@ def check(sc: Scenario) -> None:
             f"a landing, and the camera's vision stage, need exactly one pad with `target = true`; found {len(targets)}.",
             path=src, field="pads.target"
         )
+    # NED: z is down and the ground is z = 0 at home, so a start (or a waypoint) with z > 0 is underground.
+    if sc.start.position_m[2] > 0.0:
+        raise ConfigError(f"z = {sc.start.position_m[2]} m is below the ground (z is down: a height of h m is "
+                          "z = −h, and 0 starts on the ground). Give z ≤ 0.", path=src, field="start.position_m[2]")
+    for k, w in enumerate(sc.kinematic.waypoints):
+        if w.position_m[2] > 0.0:
+            raise ConfigError(f"z = {w.position_m[2]} m is below the ground (z is down: a height of h m is z = −h). "
+                              "Give z ≤ 0.", path=src, field=f"kinematic.waypoints[{k}].position_m[2]")
     if sc.scenario.vehicle == "kinematic":
         wps = sc.kinematic.waypoints
         if not wps:

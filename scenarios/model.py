@@ -21,11 +21,11 @@ from landsim.vehicle.jsbsim_vehicle import WindConfig
 class ScenarioMeta:
     """[scenario]: what is flown, for how long, with which seed."""
 
-    name: str = param(doc="scenario name")
-    description: str = param("", doc="one line shown by `landsim scenarios`")
+    name: str = param(lo=1, hi=64, name=True, doc="scenario name; also names the default output directory")
+    description: str = param("", lo=0, hi=300, doc="one line shown by `landsim scenarios`")
     duration_s: float = param(120.0, lo=0.1, hi=3600.0, unit="s", doc="simulated time limit; a landing not finished by then is a timeout")
     seed: int = param(0, lo=0, hi=2**63 - 1, doc="master seed; every component's generator derives from it")
-    airframe: str = param("quad_x", doc="airframe in airframes/aircraft/ (`quad_x`, `hexa_x`)")
+    airframe: str = param("quad_x", lo=1, hi=64, name=True, doc="airframe in airframes/aircraft/ (`quad_x`, `hexa_x`)")
     vehicle: Literal["jsbsim", "kinematic"] = param("jsbsim", doc="JSBSim flight dynamics, or a prescribed trajectory")
     home_lat_deg: float = param(47.3977, lo=-85.0, hi=85.0, unit="deg", doc="geodetic latitude of the NED origin")
     home_lon_deg: float = param(8.5456, lo=-180.0, hi=180.0, unit="deg", doc="geodetic longitude of the NED origin")
@@ -44,8 +44,8 @@ class StartConfig:
 class PadConfig:
     """[[pads]]: one landing pad placed in the world."""
 
-    name: str = param(doc="unique pad name")
-    file: str = param("led_default", doc="built-in pad (`led_default`, `led_decoy`) or a pad TOML path relative to the scenario")
+    name: str = param(lo=1, hi=64, name=True, doc="unique pad name")
+    file: str = param("led_default", lo=1, hi=1024, doc="built-in pad (`led_default`, `led_decoy`) or a pad TOML path relative to the scenario")
     position_m: tuple[float, float] = param((0.0, 0.0), lo=-5000.0, hi=5000.0, unit="m", doc="surveyed centre, north and east")
     yaw_deg: float = param(0.0, lo=-360.0, hi=360.0, unit="deg", doc="pad heading (its x axis from north)")
     target: bool = param(False, doc="the pad to land on; exactly one pad is the target")

@@ -177,6 +177,7 @@ def test_layout_in_metres_and_moved_markers_rederive(default_doc):
     # The same layout written in metres, and stretched north-south: everything is re-derived from positions.
     d = copy.deepcopy(default_doc)
     d["units"] = "m"
+    del d["a_m"]  # a scale with units = "m" is refused (tests/test_pad.py::test_strict_pad_files)
     for m in d["marker"]:
         m["x"], m["y"] = m["x"] * 2.0, m["y"] * 1.5
     pad = pad_from_dict(d)
