@@ -6,13 +6,13 @@ traceback), 1 for an internal fault (the traceback goes to stderr and, for `run`
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 import traceback
 from pathlib import Path
 
-from landsim.core.errors import ConfigError
+from landsim.core.errors import ConfigError, show
+from landsim.core.jsonout import write_json
 
 EXIT_OK, EXIT_FAULT, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -36,8 +36,11 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="fly one trial and write DIR/summary.json (and DIR/trial.rrd)",
                        description="Fly one trial of a scenario and write its summary, recording and plots.")
     r.add_argument("scenario", metavar="SCENARIO", help="a scenario TOML path or a built-in name (see `landsim scenarios`)")
-    r.add_argument("--seed", type=_nonneg_int, help="override the scenario's seed")
-    r.add_argument("--out", type=Path, metavar="DIR", help="output directory (default: runs/<scenario>-seed<N>)")
+    r.add_argument("--seed", type=_seed, help="override the scenario's seed (0 to 2⁶³−1)")
+    r.add_argument("--out", type=_path, metavar="DIR", help="output directory, new or empty (default: "
+                   "runs/<scenario>-seed<N>)")
+    r.add_argument("--overwrite", action="store_true", help="replace the earlier run's files in DIR (only files "
+                   "landsim writes; they are removed before the trial starts)")
     r.add_argument("--no-rrd", action="store_true", help="do not write DIR/trial.rrd")
     r.add_argument("--viewer", action="store_true", help="stream the trial live to a spawned Rerun viewer")
     r.add_argument("--plots", action="store_true", help="write PNG plots to DIR")
@@ -55,7 +58,7 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="speed and accuracy benchmarks, measured side by side",
                        description="Run the benchmarks: bare JSBSim against the whole gps-landing trial, and the "
                        "sections of the other subsystems. Prints each figure with its target.")
-    b.add_argument("--json", type=Path, metavar="PATH", help="also write the rows as JSON to PATH")
+    b.add_argument("--json", type=_path, metavar="PATH", help="also write the rows as JSON to PATH")
     b.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run; figures are noisier)")
     b.add_argument("--profile", action="store_true", help="print a cProfile breakdown of one gps-landing trial")
 
@@ -64,29 +67,34 @@ def _parser() -> argparse.ArgumentParser:
                        "touchdown error (mean, p95, max), landing time, wrong-pad landings and estimator accuracy.")
     c.add_argument("scenarios", nargs="*", metavar="SCENARIO", default=["led-landing-wind", "gps-landing"],
                    help="scenario names or TOML paths (default: led-landing-wind gps-landing)")
-    c.add_argument("--trials", type=_pos_int, default=100, help="trials per scenario (default 100)")
-    c.add_argument("--seed0", type=_nonneg_int, default=1000, help="first seed (default 1000)")
+    c.add_argument("--trials", type=_count, default=100, help=f"trials per scenario (default 100, at most {MAX_COUNT})")
+    c.add_argument("--seed0", type=_seed, default=1000, help="first seed (default 1000)")
     c.add_argument("--workers", type=_pos_int, help="worker processes (default: one per core)")
-    c.add_argument("--json", type=Path, metavar="PATH", help="also write the statistics as JSON to PATH")
+    c.add_argument("--json", type=_path, metavar="PATH", help="also write the statistics as JSON to PATH")
 
     rp = sub.add_parser("reproduce", help="reproduce a paper's study (led-paper)",
                         description="Reproduce the LED paper's simulation study in kinematic mode and write a report.")
     rp.add_argument("study", choices=["led-paper"], help="the study")
-    rp.add_argument("--out", type=Path, default=Path("runs/led-paper"), metavar="DIR", help="output directory")
-    rp.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the noise (default 0)")
-    rp.add_argument("--frames", type=_pos_int, default=500, help="noisy frames per slant range (default 500)")
+    rp.add_argument("--out", type=_path, default=Path("runs/led-paper"), metavar="DIR",
+                    help="output directory, new or empty (default runs/led-paper)")
+    rp.add_argument("--overwrite", action="store_true", help="replace the earlier report's files in DIR")
+    rp.add_argument("--seed", type=_seed, default=0, help="seed of the noise (default 0)")
+    rp.add_argument("--frames", type=_count, default=500,
+                    help=f"noisy frames per slant range (default 500, at most {MAX_COUNT})")
 
     rv = sub.add_parser("replay", help="open a recording (.rrd) in the Rerun viewer",
                         description="Open a trial recording in the Rerun viewer.")
-    rv.add_argument("file", type=Path, metavar="FILE", help="an .rrd file written by `landsim run`")
+    rv.add_argument("file", type=_path, metavar="FILE", help="an .rrd file written by `landsim run`")
     return p
 
 
 def _nonneg_int(s: str) -> int:
     try:
-        v = int(s)
+        v = int(s) if len(s) <= 40 else None  # int() of a 5000-digit string raises, and needs no help to
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number, got '{s}'") from None
+        v = None
+    if v is None:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {show(s)}") from None
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be 0 or more, got {v}")
     return v
@@ -97,6 +105,32 @@ def _pos_int(s: str) -> int:
     if v == 0:
         raise argparse.ArgumentTypeError("must be at least 1")
     return v
+
+
+#: Largest seed: seeds are documented as 0 to 2⁶³−1 (`[scenario] seed`).
+MAX_SEED = 2**63 - 1
+#: Most trials per scenario, or frames per range, one command runs.
+MAX_COUNT = 100_000
+
+
+def _seed(s: str) -> int:
+    v = _nonneg_int(s)
+    if v > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be at most 2⁶³−1 = {MAX_SEED}, got {v}")
+    return v
+
+
+def _count(s: str) -> int:
+    v = _pos_int(s)
+    if v > MAX_COUNT:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_COUNT}, got {v}")
+    return v
+
+
+def _path(s: str) -> Path:
+    if not s or not s.isprintable():
+        raise argparse.ArgumentTypeError(f"must be a path without control characters, got {show(s)}")
+    return Path(s)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -113,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
             "replay": _cmd_replay,
         }[args.command](args)
     except ConfigError as e:
-        print(f"landsim: error: {e}", file=sys.stderr)
+        print(f"landsim: error: {e}", file=sys.stderr)  # ConfigError keeps its message to one printable line
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("landsim: interrupted", file=sys.stderr)
@@ -126,12 +160,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from landsim.scenarios.loader import load_scenario
 
+    from landsim.sim.outputs import claim_out_dir
+
     sc = load_scenario(args.scenario, seed=args.seed)  # ConfigError → status 2, before anything is written
+    # The name is checked to be a plain file name (`NAME_RE`), so the default stays inside runs/.
     out: Path = args.out or Path("runs") / f"{sc.scenario.name}-seed{sc.scenario.seed}"
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ConfigError(f"cannot create the output directory: {e.strerror}. Pass a writable --out DIR.", path=str(out)) from None
+    claim_out_dir(out, overwrite=args.overwrite)  # before any work: a new, empty or overwritten, writable DIR
     console = Console(stderr=True)
     show = not args.quiet and console.is_terminal
     # A batch runner stops a trial with SIGTERM: treat it as Ctrl-C, so the recording is closed complete.
@@ -150,7 +184,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"landsim: internal fault while flying '{sc.scenario.name}'; traceback in {out / 'error.log'}", file=sys.stderr)
         return EXIT_FAULT
     summary = result.summary.to_dict()
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "summary.json", summary)
     if summary["outcome"] == "fault":  # a non-finite state: an internal fault, never a landing outcome
         (out / "error.log").write_text(f"internal fault: {summary['fault']}\n")
         print(f"landsim: internal fault while flying '{sc.scenario.name}': {summary['fault']}; see {out / 'error.log'}",
@@ -253,13 +287,15 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    from landsim.sim.outputs import check_out_file
     from landsim.studies.bench import print_rows, profile_core, rows_to_json, run_all
 
+    if args.json:
+        check_out_file(args.json, "--json")  # before the benchmarks, not after them
     rows = run_all(quick=args.quick)
     print_rows(rows)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(rows_to_json(rows), indent=2) + "\n")
+        write_json(args.json, rows_to_json(rows))
     if args.profile:
         print(profile_core())
     return EXIT_OK
@@ -271,7 +307,13 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from landsim.sim.campaign import NEES_TRIALS, run_campaign, stats, to_json, trial_rows
+    from landsim.sim.outputs import check_out_file
 
+    if args.seed0 + args.trials - 1 > MAX_SEED:
+        raise ConfigError(f"the last seed, --seed0 + --trials − 1 = {args.seed0 + args.trials - 1}, is above 2⁶³−1; "
+                          "lower --seed0.", field="--seed0")
+    if args.json:
+        check_out_file(args.json, "--json")  # before the trials, not after them
     console = Console(stderr=True)
     with Progress(console=console, transient=True, disable=not console.is_terminal) as prog:
         task = prog.add_task("trials", total=len(args.scenarios) * args.trials)
@@ -303,15 +345,15 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     if len(st) >= 2 and st[0].error_mean_m > 0:
         print(f"mean touchdown error ratio {st[-1].scenario} / {st[0].scenario}: {st[-1].error_mean_m / st[0].error_mean_m:.1f}×")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        doc = {"stats": [to_json(s) for s in st], "trials": trial_rows(recs)}
-        args.json.write_text(json.dumps(doc, indent=2) + "\n")
+        write_json(args.json, {"stats": [to_json(s) for s in st], "trials": trial_rows(recs)})
     return EXIT_OK
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from landsim.sim.outputs import claim_out_dir
     from landsim.studies.led_paper import run_led_paper
 
+    claim_out_dir(args.out, overwrite=args.overwrite)
     report = run_led_paper(args.out, seed=args.seed, frames_per_range=args.frames,
                            progress=lambda msg, frac: print(f"[{frac:4.0%}] {msg}", file=sys.stderr))
     print(f"wrote {args.out / 'report.md'} and {args.out / 'report.json'}")

@@ -174,6 +174,11 @@ ACCEL_LP_TAU_S = 0.3
 #: viewer sees arrive every 0.4–3 s of wall time. Each hand-over costs ~5 ms of Rerun calls whatever its size.
 RECORD_CHUNK_ROWS = 1000
 
+#: Simulated time between writes of the trace's core columns through to the file (the recorder's flight recorder,
+#: s): a run killed outright (SIGKILL, no handler runs) keeps its trace up to this long before the kill, plus the
+#: milliseconds of wall time the file write takes. One entity per write keeps it cheap (tests/test_loop.py).
+RECORD_EVERY_S = 1.0
+
 #: Guidance phases as numbers for the recorded phase plot.
 PHASE_INDEX = {p: float(i) for i, p in enumerate(Phase)}
 
@@ -282,6 +287,7 @@ class Trial:
         m_outer = round(imu_hz / r.outer_hz)
         m_guid = round(imu_hz / r.guidance_hz)
         m_log = round(imu_hz / r.log_hz)
+        record_rows = max(1, round(RECORD_EVERY_S * r.log_hz))  # trace rows per hand-over to the recorder
         j_end = round(sc.scenario.duration_s * imu_hz)
         dt_imu, dt_outer = 1.0 / imu_hz, m_outer / imu_hz
         trace = Trace(j_end // m_log + 2, self.n_rotors)
@@ -293,6 +299,7 @@ class Trial:
         vehicle, imu, gps, compass, ahrs, nav = self.vehicle, self.imu, self.gps, self.compass, self.ahrs, self.nav
         ctrl, guid, scorer, rec = self.controller, self.guidance, self.scorer, self.recorder
         self._sent = 0
+        self._fr_sent = 0  # trace rows already in the flight recorder
         advance, set_rotors = vehicle.advance, vehicle.set_rotor_commands
         # Mean true specific force over the last IMU interval and the body rates at its end (at t = 0: now).
         f_true, w_true = vehicle.specific_force(), vehicle.body_rates()
@@ -380,8 +387,10 @@ class Trial:
                         self._log(trace, t, rotor)
                         if progress is not None:
                             progress(t, sc.scenario.duration_s)
-                        if rec is not None and trace.n - self._sent >= RECORD_CHUNK_ROWS:
-                            self._send(trace)
+                        if rec is not None and trace.n - self._fr_sent >= record_rows:
+                            self._flight_recorder(trace)
+                            if trace.n - self._sent >= RECORD_CHUNK_ROWS:
+                                self._send(trace)
                     f_true, w_true, low = advance(n_sub)
                     j += 1
             except NonFiniteState as e:  # an internal fault: the trial ends here, and is scored as nothing else
@@ -395,6 +404,7 @@ class Trial:
                 fault = e
             finally:
                 if rec is not None:
+                    self._flight_recorder(trace)
                     self._send(trace)  # whatever ended the loop (done, crash, Ctrl-C), the rows so far reach the file
         summary = scorer.summary(guid, j * dt_imu, wall, trace, self.vstats if cam is not None else None,
                                  fault=None if fault is None else str(fault))
@@ -488,6 +498,14 @@ class Trial:
         self.recorder.log_camera_frame(frame.t, out.index, image=frame.image,
                                        points_px=out.points_px if frame.image is None else None,
                                        labels=labels if frame.image is None else None, ident_text=text)
+
+    def _flight_recorder(self, trace: Trace) -> None:
+        """Write the trace's core rows not yet there through to the file (`TrialRecorder.log_flight_recorder`)."""
+        a, b = self._fr_sent, trace.n
+        self.recorder.log_flight_recorder(trace.t[a:b], {
+            "p_true": trace.p_true[a:b], "q_true": trace.q_true[a:b], "p_est": trace.p_est[a:b],
+            "q_est": trace.q_est[a:b], "phase": np.array([PHASE_INDEX[p] for p in trace.phase[a:b]], float)})
+        self._fr_sent = b
 
     def _send(self, trace: Trace) -> None:
         """Hand the trace rows not yet recorded to the recorder as columns (one call per signal group)."""

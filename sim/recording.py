@@ -2,7 +2,9 @@
 
 The closed loop (``landsim.sim.loop.Trial``) hands its trace to a :class:`TrialRecorder` as columns
 (``log_vehicle_batch``, ``log_scalars_batch``, ``log_rotors_batch``) every ``RECORD_CHUNK_ROWS`` rows and in its
-``finally``, its camera frames to ``log_camera_frame`` (buffered, sent as columns) and its guidance transitions to
+``finally``, and every ``RECORD_EVERY_S`` of simulated time the rows since the last such call to the flight recorder
+(``log_flight_recorder``: one entity, written through to the file at once), so that a run killed outright (SIGKILL)
+keeps its trace up to about a second before the kill; its camera frames to ``log_camera_frame`` (buffered, sent as columns) and its guidance transitions to
 ``log_event``; ``landsim.sim.outputs.open_recorder`` opens it with the scene. Reading a recording back is
 ``landsim.sim.rrd_read``; the recording's cost in the loop is measured by ``landsim.studies.bench_recording``.
 
@@ -147,15 +149,36 @@ def _xyzw(q_wxyz: np.ndarray) -> np.ndarray:
 
 
 def quat_to_euler_deg(q_wxyz: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles (roll, pitch, yaw) in degrees of quaternions (N, 4) [w, x, y, z] → (N, 3)."""
-    return Rotation.from_quat(q_wxyz, scalar_first=True).as_euler("ZYX", degrees=True)[:, ::-1]
+    """ZYX Euler angles (roll, pitch, yaw) in degrees of quaternions (N, 4) [w, x, y, z] → (N, 3).
+
+    Plain numpy (scipy's Rotation costs ~1 ms per call whatever N, and the recorder calls it every second of
+    simulated time)."""
+    q = np.asarray(q_wxyz, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))  # φ = atan2(2(wx + yz), 1 − 2(x² + y²))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - x * z), -1.0, 1.0))          # θ = asin(2(wy − xz))
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))   # ψ = atan2(2(wz + xy), 1 − 2(y² + z²))
+    return np.degrees(np.stack([roll, pitch, yaw], axis=-1))
 
 
 def attitude_error_deg(q_true: np.ndarray, q_est: np.ndarray) -> np.ndarray:
     """The attitude error of docs/frames.md, vectorised: rotation vector of R_trueᵀ R_est in degrees,
-    (N, 4) ×2 → (N, 3)."""
-    R_true, R_est = Rotation.from_quat(q_true, scalar_first=True), Rotation.from_quat(q_est, scalar_first=True)
-    return (R_true.inv() * R_est).as_rotvec(degrees=True)
+    (N, 4) ×2 → (N, 3) (plain numpy, as `quat_to_euler_deg`)."""
+    qt = np.asarray(q_true, dtype=float)
+    qe = np.asarray(q_est, dtype=float)
+    qt = qt / np.linalg.norm(qt, axis=-1, keepdims=True)
+    qe = qe / np.linalg.norm(qe, axis=-1, keepdims=True)
+    wt, vt = qt[..., :1], qt[..., 1:]
+    we, ve = qe[..., :1], qe[..., 1:]
+    # δq = q_true* ⊗ q_est: w = wt we + vt·ve, v = wt ve − we vt − vt × ve
+    w = wt * we + np.sum(vt * ve, axis=-1, keepdims=True)
+    v = wt * ve - we * vt - np.cross(vt, ve)
+    v = np.where(w < 0.0, -v, v)  # the shorter of the two equal rotations (angle ≤ π)
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(s, np.abs(w))  # φ = 2 atan2(|v|, |w|)
+    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)  # small angle: φ ≈ 2 v
+    return np.degrees(v * scale)
 
 
 def covariance_ellipsoids(P: np.ndarray, n_sigma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -226,6 +249,11 @@ def default_blueprint(extra_groups: Sequence[str] = ()) -> rrb.Blueprint:
         collapse_panels=False,  # the time panel is needed to scrub a replay
     )
 
+
+#: Entity of the flight recorder (`TrialRecorder.log_flight_recorder`): the trace's core columns as one Scalars
+#: entity, written through every second of simulated time so that a killed run keeps its flight. Not in the
+#: default layout (the same data is in the plots); read it back with `landsim.sim.rrd_read.read_flight_recorder`.
+FLIGHT_RECORDER = "recorder/trace"
 
 #: File name of the recording in a run's output directory.
 TRIAL_RRD = "trial.rrd"
@@ -308,6 +336,7 @@ class TrialRecorder:
         self._trail_last_k: dict[str, float] = {TRAJ_TRUE: -math.inf, TRAJ_EST: -math.inf}
         self._trail_row_t = -math.inf
         self._t_last = -math.inf
+        self._fr_names: list[str] = []
         if not self.enabled:
             return
         self.rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
@@ -571,6 +600,39 @@ class TrialRecorder:
             return
         self._at(t)
         self.rec.log(EVENTS, rr.TextLog(text, level=level))
+
+    # ------------------------------------------------------------------ the flight recorder
+    def log_flight_recorder(self, t: np.ndarray, columns: Mapping[str, np.ndarray]) -> None:
+        """Write trace rows through to the file at once, as one entity (`FLIGHT_RECORDER`): t (n,) s and, per
+        column name, values (n,) or (n, k) (k lines named ``name[0]`` … ``name[k−1]``). Every column keeps its
+        order and count from the first call on.
+
+        The loop calls it every `landsim.sim.loop.RECORD_EVERY_S` of simulated time with the rows since the last
+        call, so a run killed outright keeps its trace up to that long before the kill; the full entities follow in
+        bigger, cheaper hand-overs. One entity and a non-blocking flush cost well under a millisecond, where
+        flushing every entity each second costs several (each entity is its own chunk in the file).
+        """
+        if self._closed or len(t) == 0:
+            return
+        t0 = time.perf_counter()
+        t = np.asarray(t, dtype=float)
+        parts = [np.asarray(v, dtype=float).reshape(len(t), -1) for v in columns.values()]
+        if not self._fr_names:
+            self._fr_names = [n if p.shape[1] == 1 else f"{n}[{i}]" for n, p in zip(columns, parts)
+                              for i in range(p.shape[1])]
+            self.rec.log(FLIGHT_RECORDER, rr.SeriesLines(names=self._fr_names), static=True)
+        v = np.column_stack(parts)
+        n, k = v.shape
+        col = pa.ListArray.from_arrays(pa.array(np.arange(0, n * k + 1, k, dtype=np.int32)),
+                                       pa.array(v.ravel(), type=pa.float64()))
+        ep = "/" + FLIGHT_RECORDER
+        fields = [pa.field(SIM_TIME, pa.duration("ns"), nullable=False),
+                  pa.field(f"{ep}:Scalars:scalars", col.type, metadata={**_SCALARS_META,
+                                                                     b"rerun:entity_path": ep.encode()})]
+        self.rec.send_record_batch(pa.RecordBatch.from_arrays([pa.array(_nanos(t), type=pa.duration("ns")), col],
+                                                              schema=pa.schema(fields)), index=SIM_TIME)
+        self.rec.flush(timeout_sec=0.0)  # non-blocking: the file sink writes it within milliseconds
+        self.flush_seconds += time.perf_counter() - t0
 
     # ------------------------------------------------------------------ flushing
     def flush(self) -> None:

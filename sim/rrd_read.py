@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from landsim.core.errors import ConfigError
-from landsim.sim.recording import SIM_TIME, ViewerUnavailableError, check_viewer_available
+from landsim.sim.recording import FLIGHT_RECORDER, SIM_TIME, ViewerUnavailableError, check_viewer_available
 
 
 @dataclass(frozen=True)
@@ -111,6 +111,20 @@ def read_scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
     (0,) and (0, 0) for an entity the file does not hold."""
     t, v = read_column(path, entity, "Scalars:scalars")
     return t, np.array(v, dtype=float).reshape(len(t), -1 if len(t) else 0)
+
+
+def read_flight_recorder(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The flight recorder of a trial (``recorder/trace``, `landsim.sim.recording.FLIGHT_RECORDER`): times (s),
+    shape (n,), and its columns by name, each (n,) or (n, k) (``p_true`` (n, 3) m, ``q_true`` (n, 4), ``p_est``,
+    ``q_est``, ``phase``). It holds the trace up to about a second before even a killed run's end."""
+    t, v = read_scalars(path, FLIGHT_RECORDER)
+    names = read_static(path, FLIGHT_RECORDER, "SeriesLines:names")
+    names = names[-1] if names else []
+    cols: dict[str, list[int]] = {}
+    for i, nm in enumerate(names):
+        cols.setdefault(nm.split("[", 1)[0], []).append(i)
+    return t, {nm: (v[:, idx[0]] if len(idx) == 1 else v[:, idx]) if len(t) else np.zeros((0, len(idx)))
+               for nm, idx in cols.items()}
 
 
 def read_static(path: Path, entity: str, component: str) -> list:

@@ -26,6 +26,11 @@ HEIGHT_BANDS = ((">20 m", 20.0, math.inf), ("10-20 m", 10.0, 20.0), ("<10 m", -m
 #: A touchdown with more tilt than this is a tip-over, scored as a crash.
 TIP_OVER_DEG = 45.0
 
+#: A touchdown counts only after the vehicle has flown: off the ground with its reference point at least this high
+#: (m; the feet reach at most 0.3 m below it, so resting on the gear is well below). A trial that starts on the
+#: ground is not "landed" at t = 0.
+LIFTOFF_HEIGHT_M = 0.5
+
 
 @dataclass(frozen=True)
 class Touchdown:
@@ -84,13 +89,19 @@ class Scorer:
         self.sc = sc
         self.af = airframe
         self.touchdown: Touchdown | None = None
+        #: Whether the vehicle has flown (`LIFTOFF_HEIGHT_M`): a start in the air has, a start on the ground not yet.
+        self.airborne = -float(sc.start.position_m[2]) >= LIFTOFF_HEIGHT_M
         self._v_down_prev: float | None = None
         self._pads = pads if pads is not None else [pad for pad, _ in load_pads(sc)]
 
     def check_contact(self, t: float, vehicle) -> None:  # noqa: ANN001
-        """Record the first weight-on-wheels (truth), with the vertical speed of the check before it: the gear's
-        damper brakes the vehicle within one check, so the speed at the contact sample is already lower."""
+        """Record the first weight-on-wheels after the vehicle has flown (truth), with the vertical speed of the
+        check before it: the gear's damper brakes the vehicle within one check, so the speed at the contact sample
+        is already lower. Resting on the ground before the lift-off is no touchdown."""
         if self.touchdown is not None or not vehicle.near_ground():
+            return
+        if not self.airborne:
+            self.airborne = not vehicle.on_ground() and -float(vehicle.state().p_w[2]) >= LIFTOFF_HEIGHT_M
             return
         if vehicle.on_ground():
             s = vehicle.state()

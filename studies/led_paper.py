@@ -26,7 +26,6 @@ enters the image.
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -36,6 +35,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from landsim.core.camera import CameraModel
+from landsim.core.jsonout import write_json
 from landsim.core.rotations import attitude_error, skew, so3_exp
 from landsim.pads.pad import PadModel, PlacedPad, load_default_pad
 from landsim.sensors.camera import GeometricCamera, RasterCamera
@@ -892,5 +892,5 @@ def run_led_paper(out_dir: Path, *, seed: int = 0, frames_per_range: int = 500,
     rep["plots"] = _plots(rep, series, out)
     (out / "report.md").write_text(_markdown(rep))
     rep["wall_time_s"] = time.perf_counter() - t_wall
-    (out / "report.json").write_text(json.dumps(rep, indent=1, default=float))
+    write_json(out / "report.json", rep, indent=1)  # strict: an undefined figure is null, never NaN
     return rep

@@ -43,7 +43,7 @@ LOG_RATE_ENTITIES = (
     "world/vehicle/true", "world/vehicle/est", "world/vehicle/est_cov",
     "plots/position/true", "plots/position/est", "plots/attitude/true", "plots/attitude/est",
     "plots/pos_error/error", "plots/pos_error/sigma", "plots/att_error/error", "plots/rotors/cmd",
-    "plots/wind/north", "plots/wind/east", "plots/wind/down", "plots/guidance/phase",
+    "plots/wind/north", "plots/wind/east", "plots/wind/down", "plots/guidance/phase", "recorder/trace",
 )
 #: Static entities of every recording of a scenario with one pad named "pad" (no camera in a GPS landing).
 STATIC_ENTITIES = (
