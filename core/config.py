@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import inspect
 import math
 import re
@@ -81,7 +82,7 @@ def build(cls: type, table: Any, path: str, prefix: str) -> Any:
     """Instantiate dataclass ``cls`` from TOML ``table``; ``prefix`` is the dotted name of the table in the file."""
     if not isinstance(table, dict):
         raise ConfigError(f"must be a table ([{prefix}]), got {_tname(table)}.", path=path, field=prefix)
-    hints = get_type_hints(cls)
+    hints = _hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in table:
         if key not in fields:
@@ -112,13 +113,13 @@ def check_value(cls: type, name: str, value: Any, path: str | None, dotted: str)
     """Convert and check one value for field ``name`` of config class ``cls`` as `build` would (type, range, text
     rules): for a value that does not come from the file, such as a seed given on the command line."""
     f = next(f for f in dataclasses.fields(cls) if f.name == name)
-    return _convert(get_type_hints(cls)[name], value, path or "", dotted, f.metadata)
+    return _convert(_hints(cls)[name], value, path or "", dotted, f.metadata)
 
 
 def describe(cls: type, prefix: str) -> list[tuple[str, str, str, str]]:
     """(dotted key, type, default, doc with unit and range) for each field: the reference in docs/scenarios.md."""
     rows = []
-    hints = get_type_hints(cls)
+    hints = _hints(cls)
     for f in dataclasses.fields(cls):
         default = "required" if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING else (
             repr(f.default) if f.default is not dataclasses.MISSING else repr(f.default_factory())  # type: ignore[misc]
@@ -240,6 +241,12 @@ def _check_range(value: float, path: str, dotted: str, meta: Any) -> None:
     if (lo is not None and value < lo) or (hi is not None and value > hi):
         bounds = f"from {lo} to {hi}" if lo is not None and hi is not None else (f"at least {lo}" if lo is not None else f"at most {hi}")
         raise ConfigError(f"is out of range: {show(value)}{u}; it must be {bounds}{u}.", path=path, field=dotted)
+
+
+@functools.lru_cache(maxsize=None)
+def _hints(cls: type) -> dict[str, Any]:
+    """``get_type_hints(cls)``, once per class: it evaluates every annotation string and dominated loading time."""
+    return get_type_hints(cls)
 
 
 def _base_type(tp: Any) -> Any:

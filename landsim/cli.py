@@ -6,12 +6,13 @@ traceback), 1 for an internal fault (the traceback goes to stderr and, for `run`
 from __future__ import annotations
 
 import argparse
+import functools
 import signal
 import sys
 import traceback
 from pathlib import Path
 
-from landsim.core.errors import ConfigError, show
+from landsim.core.errors import ConfigError, one_line, show
 from landsim.core.jsonout import write_json
 
 EXIT_OK, EXIT_FAULT, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -22,9 +23,11 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.print_usage(sys.stderr)
-        self.exit(EXIT_BAD_INPUT, f"landsim: error: {message}. See `{self.prog} --help`.\n")
+        # one_line: the message quotes the user's arguments, which may hold control characters
+        self.exit(EXIT_BAD_INPUT, f"landsim: error: {one_line(message)}. See `{self.prog} --help`.\n")
 
 
+@functools.lru_cache(maxsize=1)  # built once per process: argparse's set-up is most of a refused command's time
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="landsim",
@@ -69,7 +72,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="scenario names or TOML paths (default: led-landing-wind gps-landing)")
     c.add_argument("--trials", type=_count, default=100, help=f"trials per scenario (default 100, at most {MAX_COUNT})")
     c.add_argument("--seed0", type=_seed, default=1000, help="first seed (default 1000)")
-    c.add_argument("--workers", type=_pos_int, help="worker processes (default: one per core)")
+    c.add_argument("--workers", type=_workers, help=f"worker processes (default: one per core; at most {MAX_WORKERS})")
     c.add_argument("--json", type=_path, metavar="PATH", help="also write the statistics as JSON to PATH")
 
     rp = sub.add_parser("reproduce", help="reproduce a paper's study (led-paper)",
@@ -127,6 +130,18 @@ def _count(s: str) -> int:
     return v
 
 
+#: Most worker processes a campaign may ask for: each is a whole Python with JSBSim; more than a few per core only
+#: thrash (and 1,000 once forked 1,000 processes for 2 trials).
+MAX_WORKERS = 64
+
+
+def _workers(s: str) -> int:
+    v = _pos_int(s)
+    if v > MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_WORKERS} (one per core is the default), got {v}")
+    return v
+
+
 def _path(s: str) -> Path:
     if not s or not s.isprintable():
         raise argparse.ArgumentTypeError(f"must be a path without control characters, got {show(s)}")
@@ -160,7 +175,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from landsim.scenarios.loader import load_scenario
 
-    from landsim.sim.outputs import claim_out_dir
+    from landsim.sim.output_dir import claim_out_dir
 
     sc = load_scenario(args.scenario, seed=args.seed)  # ConfigError → status 2, before anything is written
     # The name is checked to be a plain file name (`NAME_RE`), so the default stays inside runs/.
@@ -287,7 +302,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from landsim.sim.outputs import check_out_file
+    from landsim.sim.output_dir import check_out_file
     from landsim.studies.bench import print_rows, profile_core, rows_to_json, run_all
 
     if args.json:
@@ -307,7 +322,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from landsim.sim.campaign import NEES_TRIALS, run_campaign, stats, to_json, trial_rows
-    from landsim.sim.outputs import check_out_file
+    from landsim.sim.output_dir import check_out_file
 
     if args.seed0 + args.trials - 1 > MAX_SEED:
         raise ConfigError(f"the last seed, --seed0 + --trials − 1 = {args.seed0 + args.trials - 1}, is above 2⁶³−1; "
@@ -350,7 +365,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from landsim.sim.outputs import claim_out_dir
+    from landsim.sim.output_dir import claim_out_dir
     from landsim.studies.led_paper import run_led_paper
 
     claim_out_dir(args.out, overwrite=args.overwrite)
