@@ -59,6 +59,9 @@ def parse_toml(text: str, src: str) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"is not valid TOML: {e}. Fix the syntax at that line.", path=src) from None
+    except ValueError as e:  # an integer literal of more than 4300 digits (Python's conversion limit)
+        raise ConfigError(f"holds a number TOML cannot read ({e}). No setting needs more than a few digits.",
+                          path=src) from None
     except RecursionError:  # tomllib recurses once per level of nested arrays and inline tables
         raise ConfigError("nests arrays or inline tables too deeply for the TOML parser (hundreds of levels). No "
                           "landsim setting nests more than two levels: flatten it.", path=src) from None

@@ -18,7 +18,13 @@ _SHOW.maxlong = 40
 def show(value: Any) -> str:
     """A short, one-line ``repr`` of a user's value for a message: strings, arrays and tables cut to a few dozen
     characters, nesting to two levels, huge integers to their first and last digits."""
-    return one_line(_SHOW.repr(value))
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
+        # repr() of an integer beyond 4300 digits raises; the size is what the message needs anyway
+        return f"an integer of about {int(value.bit_length() * 0.30103) + 1} digits"
+    try:
+        return one_line(_SHOW.repr(value))
+    except ValueError:  # a huge integer nested in an array or table
+        return f"a {type(value).__name__} holding a huge integer"
 
 
 def one_line(text: str) -> str:

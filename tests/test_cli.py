@@ -70,3 +70,92 @@ def test_bad_scenario_file_names_file_and_field(tmp_path, capsys):
     err = capsys.readouterr().err
     assert str(p) in err and "wind.severity" in err and "out of range" in err
     assert not (tmp_path / "o").exists()  # nothing written for bad input
+
+
+# ------------------------------------------------------------------------ outputs never mix, and are checked first
+def _strict(text: str):
+    def refuse(name):
+        raise AssertionError(f"non-strict JSON constant {name}")
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_two_good_runs_never_share_a_directory(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "hover", "--out", str(out), "--plots", "--quiet"]) == 0
+    first = (out / "summary.json").read_text()
+    assert _strict(first)["outcome"] == "timeout" and list(out.glob("*.png"))
+    # The same command again is refused before it flies, and the first run is untouched.
+    capsys.readouterr()
+    assert main(["run", "hover", "--seed", "5", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "already holds files" in err and "--overwrite" in err and len(err.strip().splitlines()) == 1
+    assert (out / "summary.json").read_text() == first
+    # With --overwrite the earlier run goes first: no stale plot or recording is left beside the new summary.
+    assert main(["run", "hover", "--seed", "5", "--out", str(out), "--no-rrd", "--quiet", "--overwrite"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
+    assert _strict((out / "summary.json").read_text())["seed"] == 5
+
+
+def test_a_run_that_fails_late_leaves_only_its_own_files(tmp_path, monkeypatch, capsys):
+    import landsim.sim.loop as loop
+
+    out = tmp_path / "run"
+    assert main(["run", "hover", "--out", str(out), "--quiet"]) == 0
+    assert {"summary.json", "trial.rrd"} <= {p.name for p in out.iterdir()}
+
+    def internal_fault(self, progress=None):  # an internal fault once the trial has started
+        raise RuntimeError("injected internal fault")
+
+    monkeypatch.setattr(loop.Trial, "run", internal_fault)
+    assert main(["run", "hover", "--out", str(out), "--quiet", "--overwrite"]) == 1
+    names = {p.name for p in out.iterdir()}
+    assert "summary.json" not in names  # the earlier run's summary is not left beside this run's recording
+    assert "injected internal fault" in (out / "error.log").read_text()
+    monkeypatch.undo()
+    if not (__import__("os").environ.get("DISPLAY") or __import__("os").environ.get("WAYLAND_DISPLAY")):
+        # An exit 2 found after the start (no display for --viewer): nothing of an earlier run is mixed in either.
+        assert main(["run", "hover", "--out", str(out), "--quiet", "--overwrite", "--viewer"]) == 2
+        assert "error.log" not in {p.name for p in out.iterdir()}
+        assert "summary.json" not in {p.name for p in out.iterdir()}
+
+
+def test_summary_json_is_strict(tmp_path):
+    out = tmp_path / "r"
+    assert main(["run", "hover", "--out", str(out), "--no-rrd", "--quiet"]) == 0
+    s = _strict((out / "summary.json").read_text())
+    assert s["touchdown_error_m"] is None and s["outcome"] == "timeout"
+
+
+def test_outputs_are_checked_before_any_work(tmp_path, monkeypatch, capsys):
+    import landsim.sim.campaign as campaign
+    import landsim.studies.bench as bench
+    import landsim.studies.led_paper as led_paper
+
+    def work(*_a, **_k):
+        raise AssertionError("the work started before its outputs were checked")
+
+    for mod, name in ((bench, "run_all"), (campaign, "run_campaign"), (led_paper, "run_led_paper")):
+        monkeypatch.setattr(mod, name, work)
+    a_file = tmp_path / "a-file"
+    a_file.write_text("x")
+    for argv, words in [
+        (["bench", "--json", str(a_file / "bench.json")], "--json"),  # `bench` ran 28 s, then failed
+        (["bench", "--json", str(tmp_path)], "is a directory"),
+        (["campaign", "hover", "--json", str(a_file / "c.json")], "--json"),
+        (["reproduce", "led-paper", "--out", str(a_file)], "is a file, not a directory"),  # was a traceback
+        (["campaign", "hover", "--workers", "1000"], "at most 64"),  # forked 1,000 processes for 2 trials
+        (["campaign", "hover", "--seed0", str(2**63 - 1), "--trials", "2"], "above 2⁶³−1"),
+        (["run", "hover", "--seed", str(2**63)], "at most 2⁶³−1"),
+    ]:
+        capsys.readouterr()
+        code = _exit_code(argv)
+        assert code == 2, (argv, code)
+        err = capsys.readouterr().err
+        assert words in err and "Traceback" not in err, (argv, err)
+
+
+def _exit_code(argv: list[str]) -> int:
+    try:
+        return main(argv)
+    except SystemExit as e:  # argparse's own refusals
+        return int(e.code)

@@ -89,3 +89,82 @@ def test_attribute_docs_read_the_attributes_section() -> None:
         """
 
     assert attribute_docs(Cfg) == {"a": "first line and its continuation.", "b": "second."}
+
+
+# ---------------------------------------------------------------------------------------------- every key has a range
+def _leaf_fields(cls, prefix=""):
+    import dataclasses
+    import types
+    import typing
+    from typing import get_args, get_origin, get_type_hints
+
+    for f in dataclasses.fields(cls):
+        tp = get_type_hints(cls)[f.name]
+        if get_origin(tp) in (typing.Union, types.UnionType):
+            tp = next(a for a in get_args(tp) if a is not type(None))
+        if get_origin(tp) is list:
+            tp = get_args(tp)[0]
+        if get_origin(tp) is tuple:
+            tp = get_args(tp)[0]
+        if dataclasses.is_dataclass(tp):
+            yield from _leaf_fields(tp, f"{prefix}{f.name}.")
+        else:
+            yield f"{prefix}{f.name}", tp, f.metadata
+
+
+def test_every_number_and_string_of_every_section_has_both_bounds() -> None:
+    from landsim.scenarios.model import Scenario
+
+    fields = [(k, tp, m) for k, tp, m in _leaf_fields(Scenario) if k != "source"]
+    assert any(k.startswith("relnav.") for k, _, _ in fields)  # [relnav] is walked too
+    unbounded = [k for k, tp, m in fields if tp in (int, float, str) and (m.get("lo") is None or m.get("hi") is None)]
+    assert unbounded == []
+
+
+@pytest.mark.parametrize("extra,field,words", [
+    ("[relnav]\nhistory_s = " + "9" * 400 + "\n", "relnav.history_s", "finite number"),  # was OverflowError
+    ("[relnav]\ntilt_tau_s = 1e308\n", "relnav.tilt_tau_s", "out of range"),
+    ("[relnav]\nreset_after_rejects = " + "9" * 30 + "\n", "relnav.reset_after_rejects", "out of range"),
+    ("[scenario.x]\n", "scenario.x", "unknown key"),
+    ("[wind]\nseverity = nan\n", "wind.severity", "must be an integer"),
+    ("[start]\nyaw_deg = -inf\n", "start.yaw_deg", "finite number"),
+])
+def test_huge_and_non_finite_values_are_refused(extra, field, words) -> None:
+    with pytest.raises(ConfigError) as e:
+        scenario_from_toml(BASE + "[guidance]\nmode = \"hold\"\n" + extra, source="bad.toml")
+    assert str(e.value).startswith(f"bad.toml: field '{field}'") and words in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("name,words", [
+    ("", "must not be empty"),
+    ("a\\u0000b", "control character"),
+    ("a\\nb", "control character"),
+    ("../../outside", "not a usable name"),
+    ("runs/x", "not a usable name"),
+    (".hidden", "not a usable name"),
+    ("with space", "not a usable name"),
+    ("x" * 65, "at most 64"),
+])
+def test_names_are_refused_unless_safe_as_file_names(name, words) -> None:
+    with pytest.raises(ConfigError) as e:
+        scenario_from_toml(f'[scenario]\nname = "{name}"\n[guidance]\nmode = "hold"\n', source="n.toml")
+    msg = str(e.value)
+    assert msg.startswith("n.toml: field 'scenario.name'") and words in msg and msg.isprintable(), msg
+
+
+def test_good_names_pass_in_any_script() -> None:
+    for name in ("led-landing_2", "Überflug.v1", "a+b", "x"):
+        assert scenario_from_toml(f'[scenario]\nname = "{name}"\n[guidance]\nmode = "hold"\n').scenario.name == name
+
+
+def test_a_description_takes_printable_text_only() -> None:
+    ok = scenario_from_toml('[scenario]\nname = "d"\ndescription = "GPS / vision, 5 m/s"\n[guidance]\nmode = "hold"\n')
+    assert ok.scenario.description == "GPS / vision, 5 m/s"
+    with pytest.raises(ConfigError, match="control character"):
+        scenario_from_toml('[scenario]\nname = "d"\ndescription = "a\\tb"\n[guidance]\nmode = "hold"\n')
+
+
+def test_messages_show_a_short_value() -> None:
+    with pytest.raises(ConfigError) as e:
+        scenario_from_toml(BASE + "[guidance]\nmode = \"hold\"\n[start]\nyaw_deg = \"" + "x" * 5000 + "\"\n")
+    assert len(str(e.value)) < 300

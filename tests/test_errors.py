@@ -34,3 +34,22 @@ def test_is_a_value_error_and_the_loader_raises_it_with_the_dotted_field():
     assert (e.path, e.field) == ("s.toml", "gps.rate_hz")
     assert str(e) == "s.toml: field 'gps.rate_hz': " + e.message
     assert "out of range" in e.message and "1.0 to 50.0" in e.message
+
+
+def test_the_message_is_one_printable_line_whatever_the_input_holds():
+    e = ConfigError("unknown key.", path="a\nb.toml", field="x\x00\u202ey")
+    assert str(e) == "a\\nb.toml: field 'x\\x00\\u202ey': unknown key."
+    assert str(e).isprintable()
+    assert len(str(ConfigError("x" * 10_000))) == 2000
+
+
+def test_show_cuts_long_and_deep_values():
+    from landsim.core.errors import show
+
+    deep: list = []
+    for _ in range(5000):
+        deep = [deep]
+    assert show(deep) == "[[[...]]]"
+    assert len(show("y" * 10_000)) < 80 and len(show(10**4000)) < 60 and show(10**5000).endswith("5001 digits")
+    assert "huge integer" in show([10**5000])
+    assert show("a\x00") == "'a\\x00'"

@@ -97,7 +97,7 @@ NASTY_TEXT = st.one_of(
     st.text(max_size=30),
 )
 NASTY_NUMBER = st.one_of(
-    st.sampled_from([0, -1, 1, 2**63 - 1, 2**63, 2**64, -(2**63) - 1, 10**400, -(10**400), 1e308, -1e308, 1e-300,
+    st.sampled_from([0, -1, 1, 2**63 - 1, 2**63, 2**64, -(2**63) - 1, 10**400, -(10**400), 10**4200, 1e308, -1e308, 1e-300,
                      5e-324, -0.0, math.nan, math.inf, -math.inf, 0.5, 1e6, 1e9, 3600.0, 3600.0001]),
     st.integers(), st.floats(),
 )
@@ -255,7 +255,8 @@ def test_fuzzed_bytes_are_refused_as_scenarios(tmp_path: Path) -> None:
     @settings(FUZZ, max_examples=N_RAW)
     @given(st.one_of(st.binary(max_size=200), st.text(max_size=200).map(lambda s: s.encode("utf-8", "surrogatepass")),
                      st.sampled_from([b"a = " + b"[" * 3000 + b"]" * 3000, b"x = {" * 900 + b"}" * 900,
-                                      b"[scenario]\nname = 'a\x00b'\n", b"\xff\xfe[scenario]", b"[[scenario]]\n"])))
+                                      b"[scenario]\nname = 'a\x00b'\n", b"\xff\xfe[scenario]", b"[[scenario]]\n",
+                                      b"[scenario]\nseed = " + b"9" * 5000 + b"\n"])))
     def check(data: bytes) -> None:
         cases.append(data)
         path.write_bytes(data)

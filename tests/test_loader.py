@@ -52,3 +52,60 @@ def test_raster_only_options_are_refused_with_the_geometric_camera(tmp_path, ext
     with pytest.raises(ConfigError) as e:
         load_scenario(str(p))
     assert e.value.field == field and 'mode = "raster"' in str(e.value) and str(p) in str(e.value)
+
+
+HOLD = '[scenario]\nname = "s"\n[guidance]\nmode = "hold"\n'
+
+
+@pytest.mark.parametrize("text,words", [
+    (HOLD + "[start]\nposition_m = " + "[" * 3000 + "]" * 3000 + "\n", "nests arrays or inline tables too deeply"),
+    (HOLD + "x = " + "{a = " * 1000 + "1" + "}" * 1000 + "\n", "too deeply"),  # tomllib's RecursionError
+    ("[scenario]\nseed = " + "9" * 5000 + "\n", "TOML cannot read"),           # Python's 4300-digit limit
+    (b"\xff\xfe[scenario]", "UTF-8"),
+])
+def test_files_the_parser_cannot_take_are_refused_naming_the_file(tmp_path, text, words):
+    p = tmp_path / "s.toml"
+    p.write_bytes(text if isinstance(text, bytes) else text.encode())
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(p))
+    assert str(e.value).startswith(f"{p}: ") and words in str(e.value), str(e.value)
+
+
+def test_a_huge_or_special_file_is_refused_before_reading(tmp_path):
+    big = tmp_path / "big.toml"
+    big.write_text(HOLD + "# " + "x" * (1 << 20) + "\n")
+    with pytest.raises(ConfigError, match="at most 1048576 bytes"):
+        load_scenario(str(big))
+    with pytest.raises(ConfigError, match="no such scenario file"):
+        load_scenario(str(tmp_path))  # a directory
+    for bad in ("", "a\x00b.toml", "hover\n"):
+        with pytest.raises(ConfigError, match="without control characters"):
+            load_scenario(bad)
+
+
+@pytest.mark.parametrize("extra,field", [
+    ("[start]\nposition_m = [0.0, 0.0, 0.5]\n", "start.position_m[2]"),
+    ('[scenario]\nname = "k"\nvehicle = "kinematic"\n[guidance]\nmode = "hold"\n[kinematic]\nwaypoints = '
+     '[{t_s = 0.0, position_m = [0.0, 0.0, -1.0]}, {t_s = 1.0, position_m = [0.0, 0.0, 2.0]}]\n',
+     "kinematic.waypoints[1].position_m[2]"),
+])
+def test_starts_and_waypoints_below_ground_are_refused(tmp_path, extra, field):
+    p = tmp_path / "g.toml"
+    p.write_text(extra if extra.startswith("[scenario]") else HOLD + extra)
+    with pytest.raises(ConfigError) as e:
+        load_scenario(str(p))
+    assert f"field '{field}'" in str(e.value) and "below the ground" in str(e.value)
+
+
+def test_the_ground_itself_is_a_valid_start(tmp_path):
+    p = tmp_path / "g.toml"
+    p.write_text(HOLD + "[start]\nposition_m = [0.0, 0.0, 0.0]\n")
+    assert load_scenario(str(p)).start.position_m == (0.0, 0.0, 0.0)
+
+
+def test_a_seed_override_is_ranged_like_the_file_s_seed():
+    assert load_scenario("hover", seed=2**63 - 1).scenario.seed == 2**63 - 1
+    for bad in (2**63, -1):
+        with pytest.raises(ConfigError, match="out of range") as e:
+            load_scenario("hover", seed=bad)
+        assert "seed (given on the command line)" in str(e.value)

@@ -218,3 +218,75 @@ def test_blink_sampling_over_exposure():
     assert placed.is_lit("X", 0.27, 0.27) == 0.0 and placed.is_lit("X", 0.24, 0.24) == 1.0
     assert placed.is_lit("A", 0.4, 0.5) == 1.0
     np.testing.assert_allclose(placed.on_fraction(0.0, 0.5)[list(pad.active)], [0.6, 1.0, 1.0])
+
+
+# ------------------------------------------------------------------------------------- strict pad files
+def _write(tmp_path, doc_text: str):
+    p = tmp_path / "p.toml"
+    p.write_text(doc_text)
+    return p
+
+
+def test_unknown_keys_are_refused_at_every_level(default_doc, tmp_path):
+    # The typo `unit = "a"` used to be ignored: x, y were read in metres and the 6 m pad came out 4 m wide.
+    text = default_pad_path().read_text().replace('units = "a"', 'unit = "a"')
+    with pytest.raises(ConfigError) as e:
+        load_pad(_write(tmp_path, text))
+    assert "field 'unit'" in str(e.value) and "Did you mean 'units'?" in str(e.value)
+    d = copy.deepcopy(default_doc)
+    d["marker"][0]["colour"] = "red"
+    with pytest.raises(ConfigError, match=r"field 'marker\[0\].colour': unknown key"):
+        pad_from_dict(d)
+    d = copy.deepcopy(default_doc)
+    next(m for m in d["marker"] if m["name"] == "X")["blink"]["frequency"] = 2.0
+    with pytest.raises(ConfigError, match="Did you mean 'frequency_hz'"):
+        pad_from_dict(d)
+    d = copy.deepcopy(default_doc)
+    d["units"] = "m"
+    with pytest.raises(ConfigError, match="'a_m' scales x and y only with units"):
+        pad_from_dict(d)  # a scale that would be silently ignored
+
+
+@pytest.mark.parametrize("where,key,value,words", [
+    ("top", "led_diameter_m", 1e9, "out of range"),
+    ("top", "led_diameter_m", 2.5, "closest two markers"),  # the LEDs 2.1 m apart would merge
+    ("top", "a_m", 1e9, "out of range"),
+    ("top", "a_m", 10**400, "finite number"),
+    ("X", "intensity", 1e308, "out of range"),
+    ("X", "intensity", 0.0, "out of range"),
+    ("X", "x", 1e6, "out of range"),
+    ("blink", "frequency_hz", 1e-300, "out of range"),
+    ("blink", "frequency_hz", 1e9, "out of range"),
+])
+def test_led_sizes_intensities_positions_and_blink_rates_are_ranged(default_doc, where, key, value, words):
+    d = copy.deepcopy(default_doc)
+    x = next(m for m in d["marker"] if m["name"] == "X")
+    {"top": d, "X": x, "blink": x.get("blink")}[where][key] = value
+    with pytest.raises(ConfigError, match=words):
+        pad_from_dict(d, source="r.toml")
+
+
+def test_a_pad_without_active_markers_is_refused(default_doc):
+    d = copy.deepcopy(default_doc)
+    d["marker"] = [m for m in d["marker"] if m["role"] == "finder"]
+    with pytest.raises(ConfigError, match="no active marker"):
+        pad_from_dict(d)
+
+
+@pytest.mark.parametrize("name", ["", "D\x00", "a\nb", "x" * 65])
+def test_marker_and_pad_names_are_printable_and_short(default_doc, name):
+    for where in ("pad", "marker"):
+        d = copy.deepcopy(default_doc)
+        (d if where == "pad" else d["marker"][0])["name"] = name
+        with pytest.raises(ConfigError) as e:
+            pad_from_dict(d)
+        assert str(e.value).isprintable()
+
+
+def test_pad_files_the_parser_cannot_take_are_refused(tmp_path):
+    for text in ("name = " + "[" * 3000 + "]" * 3000, "a_m = " + "9" * 5000):
+        with pytest.raises(ConfigError) as e:
+            load_pad(_write(tmp_path, text))
+        assert str(e.value).startswith(str(tmp_path / "p.toml"))
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_pad(tmp_path)  # a directory

@@ -564,3 +564,56 @@ def test_scalar_batches_match_what_send_columns_writes(tmp_path: Path) -> None:
     (f_ref, t_ref), (f_ours, t_ours) = scalar_field(ref), scalar_field(ours)
     assert f_ours.type == f_ref.type and t_ours == t_ref
     assert f_ours.metadata == f_ref.metadata
+
+
+# ---------------------------------------------------------------------- a killed run keeps its flight
+#: The child flies `hover` (10 m) with the recorder on and stops dead at STOP_S of simulated time, reporting it: the
+#: parent kills it there with SIGKILL, so no handler, no finally and no close() runs.
+_KILLED_CHILD = r"""
+import sys, time
+from pathlib import Path
+from landsim.scenarios.loader import load_scenario
+from landsim.sim.loop import Trial
+from landsim.sim.outputs import open_recorder
+
+stop = float(sys.argv[2])
+def progress(t, total):
+    if t >= stop:
+        print(f"{t:.6f}", flush=True)
+        time.sleep(600)
+
+sc = load_scenario("hover")
+with open_recorder(sc, Path(sys.argv[1]), rrd=True, viewer=False) as rec:
+    Trial(sc, rec).run(progress)
+"""
+
+
+def test_a_sigkilled_run_keeps_its_trace_to_within_2_simulated_seconds(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    from landsim.sim.rrd_read import read_flight_recorder
+
+    p = subprocess.Popen([sys.executable, "-c", _KILLED_CHILD, str(tmp_path), "12.3"], stdout=subprocess.PIPE,
+                         text=True)
+    try:
+        t_kill = float(p.stdout.readline())  # the child is at this simulated time, and stays there
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait(timeout=60)
+    assert p.returncode == -signal.SIGKILL
+    rrd = tmp_path / "trial.rrd"
+    assert not is_finalised(rrd)  # cut off: no footer
+    t, cols = read_flight_recorder(rrd)
+    # Before: the trace reached the file every 1,000 rows (40 s), so this file held the static scene only.
+    assert t_kill - 2.0 <= t[-1] <= t_kill
+    np.testing.assert_allclose(np.diff(t), 0.04, atol=1e-9)  # every row, none lost or doubled
+    assert cols["p_true"].shape == (len(t), 3) and cols["q_true"].shape == (len(t), 4)
+    # What was flown: the same trial in this process (deterministic) has the same rows.
+    from landsim.scenarios.loader import load_scenario
+    from landsim.sim.loop import Trial
+
+    trace = Trial(load_scenario("hover")).run().trace
+    np.testing.assert_array_equal(cols["p_true"], trace.p_true[: len(t)])
+    np.testing.assert_array_equal(cols["q_est"], trace.q_est[: len(t)])
