@@ -37,8 +37,8 @@ def _phase():  # noqa: ANN202
 class DeadMarkerFault:
     """[[faults.dead_marker]]: a pad marker's LED goes dark."""
 
-    pad: str = param(doc="name of the pad (as in [[pads]])")
-    marker: str = param(doc="marker name in the pad file (e.g. \"B\")")
+    pad: str = param(lo=1, hi=64, name=True, doc="name of the pad (as in [[pads]])")
+    marker: str = param(lo=1, hi=64, doc="marker name in the pad file (e.g. \"B\")")
     start_s: float = _start()
     duration_s: float | None = _duration()
     after_phase: TriggerPhase = _phase()
@@ -48,8 +48,8 @@ class DeadMarkerFault:
 class MarkerBlinkFault:
     """[[faults.marker_blink]]: an active marker stuck on (no blink) or blinking at the wrong rate."""
 
-    pad: str = param(doc="name of the pad (as in [[pads]])")
-    marker: str = param(doc="name of an active marker in the pad file (e.g. \"X\")")
+    pad: str = param(lo=1, hi=64, name=True, doc="name of the pad (as in [[pads]])")
+    marker: str = param(lo=1, hi=64, doc="name of an active marker in the pad file (e.g. \"X\")")
     mode: Literal["stuck_on", "rate"] = param("stuck_on", doc="always lit, or its code's frequency times rate_factor")
     rate_factor: float = param(1.0, lo=0.05, hi=20.0, doc="rate mode: blink frequency over the code's (duty kept)")
     start_s: float = _start()
@@ -61,8 +61,8 @@ class MarkerBlinkFault:
 class LedDimFault:
     """[[faults.led_dim]]: LEDs dimmed (a failing driver, dirt, a low battery on the pad)."""
 
-    pad: str = param(doc="name of the pad (as in [[pads]])")
-    marker: str = param("", doc="marker name; \"\": every marker of the pad")
+    pad: str = param(lo=1, hi=64, name=True, doc="name of the pad (as in [[pads]])")
+    marker: str = param("", lo=0, hi=64, doc="marker name; \"\": every marker of the pad")
     factor: float = param(0.1, lo=0.0, hi=1.0, doc="radiant intensity over the nominal one")
     start_s: float = _start()
     duration_s: float | None = _duration()
