@@ -6,6 +6,7 @@ traceback), 1 for an internal fault (the traceback goes to stderr and, for `run`
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import signal
@@ -13,7 +14,8 @@ import sys
 import traceback
 from pathlib import Path
 
-from landsim.core.errors import ConfigError
+from landsim.core.errors import ConfigError, one_line, show
+from landsim.core.jsonout import write_json
 
 EXIT_OK, EXIT_FAULT, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -23,9 +25,11 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.print_usage(sys.stderr)
-        self.exit(EXIT_BAD_INPUT, f"landsim: error: {message}. See `{self.prog} --help`.\n")
+        # one_line: the message quotes the user's arguments, which may hold control characters
+        self.exit(EXIT_BAD_INPUT, f"landsim: error: {one_line(message)}. See `{self.prog} --help`.\n")
 
 
+@functools.lru_cache(maxsize=1)  # built once per process: argparse's set-up is most of a refused command's time
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="landsim",
@@ -37,8 +41,11 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="fly one trial and write DIR/summary.json (and DIR/trial.rrd)",
                        description="Fly one trial of a scenario and write its summary, recording and plots.")
     r.add_argument("scenario", metavar="SCENARIO", help="a scenario TOML path or a built-in name (see `landsim scenarios`)")
-    r.add_argument("--seed", type=_nonneg_int, help="override the scenario's seed")
-    r.add_argument("--out", type=Path, metavar="DIR", help="output directory (default: runs/<scenario>-seed<N>)")
+    r.add_argument("--seed", type=_seed, help="override the scenario's seed (0 to 2⁶³−1)")
+    r.add_argument("--out", type=_path, metavar="DIR", help="output directory, new or empty (default: "
+                   "runs/<scenario>-seed<N>)")
+    r.add_argument("--overwrite", action="store_true", help="replace the earlier run's files in DIR (only files "
+                   "landsim writes; they are removed before the trial starts)")
     r.add_argument("--no-rrd", action="store_true", help="do not write DIR/trial.rrd")
     r.add_argument("--viewer", action="store_true", help="stream the trial live to a spawned Rerun viewer")
     r.add_argument("--plots", action="store_true", help="write PNG plots to DIR")
@@ -61,7 +68,7 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="speed and accuracy benchmarks, measured side by side",
                        description="Run the benchmarks: bare JSBSim against the whole gps-landing trial, and the "
                        "sections of the other subsystems. Prints each figure with its target.")
-    b.add_argument("--json", type=Path, metavar="PATH", help="also write the rows as JSON to PATH")
+    b.add_argument("--json", type=_path, metavar="PATH", help="also write the rows as JSON to PATH")
     b.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run; figures are noisier)")
     b.add_argument("--profile", action="store_true", help="print a cProfile breakdown of one gps-landing trial")
 
@@ -72,10 +79,10 @@ def _parser() -> argparse.ArgumentParser:
                        "DIR/trials.jsonl as it finishes; --resume runs only the trials missing there.")
     c.add_argument("scenarios", nargs="*", metavar="SCENARIO", default=["led-landing-wind", "gps-landing"],
                    help="scenario names or TOML paths (default: led-landing-wind gps-landing)")
-    c.add_argument("--trials", type=_pos_int, default=100, help="trials per scenario (default 100)")
-    c.add_argument("--seed0", type=_nonneg_int, default=1000, help="first seed (default 1000)")
+    c.add_argument("--trials", type=_count, default=100, help=f"trials per scenario (default 100, at most {MAX_COUNT})")
+    c.add_argument("--seed0", type=_seed, default=1000, help="first seed (default 1000)")
     _cluster_args(c)
-    c.add_argument("--json", type=Path, metavar="PATH", help="also write the statistics and the trials as JSON to PATH")
+    c.add_argument("--json", type=_path, metavar="PATH", help="also write the statistics and the trials as JSON to PATH")
 
     sw = sub.add_parser("sweep", help="a grid of scenario settings, the same seeds at every point, with statistics",
                         description="Run N seeded trials at every point of a grid over scenario keys (the same seeds at "
@@ -86,32 +93,34 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--set", dest="sets", action="append", required=True, metavar="KEY=V1,V2,…",
                     help="a dotted scenario key and its values, as in the TOML file (guidance.v3_pct=40,60; "
                     "camera.latency_s=0.02,0.05,0.1; control.w_rate=16,24,32); repeat for a grid")
-    sw.add_argument("--trials", type=_pos_int, default=20, help="trials per grid point (default 20)")
-    sw.add_argument("--seed0", type=_nonneg_int, default=1000, help="first seed (default 1000)")
+    sw.add_argument("--trials", type=_count, default=20, help=f"trials per grid point (default 20, at most {MAX_COUNT})")
+    sw.add_argument("--seed0", type=_seed, default=1000, help="first seed (default 1000)")
     _cluster_args(sw)
-    sw.add_argument("--json", type=Path, metavar="PATH", help="also write the per-point statistics as JSON to PATH")
+    sw.add_argument("--json", type=_path, metavar="PATH", help="also write the per-point statistics as JSON to PATH")
 
     rp = sub.add_parser("reproduce", help="reproduce a paper's study (led-paper, aruco-paper)",
                         description="Reproduce a paper's study and write a report: led-paper (the LED paper's "
                         "simulation study in kinematic mode) or aruco-paper (the ArUco paper's flights closed loop: "
                         "detection range, GPS only, Algorithms 1 and 2, Algorithm 1 in a wind sweep).")
     rp.add_argument("study", choices=["led-paper", "aruco-paper"], help="the study")
-    rp.add_argument("--out", type=Path, metavar="DIR", help="output directory (default: runs/<study>)")
-    rp.add_argument("--seeds", type=_pos_int, default=10, help="aruco-paper: seeded trials per algorithm (default 10)")
-    rp.add_argument("--seed0", type=_nonneg_int, default=1000, help="aruco-paper: first seed (default 1000)")
-    rp.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the noise (default 0)")
-    rp.add_argument("--frames", type=_pos_int, default=2000, help="noisy frames per slant range (default 2000)")
-    rp.add_argument("--workers", type=_pos_int, help="worker processes (default: one per core)")
+    rp.add_argument("--out", type=_path, metavar="DIR", help="output directory, new or empty (default: runs/<study>)")
+    rp.add_argument("--overwrite", action="store_true", help="replace the earlier report's files in DIR")
+    rp.add_argument("--seeds", type=_count, default=10, help="aruco-paper: seeded trials per algorithm (default 10)")
+    rp.add_argument("--seed0", type=_seed, default=1000, help="aruco-paper: first seed (default 1000)")
+    rp.add_argument("--seed", type=_seed, default=0, help="seed of the noise (default 0)")
+    rp.add_argument("--frames", type=_count, default=2000,
+                    help=f"noisy frames per slant range (default 2000, at most {MAX_COUNT})")
+    rp.add_argument("--workers", type=_workers, help=f"worker processes (default: one per core; at most {MAX_WORKERS})")
 
     rv = sub.add_parser("replay", help="open a recording (.rrd) in the Rerun viewer",
                         description="Open a trial recording in the Rerun viewer.")
-    rv.add_argument("file", type=Path, metavar="FILE", help="an .rrd file written by `landsim run`")
+    rv.add_argument("file", type=_path, metavar="FILE", help="an .rrd file written by `landsim run`")
     return p
 
 
 def _cluster_args(p: argparse.ArgumentParser) -> None:
     """The options shared by `campaign` and `sweep`: where the trials run and where their rows go."""
-    p.add_argument("--workers", type=_pos_int, help="local worker processes (default: one per core; at most one per "
+    p.add_argument("--workers", type=_workers, help="local worker processes (default: one per core; at most one per "
                    "core and one per trial)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this existing dask cluster (`dask scheduler`, "
                    "`dask worker`) instead of a local one")
@@ -144,9 +153,11 @@ def _mavlink_args(r: argparse.ArgumentParser) -> None:
 
 def _nonneg_int(s: str) -> int:
     try:
-        v = int(s)
+        v = int(s) if len(s) <= 40 else None  # int() of a 5000-digit string raises, and needs no help to
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number, got '{s}'") from None
+        v = None
+    if v is None:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {show(s)}") from None
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be 0 or more, got {v}")
     return v
@@ -157,6 +168,44 @@ def _pos_int(s: str) -> int:
     if v == 0:
         raise argparse.ArgumentTypeError("must be at least 1")
     return v
+
+
+#: Largest seed: seeds are documented as 0 to 2⁶³−1 (`[scenario] seed`).
+MAX_SEED = 2**63 - 1
+#: Most trials per scenario, or frames per range, one command runs.
+MAX_COUNT = 100_000
+
+
+def _seed(s: str) -> int:
+    v = _nonneg_int(s)
+    if v > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be at most 2⁶³−1 = {MAX_SEED}, got {v}")
+    return v
+
+
+def _count(s: str) -> int:
+    v = _pos_int(s)
+    if v > MAX_COUNT:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_COUNT}, got {v}")
+    return v
+
+
+#: Most worker processes a campaign may ask for: each is a whole Python with JSBSim; more than a few per core only
+#: thrash (and 1,000 once forked 1,000 processes for 2 trials).
+MAX_WORKERS = 64
+
+
+def _workers(s: str) -> int:
+    v = _pos_int(s)
+    if v > MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_WORKERS} (one per core is the default), got {v}")
+    return v
+
+
+def _path(s: str) -> Path:
+    if not s or not s.isprintable():
+        raise argparse.ArgumentTypeError(f"must be a path without control characters, got {show(s)}")
+    return Path(s)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -174,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
             "replay": _cmd_replay,
         }[args.command](args)
     except ConfigError as e:
-        print(f"landsim: error: {e}", file=sys.stderr)
+        print(f"landsim: error: {e}", file=sys.stderr)  # ConfigError keeps its message to one printable line
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("landsim: interrupted", file=sys.stderr)
@@ -187,12 +236,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from landsim.scenarios.loader import load_scenario
 
+    from landsim.sim.output_dir import claim_out_dir
+
     sc = load_scenario(args.scenario, seed=args.seed)  # ConfigError → status 2, before anything is written
+    # The name is checked to be a plain file name (`NAME_RE`), so the default stays inside runs/.
     out: Path = args.out or Path("runs") / f"{sc.scenario.name}-seed{sc.scenario.seed}"
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ConfigError(f"cannot create the output directory: {e.strerror}. Pass a writable --out DIR.", path=str(out)) from None
+    claim_out_dir(out, overwrite=args.overwrite)  # before any work: a new, empty or overwritten, writable DIR
     console = Console(stderr=True)
     show = not args.quiet and console.is_terminal
     # A batch runner stops a trial with SIGTERM: treat it as Ctrl-C, so the recording is closed complete.
@@ -211,7 +260,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"landsim: internal fault while flying '{sc.scenario.name}'; traceback in {out / 'error.log'}", file=sys.stderr)
         return EXIT_FAULT
     summary = result.summary.to_dict()
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "summary.json", summary)
     if summary["outcome"] == "fault":  # a non-finite state: an internal fault, never a landing outcome
         (out / "error.log").write_text(f"internal fault: {summary['fault']}\n")
         print(f"landsim: internal fault while flying '{sc.scenario.name}': {summary['fault']}; see {out / 'error.log'}",
@@ -354,28 +403,18 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    from landsim.sim.output_dir import check_out_file
     from landsim.studies.bench import print_rows, profile_core, rows_to_json, run_all
 
+    if args.json:
+        check_out_file(args.json, "--json")  # before the benchmarks, not after them
     rows = run_all(quick=args.quick)
     print_rows(rows)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(rows_to_json(rows), indent=2) + "\n")
+        write_json(args.json, rows_to_json(rows))
     if args.profile:
         print(profile_core())
     return EXIT_OK
-
-
-def _checked_json(path: Path | None) -> None:
-    """Refuse an unwritable --json before any work starts."""
-    if path is None:
-        return
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ConfigError(f"cannot create its directory: {e.strerror}. Pass a writable --json PATH.", path=str(path)) from None
-    if path.is_dir() or not os.access(path.parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
-        raise ConfigError("cannot be written. Pass a writable file path to --json.", path=str(path))
 
 
 def _run_rows(args: argparse.Namespace, jobs, out: Path):  # noqa: ANN001, ANN202
@@ -420,10 +459,15 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 
     from landsim.sim.campaign import (CSV_FILE, NEES_TRIALS, STATS_FILE, jobs_for, record, stats, to_json, trial_rows,
                                       write_csv, write_json)
+    from landsim.sim.output_dir import check_out_file
 
+    if args.seed0 + args.trials - 1 > MAX_SEED:
+        raise ConfigError(f"the last seed, --seed0 + --trials − 1 = {args.seed0 + args.trials - 1}, is above 2⁶³−1; "
+                          "lower --seed0.", field="--seed0")
     jobs = jobs_for(args.scenarios, args.trials, args.seed0)  # every scenario validated before anything starts
     out: Path = args.out or _default_out("campaign", args.scenarios)
-    _checked_json(args.json)
+    if args.json:
+        check_out_file(args.json, "--json")  # before the trials, not after them
     rows = _run_rows(args, jobs, out)
     recs: dict[str, list] = {name: [] for name in args.scenarios}
     for r in rows:
@@ -469,7 +513,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     points = grid(axes)
     jobs = sweep_jobs(args.scenario, points, args.trials, args.seed0)  # every grid point validated first
     out: Path = args.out or _default_out("sweep", [args.scenario])
-    _checked_json(args.json)
+    if args.json:
+        from landsim.sim.output_dir import check_out_file
+
+        check_out_file(args.json, "--json")
     rows = _run_rows(args, jobs, out)
     st = sweep_stats(points, rows)
     print_table(args.scenario, axes, st, args.trials, args.seed0)
@@ -479,7 +526,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from landsim.sim.output_dir import claim_out_dir
+
     args.out = args.out or Path("runs") / args.study
+    claim_out_dir(args.out, overwrite=args.overwrite)
     if args.study == "aruco-paper":
         from landsim.studies.aruco_paper import run_aruco_paper
 

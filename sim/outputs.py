@@ -1,5 +1,5 @@
 """A run's outputs besides the summary: the Rerun recording's scene (pads, camera) and the PNG plots, built from the
-scenario."""
+scenario. Where outputs may go is `landsim.sim.output_dir`."""
 from __future__ import annotations
 
 from pathlib import Path
