@@ -45,6 +45,8 @@ LANDING = {Phase.DESCEND, Phase.FINAL}
 SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
            | M.MAV_SYS_STATUS_SENSOR_GPS)
 VISION = M.MAV_SYS_STATUS_SENSOR_VISION_POSITION
+#: LANDING_TARGET_TYPE of the LED pad (a light beacon) and of a marker pad (a fiducial).
+BEACON, FIDUCIAL = M.LANDING_TARGET_TYPE_LIGHT_BEACON, M.LANDING_TARGET_TYPE_VISION_FIDUCIAL
 #: Severity of a transition's STATUSTEXT: warnings for the setbacks, information for the rest.
 WARNING_PHASES = {Phase.ABORT, Phase.FAILSAFE}
 #: STATUSTEXT carries ASCII here: the reasons' symbols in words.

@@ -44,7 +44,7 @@ from landsim.guidance.state_machine import (
 )
 from landsim.guidance.offboard import OffboardGuidance
 from landsim.guidance.validity import validity
-from landsim.mavlink.telemetry import OnboardState, TargetEstimate
+from landsim.mavlink.telemetry import BEACON, FIDUCIAL, OnboardState, TargetEstimate
 from landsim.pads.fiducial import FiducialPad
 from landsim.pads.pad import PlacedPad
 from landsim.scenarios.loader import camera_model, load_pads
@@ -586,7 +586,8 @@ class Trial:
         if relnav is not None and relnav.initialized:
             est = relnav.estimate()
             if est.mode == "vision":
-                tgt = TargetEstimate.from_nav(est, self.target_pad.model.half_extent_m)
+                pad = self.target_pad.model
+                tgt = TargetEstimate.from_nav(est, pad.half_extent_m, FIDUCIAL if isinstance(pad, FiducialPad) else BEACON)
         g = self.guidance
         return OnboardState(t, self.ahrs.q_wb, self.ahrs.omega_b, p, v, g.phase, g.transitions, tgt)
 
