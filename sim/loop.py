@@ -429,8 +429,9 @@ class Trial:
                             frame = cam.capture(vehicle.state(), self.pads, j // m_cam)
                             if f_frames:
                                 frame = faults.frame(frame)  # lost (None) or frozen frames
-                            if frame is not None and self.frame_monitor.fresh(frame.onboard()):
-                                out = self.vision.process(frame.onboard(), att if relnav is not None else ahrs.estimate())
+                            onboard = frame.onboard() if frame is not None else None
+                            if onboard is not None and self.frame_monitor.fresh(onboard):
+                                out = self.vision.process(onboard, att if relnav is not None else ahrs.estimate())
                                 if isinstance(out, ArucoOutput):  # fiducial pad: one fix per marker
                                     self.vstats.update_aruco(out)
                                     arrive = out.t_capture + sc.camera.latency_s
