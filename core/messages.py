@@ -179,6 +179,9 @@ class VisionFix:
             (``PoseSolution.tilt_info``), None when the solve had no prior. The prior's error is the filter's own
             AHRS-tilt state, so with it the filter models that part of the fix's error through θ instead of as
             white noise (see ``RelativeNavFilter._vision_model``).
+        intrinsics_jac: (6, 3) sensitivity of the solution to an intrinsics error (the solver's K minus the true
+            one): the change of [dθ, dp] (R = exp([dθ]×) R_true, p = p_true + dp) per unit [δf/f, δc_x px, δc_y px];
+            None when not computed. The filter budgets the calibration's uncertainty with it.
     """
 
     t_capture: float
@@ -186,7 +189,42 @@ class VisionFix:
     p_pad_cam: np.ndarray
     cov: np.ndarray
     tilt_prior_info: np.ndarray | None = None
+    intrinsics_jac: np.ndarray | None = None
 
+
+
+@dataclass(frozen=True, slots=True)
+class CalibrationSigma:
+    """The stated 1-σ uncertainty of the onboard calibration the relative-navigation filter budgets as Schmidt consider
+    states (`landsim.estimator.relative_nav`; all 0: the calibration is taken as exact, no consider states).
+
+    Attributes:
+        mount_rad: camera mount rotation per axis (rad), R_bc,believed = R_bc,true exp([δφ]×), δφ in the camera frame.
+        lever_m: camera lever arm per body axis (m).
+        focal_rel: focal length, one relative error for fx and fy.
+        principal_point_px: principal point per axis (px).
+        pad_position_m: pad survey per horizontal world axis (m).
+        pad_yaw_rad: pad survey heading (rad).
+    """
+
+    mount_rad: float = 0.0
+    lever_m: float = 0.0
+    focal_rel: float = 0.0
+    principal_point_px: float = 0.0
+    pad_position_m: float = 0.0
+    pad_yaw_rad: float = 0.0
+
+    def variances(self) -> np.ndarray:
+        """Prior variances (12,) of the consider states, in their order (`RelativeNavFilter`): δφ (3), δl (3), δf/f,
+        δc (2), δp_pad (2), δψ_pad."""
+        s = [self.mount_rad] * 3 + [self.lever_m] * 3 + [self.focal_rel] + [self.principal_point_px] * 2 \
+            + [self.pad_position_m] * 2 + [self.pad_yaw_rad]
+        return np.square(np.array(s, dtype=float))
+
+    @property
+    def any(self) -> bool:
+        """Whether any calibration error is budgeted."""
+        return bool(np.any(self.variances() > 0.0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,12 +237,15 @@ class MarkerPixels:
     Attributes:
         t_capture: mid-exposure time of the frame (s); earlier than its arrival by the vision latency.
         px: (N, 2) undistorted (pinhole, intrinsics ``MarkerView.K``) pixel coordinates (px), any order; N may be 0.
-        sigma_px: 1-σ noise of each pixel coordinate (px), white and independent between blobs.
+        sigma_px: 1-σ noise of each pixel coordinate (px), white and independent between blobs: the largest of the
+            frame's when ``points_sigma_px`` is given.
+        points_sigma_px: each point's own 1-σ noise per coordinate (N,) (px), or None (all ``sigma_px``).
     """
 
     t_capture: float
     px: np.ndarray
     sigma_px: float
+    points_sigma_px: np.ndarray | None = None
 
 
 SetpointMode = Literal["position", "velocity", "land", "disarm"]

@@ -80,7 +80,7 @@ from landsim.core.camera import fit_height_m, projection_jacobian
 from landsim.core.config import param
 from landsim.core.errors import ConfigError
 from landsim.core.frames import G0, R_BC_DOWN
-from landsim.core.messages import AttitudeEstimate, GpsSample, ImuSample, MarkerPixels, NavEstimate, NavMode, VisionFix
+from landsim.core.messages import AttitudeEstimate, CalibrationSigma, GpsSample, ImuSample, MarkerPixels, NavEstimate, NavMode, VisionFix
 from landsim.core.rotations import quat_to_dcm, rot_z, skew, so3_exp, so3_log
 
 
@@ -282,6 +282,31 @@ def marker_pixel_model(
     return uv, H_p, H_th
 
 
+def marker_calib_jac(p_l: np.ndarray, R_lb: np.ndarray, R_bc: np.ndarray, lever_b: np.ndarray, pts_l: np.ndarray,
+                     K: np.ndarray, uv: np.ndarray, H_p: np.ndarray) -> np.ndarray:
+    """∂u/∂c (2M, 12) of the predicted marker pixels over the consider states (calibration errors, belief minus truth).
+
+    The prediction uses the believed calibration: R_bc exp([δφ]×), l_b + δl, K with (1 + δf/f) f and c + δc. A measured
+    pixel is the true camera's, u = h_believed − Δh with, in the camera frame x_c = R_cl (X_i − p − R_lb l_b),
+    Δx_c = [x_c]× δφ − R_bcᵀ δl and Δh = J_π Δx_c + J_K [δf/f, δc], J_K = [[u − c_x, 1, 0], [v − c_y, 0, 1]], so
+    ∂u/∂c = −[J_π [x_c]× | −J_π R_bcᵀ | J_K | 0 (pad survey)], with J_π = −H_p R_lb R_bc (H_p = −J_π R_cl).
+    ``uv`` (M, 2) and ``H_p`` (2M, 3) are `marker_pixel_model`'s for the same points.
+    """
+    M = len(pts_l)
+    R_cl = (R_lb @ R_bc).T
+    xc = (pts_l - p_l - R_lb @ lever_b) @ R_cl.T  # (M, 3)
+    Jpi = (-H_p @ R_cl.T).reshape(M, 2, 3)  # J_π per point
+    Hc = np.zeros((M, 2, 12))
+    xs = np.zeros((M, 3, 3))  # [x_c]×
+    xs[:, 0, 1], xs[:, 0, 2], xs[:, 1, 2] = -xc[:, 2], xc[:, 1], -xc[:, 0]
+    xs[:, 1, 0], xs[:, 2, 0], xs[:, 2, 1] = xc[:, 2], -xc[:, 1], xc[:, 0]
+    Hc[:, :, 0:3] = -np.einsum("mab,mbc->mac", Jpi, xs)  # −J_π [x_c]×
+    Hc[:, :, 3:6] = Jpi @ R_bc.T  # J_π R_bcᵀ
+    Hc[:, 0, 6], Hc[:, 1, 6] = -(uv[:, 0] - K[0, 2]), -(uv[:, 1] - K[1, 2])  # −J_K
+    Hc[:, 0, 7] = Hc[:, 1, 8] = -1.0
+    return Hc.reshape(2 * M, 12)
+
+
 class RelativeNavFilter:
     """Error-state Kalman filter of the vehicle's pose relative to the target pad (see the module docstring).
 
@@ -292,6 +317,8 @@ class RelativeNavFilter:
         R_bc: camera→body rotation (3, 3), default the LED paper's down-looking mount.
         lever_b: camera optical centre in the body frame (m), shape (3,).
         markers: the target pad's markers and the camera intrinsics, for marker-bearing updates; None disables them.
+        calib: the stated uncertainty of the onboard calibration (camera mount, lever arm, intrinsics, pad survey),
+            budgeted as Schmidt consider states (see "Calibration" in the module docstring); None or all zero: none.
     """
 
     # State layout (slices into the 15-vector).
@@ -302,6 +329,10 @@ class RelativeNavFilter:
     TILT_ = slice(9, 11)  # roll/pitch of θ
     D_ = slice(12, 15)
     N = 15
+    #: The consider states (with ``calib``): camera mount δφ (3), lever arm δl (3), focal δf/f, principal point δc (2),
+    #: pad survey δp_pad (2, world north/east) and δψ_pad; never updated (their nominal stays 0).
+    C_ = slice(15, 27)
+    NC = 12
 
     def __init__(
         self,
@@ -311,8 +342,14 @@ class RelativeNavFilter:
         R_bc: np.ndarray = R_BC_DOWN,
         lever_b: np.ndarray | None = None,
         markers: MarkerView | None = None,
+        calib: CalibrationSigma | None = None,
     ) -> None:
         self.cfg = cfg
+        self.calib = calib if calib is not None and calib.any else None
+        if self.calib is None:
+            self.N, self.C_, self.NC = 15, slice(15, 15), 0  # no consider states: the 15-state filter exactly
+        else:
+            self.N = 15 + self.NC
         self.pad_p_w = np.asarray(pad_p_w, dtype=float).reshape(3)
         self._pad_p_w_out = self.pad_p_w.copy()  # the estimates' copy (read-only)
         self._pad_p_w_out.flags.writeable = False
@@ -591,6 +628,8 @@ class RelativeNavFilter:
         ts, ys = self._ahrs_sigmas(self._att)
         P[self.TH_, self.TH_] = np.diag([ts**2, ts**2, ys**2])
         P[self.D_, self.D_] = np.diag([c.gps_drift_h**2, c.gps_drift_h**2, c.gps_drift_v**2])
+        if self.NC:
+            P[self.C_, self.C_] = np.diag(self.calib.variances())  # consider states: the stated calibration σ²
 
     def _init_from_gps(self, gps: GpsSample) -> None:
         c = self.cfg
@@ -618,7 +657,7 @@ class RelativeNavFilter:
             self._meas_att, self._meas_dt = self._att_at(float(fix.t_capture)), 0.0
             self._vision_reset(fix)
         else:
-            z, _, Rz, _ = self._vision_model(fix)
+            z, _, Rz, _, _ = self._vision_model(fix)
             self._x[self.P_] = z
             P[self.P_, self.P_] = Rz[:3, :3]
             P[self.V_, self.V_] = np.eye(3) * self.cfg.init_vel_sigma**2
@@ -631,7 +670,9 @@ class RelativeNavFilter:
         """Tilt and heading σ of the AHRS error (rad): reported ⊕ unreported (quadrature)."""
         c = self.cfg
         ts, ys = (att.tilt_sigma, att.yaw_sigma) if att is not None else (0.0, 0.0)
-        return math.hypot(ts, c.ahrs_tilt_extra_sigma), math.hypot(ys, c.ahrs_yaw_extra_sigma)
+        # The pad survey's heading error is part of the relative yaw θ_z too (the filter's frame is the surveyed one).
+        yaw_pad = self.calib.pad_yaw_rad if self.calib is not None else 0.0
+        return math.hypot(ts, c.ahrs_tilt_extra_sigma), math.hypot(ys, c.ahrs_yaw_extra_sigma, yaw_pad)
 
     def _R_l_b(self, att: AttitudeEstimate) -> np.ndarray:
         """Corrected attitude R_l_b = exp([θ]×) R_l_w R_w_b(AHRS)."""
@@ -741,7 +782,11 @@ class RelativeNavFilter:
         if not math.isfinite(nis) or nis > gate:
             return nis, False
         K = sol[:, 1:].T  # K = P Hᵀ S⁻¹
-        self._x += PHt @ sol[:, 0]  # inject: x ← x ⊕ δx, δx = K y = P Hᵀ S⁻¹ y (θ additive, see module docstring)
+        if self.NC:
+            K[self.C_] = 0.0  # Schmidt–Kalman: K_c = 0, the consider states are never updated (Joseph holds for any K)
+            self._x += K @ y  # inject: δx = K y, K = [K_x; 0]
+        else:
+            self._x += PHt @ sol[:, 0]  # inject: x ← x ⊕ δx, δx = K y = P Hᵀ S⁻¹ y (θ additive, see module docstring)
         IKH = self._I - K @ H
         self._P = IKH @ P @ IKH.T + K @ R @ K.T  # P = (I − K H) P (I − K H)ᵀ + K R Kᵀ (Joseph form)
         return nis, True
@@ -763,15 +808,33 @@ class RelativeNavFilter:
             R = np.zeros((6, 6))
             R[0:3, 0:3] = Rn
             R[3:6, 3:6] = np.eye(3) * gps.sigma_v**2
+            if self.NC:
+                H[:, self.C_] = self._gps_survey_jac(x)
             _, ok = self._kalman_update(y, R, H, self._gate6)
         else:
             H = np.zeros((3, self.N))
             H[:, self.V_] = np.eye(3)
+            if self.NC:
+                H[:, self.C_] = self._gps_survey_jac(x)[3:6]
             _, ok = self._kalman_update(z_v - x[self.V_], np.eye(3) * gps.sigma_v**2, H, self._gate3)
         return ok
 
-    def _vision_model(self, fix: VisionFix) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Measurement model of a fix: z_p (3,), G (6, 2), the marginal noise R_m (6, 6) and the noise R (6, 6).
+    def _gps_survey_jac(self, x: np.ndarray) -> np.ndarray:
+        """∂[z_p; z_v]/∂c (6, 12) of a GPS fix over the consider states: the pad survey's.
+
+        The surveyed pad lies at p_pad + δp_pad with heading ψ + δψ (belief minus truth), and R̂_lw = rot_z(ψ + δψ)ᵀ
+        ≈ (I − δψ [e_z]×) R_lw, so z_p = R̂_lw (p_gps − p̂_pad) ≈ p_l + R_lw (d + n) − R_lw δp_pad − δψ e_z × p_l and
+        z_v ≈ v_l + n − δψ e_z × v_l (the filter's frame is the pad's as the camera sees it)."""
+        Hc = np.zeros((6, self.NC))
+        Hc[0:3, 9:11] = -self._R_lw[:, 0:2]  # ∂z_p/∂δp_pad = −R_lw (north, east columns)
+        p, v = x[self.P_], x[self.V_]
+        Hc[0:3, 11] = [p[1], -p[0], 0.0]  # ∂z_p/∂δψ = −e_z × p_l
+        Hc[3:6, 11] = [v[1], -v[0], 0.0]  # ∂z_v/∂δψ = −e_z × v_l
+        return Hc
+
+    def _vision_model(self, fix: VisionFix) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Measurement model of a fix: z_p (3,), G (6, 2), the marginal noise R_m (6, 6), the noise R (6, 6) and
+        H_c (6, NC), the fix's sensitivity to the consider states (calibration; (6, 0) without them).
 
         The measurement is [p_body, θ] with p_body = p_pad_cam − R_pad_b lever_b (R_pad_b = R_pad_cam R_bcᵀ) and the
         attitude residual log(R_pad_b R̂_lbᵀ) ≈ θ − θ̂ (see `_vision_update_now`). The solver's solution is
@@ -789,6 +852,14 @@ class RelativeNavFilter:
         i.e. the fix also measures the filter's AHRS-tilt state, and R keeps only the pixels' part of the solver's
         covariance (the solution's covariance conditional on the tilt). R_m = J C Jᵀ is the marginal (tilt error
         unknown), for resets. ``vision_cov_scale`` multiplies both.
+
+        Calibration (consider states c, belief minus truth). The solver used the believed intrinsics, so its solution
+        moves by dx_K = S_K [δf/f, δc] (``fix.intrinsics_jac``, the weighted solution's sensitivity); the believed mount
+        R_bc exp([δφ]×) turns the body attitude by a = R_lb R_bc δφ and the prior's down vector with it (ε = a_xy − θ_xy);
+        the believed lever arm moves the body by −R_lb δl:
+
+            z = [p; θ] + G θ_xy + J u + H_c c,
+            H_c = [J B S_xy M − [[R_lb l]× M; M] (mount, M = R_lb R_bc) | [−R_lb; 0] (lever) | J S_K (intrinsics) | 0 (pad)]
         """
         R_lb = np.asarray(fix.R_pad_cam) @ self.R_bc.T
         lever_l = R_lb @ self.lever_b
@@ -801,17 +872,34 @@ class RelativeNavFilter:
         scale = self.cfg.vision_cov_scale
         R_m = scale * (J @ C @ J.T)  # R_m = J C Jᵀ
         if fix.tilt_prior_info is None:
-            return z_p, np.zeros((6, 2)), 0.5 * (R_m + R_m.T), 0.5 * (R_m + R_m.T)
+            Hc = self._vision_calib_jac(fix, R_lb, lever_l, J, None)
+            return z_p, np.zeros((6, 2)), 0.5 * (R_m + R_m.T), 0.5 * (R_m + R_m.T), Hc
         W = np.asarray(fix.tilt_prior_info, dtype=float)
         B = C[:, 0:2] @ W  # B = C Sᵀ W (6, 2): solution shift per unit prior error
         Cu = C - B @ C[0:2, :]  # Cov(u) = C − B C_g Bᵀ = C − C Sᵀ W S C  (S C = C[0:2, :])
         G = -J @ B  # G = −J B: z = [p; θ] + G θ_xy + J u
         R = scale * (J @ Cu @ J.T)  # R = J Cov(u) Jᵀ
-        return z_p, G, 0.5 * (R_m + R_m.T), 0.5 * (R + R.T)
+        return z_p, G, 0.5 * (R_m + R_m.T), 0.5 * (R + R.T), self._vision_calib_jac(fix, R_lb, lever_l, J, B)
+
+    def _vision_calib_jac(self, fix: VisionFix, R_lb: np.ndarray, lever_l: np.ndarray, J: np.ndarray,
+                          B: np.ndarray | None) -> np.ndarray:
+        """H_c (6, NC) of a fix (see `_vision_model`); (6, 0) without consider states."""
+        Hc = np.zeros((6, self.NC))
+        if not self.NC:
+            return Hc
+        M = R_lb @ self.R_bc  # a = M δφ: the body attitude's turn by the mount error, pad frame
+        Hc[0:3, 0:3] = -skew(lever_l) @ M  # z_p: −[R_lb l]× a
+        Hc[3:6, 0:3] = -M  # z_θ: −a
+        if B is not None:
+            Hc[:, 0:3] += J @ B @ M[0:2, :]  # the prior's error ε = a_xy − θ_xy moves the solution by B ε
+        Hc[0:3, 3:6] = -R_lb  # z_p: −R_lb δl
+        if fix.intrinsics_jac is not None:
+            Hc[:, 6:9] = J @ np.asarray(fix.intrinsics_jac, dtype=float)  # J S_K
+        return Hc
 
     def _vision_update_now(self, fix: VisionFix) -> bool:
         x = self._x
-        z_p, G, _, R = self._vision_model(fix)
+        z_p, G, _, R, Hc = self._vision_model(fix)
         R_lb_vis = np.asarray(fix.R_pad_cam) @ self.R_bc.T
         # Residual y = z − h(x̂), h(x) = [p; θ] + G θ_xy: the attitude part log(R_vis R̂_lbᵀ) ≈ θ_true − θ̂ already
         # subtracts θ̂ (multiplicative, in the pad frame); the prior's term subtracts G θ̂_xy.
@@ -824,6 +912,7 @@ class RelativeNavFilter:
         H[0:3, self.V_] = dt * np.eye(3)
         H[3:6, self.TH_] = np.eye(3)
         H[:, self.TILT_] += G  # H = [[I, 0, 0, G_p, 0], [0, 0, 0, I + [G_θ 0], 0]] over [p, v, b, θ, d]
+        H[:, self.C_] = Hc  # and H_c over the consider states
         if self.cfg.vision_tilt_update:
             nis, ok = self._kalman_update(y, R, H, self._gate6)
         else:  # keep p and the yaw row only: R of the kept components is the sub-block of R
@@ -838,12 +927,13 @@ class RelativeNavFilter:
 
         Measurement of marker i (pad-frame position X_i) in an image with the camera at p_c = p + R_lb l_b:
 
-            u_i = h_i(x) + n,   h_i(x) = π(K R_cl (X_i − p − R_lb l_b)),   R_cl = R_bcᵀ R_lbᵀ,   n ~ N(0, σ² I₂)
+            u_i = h_i(x) + n,   h_i(x) = π(K R_cl (X_i − p − R_lb l_b)),   R_cl = R_bcᵀ R_lbᵀ,   n ~ N(0, σ_j² I₂)
 
         with R_lb = exp([θ]×) R_lw R_wb(AHRS); h and H = [H_p, H_θ] over [δp, δθ] from `marker_pixel_model`. Each
-        marker predicted inside the image is associated with the only blob inside its gate (S_i = H_i P H_iᵀ + σ² I₂,
-        ``bearing_gate_prob``), the pairs are stacked (2 rows each, R = σ² I) and the whole update is gated by NIS
-        like a pose fix.
+        marker predicted inside the image is associated with the only blob inside its gate (S_ij = H_i P H_iᵀ + σ_j² I₂
+        with blob j's own σ, ``bearing_gate_prob``), the pairs are stacked (2 rows each, R = diag(σ_j²)) and the whole
+        update is gated by NIS like a pose fix. With consider states the prediction's calibration error enters too
+        (`marker_calib_jac`).
         """
         mv, x, P = self.markers, self._x, self._P
         # The model at the capture time: p(t_c) = p + v δt, the AHRS attitude of the capture's IMU sample.
@@ -862,14 +952,19 @@ class RelativeNavFilter:
             H[:, self.V_] = dt * H_p
         H[:, self.TH_] = H_th
         m = np.flatnonzero(inside)
-        s2 = float(pix.sigma_px) ** 2
+        if self.NC:
+            H[:, self.C_] = marker_calib_jac(p_c, R_lb, self.R_bc, self.lever_b, X[front], mv.K, uv, H_p)
         blobs = np.asarray(pix.px, dtype=float)
-        # Predicted pixel covariance per marker: S_i = H_i P H_iᵀ + σ² I₂ (2×2 blocks of the rows 2i, 2i+1).
-        Hm = H.reshape(-1, 2, self.N)[m]  # (k, 2, 15)
-        S = np.einsum("kar,rs,kbs->kab", Hm, P, Hm) + s2 * np.eye(2)
-        Si = np.linalg.inv(S)
+        s2 = (np.full(len(blobs), float(pix.sigma_px) ** 2) if pix.points_sigma_px is None
+              else np.square(np.asarray(pix.points_sigma_px, dtype=float)))  # σ_j² per blob
+        # Predicted pixel covariance per marker: A_i = H_i P H_iᵀ (2×2 blocks of the rows 2i, 2i+1); with blob j
+        # S_ij = A_i + σ_j² I₂, inverted in closed form: S⁻¹ = [[c, −b], [−b, a]] / (a c − b²).
+        Hm = H.reshape(-1, 2, self.N)[m]  # (k, 2, N)
+        A = np.einsum("kar,rs,kbs->kab", Hm, P, Hm)
+        a, b, c = A[:, 0, 0][:, None] + s2, A[:, 0, 1][:, None], A[:, 1, 1][:, None] + s2  # (k, n)
         dv = blobs[None, :, :] - uv[m][:, None, :]  # (k, n, 2): blob − prediction
-        d2 = np.einsum("kna,kab,knb->kn", dv, Si, dv)  # Mahalanobis distance² of every blob to every marker
+        du, dw = dv[..., 0], dv[..., 1]
+        d2 = (c * du * du - 2.0 * b * du * dw + a * dw * dw) / (a * c - b * b)  # Mahalanobis d² = dvᵀ S_ij⁻¹ dv
         in_gate = d2 <= self._bearing_gate_m
         # Unambiguous pairs only: a marker with exactly one blob in its gate, a blob in exactly one marker's gate
         # (a spurious blob near a marker, or two markers sharing a blob, drop the pair rather than risk a wrong one).
@@ -886,7 +981,7 @@ class RelativeNavFilter:
         gate = self._bearing_gates.get(dim)
         if gate is None:
             gate = self._bearing_gates[dim] = float(chi2.ppf(self.cfg.nis_gate_prob, dim))
-        nis, ok = self._kalman_update(y, s2 * np.eye(dim), H[rows], gate)  # R = σ² I (2 rows per marker)
+        nis, ok = self._kalman_update(y, np.diag(np.repeat(s2[bj], 2)), H[rows], gate)  # R = diag(σ_j²), 2 rows each
         return self._bearing_done(pix, len(m), len(mk), nis, ok)
 
     def _bearing_done(self, pix: MarkerPixels, predicted: int, associated: int, nis: float, ok: bool) -> bool:
@@ -952,7 +1047,7 @@ class RelativeNavFilter:
 
         The marginal covariance J C Jᵀ is used (see `_vision_model`): a reset forgets what the filter knew, so the
         prior's share of the fix error is taken as unknown rather than through θ; a reset is rare and counted."""
-        z_p, _, R, _ = self._vision_model(fix)
+        z_p, _, R, _, Hc = self._vision_model(fix)
         R_lb_vis = np.asarray(fix.R_pad_cam) @ self.R_bc.T
         x, P = self._x, self._P.copy()
         theta = so3_log(R_lb_vis @ (self._R_lw @ quat_to_dcm(self._meas_att.q_wb)).T)  # exp([θ]×) R̂ = R_vis
@@ -965,6 +1060,13 @@ class RelativeNavFilter:
         P[reset, :] = 0.0
         P[:, reset] = 0.0
         P[np.ix_(states, states)] = R[np.ix_(meas, meas)]  # R is ordered [p, θ] like the measurement
+        if self.NC:
+            # The reset state's error is −(the fix's error): its calibration part −H_c c is correlated with c.
+            Pcc = P[self.C_, self.C_]
+            Hs = Hc[meas]
+            P[np.ix_(states, states)] += Hs @ Pcc @ Hs.T  # P_ss = R + H_c P_cc H_cᵀ
+            P[states, self.C_] = -Hs @ Pcc  # P_sc = −H_c P_cc
+            P[self.C_, states] = P[states, self.C_].T
         P[self.V_, self.V_] = np.eye(3) * self.cfg.init_vel_sigma**2
         self._P = P
 

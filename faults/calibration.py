@@ -27,6 +27,7 @@ import numpy as np
 from landsim.core.camera import CameraModel
 from landsim.core.config import param
 from landsim.core.rotations import so3_exp
+from landsim.core.messages import CalibrationSigma
 from landsim.pads.pad import PlacedPad
 
 
@@ -63,6 +64,8 @@ class Beliefs:
         compass_noise: compass noise the AHRS assumes (rad).
         gps_noise_h, gps_noise_v, gps_vel_noise: GPS noise the filters assume (m, m, m/s).
         errors: the calibration errors drawn (belief minus truth), for the summary; empty when off.
+        calibration_sigma: the calibration's stated 1-σ uncertainty, which the filter budgets (`onboard_calibration_sigma`);
+            None when the calibration is taken as exact (``calibration_errors = false``).
     """
 
     camera: CameraModel | None
@@ -76,6 +79,7 @@ class Beliefs:
     gps_noise_v: float
     gps_vel_noise: float
     errors: dict
+    calibration_sigma: CalibrationSigma | None = None
 
 
 def _pick(v: float | None, default: float) -> float:
@@ -122,8 +126,19 @@ def draw_beliefs(sc, camera: CameraModel | None, pads: list[PlacedPad],  # noqa:
         accel_bias=sc.imu.accel_bias, compass_noise=_pick(o.compass_noise, sc.compass.noise),
         gps_noise_h=_pick(o.gps_noise_h, sc.gps.noise_h), gps_noise_v=_pick(o.gps_noise_v, sc.gps.noise_v),
         gps_vel_noise=_pick(o.gps_vel_noise, sc.gps.vel_noise), errors=errors,
+        calibration_sigma=onboard_calibration_sigma(o),
     )
     return b, (s_imu[:3].copy(), s_imu[3:].copy())
+
+
+def onboard_calibration_sigma(o: OnboardConfig) -> CalibrationSigma | None:
+    """The calibration uncertainty the onboard side states, from [onboard] alone (never from the errors drawn): its σ
+    when ``calibration_errors`` is on, else None (the calibration is the truth's, nothing to budget)."""
+    if not o.calibration_errors:
+        return None
+    return CalibrationSigma(mount_rad=math.radians(o.mount_sigma_deg), lever_m=o.lever_arm_sigma_m,
+                            focal_rel=o.focal_sigma, principal_point_px=o.principal_point_sigma_px,
+                            pad_position_m=o.pad_position_sigma_m, pad_yaw_rad=math.radians(o.pad_yaw_sigma_deg))
 
 
 def relnav_noise(sc, b: Beliefs, defaults) -> dict[str, float]:  # noqa: ANN001 (a Scenario, a RelNavConfig)

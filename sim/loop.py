@@ -340,7 +340,8 @@ class Trial:
                                  **relnav_noise(sc, b, RelNavConfig()))
         markers = (MarkerView(target.model.pts_l, model.K, model.width, model.height)
                    if c.marker_bearings and not isinstance(target.model, FiducialPad) else None)
-        self.relnav = RelativeNavFilter(rn, surveyed.p_w, surveyed.yaw, model.R_bc, model.lever_b, markers)
+        self.relnav = RelativeNavFilter(rn, surveyed.p_w, surveyed.yaw, model.R_bc, model.lever_b, markers,
+                                        b.calibration_sigma)
         self.target_pad = target
         self.cam_model = model
         # The lowest height at which the whole target pad fits the frame: guidance's final height follows from it (the
@@ -515,9 +516,10 @@ class Trial:
             lat += self.faults.latency_extra(out.t_capture)
         if out.pose is not None:
             p = out.pose
-            msg: VisionFix | MarkerPixels = VisionFix(out.t_capture, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info)
-        elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings)
-            msg = MarkerPixels(out.t_capture, out.points_px, out.sigma_px)
+            msg: VisionFix | MarkerPixels = VisionFix(out.t_capture, p.R_pad_cam, p.p_pad_cam, p.cov, p.tilt_info,
+                                                      out.intrinsics_jac)
+        elif len(out.points_px):  # no pose: the filter may still use the pixels (marker bearings), each with its σ
+            msg = MarkerPixels(out.t_capture, out.points_px, out.sigma_px, out.points_sigma_px)
         else:
             return
         bisect.insort(fixes, (out.t_capture + lat, msg), key=lambda f: f[0])

@@ -19,7 +19,7 @@ from landsim.core.camera import CameraModel
 from landsim.core.config import build
 from landsim.core.errors import ConfigError
 from landsim.core.frames import R_BC_DOWN
-from landsim.core.messages import AttitudeEstimate, GpsSample, ImuSample, MarkerPixels, VisionFix
+from landsim.core.messages import AttitudeEstimate, CalibrationSigma, GpsSample, ImuSample, MarkerPixels, VisionFix
 from landsim.core.rotations import rot_z, so3_exp
 from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter, RelNavConfig, marker_pixel_model
 from landsim.pads.pad import load_default_pad
@@ -221,7 +221,7 @@ def test_gravity_aided_measurement_model_matches_the_solver() -> None:
         R_pc, p_cam = R_lb @ R_BC_DOWN, p_body + R_lb @ lever
         prior = TiltPrior.from_ahrs(rot_z(yaw_pad) @ R_lb_ahrs, math.radians(3.0))
         sol = gravity_aided(project(R_pc, p_cam, pts, K), pts, K, 0.5, tilt=prior)
-        z_p, G, R_m, R = f._vision_model(VisionFix(0.0, sol.R_pad_cam, sol.p_pad_cam, sol.cov, sol.tilt_info))
+        z_p, G, R_m, R, _ = f._vision_model(VisionFix(0.0, sol.R_pad_cam, sol.p_pad_cam, sol.cov, sol.tilt_info))
         z_th = so3_log(sol.R_pad_cam @ R_BC_DOWN.T @ R_lb_ahrs.T)  # the fix's correction of the AHRS attitude
         dev = np.r_[z_p - p_body, z_th - th]
         pred = G @ th[:2]
@@ -574,3 +574,119 @@ def test_kalman_update_equals_the_textbook_form():
     nis2, ok2 = f._kalman_update(y * 1e4, R, H, 10.0)
     assert not ok2 and nis2 > 10.0
     np.testing.assert_array_equal(f.state[0], x1)
+
+
+# ---------------------------------------------------------------------------------------------- calibration budget
+
+CAL = CalibrationSigma(mount_rad=math.radians(0.5), lever_m=0.005, focal_rel=0.005, principal_point_px=2.0,
+                       pad_position_m=0.02, pad_yaw_rad=math.radians(0.5))
+
+
+def _miscalibrated(c: np.ndarray, K: np.ndarray, lever: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The believed K, mount and lever arm for calibration errors c (12,) (belief minus truth) of a true camera."""
+    Kb = K.copy()
+    Kb[0, 0] *= 1 + c[6]
+    Kb[1, 1] *= 1 + c[6]
+    Kb[0:2, 2] += c[7:9]
+    return Kb, R_BC_DOWN @ so3_exp(c[0:3]), lever + c[3:6]
+
+
+def test_fix_calibration_model_matches_the_solver() -> None:
+    # Pixels from the true camera, the gravity-aided solve with the believed intrinsics and the believed mount in its
+    # tilt prior, the fix read with the believed mount and lever arm: the fix then differs from the truth by
+    # G θ_xy + H_c c (_vision_model), to second order (bound: 5 % of the prediction + |c|² h, c the angles' size).
+    from landsim.core.camera import project
+    from landsim.core.rotations import euler_to_dcm, so3_log
+    from landsim.vision.pipeline import intrinsics_sensitivity
+    from landsim.vision.pose import TiltPrior
+    from landsim.vision.refine import gravity_aided
+
+    a = 1.5
+    pts = np.array([[a * x, a * y, 0.0] for x, y in ((0, 0), (2, -2), (2, 2), (-2, 2), (-2, -2), (-1, 1), (-1, -1))])
+    K = np.array([[512.0, 0.0, 511.5], [0.0, 512.0, 383.5], [0.0, 0.0, 1.0]])
+    yaw_pad, lever = 0.3, np.array([0.1, 0.0, 0.05])
+    c = np.zeros(12)
+    c[0:3] = np.radians([0.5, -0.4, 0.3])
+    c[3:6] = [0.005, -0.004, 0.006]
+    c[6:9] = [0.005, 2.0, -1.5]
+    Kb, R_bc_b, lever_b = _miscalibrated(c, K, lever)
+    f = RelativeNavFilter(RelNavConfig(), np.zeros(3), yaw_pad, R_bc_b, lever_b, calib=CAL)
+    assert f.N == 27 and f.NC == 12
+    R_lb = euler_to_dcm(0.05, -0.07, 0.4)
+    th = np.array([0.006, -0.009, 0.02])
+    R_lb_ahrs = so3_exp(-th) @ R_lb
+    for h in (25.0, 12.0, 5.0):
+        p_body = np.array([1.0, -0.5, -h])
+        R_pc, p_cam = R_lb @ R_BC_DOWN, p_body + R_lb @ lever  # the true camera
+        prior = TiltPrior.from_ahrs(rot_z(yaw_pad) @ R_lb_ahrs, math.radians(3.0), R_bc_b)
+        sol = gravity_aided(project(R_pc, p_cam, pts, K), pts, Kb, 0.5, tilt=prior)
+        S_K = intrinsics_sensitivity(sol, pts, Kb, np.full(len(pts), 0.5))
+        fix = VisionFix(0.0, sol.R_pad_cam, sol.p_pad_cam, sol.cov, sol.tilt_info, S_K)
+        z_p, G, _, _, Hc = f._vision_model(fix)
+        z_th = so3_log(sol.R_pad_cam @ R_bc_b.T @ R_lb_ahrs.T)
+        dev = np.r_[z_p - p_body, z_th - th]
+        pred = G @ th[:2] + Hc @ c
+        ang = float(np.abs(np.r_[th, c[0:3], c[6], c[7:9] / 512]).max())
+        assert np.all(np.abs(dev - pred) <= 0.05 * np.abs(pred) + 4 * ang**2 * h), (h, dev, pred)
+        # Without the calibration terms the deviation is not explained (the test can fail).
+        assert np.abs(dev - G @ th[:2]).max() > 10 * np.abs(dev - pred).max()
+
+
+def test_marker_calibration_jacobian_matches_the_true_camera() -> None:
+    # Markers predicted with the believed calibration minus the true camera's pixels = −∂u/∂c c to second order.
+    from landsim.core.camera import project
+    from landsim.core.rotations import euler_to_dcm
+    from landsim.estimator.relative_nav import marker_calib_jac
+
+    K = np.array([[512.0, 0.0, 511.5], [0.0, 512.0, 383.5], [0.0, 0.0, 1.0]])
+    lever = np.array([0.1, 0.0, 0.05])
+    pts = np.array([[0.5, 0.3, 0.0], [-0.8, 0.6, 0.0], [0.2, -0.9, 0.0], [1.2, 1.0, 0.0]])
+    p, R_lb = np.array([0.3, -0.2, -2.0]), euler_to_dcm(0.04, -0.03, 0.7)
+    c = np.zeros(12)
+    c[0:3] = np.radians([0.5, -0.4, 0.3])
+    c[3:6] = [0.005, -0.004, 0.006]
+    c[6:9] = [0.005, 2.0, -1.5]
+    u_true = project(R_lb @ R_BC_DOWN, p + R_lb @ lever, pts, K)
+    res = []
+    for s in (1.0, 0.5):  # the remainder is second order: a quarter at half the errors
+        Kb, R_bc_b, lever_b = _miscalibrated(s * c, K, lever)
+        uv, H_p, _ = marker_pixel_model(p, R_lb, R_bc_b, lever_b, pts, Kb)
+        Hc = marker_calib_jac(p, R_lb, R_bc_b, lever_b, pts, Kb, uv, H_p)
+        dev, pred = (u_true - uv).ravel(), Hc @ (s * c)
+        res.append(np.abs(dev - pred).max())
+        assert np.abs(pred).max() > 3.0 * s and res[-1] < 0.02 * np.abs(pred).max(), (s, dev, pred)
+    assert res[1] < 0.3 * res[0], res
+
+
+def test_schmidt_update_equals_the_consider_form():
+    # With consider states c the gain's c rows are 0 and the Joseph form keeps P exact for that gain; written out
+    # (Schmidt–Kalman): K_x = (P_xx H_xᵀ + P_xc H_cᵀ) S⁻¹ and the covariances of e_x⁺ = (I − K_x H_x) e_x − K_x H_c c
+    # − K_x v, with P_cc⁺ = P_cc and x_c⁺ = x_c.
+    f = RelativeNavFilter(RelNavConfig(), np.zeros(3), 0.3, calib=CAL)
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    f.predict_imu(ImuSample(0.0, (0.0, 0.0, -9.80665), (0.0, 0.0, 0.0)), AttitudeEstimate(0.0, q, np.zeros(3), 0.01, 0.02))
+    f.update_gps(GpsSample(0.0, np.array([1.0, -2.0, -10.0]), np.array([0.5, 0.2, 0.0]), 0.6, 0.05))
+    rng = np.random.default_rng(8)
+    x0, P0 = f.state
+    A = rng.normal(size=(27, 27)) * 0.05
+    f._P = P0 = P0 + A @ A.T  # correlated, positive definite
+    H = rng.normal(size=(4, 27))
+    R = np.diag([0.2, 0.3, 0.1, 0.4])
+    y = rng.normal(size=4) * 0.1
+    nis, ok = f._kalman_update(y, R, H, 1e9)
+    S = H @ P0 @ H.T + R
+    x_, c_ = slice(0, 15), slice(15, 27)
+    Kx = (P0[x_, x_] @ H[:, x_].T + P0[x_, c_] @ H[:, c_].T) @ np.linalg.inv(S)
+    Hx, Hc = H[:, x_], H[:, c_]
+    # The consider covariance written out from e⁺ = (I − K_x H_x) e_x − K_x H_c c − K_x v:
+    Ax = np.eye(15) - Kx @ Hx
+    Pxx = (Ax @ P0[x_, x_] @ Ax.T - Ax @ P0[x_, c_] @ Hc.T @ Kx.T - Kx @ Hc @ P0[c_, x_] @ Ax.T
+           + Kx @ Hc @ P0[c_, c_] @ Hc.T @ Kx.T + Kx @ R @ Kx.T)
+    Pxc = Ax @ P0[x_, c_] - Kx @ Hc @ P0[c_, c_]
+    x1, P1 = f.state
+    assert ok and nis == pytest.approx(float(y @ np.linalg.solve(S, y)), rel=1e-9)
+    np.testing.assert_allclose(x1[x_], x0[x_] + Kx @ y, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(x1[c_], x0[c_])
+    np.testing.assert_allclose(P1[x_, x_], Pxx, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(P1[x_, c_], Pxc, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(P1[c_, c_], P0[c_, c_], rtol=1e-12, atol=1e-15)

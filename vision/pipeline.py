@@ -67,6 +67,8 @@ class VisionOutput:
             bearings take.
         points_sigma_px: each point's own 1-σ noise per coordinate (N,) (px), the blob detector's on rendered frames.
         cost: the pose's weighted cost Σ rᵢ²/σᵢ² (+ the tilt prior's term), NaN without a pose.
+        intrinsics_jac: (6, 3) sensitivity of the pose to an error of the intrinsics it was solved with
+            (`intrinsics_sensitivity`), None without a pose.
         tracking: pad tracking and identification.
         pose: camera pose relative to the target pad, when the identified target was detected; else None.
         pose_markers: names of the markers the pose used.
@@ -81,6 +83,7 @@ class VisionOutput:
     pose_markers: tuple[str, ...]
     points_sigma_px: np.ndarray | None = None
     cost: float = float("nan")
+    intrinsics_jac: np.ndarray | None = None
 
 
 class VisionPipeline:
@@ -111,6 +114,7 @@ class VisionPipeline:
         self.track_below_m = TRACK_BELOW_FIT * camera.fit_height_m(target.half_extent_m)
         self._sig = np.zeros(0)  # this frame's per-point σ (px), ∞ for a clipped blob
         self._cost = float("nan")
+        self._sens: np.ndarray | None = None  # the last pose's intrinsics sensitivity (6, 3)
 
     def process(self, frame: SensorFrame, att: AttitudeEstimate) -> VisionOutput:
         """Run the stage on one frame with the AHRS estimate at its capture time. It reads the pixels, the time and
@@ -141,7 +145,7 @@ class VisionPipeline:
         if pose is not None:
             self._last = (frame.index, pose, R_w_c)
         return VisionOutput(frame.t, frame.index, pts[ok], self.sigma, tr, pose, names, sig[ok],
-                            self._cost if pose is not None else float("nan"))
+                            self._cost if pose is not None else float("nan"), self._sens if pose is not None else None)
 
     def _track_markers(self, pts: np.ndarray, att: AttitudeEstimate, R_w_c: np.ndarray) -> tuple[PoseSolution | None, tuple[str, ...]]:
         """Pose from a partial view of the identified pad: when the full finder pattern is no longer in the frame
@@ -226,7 +230,26 @@ class VisionPipeline:
         self._cost = cost
         if dof > 0 and cost > chi2.isf(POSE_COST_P, dof):
             return None
+        self._sens = intrinsics_sensitivity(sol, pts_l, K, sig)
         return sol
+
+
+def intrinsics_sensitivity(sol: PoseSolution, pts_l: np.ndarray, K: np.ndarray, sig: np.ndarray) -> np.ndarray:
+    """How the weighted solution moves with an error of the intrinsics it was solved with: S_K (6, 3) over
+    [δf/f (fx and fy together), δc_x px, δc_y px] (the solver's K minus the true one), in the solution's perturbation
+    [dθ, dp] (R = exp([dθ]×) R_true, p = p_true + dp).
+
+    The solver minimises Σ wᵢ |zᵢ − π(K̂, x)|² (+ the tilt prior, which does not involve K) with π(K̂, x) ≈ π(K, x) +
+    J_K δk, J_K = [[u − c_x, 1, 0], [v − c_y, 0, 1]] per point, so its solution moves by
+    dx = −(Jᵀ W J + J_gᵀ C_g⁻¹ J_g)⁻¹ Jᵀ W J_K δk = −C Jᵀ W J_K δk, with C the solution's covariance ``sol.cov``.
+    """
+    uv, J = projection_jacobian(sol.R_pad_cam, sol.p_pad_cam, pts_l, K)
+    n = len(pts_l)
+    JK = np.zeros((2 * n, 3))
+    JK[0::2, 0], JK[1::2, 0] = uv[:, 0] - K[0, 2], uv[:, 1] - K[1, 2]  # ∂u/∂(δf/f) = f x/z = u − c_x
+    JK[0::2, 1] = JK[1::2, 2] = 1.0  # ∂u/∂c_x, ∂v/∂c_y
+    w = np.repeat(1.0 / np.asarray(sig, float) ** 2, 2)  # W = diag(1/σᵢ²)
+    return -np.asarray(sol.cov) @ ((J.T * w) @ JK)  # S_K = −C Jᵀ W J_K
 
 
 def weighted_pose(sol: PoseSolution, pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sig: np.ndarray,
