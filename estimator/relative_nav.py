@@ -11,6 +11,7 @@ State (15), nominal ``x`` and error ``δx`` share the layout::
     b_a (3)  accelerometer bias in the body frame (m/s²): f_meas = f_true + b_a + n
     θ   (3)  AHRS correction in the pad frame (rad): R_l_b = exp([θ]×) R_l_w R_w_b(AHRS); θ_z is the relative yaw error
     d_w (3)  GPS position drift in world NED (m): p_gps = p_w + d_w + n
+    c  (12)  only with a calibration budget: the consider states (see "Calibration is budgeted" below)
 
 Why this design:
 
@@ -56,6 +57,23 @@ Why this design:
   over [p, θ]; `_bearing_update_now`). It runs only in vision mode below ``bearing_below_m`` (by default 1.5 times the
   height at which the whole pad fits the frame), so the pose fixes start it and a lost pad stops it (no association
   passes the gate, the vision timeout runs out).
+- Calibration is budgeted, not estimated. The onboard camera calibration (mount rotation, lever arm, focal length,
+  principal point) and the pad survey (centre, heading) are off the truth by errors that persist for the whole
+  flight: white noise added to R would be averaged down by every fix although the error does not average out. With
+  ``calib`` (the onboard configuration's stated σ, `CalibrationSigma`; never the truth's drawn values) the filter
+  carries them as 12 Schmidt–Kalman consider states ``c`` (belief minus truth: δφ (3, camera frame), δl (3, body),
+  δf/f, δc (2, px), δp_pad (2, world N/E), δψ_pad), constant, with prior P_cc = diag(σ²). Every measurement model has
+  their columns (a fix: `_vision_model`, through the solver's sensitivity ``VisionFix.intrinsics_jac`` for the
+  intrinsics; a marker bearing: `marker_calib_jac`; GPS: the pad survey, `_gps_survey_jac`), so S and P carry their
+  share and its correlation in time, but the gain's rows for ``c`` are zero: the states are never updated, their
+  nominal stays 0 and P_cc its prior (the Joseph form keeps P exact for that gain). Why not estimate them: over a
+  30 s landing a mount error and an AHRS tilt error, or a focal error and the height, are nearly indistinguishable;
+  an estimate would rest on linearisation and on the AHRS model, and an over-confident calibration is exactly the
+  failure being budgeted. The cost is accuracy the filter does not gain, never consistency it loses. The pad
+  survey's heading error is also added in quadrature to the relative-yaw σ (θ_z is the yaw relative to the
+  surveyed frame). Not budgeted: the IMU scale factors (0.2 % of the specific force, a slowly varying bias the
+  accelerometer-bias state takes; the gyro's is the AHRS's unreported error). Without ``calib`` (or all σ = 0, the
+  onboard calibration taken as exact) the filter has its 15 states and nothing changes.
 - Outliers are rejected by NIS gating: NIS = yᵀ S⁻¹ y ~ χ²_m for a consistent filter, gated at ``nis_gate_prob``.
 - Navigation starts on GPS (mode ``"gps"``). The first accepted vision fix is the explicit hand-over to mode
   ``"vision"`` (time logged in ``NavEstimate.handover_t``); after ``vision_timeout_s`` without an accepted fix the mode

@@ -74,6 +74,16 @@ def test_nees_fraction_separates_a_consistent_filter_from_an_overconfident_one()
     bad = [_rec(rng, 2.0) for _ in range(20)]
     assert nees_fraction(bad) < 0.05
     assert nees_fraction([]) is None
+    # Hand-overs at different times (a search, a retry), with no instant common to all: aligned at the hand-over.
+    def shifted(scale: float) -> list[TrialRecord]:
+        out = []
+        for k in range(20):
+            r = _rec(rng, scale, n=400 + 20 * k)
+            r.nees[: 50 + 20 * k] = np.nan  # hand-over 0.8 s later per trial; 350 samples in vision mode each
+            out.append(r)
+        return out
+    assert abs(nees_fraction(shifted(1.0)) - 0.95) < 4 * math.sqrt(0.95 * 0.05 / 350)
+    assert nees_fraction(shifted(2.0)) < 0.05
     assert nees_fraction([TrialRecord("s", 0, {}, np.arange(5.0), np.full(5, np.nan))]) is None
 
 
@@ -104,14 +114,19 @@ def test_tiny_campaign_stats_match_the_trial_summaries(serial):
         else:
             assert len(per_trial) == 2 or band == ">20 m"
             assert st.nav_rms_m[band] == pytest.approx(math.sqrt(np.mean(np.square(per_trial))))  # RMS of the RMSs
-    # The NEES fraction: recomputed here from the records with scipy's band, over instants both trials share.
-    n = min(len(r.nees) for r in records)
-    stack = np.vstack([r.nees[:n] for r in records])
-    both = np.all(np.isfinite(stack), axis=0)
+    # The NEES fraction: recomputed here from the records with scipy's band, each trial from its hand-over; where
+    # both trials are in vision mode the band is χ²₆/2, where one is (at least half of two) χ²₃.
+    vis = [r.nees[np.flatnonzero(np.isfinite(r.nees))[0]:] for r in records]
+    n = min(len(v) for v in vis)
+    both = np.isfinite(vis[0][:n]) & np.isfinite(vis[1][:n])
     assert both.sum() > 100  # several seconds of vision-mode estimates at the 25 Hz log rate
-    lo, hi = chi2.ppf([0.025, 0.975], 2 * 3) / 2
-    avg = stack[:, both].mean(axis=0)
-    assert st.nees_fraction_in_band == pytest.approx(np.mean((avg >= lo) & (avg <= hi)))
+    inb = []
+    for k in range(max(len(v) for v in vis)):
+        vals = [v[k] for v in vis if k < len(v) and np.isfinite(v[k])]
+        if vals:
+            lo, hi = chi2.ppf([0.025, 0.975], 3 * len(vals)) / len(vals)
+            inb.append(lo <= np.mean(vals) <= hi)
+    assert st.nees_fraction_in_band == pytest.approx(np.mean(inb))
     assert to_json(st)["success_rate"] == 1.0
     rows = trial_rows({"s": records})
     assert [r["bearing_updates"] for r in rows] == [x["bearing_updates"] for x in s]  # the JSON keeps the vision counts
