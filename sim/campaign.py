@@ -384,34 +384,25 @@ NEES_TRIALS = 50
 
 
 def nees_fraction(records: list[TrialRecord], n_trials: int = NEES_TRIALS) -> float | None:
-    """Fraction of the vision-mode time, counted from each trial's hand-over, during which the position NEES averaged
-    over the trials lies in its 95 % χ² band.
+    """Fraction of the common vision-mode time, counted from each trial's hand-over, during which the position NEES
+    averaged over the trials lies in its 95 % χ² band.
 
     The first ``n_trials`` trials are aligned at their first vision-mode estimate (the hand-over): trials that search,
-    retry or are blown off for different times (a gale, a decoy) hand over at different simulated times, and averaging
-    at equal simulated times would mix phases or find no common instant at all. At each aligned instant the NEES is
-    averaged over the trials in vision mode there; instants where fewer than half the trials are (the long tails of
-    the slow ones) are left out, and the band is that of the trials averaged (`nees_band`)."""
-    series = [np.asarray(r.nees, float) for r in records[:n_trials]]
+    retry or are blown off for different times (a gale, a decoy) hand over at different simulated times, and at equal
+    simulated times they would mix phases or share no instant at all. The instants counted are those at which every
+    trial that handed over is in vision mode (so the band is that of all of them, `nees_band`)."""
     aligned = []
-    for v in series:
-        idx = np.flatnonzero(np.isfinite(v))
+    for r in records[:n_trials]:
+        idx = np.flatnonzero(np.isfinite(r.nees))
         if len(idx):
-            aligned.append(v[idx[0]:])  # from the hand-over
+            aligned.append(np.asarray(r.nees[idx[0]:], float))  # from the hand-over
     if not aligned:
         return None
-    stack = np.full((len(aligned), max(len(v) for v in aligned)), np.nan)
-    for i, v in enumerate(aligned):
-        stack[i, :len(v)] = v
-    fin = np.isfinite(stack)
-    n = fin.sum(axis=0)
-    use = n >= max(1, math.ceil(len(series) / 2))
-    if not use.any():
-        return None
-    avg = np.where(fin, stack, 0.0)[:, use].sum(axis=0) / n[use]
-    bands = {k: nees_band(int(k)) for k in np.unique(n[use])}
-    lo = np.array([bands[k][0] for k in n[use]])
-    hi = np.array([bands[k][1] for k in n[use]])
+    n = min(len(v) for v in aligned)
+    stack = np.vstack([v[:n] for v in aligned])
+    every = np.all(np.isfinite(stack), axis=0)  # every trial in vision mode (none lost the pad there)
+    lo, hi = nees_band(len(aligned))
+    avg = stack[:, every].mean(axis=0)
     return float(np.mean((avg >= lo) & (avg <= hi)))
 
 

@@ -114,19 +114,15 @@ def test_tiny_campaign_stats_match_the_trial_summaries(serial):
         else:
             assert len(per_trial) == 2 or band == ">20 m"
             assert st.nav_rms_m[band] == pytest.approx(math.sqrt(np.mean(np.square(per_trial))))  # RMS of the RMSs
-    # The NEES fraction: recomputed here from the records with scipy's band, each trial from its hand-over; where
-    # both trials are in vision mode the band is χ²₆/2, where one is (at least half of two) χ²₃.
+    # The NEES fraction: recomputed here from the records with scipy's band, each trial from its hand-over, over the
+    # instants both trials are in vision mode.
     vis = [r.nees[np.flatnonzero(np.isfinite(r.nees))[0]:] for r in records]
     n = min(len(v) for v in vis)
     both = np.isfinite(vis[0][:n]) & np.isfinite(vis[1][:n])
     assert both.sum() > 100  # several seconds of vision-mode estimates at the 25 Hz log rate
-    inb = []
-    for k in range(max(len(v) for v in vis)):
-        vals = [v[k] for v in vis if k < len(v) and np.isfinite(v[k])]
-        if vals:
-            lo, hi = chi2.ppf([0.025, 0.975], 3 * len(vals)) / len(vals)
-            inb.append(lo <= np.mean(vals) <= hi)
-    assert st.nees_fraction_in_band == pytest.approx(np.mean(inb))
+    lo, hi = chi2.ppf([0.025, 0.975], 2 * 3) / 2
+    avg = (vis[0][:n][both] + vis[1][:n][both]) / 2
+    assert st.nees_fraction_in_band == pytest.approx(np.mean((avg >= lo) & (avg <= hi)))
     assert to_json(st)["success_rate"] == 1.0
     rows = trial_rows({"s": records})
     assert [r["bearing_updates"] for r in rows] == [x["bearing_updates"] for x in s]  # the JSON keeps the vision counts
