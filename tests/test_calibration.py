@@ -94,3 +94,23 @@ def test_the_trial_flies_the_believed_camera_and_pad_and_sees_with_the_true_ones
     assert not np.array_equal(surveyed, tr.target_pad.p_w)  # the truth stays the placement (scoring)
     assert tr.guidance.pad[:2] == pytest.approx(tuple(surveyed[:2]))
     assert tr.relnav.cfg.gps_noise_h == 0.5  # a changed [gps] retunes the filter
+    # The filter budgets the calibration with the stated σ of [onboard] (consider states), not the errors drawn.
+    o = sc.onboard
+    assert tr.relnav.NC == 12 and tr.relnav.calib == b.calibration_sigma
+    np.testing.assert_allclose(np.sqrt(np.diag(tr.relnav.state[1])[15:]) if tr.relnav.initialized else
+                               np.sqrt(b.calibration_sigma.variances()),
+                               [math.radians(o.mount_sigma_deg)] * 3 + [o.lever_arm_sigma_m] * 3 + [o.focal_sigma]
+                               + [o.principal_point_sigma_px] * 2 + [o.pad_position_sigma_m] * 2
+                               + [math.radians(o.pad_yaw_sigma_deg)])
+
+
+def test_the_calibration_budget_is_the_stated_sigma_and_none_when_exact():
+    sc = scenario_from_toml(BASE + "[onboard]\ncalibration_errors = true\nmount_sigma_deg = 1.0\n")
+    _, _, draws = _draws(sc, 3)
+    sig = [b.calibration_sigma for b, _ in draws]
+    assert sig[0] == sig[1] == sig[2]  # the same for every trial: the configuration's, not the draw's
+    assert sig[0].mount_rad == pytest.approx(math.radians(1.0)) and sig[0].focal_rel == sc.onboard.focal_sigma
+    _, _, ((b0, _),) = _draws(scenario_from_toml(BASE), 1)
+    assert b0.calibration_sigma is None  # calibration_errors = false: the onboard calibration is the truth's
+    tr = Trial(scenario_from_toml(BASE))
+    assert tr.relnav.NC == 0 and tr.relnav.N == 15
