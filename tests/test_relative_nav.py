@@ -426,6 +426,27 @@ def test_association_ignores_a_blob_outside_the_gate_and_drops_an_ambiguous_pair
     np.testing.assert_array_equal(f.state[0], f0.state[0])
 
 
+def test_each_blob_is_fused_with_its_own_sigma(low_steps: list[Step]) -> None:
+    # A blob's own σ enters R = diag(σ_j²) and its gate S_ij = H_i P H_iᵀ + σ_j² I, whatever the frame's other blobs:
+    # per-blob σ equal to the frame's changes nothing; the marker's blob with σ_j beside a far blob with 4 σ_j is
+    # fused exactly as that blob alone with the frame's σ = σ_j (the frame's largest σ would be 4 σ_j).
+    f0, pix = _low_filter(low_steps, 10.0)
+    same, ref = copy.deepcopy(f0), copy.deepcopy(f0)
+    r_same = same.update_bearings(replace(pix, points_sigma_px=np.full(len(pix.px), pix.sigma_px)))
+    r_ref = ref.update_bearings(pix)
+    assert r_same.accepted and r_same.nis == r_ref.nis
+    np.testing.assert_array_equal(same.state[0], ref.state[0])
+    sig = 3.0 * pix.sigma_px
+    alone, mixed = copy.deepcopy(f0), copy.deepcopy(f0)
+    r_alone = alone.update_bearings(replace(pix, sigma_px=sig))
+    r_mixed = mixed.update_bearings(MarkerPixels(pix.t_capture, np.vstack([pix.px, pix.px + [500.0, 0.0]]),
+                                                 4.0 * sig, np.array([sig, 4.0 * sig])))
+    assert r_alone.associated == r_mixed.associated == 1 and r_mixed.accepted
+    assert r_mixed.nis == pytest.approx(r_alone.nis, rel=1e-12) and r_alone.nis < r_ref.nis  # σ 3×: NIS smaller
+    np.testing.assert_allclose(mixed.state[0], alone.state[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(mixed.state[1], alone.state[1], rtol=0, atol=1e-15)
+
+
 def test_bearings_are_not_used_above_their_height_or_outside_vision_mode(low_steps: list[Step]) -> None:
     high, pix = _low_filter(low_steps, 10.0, replace(MATCHED, bearing_below_m=1.0))  # the filter is at ≈ 2.8 m
     x0 = high.state[0]
