@@ -74,10 +74,6 @@ Why this design:
   surveyed frame). Not budgeted: the IMU scale factors (0.2 % of the specific force, a slowly varying bias the
   accelerometer-bias state takes; the gyro's is the AHRS's unreported error). Without ``calib`` (or all σ = 0, the
   onboard calibration taken as exact) the filter has its 15 states and nothing changes.
-- An impact (the touchdown) is not white accelerometer noise: its delta-velocity comes from a few samples of a
-  contact impulse while the attitude swings, and leaves a velocity error of ~10 % of the impulse that then persists
-  on the ground, where often nothing is in view. A step whose mean kinematic acceleration |a_f + g| exceeds
-  ``impact_accel`` (flight stays below it) adds that error's variance (``impact_dv_frac`` of the impulse) to P.
 - Outliers are rejected by NIS gating: NIS = yᵀ S⁻¹ y ~ χ²_m for a consistent filter, gated at ``nis_gate_prob``.
 - Navigation starts on GPS (mode ``"gps"``). The first accepted vision fix is the explicit hand-over to mode
   ``"vision"`` (time logged in ``NavEstimate.handover_t``); after ``vision_timeout_s`` without an accepted fix the mode
