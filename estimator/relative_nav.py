@@ -164,13 +164,6 @@ class RelNavConfig:
             sets the height whatever the pad.
         bearing_gate_prob: χ² probability (2 dof) of the per-marker association gate on the predicted pixel: a
             marker takes a blob only when exactly one blob lies inside its gate and no other marker claims it.
-        impact_accel: a step whose mean kinematic acceleration |a_f + g| exceeds this (m/s²) holds an impact (the
-            touchdown): flight stays below it (≤ 6 m/s² measured in moderate turbulence; touchdown steps reach
-            9–18 m/s²). 0 disables the impact budget.
-        impact_dv_frac: 1-σ per axis of the delta-velocity error of an impact step, as a fraction of its impulse
-            |a_f + g| T: the IMU's samples of a contact impulse and the attitude swing within it leave an error
-            the white-noise model does not describe (measured at a 0.8 m/s touchdown: 0.05 m/s vertical, 0.1 m/s
-            horizontal, `meas/nees/imu_resid.py` in the nees notes).
     """
 
     accel_noise: float = param(0.01, lo=1e-6, hi=1.0, unit="m/s²/√Hz")
@@ -199,8 +192,6 @@ class RelNavConfig:
     gps_reset_after_rejects: int = param(10, lo=0, hi=1000)
     bearing_below_m: float | None = param(None, lo=0.0, hi=100.0, unit="m")
     bearing_gate_prob: float = param(0.999, lo=0.51, hi=0.999999)
-    impact_accel: float = param(8.0, lo=0.0, hi=100.0, unit="m/s²")
-    impact_dv_frac: float = param(0.15, lo=0.0, hi=1.0)
 
     def bearing_height_m(self, fit_height_m: float) -> float:
         """The height (m) below which marker bearings are fused, for a pad of fit height ``fit_height_m`` (m):
@@ -793,16 +784,6 @@ class RelativeNavFilter:
         F[0:3, 6:12] = (-0.5 * dt * dt) * M
         F[3:6, 6:12] = -dt * M
         self._P = F @ self._P @ F.T + Q  # P = F P Fᵀ + Q (the error state is zero between updates)
-        c = self.cfg
-        if c.impact_accel > 0.0:
-            a_kin = math.hypot(*(a_f + self._g_l))  # |a_f + g|: the step's kinematic acceleration
-            if a_kin > c.impact_accel:
-                # An impact: its delta-velocity is known to impact_dv_frac of the impulse, a kick in mid-step:
-                # Q_vv = σ² I, Q_pv = ½ T σ² I, Q_pp = ¼ T² σ² I with σ = k |a_f + g| T.
-                s2 = (c.impact_dv_frac * a_kin * dt) ** 2
-                Qi = np.array([[0.25 * dt * dt, 0.5 * dt], [0.5 * dt, 1.0]]) * s2
-                for i in range(3):
-                    self._P[np.ix_([i, 3 + i], [i, 3 + i])] += Qi
 
     # ------------------------------------------------------------------ measurement updates
 
