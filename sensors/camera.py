@@ -23,7 +23,7 @@ from scipy.special import erfc
 
 from landsim.core.camera import CameraModel
 from landsim.core.messages import SensorFrame
-from landsim.core.rotations import so3_exp
+from landsim.core.rotations import skew
 from landsim.pads.pad import BlinkCode, PlacedPad, blink_on_fraction
 from landsim.vehicle.state import VehicleState
 
@@ -211,6 +211,12 @@ class GeometricCamera:
         return CameraFrame(state.t, index, m.exposure_s, pts[perm], None, truth)
 
 
+#: Largest spacing (px) of the motion-blur sub-samples along a spot's path. Sampling a path at spacing Δ leaves an
+#: alias of the smear at the spatial frequency 1/Δ, attenuated by the Gaussian PSF's transfer function
+#: exp(−2π²σ²/Δ²): 6·10⁻⁵ of the spot at Δ = 1 px and σ = 0.7 px, below the DN rounding for any unsaturated spot.
+BLUR_STEP_PX = 1.0
+
+
 class RasterCamera:
     """Raster capture: a greyscale night frame with LED spots (uint8, H×W).
 
@@ -268,25 +274,33 @@ class RasterCamera:
         dy, dx = (int(v) for v in self.rng.integers(0, M, 2))
         return self._bank[k, dy:dy + self.model.height, dx:dx + self.model.width].copy()
 
-    def _poses(self, state: VehicleState, state_end: VehicleState | None, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Camera poses at n instants spread over the exposure (mid-exposure pose when n == 1)."""
+    def _centres(self, state: VehicleState, state_end: VehicleState | None, pw: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Pixel positions (n, N, 2) of the world points ``pw`` (N, 3) at the n instants ``s`` (fractions of the
+        exposure from mid-exposure, −½ … ½), all in one batched projection.
+
+        The attitude turns at the constant body rate ω over the exposure, R(s) = R_wb exp([ω] e s); the position
+        moves at constant velocity (p + v e s) or, with ``state_end``, towards the end state (and mirrored before
+        the middle). The rotation vectors ω e s share one axis, so exp([ω e s]×) = I + A(s) Φ + B(s) Φ² with
+        Φ = [ω e]×, θ = |ω e|, A = sin(sθ)/θ, B = (1 − cos sθ)/θ² (Rodrigues' formula)."""
         m = self.model
-        if n == 1:
-            return [m.camera_pose(state.R_wb, state.p_w)]
         e = m.exposure_s
-        R_wb, p = state.R_wb, np.asarray(state.p_w, float)
-        out = []
-        for s in np.linspace(-0.5, 0.5, n):
-            if state_end is not None:
-                # Interpolate from mid-exposure towards the end state (and mirror before the middle).
-                dp = (np.asarray(state_end.p_w) - p) * 2 * s
-                R = R_wb @ so3_exp(np.asarray(state.omega_b) * e * s)
-            else:
-                # Constant velocity and body rates over a few milliseconds: R(t) = R_wb exp(ω t), p(t) = p + v t.
-                dp = np.asarray(state.v_w) * e * s
-                R = R_wb @ so3_exp(np.asarray(state.omega_b) * e * s)
-            out.append((R @ m.R_bc, p + dp + R @ m.lever_b))
-        return out
+        n = len(s)
+        phi = np.asarray(state.omega_b, float) * e
+        th = math.sqrt(float(phi @ phi))
+        Phi = skew(phi)
+        if th < 1e-9:
+            A, B = s, 0.5 * s * s
+        else:
+            A, B = np.sin(s * th) / th, (1.0 - np.cos(s * th)) / (th * th)
+        E = np.eye(3) + A[:, None, None] * Phi + B[:, None, None] * (Phi @ Phi)  # exp([ω e s]×), (n, 3, 3)
+        R = state.R_wb @ E  # R(s) (n, 3, 3)
+        p = np.asarray(state.p_w, float)
+        dp = (np.outer(2.0 * s, np.asarray(state_end.p_w, float) - p) if state_end is not None
+              else np.outer(s * e, np.asarray(state.v_w, float)))
+        R_w_c = R @ m.R_bc
+        p_w_c = p + dp + R @ m.lever_b  # (n, 3)
+        p_c = (pw[None, :, :] - p_w_c[:, None, :]) @ R_w_c  # rows R_w_cᵀ (p_w − p_w_c), per instant
+        return m.project(p_c.reshape(-1, 3)).reshape(n, len(pw), 2)
 
     def capture(self, state: VehicleState, pads: Sequence[PlacedPad], index: int,
                 state_end: VehicleState | None = None) -> CameraFrame:
@@ -323,20 +337,15 @@ class RasterCamera:
         draw = np.flatnonzero(front & (flux > 0))
         if len(draw):
             n_sub = 1
-            poses = None
             if self.motion_blur:
-                # Sub-sample the exposure finely enough that successive spot positions are ≤ 0.5 px apart.
-                (Ra, pa), (Rb, pb) = self._poses(state, state_end, 2)
-                ua = m.project(m.world_to_camera(Ra, pa, pw[draw]))
-                ub = m.project(m.world_to_camera(Rb, pb, pw[draw]))
-                blur = float(np.nanmax(np.linalg.norm(ub - ua, axis=1))) if len(draw) else 0.0
-                n_sub = int(np.clip(math.ceil(blur / 0.5) + 1, 1, 32))
-                if n_sub > 1:
-                    poses = self._poses(state, state_end, n_sub)
-            if poses is None:
-                centres = px[draw][None]
-            else:
-                centres = np.stack([m.project(m.world_to_camera(R, p, pw[draw])) for R, p in poses])
+                # Sub-sample the exposure at the midpoints of n equal parts, finely enough that successive spot
+                # positions are < `BLUR_STEP_PX` apart: the smear is then a box of the path's length to within the
+                # PSF's aliasing.
+                ends = self._centres(state, state_end, pw[draw], np.array([-0.5, 0.5]))
+                blur = float(np.nanmax(np.linalg.norm(ends[1] - ends[0], axis=1)))
+                n_sub = int(np.clip(math.floor(blur / BLUR_STEP_PX) + 1, 1, 32))
+            centres = (px[draw][None] if n_sub == 1
+                       else self._centres(state, state_end, pw[draw], (np.arange(n_sub) + 0.5) / n_sub - 0.5))
             for j, k in enumerate(draw):
                 self._draw_spot(img, centres[:, j, :], float(r[k]), float(flux[k]))
         truth = FrameTruth(pi, mi, px, lit, vis, extra)
@@ -360,9 +369,10 @@ class RasterCamera:
         du = np.arange(u0, u1, dtype=float)[None, :] - cu[:, None]  # (n_sub, w)
         dv = np.arange(v0, v1, dtype=float)[None, :] - cv[:, None]  # (n_sub, h)
         rho = np.sqrt(dv[:, :, None] ** 2 + du[:, None, :] ** 2)  # (n_sub, h, w)
-        # Disc of radius r blurred by the PSF ≈ 0.5·erfc((ρ − r)/(√2 s)); normalised over the unclipped patch so
-        # that light falling outside the sensor is lost, as on a real sensor.
-        prof = erfc((rho - r_px) * (1.0 / (math.sqrt(2.0) * s))).sum(axis=0)
+        # Disc of radius r blurred by the PSF ≈ 0.5·erfc((ρ − r)/(√2 s)), normalised over the unclipped patch so
+        # that light falling outside the sensor is lost, as on a real sensor. The profile is tabulated in ρ and
+        # interpolated linearly: erfc costs ~15× an arithmetic pass, and this runs on every pixel of every sub-sample.
+        prof = _edge_profile(rho, r_px, s).sum(axis=0)
         prof *= flux_dn / prof.sum()
         a0, a1 = max(u0, 0), min(u1, W)
         b0, b1 = max(v0, 0), min(v1, H)
@@ -373,3 +383,24 @@ class RasterCamera:
         np.rint(sig, out=sig)
         np.clip(sig, 0, 255, out=sig)
         img[b0:b1, a0:a1] = sig
+
+
+#: Step (px) of the tabulated spot profile in `_edge_profile`. Linear interpolation is off by at most
+#: h²/8 · max|∂²/∂ρ² erfc((ρ − r)/(√2 s))| ≈ h²/(8 s²) ≈ 6·10⁻⁵ of the disc's plateau (2) at s = 0.7 px: below
+#: 0.01 DN for a 200 DN spot, two orders under the read noise.
+_PROFILE_STEP_PX = 1.0 / 64.0
+
+
+def _edge_profile(rho: np.ndarray, r_px: float, s: float) -> np.ndarray:
+    """erfc((ρ − r)/(√2 s)) at the radii ``rho`` (any shape, px ≥ 0), from a table over [0, max ρ] interpolated
+    linearly (`_PROFILE_STEP_PX`)."""
+    h = _PROFILE_STEP_PX
+    n = int(float(rho.max()) / h) + 2
+    table = erfc((np.arange(n + 1) * h - r_px) * (1.0 / (math.sqrt(2.0) * s)))
+    x = rho * (1.0 / h)
+    i = x.astype(np.intp)
+    x -= i  # the fraction of the step
+    lo = table[i]
+    lo += x * (table[1:] - table[:-1])[i]
+    return lo
+
