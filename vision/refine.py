@@ -46,6 +46,7 @@ def _gauss_newton(
     prior: tuple[np.ndarray, np.ndarray] | None = None,
     max_iter: int = _MAX_ITER,
     basin: np.ndarray | None = None,
+    decrement_tol: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Levenberg–Marquardt on ``Σ|z − π(x)|²/σ² (+ r_gᵀ C_g⁻¹ r_g)`` from (R, p).
 
@@ -54,6 +55,10 @@ def _gauss_newton(
 
     ``basin`` is the rotation of an already converged solution: once an iterate comes within `_BASIN_DEG` of it,
     the descent is in that solution's basin and would end there, so it stops and reports an infinite cost.
+
+    ``decrement_tol`` (χ², 0 = off) stops the descent before a step once the Gauss–Newton step's predicted decrease
+    of the cost, ½ gᵀ(JᵀWJ)⁻¹g, is below it: the current point is then within √(2·tol) standard deviations of the minimum of the
+    local model along every direction, and the step that would confirm it is not evaluated.
 
     Returns R, p, the information matrix at the solution (6, 6) and the final cost.
     """
@@ -106,6 +111,12 @@ def _gauss_newton(
             mu *= 10.0
             continue
         dx = dx.ravel()
+        if decrement_tol > 0.0:
+            # The Gauss–Newton decrement ½ gᵀ(JᵀWJ)⁻¹g, undamped: along a flat valley the damped step is short
+            # however far the minimum is.
+            ok_gn, dx_gn = cv2.solve(info, grad.reshape(6, 1), flags=cv2.DECOMP_LU)
+            if ok_gn and 0.5 * float(grad @ dx_gn.ravel()) <= decrement_tol:
+                break  # what is left of the cost to gain is below the tolerance
         Rn, pn = cv2.Rodrigues(dx[:3])[0] @ R, p + dx[3:]  # exp([δθ]×) R (Rodrigues' formula)
         trial = cost_at(Rn, pn)
         if trial is None:
@@ -407,6 +418,11 @@ def refine_lm_batch(pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sigma_
                          "refine_lm") if ok[f] else None for f in range(F)]
 
 
+#: The gravity-aided solve's `_gauss_newton` stops once a step would gain less than this (χ²): the pose is then within
+#: 1.4·10⁻⁴ σ of the minimum (its closed-form start is within about 1 σ, and each step gains a factor 10²–10³).
+_GA_DECREMENT_TOL = 1e-8
+
+
 def _level_rotation(d: np.ndarray) -> np.ndarray:
     """A rotation ``R`` with ``R d = e_z`` (camera → a gravity-levelled frame with arbitrary yaw)."""
     dx, dy, dz = d.tolist()
@@ -465,12 +481,17 @@ def gravity_aided(
     if np.any(rho[:, 2] <= 0):
         return None  # a marker ray points above the horizon: it cannot hit the pad
     q = rho[:, :2] / rho[:, 2:3]
-    n = len(q)
-    # x_i = t_x + a q_ix − b q_iy ;  y_i = t_y + b q_ix + a q_iy
-    A = np.zeros((2 * n, 4))
-    A[0::2] = np.column_stack([q[:, 0], -q[:, 1], np.ones(n), np.zeros(n)])
-    A[1::2] = np.column_stack([q[:, 1], q[:, 0], np.zeros(n), np.ones(n)])
-    (a, b, tx, ty), *_ = np.linalg.lstsq(A, pts_l[:, :2].ravel(), rcond=None)
+    # x_i = t_x + a q_ix − b q_iy ;  y_i = t_y + b q_ix + a q_iy: linear least squares in (a, b, t), in closed form.
+    # About the centroids (q̄, X̄) the columns of a and b are orthogonal with equal norms Σ|q̃|², so
+    # a = Σ q̃·X̃ / Σ|q̃|², b = Σ q̃ × X̃ / Σ|q̃|², t = X̄ − [[a, −b], [b, a]] q̄.
+    qm, Xm = q.mean(axis=0), pts_l[:, :2].mean(axis=0)
+    qc, Xc = q - qm, pts_l[:, :2] - Xm
+    sqq = float(np.vdot(qc, qc))
+    (sxx, sxy), (syx, syy) = (qc.T @ Xc).tolist()  # s_jk = Σ q̃_j X̃_k
+    if sqq <= 0.0:
+        return None  # every marker on one ray
+    a, b = (sxx + syy) / sqq, (sxy - syx) / sqq
+    tx, ty = Xm[0] - (a * qm[0] - b * qm[1]), Xm[1] - (b * qm[0] + a * qm[1])
     h, psi = math.hypot(a, b), math.atan2(b, a)
     if h <= 0:
         return None
@@ -482,7 +503,7 @@ def gravity_aided(
         P = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
         C = P @ R0 @ C @ R0.T @ P.T
     Ci = np.linalg.inv(C)
-    R, p, info, _ = _gauss_newton(R0, p0, pts_px, pts_l, K, sigma_px, prior=(d, Ci))
+    R, p, info, _ = _gauss_newton(R0, p0, pts_px, pts_l, K, sigma_px, prior=(d, Ci), decrement_tol=_GA_DECREMENT_TOL)
     cov = np.linalg.inv(info) if with_cov else _nan_cov()  # posterior C = (JᵀJ/σ² + J_gᵀ C_g⁻¹ J_g)⁻¹
     return PoseSolution(R, p, cov, _rms(R, p, pts_px, pts_l, K), "gravity_aided", _read_only(Ci.copy()))
 
