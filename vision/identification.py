@@ -47,7 +47,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.special import logsumexp
 
 from landsim.core.camera import CameraModel
 from landsim.pads.pad import PadModel, identity_code
@@ -101,9 +100,11 @@ def markers_in_view(det: Detected, camera: CameraModel) -> np.ndarray:
     pad, pred = det.pad, det.pred_px
     a, c = pad.corners[0], pad.corners[2]
     scale = float(np.hypot(*(pred[a] - pred[c]))) / float(np.hypot(*(pad.pts_2d[a] - pad.pts_2d[c])))
+    r = 0.5 * pad.led_diameter_m * scale + K_SIGMA * det.sigma_px
+    if not camera.has_distortion:  # the pinhole projection of the rays K⁻¹ p̄ is p̄ itself
+        return camera.disc_inside(pred, r)
     K = camera.K
     rays = np.column_stack([(pred[:, 0] - K[0, 2]) / K[0, 0], (pred[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(pred))])
-    r = 0.5 * pad.led_diameter_m * scale + K_SIGMA * det.sigma_px
     return camera.disc_inside(camera.project(rays), r)
 
 
@@ -200,6 +201,15 @@ def _waves(p_max: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return out  # type: ignore[return-value]
 
 
+def _logsumexp(x: np.ndarray) -> float:
+    """log Σ exp(x) of a non-empty 1-D array, shifted by its maximum so that nothing overflows (scipy's
+    ``logsumexp`` computes the same, at ~20× the cost for these few hundred waves: its array-API dispatch)."""
+    m = float(x.max())
+    if not math.isfinite(m):
+        return m
+    return m + math.log(float(np.exp(x - m).sum()))
+
+
 @dataclass(frozen=True)
 class BlinkMeasurement:
     """What the samples of one marker say about its blink code.
@@ -261,7 +271,7 @@ class BlinkDecoder:
     def measure(self, p_drop: float) -> BlinkMeasurement:
         """The most probable wave and the log posterior odds of the tolerance region."""
         lp = self.log_posterior(p_drop)
-        odds = float(logsumexp(lp[self.inside]) - logsumexp(lp[~self.inside]))
+        odds = _logsumexp(lp[self.inside]) - _logsumexp(lp[~self.inside])
         best = int(np.argmax(lp))
         P = float(self.P[best])
         return BlinkMeasurement(self.fs / P, float(self.on[best]) / P, odds, self.n_on + self.n_off)
