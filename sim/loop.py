@@ -25,7 +25,7 @@ from landsim.airframes.airframe import load_airframe
 from landsim.controller.config import limits_for
 from landsim.controller.flight_control import FlightController
 from landsim.controller.tuning import design_for
-from landsim.core.messages import AttitudeEstimate, ImuSample, MarkerPixels, VisionFix
+from landsim.core.messages import AttitudeEstimate, ImuSample, MarkerPixels, NavEstimate, VisionFix
 from landsim.core.rotations import quat_to_euler, rot_z
 from landsim.estimator.ahrs import Ahrs, ImuNoise
 from landsim.estimator.gps_nav import GpsNav, GpsNavConfig
@@ -43,7 +43,7 @@ from landsim.guidance.state_machine import (
     VisionLandingGuidance,
 )
 from landsim.guidance.offboard import OffboardGuidance
-from landsim.guidance.validity import validity
+from landsim.guidance.validity import ValidityFlags, validity
 from landsim.mavlink.telemetry import BEACON, FIDUCIAL, OnboardState, TargetEstimate
 from landsim.pads.fiducial import FiducialPad
 from landsim.pads.pad import PlacedPad
@@ -302,6 +302,8 @@ class Trial:
             self.guidance = GpsLandingGuidance(sc.guidance, (surveyed.p_w[0], surveyed.p_w[1], 0.0), yaw0, p_est0)
         self.scorer = Scorer(sc, af, self.pads)
         self.n_rotors = af.n_rotors
+        self._world: tuple[NavEstimate, list[float], list[float]] | None = None  # `_relnav_world`'s last conversion
+        self._valid: tuple[NavEstimate, ValidityFlags] | None = None  # `_relnav_validity`'s last flags
 
     def _build_vision(self, sc: Scenario, target: PlacedPad, surveyed: PlacedPad, b: Beliefs) -> None:
         """The camera (a sensor: it sees the truth, with the true calibration), and the vision stage and the
@@ -543,11 +545,10 @@ class Trial:
         truth = v.truth_row()
         relnav = self.relnav
         if relnav is not None and relnav.initialized:
-            est = relnav.estimate()
-            p_nav, v_nav = est.p_w.tolist(), est.v_w.tolist()
+            est, p_nav, v_nav = self._relnav_world()
             R = rot_z(est.pad_yaw)
             p_var = np.diag(R @ est.P_pos @ R.T).tolist()
-            f = validity(est, self.sc.guidance)
+            f = self._relnav_validity(est)
             vis = est.mode == "vision"
             # Truth for scoring only: the pad-relative position error and its NEES εᵀ P⁻¹ ε (3 dof).
             p_l_true = self.target_pad.R_w_l.T @ (np.array(truth[:3]) - self.target_pad.p_w)
@@ -575,9 +576,22 @@ class Trial:
         """
         relnav = self.relnav
         if relnav is not None and relnav.initialized and not self.fly_on_gps:
-            est = relnav.estimate()
-            return est.p_w.tolist(), est.v_w.tolist()
+            return self._relnav_world()[1:]
         return self.nav.p, self.nav.v
+
+    def _relnav_world(self) -> tuple[NavEstimate, list[float], list[float]]:
+        """The pad-relative filter's estimate with its world position (m) and velocity (m/s) NED, converted once
+        per estimate: control, guidance and logging all read them between two changes of the filter."""
+        est = self.relnav.estimate()
+        if self._world is None or self._world[0] is not est:
+            self._world = (est, est.p_w.tolist(), est.v_w.tolist())
+        return self._world
+
+    def _relnav_validity(self, est: NavEstimate) -> ValidityFlags:
+        """`validity` of the estimate ``est``, evaluated once per estimate (guidance and logging both ask)."""
+        if self._valid is None or self._valid[0] is not est:
+            self._valid = (est, validity(est, self.sc.guidance))
+        return self._valid[1]
 
     def _onboard_state(self, t: float) -> OnboardState:
         """What the autopilot knows at ``t`` (s), for the MAVLink link: the AHRS, the navigation solution, the guidance
@@ -612,7 +626,7 @@ class Trial:
         valid = False
         if relnav is not None and relnav.initialized:
             est = relnav.estimate()
-            valid = validity(est, self.sc.guidance).valid
+            valid = self._relnav_validity(est).valid
             if est.mode == "vision":
                 p_l = tuple(est.p_l.tolist())
         return VisionGuidanceInput(t, p, v, thrust_ratio, p_l, st.candidate_seen_t, st.target_seen_t, st.identified, valid,
