@@ -262,6 +262,10 @@ class RasterCamera:
         H, W, M = model.height, model.width, self._MARGIN
         bank = rng.normal(self.dark_dn, self.read_noise_dn, (noise_bank, H + M, W + M))
         self._bank = np.clip(np.rint(bank), 0, 255).astype(np.uint8)
+        # erfc(d/(√2 s)) tabulated over d = −6√2 s … 6√2 s at `_PROFILE_STEP_PX` (`_edge_profile`).
+        reach = 6.0 * math.sqrt(2.0) * self.psf_sigma_px
+        d = np.arange(-reach, reach + 2 * _PROFILE_STEP_PX, _PROFILE_STEP_PX)
+        self._erfc_table = (erfc(d * (1.0 / (math.sqrt(2.0) * self.psf_sigma_px))), -reach, 1.0 / _PROFILE_STEP_PX)
 
     @property
     def noise_threshold_dn(self) -> float:
@@ -346,61 +350,102 @@ class RasterCamera:
                 n_sub = int(np.clip(math.floor(blur / BLUR_STEP_PX) + 1, 1, 32))
             centres = (px[draw][None] if n_sub == 1
                        else self._centres(state, state_end, pw[draw], (np.arange(n_sub) + 0.5) / n_sub - 0.5))
-            for j, k in enumerate(draw):
-                self._draw_spot(img, centres[:, j, :], float(r[k]), float(flux[k]))
+            self._draw_spots(img, centres, r[draw], flux[draw])
         truth = FrameTruth(pi, mi, px, lit, vis, extra)
         return CameraFrame(state.t, index, m.exposure_s, None, img, truth)
 
-    def _draw_spot(self, img: np.ndarray, centres: np.ndarray, r_px: float, flux_dn: float) -> None:
-        """Add one light's spot (centres (n_sub, 2) along its exposure path) to ``img`` in place."""
+    def _draw_spots(self, img: np.ndarray, centres: np.ndarray, r_px: np.ndarray, flux_dn: np.ndarray) -> None:
+        """Add the spots of S lights to ``img`` in place: centres (n_sub, S, 2) along their exposure paths (NaN where
+        a sub-sample is behind the camera), disc radii ``r_px`` (S,) px and total fluxes ``flux_dn`` (S,) DN.
+
+        Each spot covers a window of its disc plus the PSF's reach (4 σ) around its path. Spots whose windows have
+        the same size class (the same power of two) are evaluated together on a window of their largest size, the
+        pixels outside each spot's own window masked out: a frame's few similar spots then cost one pass of whole-array
+        operations instead of one each. Within a window only the band around the path's disc edges is evaluated
+        per sub-sample; the rest is the plateau or nothing."""
         H, W = img.shape
-        c = centres if len(centres) == 1 else centres[np.isfinite(centres).all(axis=1)]
-        if len(c) == 0 or not math.isfinite(c[0, 0]):
-            return
         s = self.psf_sigma_px
+        ok = np.isfinite(centres).all(axis=2)  # (n_sub, S)
+        seen = ok.any(axis=0)
+        if not seen.any():
+            return
+        cu = np.where(ok, centres[..., 0], np.nan)
+        cv = np.where(ok, centres[..., 1], np.nan)
         half = r_px + 4.0 * s + 1.0
-        cu, cv = c[:, 0], c[:, 1]
-        u0, u1 = int(math.floor(cu.min() - half)), int(math.ceil(cu.max() + half)) + 1
-        v0, v1 = int(math.floor(cv.min() - half)), int(math.ceil(cv.max() + half)) + 1
-        if u1 <= 0 or v1 <= 0 or u0 >= W or v0 >= H:
-            return
-        if (u1 - u0) * (v1 - v0) > 512 * 512:  # a light too close to render sensibly: skip it
-            return
-        du = np.arange(u0, u1, dtype=float)[None, :] - cu[:, None]  # (n_sub, w)
-        dv = np.arange(v0, v1, dtype=float)[None, :] - cv[:, None]  # (n_sub, h)
-        rho = np.sqrt(dv[:, :, None] ** 2 + du[:, None, :] ** 2)  # (n_sub, h, w)
-        # Disc of radius r blurred by the PSF ≈ 0.5·erfc((ρ − r)/(√2 s)), normalised over the unclipped patch so
-        # that light falling outside the sensor is lost, as on a real sensor. The profile is tabulated in ρ and
-        # interpolated linearly: erfc costs ~15× an arithmetic pass, and this runs on every pixel of every sub-sample.
-        prof = _edge_profile(rho, r_px, s).sum(axis=0)
-        prof *= flux_dn / prof.sum()
-        a0, a1 = max(u0, 0), min(u1, W)
-        b0, b1 = max(v0, 0), min(v1, H)
-        sig = prof[b0 - v0:b1 - v0, a0 - u0:a1 - u0]
-        # Shot noise: Poisson electrons, Gaussian approximation σ_DN = sqrt(S / g).
-        sig += np.sqrt(sig * (1.0 / self.gain_e_per_dn)) * self.rng.standard_normal(sig.shape)
-        sig += img[b0:b1, a0:a1]
-        np.rint(sig, out=sig)
-        np.clip(sig, 0, 255, out=sig)
-        img[b0:b1, a0:a1] = sig
+        lo_u, hi_u = np.nanmin(cu[:, seen], axis=0), np.nanmax(cu[:, seen], axis=0)
+        lo_v, hi_v = np.nanmin(cv[:, seen], axis=0), np.nanmax(cv[:, seen], axis=0)
+        idx = np.flatnonzero(seen)
+        u0 = np.floor(lo_u - half[idx]).astype(int)
+        u1 = np.ceil(hi_u + half[idx]).astype(int) + 1
+        v0 = np.floor(lo_v - half[idx]).astype(int)
+        v1 = np.ceil(hi_v + half[idx]).astype(int) + 1
+        w, h = u1 - u0, v1 - v0
+        # On the frame, and not a light too close to render sensibly (window over 512² px).
+        draw = (u1 > 0) & (v1 > 0) & (u0 < W) & (v0 < H) & (w * h <= 512 * 512)
+        size_class = np.ceil(np.log2(np.maximum(w, h))).astype(int)
+        # A sub-sample behind the camera is moved far off its window, where its profile is 0.
+        cu, cv = np.where(ok, cu, 1e7), np.where(ok, cv, 1e7)
+        n_sub = len(centres)
+        n_ok = ok.sum(axis=0)
+        first, last = np.argmax(ok, axis=0), n_sub - 1 - np.argmax(ok[::-1], axis=0)  # the path's valid ends
+        reach = 6.0 * math.sqrt(2.0) * s  # the profile's reach from the edge (erfc(±6) is 2 or 0 to 10⁻¹⁷)
+        g_inv = 1.0 / self.gain_e_per_dn
+        for c in np.unique(size_class[draw]).tolist():
+            grp = np.flatnonzero(draw & (size_class == c))  # into idx
+            sp = idx[grp]  # into the S lights
+            gw, gh = int(w[grp].max()), int(h[grp].max())
+            # Pixel coordinates of the windows, (G, 1, gw) and (G, gh, 1).
+            X = (u0[grp][:, None, None] + np.arange(gw)[None, None, :]).astype(float)
+            Y = (v0[grp][:, None, None] + np.arange(gh)[None, :, None]).astype(float)
+            # Only the band where some sub-sample's disc edge lies needs the profile: a pixel farther than the
+            # profile's reach inside every disc of the path has the plateau, one outside them all nothing. The path
+            # over an exposure is a straight segment to well under a pixel (1 px of slack): the largest distance to
+            # it is at an end, the smallest is the distance to the segment.
+            (ua, va), (ub, vb) = (cu[first[sp], sp], cv[first[sp], sp]), (cu[last[sp], sp], cv[last[sp], sp])
+            ua, va, ub, vb = (x[:, None, None] for x in (ua, va, ub, vb))
+            eu, ev = ub - ua, vb - va
+            t = np.clip(((X - ua) * eu + (Y - va) * ev) / np.maximum(eu * eu + ev * ev, 1e-12), 0.0, 1.0)
+            d_seg = np.hypot(X - ua - t * eu, Y - va - t * ev)
+            d_max = np.maximum(np.hypot(X - ua, Y - va), np.hypot(X - ub, Y - vb))
+            rr = r_px[sp][:, None, None]
+            inner = d_max < rr - (reach + 1.0)
+            band = ~inner & (d_seg <= rr + reach + 1.0)
+            table = self._erfc_table[0]
+            prof = np.where(inner, table[0] * n_ok[sp][:, None, None] + table[-1] * (n_sub - n_ok[sp][:, None, None]),
+                            table[-1] * n_sub)  # (G, gh, gw)
+            gb, yb, xb = np.nonzero(band)
+            d = np.sqrt((Y[gb, yb, 0][None, :] - cv[:, sp[gb]]) ** 2 + (X[gb, 0, xb][None, :] - cu[:, sp[gb]]) ** 2)
+            d -= r_px[sp[gb]][None, :]  # (n_sub, band pixels): ρ − r
+            prof[gb, yb, xb] = self._edge_profile(d).sum(axis=0)
+            prof *= (np.arange(gh)[None, :, None] < h[grp][:, None, None]) & (np.arange(gw)[None, None, :] < w[grp][:, None, None])
+            prof *= (flux_dn[sp] / prof.sum(axis=(1, 2)))[:, None, None]
+            for q, k in enumerate(grp.tolist()):
+                a0, a1 = max(int(u0[k]), 0), min(int(u1[k]), W)
+                b0, b1 = max(int(v0[k]), 0), min(int(v1[k]), H)
+                sig = prof[q, b0 - v0[k]:b1 - v0[k], a0 - u0[k]:a1 - u0[k]]
+                # Shot noise: Poisson electrons, Gaussian approximation σ_DN = sqrt(S / g).
+                sig += np.sqrt(sig * g_inv) * self.rng.standard_normal(sig.shape)
+                sig += img[b0:b1, a0:a1]
+                np.rint(sig, out=sig)
+                np.clip(sig, 0, 255, out=sig)
+                img[b0:b1, a0:a1] = sig
+
+    def _edge_profile(self, d: np.ndarray) -> np.ndarray:
+        """erfc(d/(√2 s)) at the distances ``d`` = ρ − r (px) from a disc's edge, any shape: from a table over
+        |d| ≤ 6 √2 s (beyond it erfc is 0 or 2 to 10⁻¹⁷), interpolated linearly (`_PROFILE_STEP_PX`). erfc itself
+        costs ~15× an arithmetic pass, and this runs on every pixel of every sub-sample. ``d`` is overwritten."""
+        table, x0, inv_h = self._erfc_table
+        d -= x0
+        d *= inv_h
+        np.clip(d, 0.0, len(table) - 2.0, out=d)
+        i = d.astype(np.intp)
+        d -= i  # the fraction of the step
+        out = table[i]
+        out += d * (table[1:] - table[:-1])[i]
+        return out
 
 
-#: Step (px) of the tabulated spot profile in `_edge_profile`. Linear interpolation is off by at most
+#: Step (px) of the tabulated spot profile (`RasterCamera._edge_profile`). Linear interpolation is off by at most
 #: h²/8 · max|∂²/∂ρ² erfc((ρ − r)/(√2 s))| ≈ h²/(8 s²) ≈ 6·10⁻⁵ of the disc's plateau (2) at s = 0.7 px: below
 #: 0.01 DN for a 200 DN spot, two orders under the read noise.
 _PROFILE_STEP_PX = 1.0 / 64.0
-
-
-def _edge_profile(rho: np.ndarray, r_px: float, s: float) -> np.ndarray:
-    """erfc((ρ − r)/(√2 s)) at the radii ``rho`` (any shape, px ≥ 0), from a table over [0, max ρ] interpolated
-    linearly (`_PROFILE_STEP_PX`)."""
-    h = _PROFILE_STEP_PX
-    n = int(float(rho.max()) / h) + 2
-    table = erfc((np.arange(n + 1) * h - r_px) * (1.0 / (math.sqrt(2.0) * s)))
-    x = rho * (1.0 / h)
-    i = x.astype(np.intp)
-    x -= i  # the fraction of the step
-    lo = table[i]
-    lo += x * (table[1:] - table[:-1])[i]
-    return lo
-

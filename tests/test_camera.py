@@ -6,6 +6,7 @@ import math
 import cv2
 import numpy as np
 import pytest
+from scipy.special import erfc
 
 from landsim.core.camera import CameraModel, fit_height_m, tan_half_fov
 from landsim.core.frames import R_BC_DOWN
@@ -205,6 +206,34 @@ def test_raster_motion_blur_and_extra_lights(cam, pad):
     assert f.truth.pad[k] == -1
     lu, lv = f.truth.px[k]
     assert img_patch(f.image, lu, lv, 1).mean() > 100
+
+
+@pytest.mark.parametrize("r_px, blur_px", [(1.4, 0.0), (3.7, 6.0), (40.0, 12.0)])
+def test_raster_spot_is_the_psf_blurred_disc_swept_along_its_path(cam, r_px, blur_px):
+    # The renderer evaluates erfc((ρ − r)/(√2 s)) from a table and only in the band around the path's disc edges;
+    # without shot noise its spot must equal the profile summed over the sub-samples everywhere in the window,
+    # normalised to the flux, to the DN rounding.
+    rc = RasterCamera(cam, np.random.default_rng(3), gain_e_per_dn=1e15)
+    s = rc.psf_sigma_px
+    n_sub = max(1, int(blur_px) + 1)
+    frac = (np.arange(n_sub) + 0.5) / n_sub - 0.5
+    centres = np.stack([300.3 + blur_px * frac, 200.6 + 0.4 * blur_px * frac], axis=1)[:, None, :]  # (n_sub, 1, 2)
+    flux = 60.0 * (math.pi * (r_px + 1.0) ** 2 + 2.0 * (r_px + 1.0) * blur_px)  # a plateau of 60–200 DN: unsaturated
+    img = np.zeros((cam.height, cam.width), np.uint8)
+    rc._draw_spots(img, centres, np.array([r_px]), np.array([flux]))
+    half = r_px + 4.0 * s + 1.0
+    cu, cv = centres[:, 0, 0], centres[:, 0, 1]
+    u0, u1 = math.floor(cu.min() - half), math.ceil(cu.max() + half) + 1
+    v0, v1 = math.floor(cv.min() - half), math.ceil(cv.max() + half) + 1
+    uu, vv = np.meshgrid(np.arange(u0, u1), np.arange(v0, v1))
+    rho = np.hypot(uu[None] - cu[:, None, None], vv[None] - cv[:, None, None])
+    ref = erfc((rho - r_px) / (math.sqrt(2.0) * s)).sum(axis=0)
+    ref *= flux / ref.sum()
+    assert ref.max() < 250.0
+    got = img[v0:v1, u0:u1].astype(float)
+    assert np.abs(got - np.rint(ref)).max() <= 1.0
+    assert np.count_nonzero(got != np.rint(ref)) <= 0.002 * got.size + 1  # only values at a rounding edge differ
+    assert img.sum() == got.sum()  # nothing outside the window
 
 
 def test_raster_deterministic(cam, pad):
