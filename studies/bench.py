@@ -6,6 +6,7 @@ machine is shared and noisy: the ratios are what to read.
 from __future__ import annotations
 
 import cProfile
+import math
 import pstats
 import time
 from dataclasses import asdict
@@ -43,6 +44,10 @@ def trial_rtf(scenario: str) -> tuple[float, float]:
     return res.summary.sim_time_s / cpu, res.summary.sim_time_s
 
 
+#: Campaign throughput target (issue 14, part 2): 1,000 led-landing-wind trials in this many minutes of wall time on
+#: a 2-core machine, one worker per core; with perfect scaling that is a CPU budget per trial of 2 · 60 · min / 1000 s.
+CAMPAIGN_TARGET_MIN, CAMPAIGN_TRIALS, CAMPAIGN_WORKERS = 5.0, 1000, 2
+
 #: Trial real-time-factor targets as fractions: (numerator, denominator, target).
 TRIAL_TARGETS = (
     ("gps-landing", "bare JSBSim", 0.45),
@@ -68,7 +73,24 @@ def bench_core(repeats: int = 3) -> list[BenchRow]:
     for num, den, target in TRIAL_TARGETS:
         r = best[num] / best[den]
         rows.append(BenchRow("core", f"{num} trial / {den}", r, "ratio", f"≥ {target}", r >= target))
+    rows += campaign_throughput(repeats)
     return rows
+
+
+def campaign_throughput(repeats: int = 3) -> list[BenchRow]:
+    """CPU seconds of one led-landing-wind trial (best of ``repeats``, construction included: a campaign pays it per
+    trial) and the wall time of `CAMPAIGN_TRIALS` of them projected onto `CAMPAIGN_WORKERS` workers with perfect
+    scaling (the measured 1 → 2 worker efficiency is in the closing note: it needs an idle machine)."""
+    cpu = math.inf
+    for _ in range(repeats):
+        t0 = time.process_time()
+        Trial(load_scenario("led-landing-wind")).run()
+        cpu = min(cpu, time.process_time() - t0)
+    budget = CAMPAIGN_WORKERS * 60.0 * CAMPAIGN_TARGET_MIN / CAMPAIGN_TRIALS
+    minutes = CAMPAIGN_TRIALS * cpu / CAMPAIGN_WORKERS / 60.0
+    return [BenchRow("campaign", "led-landing-wind trial", cpu, "s CPU/trial", f"≤ {budget:.2g}", cpu <= budget),
+            BenchRow("campaign", f"{CAMPAIGN_TRIALS} led-landing-wind trials on {CAMPAIGN_WORKERS} workers (projected)",
+                     minutes, "min wall", f"≤ {CAMPAIGN_TARGET_MIN:g}", minutes <= CAMPAIGN_TARGET_MIN)]
 
 
 def profile_core(top: int = 12) -> str:
