@@ -278,7 +278,8 @@ class RasterCamera:
         dy, dx = (int(v) for v in self.rng.integers(0, M, 2))
         return self._bank[k, dy:dy + self.model.height, dx:dx + self.model.width].copy()
 
-    def _centres(self, state: VehicleState, state_end: VehicleState | None, pw: np.ndarray, s: np.ndarray) -> np.ndarray:
+    def _centres(self, state: VehicleState, state_end: VehicleState | None, pw: np.ndarray,
+                 s: np.ndarray) -> np.ndarray:
         """Pixel positions (n, N, 2) of the world points ``pw`` (N, 3) at the n instants ``s`` (fractions of the
         exposure from mid-exposure, −½ … ½), all in one batched projection.
 
@@ -417,7 +418,8 @@ class RasterCamera:
             d = np.sqrt((Y[gb, yb, 0][None, :] - cv[:, sp[gb]]) ** 2 + (X[gb, 0, xb][None, :] - cu[:, sp[gb]]) ** 2)
             d -= r_px[sp[gb]][None, :]  # (n_sub, band pixels): ρ − r
             prof[gb, yb, xb] = self._edge_profile(d).sum(axis=0)
-            prof *= (np.arange(gh)[None, :, None] < h[grp][:, None, None]) & (np.arange(gw)[None, None, :] < w[grp][:, None, None])
+            prof *= ((np.arange(gh)[None, :, None] < h[grp][:, None, None])
+                     & (np.arange(gw)[None, None, :] < w[grp][:, None, None]))  # each spot's own window
             prof *= (flux_dn[sp] / prof.sum(axis=(1, 2)))[:, None, None]
             for q, k in enumerate(grp.tolist()):
                 a0, a1 = max(int(u0[k]), 0), min(int(u1[k]), W)

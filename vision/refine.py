@@ -57,8 +57,8 @@ def _gauss_newton(
     the descent is in that solution's basin and would end there, so it stops and reports an infinite cost.
 
     ``decrement_tol`` (χ², 0 = off) stops the descent before a step once the Gauss–Newton step's predicted decrease
-    of the cost, ½ gᵀ(JᵀWJ)⁻¹g, is below it: the current point is then within √(2·tol) standard deviations of the minimum of the
-    local model along every direction, and the step that would confirm it is not evaluated.
+    of the cost, ½ gᵀ(JᵀWJ)⁻¹g, is below it: the current point is then within √(2·tol) standard deviations of the
+    local model's minimum along every direction, and the step that would confirm it is not evaluated.
 
     Returns R, p, the information matrix at the solution (6, 6) and the final cost.
     """
