@@ -16,6 +16,7 @@ covariance that would be wrong.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Literal
 
@@ -222,13 +223,16 @@ class VisionPipeline:
         if sol is None:
             return None
         Ci = None if prior is None else np.linalg.inv(prior.cov)
-        out = weighted_pose(sol, pts_px, pts_l, K, sig, None if prior is None else (prior.down_cam, Ci))
+        # With one σ for every point the solver's minimum is already the weighted one: only its covariance and cost
+        # are taken (no further steps).
+        steps = 0 if (sig == sig[0]).all() else REWEIGHT_STEPS
+        out = weighted_pose(sol, pts_px, pts_l, K, sig, None if prior is None else (prior.down_cam, Ci), steps)
         if out is None:
             return None
         sol, cost = out
         dof = 2 * len(pts_px) - 6 + (2 if prior is not None else 0)
         self._cost = cost
-        if dof > 0 and cost > chi2.isf(POSE_COST_P, dof):
+        if dof > 0 and cost > _cost_gate(dof):
             return None
         self._sens = intrinsics_sensitivity(sol, pts_l, K, sig)
         return sol
@@ -252,13 +256,21 @@ def intrinsics_sensitivity(sol: PoseSolution, pts_l: np.ndarray, K: np.ndarray, 
     return -np.asarray(sol.cov) @ ((J.T * w) @ JK)  # S_K = −C Jᵀ W J_K
 
 
+@functools.lru_cache(maxsize=None)
+def _cost_gate(dof: int) -> float:
+    """The χ² quantile a pose's weighted cost must not exceed (POSE_COST_P upper tail, ``dof`` degrees)."""
+    return float(chi2.isf(POSE_COST_P, dof))
+
+
 def weighted_pose(sol: PoseSolution, pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sig: np.ndarray,
-                  prior: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[PoseSolution, float] | None:
+                  prior: tuple[np.ndarray, np.ndarray] | None = None,
+                  steps: int = REWEIGHT_STEPS) -> tuple[PoseSolution, float] | None:
     """Refine a pose to the weighted least-squares minimum ``Σ |zᵢ − π(x)|²/σᵢ² + r_gᵀ C_g⁻¹ r_g`` by Gauss–Newton
     from ``sol`` (the same model and conventions as `landsim.vision.refine`: ``R = exp([δθ]×) R₀``, ``p = p₀ + δp``;
     the prior ``(down_cam (3,), C_g⁻¹ (2, 2))`` has the residual ``r_g = (m_y, −m_x)``, ``m = R down_cam``).
 
-    Args: the pose, pixels (N, 2), pad points (N, 3), intrinsics (3, 3), per-point σ (N,) px, the tilt prior.
+    Args: the pose, pixels (N, 2), pad points (N, 3), intrinsics (3, 3), per-point σ (N,) px, the tilt prior, and
+    the most Gauss–Newton steps (0: only the covariance and cost at ``sol``).
     Returns the refined `PoseSolution` with covariance ``(Jᵀ W J + J_gᵀ C_g⁻¹ J_g)⁻¹`` and its weighted cost, or
     None when the information is singular.
     """
@@ -284,7 +296,7 @@ def weighted_pose(sol: PoseSolution, pts_px: np.ndarray, pts_l: np.ndarray, K: n
     cost, r, rg = cost_res(R, p)
     if not np.isfinite(cost):
         return None
-    for step in range(REWEIGHT_STEPS + 1):
+    for step in range(steps + 1):
         _, J = projection_jacobian(R, p, pts_l, K)
         JtW = J.T * w
         info = JtW @ J  # Jᵀ W J
@@ -292,7 +304,7 @@ def weighted_pose(sol: PoseSolution, pts_px: np.ndarray, pts_l: np.ndarray, K: n
         if prior is not None:
             info = info + Jg.T @ prior[1] @ Jg
             grad = grad - Jg.T @ prior[1] @ rg
-        if step == REWEIGHT_STEPS:
+        if step == steps:
             break
         try:
             dx = np.linalg.solve(info, grad)  # (Jᵀ W J + J_gᵀ C_g⁻¹ J_g) δ = Jᵀ W r − J_gᵀ C_g⁻¹ r_g
