@@ -52,6 +52,13 @@ GROUND_TEXEL_M = 0.04
 GROUND_TILE = 512
 #: The ground is drawn at 1/GROUND_DOWNSCALE of the frame's resolution, then scaled up.
 GROUND_DOWNSCALE = 4
+#: The tile is repeated GROUND_REPEAT × GROUND_REPEAT times in the drawn texture, and each frame's texture
+#: coordinates are shifted by whole tiles to its middle: OpenCV's warp samples a source pixel ~9× faster inside the
+#: image than through its wrap-around border (0.29 against 2.55 ms a frame), and with 4 tiles (82 m) the view's footprint
+#: stays inside up to ~50 m above the ground with this camera.
+GROUND_REPEAT = 4
+#: the next corner of each corner (sides of a quadrilateral)
+_NEXT = [1, 2, 3, 0]
 #: Marker texture pyramid: cells of 1, 2, 4, … texels up to this.
 MAX_CELL_TEXELS = 64
 #: Ground (north, east, 1) → ground-texture (col, row, 1): col = east / texel, row = north / texel.
@@ -80,15 +87,24 @@ def ground_texture(seed: int = GROUND_SEED, n: int = GROUND_TILE) -> np.ndarray:
     return tex
 
 
+#: The lens map is sampled every `LENS_STEP` pixels and interpolated in between (bilinear): the map from distorted
+#: pixels to marker texels is smooth (a homography after the distortion), and the interpolation errs by < 0.01 px
+#: (tests/test_daylight.py), while mapping every pixel of a frame-sized marker box cost 9 ms.
+LENS_STEP = 8
+
+
 @functools.lru_cache(maxsize=4)
 def _pinhole_grid(model_key: tuple) -> np.ndarray:
-    """Where each distorted pixel of a W×H frame lies in the pinhole image, (H, W, 2) float32 (read-only)."""
+    """Where distorted pixels lie in the pinhole image, sampled at ``LENS_STEP·j + (LENS_STEP − 1)/2`` for
+    j = −1 … ⌈W/LENS_STEP⌉ (one sample beyond each edge, so that every pixel is interpolated, never extrapolated);
+    (rows, cols, 2) float32, read-only."""
     W, H, fx, fy, cx, cy, dist = model_key
     K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    st, o = LENS_STEP, (LENS_STEP - 1) / 2.0
+    u, v = np.meshgrid(st * np.arange(-1, W // st + 2) + o, st * np.arange(-1, H // st + 2) + o)
     px = np.stack([u, v], -1)
     if any(dist):
-        px = cv2.undistortPoints(px.reshape(-1, 1, 2), K, np.array(dist), P=K).reshape(H, W, 2)
+        px = cv2.undistortPoints(px.reshape(-1, 1, 2), K, np.array(dist), P=K).reshape(px.shape)
     out = px.astype(np.float32)
     out.setflags(write=False)
     return out
@@ -212,7 +228,7 @@ class DaylightCamera:
         # The ground pre-exposed, in DN less the noise offset: DN = albedo · e/albedo · DN/e + black.
         self._noise_offset = int(min(16, self.black_level_dn))
         g_dn = self._ground * np.float32(self.e_per_albedo * self.dn_per_e) + np.float32(self.black_level_dn - self._noise_offset)
-        self._ground_dn = np.clip(g_dn + 0.5, 0, 255).astype(np.uint8)
+        self._ground_dn = np.tile(np.clip(g_dn + 0.5, 0, 255).astype(np.uint8), (GROUND_REPEAT, GROUND_REPEAT))
         # The bank's noise: shot and read noise at the ground's mean albedo, in whole DN (the frame is quantised to DN
         # anyway), offset so that it adds as uint8.
         n_g = float(self._ground.mean()) * self.e_per_albedo
@@ -222,6 +238,7 @@ class DaylightCamera:
         #: standard-normal frames for the marker boxes' signal-dependent noise
         self._zbank = rng.standard_normal((noise_bank, H + M, W + M), dtype=np.float32)
         self._markers: dict[tuple[str, int], list[np.ndarray]] = {}
+        self._geometry: dict[int, _PadGeometry] = {}
         # Where each distorted pixel lies in the pinhole image (the lens), once: full resolution for the marker boxes,
         # and the centres of the 4×4 blocks the ground is drawn at.
         self._pin = _pinhole_grid((W, H, model.fx, model.fy, model.cx, model.cy, tuple(float(d) for d in model.dist)))  # (H, W, 2)
@@ -267,35 +284,52 @@ class DaylightCamera:
         # resolution; the tile wraps. The ground skips the lens distortion: it is a random texture, so its bending is
         # invisible, while the markers below are drawn through the lens exactly.
         gs = GROUND_DOWNSCALE
+        blur_k = self._blur_kernel(state, Hg) if self.motion_blur else None
         if abs(R_w_c[2, 2]) < 0.05 or p_w_c[2] >= -1e-3:  # horizon in view or camera at the ground: no ground model
             img = np.full((H, W), int(self._ground_dn.mean()), np.uint8)
         else:
             M = _TEXEL @ np.linalg.inv(Hg) @ self._small_to_full
+            # Whole tiles off the texture coordinates so the frame centre falls in the middle of the repeated tiles.
+            c = M @ np.array([W / (2.0 * gs), H / (2.0 * gs), 1.0])
+            shift = np.round(c[:2] / c[2] / GROUND_TILE) * GROUND_TILE - GROUND_TILE * (GROUND_REPEAT // 2)
+            M = np.array([[1.0, 0.0, -shift[0]], [0.0, 1.0, -shift[1]], [0.0, 0.0, 1.0]]) @ M
             small = cv2.warpPerspective(self._ground_dn, M, (W // gs, H // gs),
                                         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_WRAP)
+            if blur_k is not None and blur_k.shape[0] >= 2 * gs:
+                # The ground's motion blur at its own resolution: the path shrunk by the draw's scale (the ground
+                # is smooth at that scale, so blurring before the upscale is the same image).
+                small = cv2.filter2D(small, -1, _shrink_kernel(blur_k, gs), borderType=cv2.BORDER_REPLICATE)
             img = cv2.resize(small, (W, H), interpolation=cv2.INTER_LINEAR)
-        blur_k = self._blur_kernel(state, Hg) if self.motion_blur else None
         rows_pad, rows_id, rows_c, rows_side = [], [], [], []
         # (quiet-zone outline in distorted px, its corners in pinhole px (4, 2), marker texture)
         quads: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         for k, pad in enumerate(pads):
             if not isinstance(pad.model, FiducialPad):
                 continue
-            fp = pad.model
-            for i, mk in enumerate(fp.markers):
-                c_w = np.asarray(pad.p_w, float) + fp.corners_l(i) @ pad.R_w_l.T
-                p_c = m.world_to_camera(R_w_c, p_w_c, c_w)
+            geo = self._pad_geometry(pad)
+            p_c = m.world_to_camera(R_w_c, p_w_c, geo.points_w).reshape(len(geo.ids), _PTS_PER_MARKER, 3)
+            z = p_c[..., 2]
+            front = np.all(z[:, :8] > 0.05, axis=1)  # corners and quiet-zone corners in front of the camera
+            px = m.project(p_c.reshape(-1, 3)).reshape(p_c.shape[0], _PTS_PER_MARKER, 2)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                uv = p_c[..., :2] / z[..., None] * (m.fx, m.fy) + (m.cx, m.cy)  # pinhole pixels
+            for j, mid in enumerate(geo.ids):
                 rows_pad.append(k)
-                rows_id.append(mk.id)
-                rows_c.append(m.project(p_c))
-                front = bool(np.all(p_c[:, 2] > 0.05))
-                uv = (p_c[:, :2] / p_c[:, 2:3]) * m.fx if front else np.full((4, 2), np.nan)
-                rows_side.append(float(np.mean(np.linalg.norm(np.roll(uv, -1, 0) - uv, axis=1))) if front else math.nan)
-                q = self._marker_quad(fp, i, pad, R_w_c, p_w_c) if front else None
-                if q is not None:
-                    quads.append(q)
-        if blur_k is not None:
-            img = cv2.filter2D(img, -1, blur_k, borderType=cv2.BORDER_REPLICATE)
+                rows_id.append(mid)
+                rows_c.append(px[j, :4])
+                if not front[j]:
+                    rows_side.append(math.nan)
+                    continue
+                c4, q4 = uv[j, :4], uv[j, 4:8]
+                d4 = (c4[_NEXT] - c4) * (1.0, m.fx / m.fy)  # sides in pixels of fx
+                rows_side.append(float(np.mean(np.hypot(d4[:, 0], d4[:, 1]))))
+                dq = q4[_NEXT] - q4
+                cell_img = float(np.mean(np.hypot(dq[:, 0], dq[:, 1]))) / geo.n_cells
+                pyr = geo.pyramids[j]
+                level = int(np.clip(math.ceil(math.log2(max(cell_img, 1e-6))), 0, len(pyr) - 1))
+                # The box is drawn in distorted pixels: its extent is that of the distorted quiet-zone outline (its
+                # edges sampled, as distortion bends them).
+                quads.append((px[j, 8:], q4, pyr[level]))
         # The ground-level noise (its offset is taken off the pre-exposed ground).
         ground = img  # the noise-free ground (DN less the noise offset), for the marker boxes' margins
         img = cv2.add(img, self._noise_field(H, W))
@@ -304,17 +338,23 @@ class DaylightCamera:
         # Marker boxes (overlapping ones merged): composite in float and expose with the exact shot noise.
         pad_px = 2 + (0 if blur_k is None else blur_k.shape[0] // 2)
         for (a0, a1, b0, b1), group in _boxes(quads, pad_px, W, H):
-            pin = self._pin[b0:b1, a0:a1]  # (h, w, 2) pinhole coordinates of the box's distorted pixels
             # Ground around the markers: the frame's own (a quiet zone covers the ground inside the box's quads).
             roi = ground[b0:b1, a0:a1].astype(np.float32)
             roi -= np.float32(self.black_level_dn - self._noise_offset)
             roi *= np.float32(1.0 / max(k_dn, 1e-12))
-            for _, uv, tex in group:
+            for outline, uv, tex in group:
+                # Each marker is drawn into its own outline's box only (a merged box can be most of the frame).
+                x0, y0 = (max(int(math.floor(v)) - 1, lo) for v, lo in zip(outline.min(axis=0), (a0, b0)))
+                x1, y1 = (min(int(math.ceil(v)) + 2, hi) for v, hi in zip(outline.max(axis=0), (a1, b1)))
+                if x1 <= x0 or y1 <= y0:
+                    continue
                 n = tex.shape[0]
                 src = np.array([[0, 0], [n, 0], [n, n], [0, n]], np.float32) - 0.5  # texel edges, TL TR BR BL
                 Hm = cv2.getPerspectiveTransform(uv.astype(np.float32), src)  # pinhole → texel
-                txy = cv2.perspectiveTransform(pin, Hm)
-                cv2.remap(tex, txy, None, cv2.INTER_LINEAR, dst=roi, borderMode=cv2.BORDER_TRANSPARENT)
+                sub = roi[y0 - b0:y1 - b0, x0 - a0:x1 - a0].copy()
+                cv2.remap(tex, self._texel_map(Hm, x0, x1, y0, y1), None, cv2.INTER_LINEAR, dst=sub,
+                          borderMode=cv2.BORDER_TRANSPARENT)
+                roi[y0 - b0:y1 - b0, x0 - a0:x1 - a0] = sub
             if self.psf_sigma_px > 0:
                 roi = cv2.GaussianBlur(roi, (0, 0), self.psf_sigma_px)
             if blur_k is not None:
@@ -328,33 +368,50 @@ class DaylightCamera:
         truth = FiducialTruth(np.array(rows_pad, int), np.array(rows_id, int), corners, np.array(rows_side, float), vis)
         return DaylightFrame(state.t, index, self.exposure_s, self.gain, img, truth)
 
-    def _marker_quad(self, fp: FiducialPad, i: int, pad: PlacedPad, R_w_c: np.ndarray,
-                     p_w_c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """Marker ``i``'s quiet-zone corners in pinhole pixels (4, 2) and the pyramid level to draw it from (cells of
-        1–2 texels per image pixel), or None behind the camera."""
-        m = self.model
-        mk = fp.markers[i]
-        bits = cv2.aruco.getPredefinedDictionary(aruco_dictionary(fp.dictionary)).markerSize
-        n_cells = bits + 2 + 2 * QUIET_CELLS
-        c_l = np.array([mk.center_l[0], mk.center_l[1], 0.0])
-        outer = c_l + (fp.corners_l(i) - c_l) * (n_cells / (bits + 2))
-        p_c = m.world_to_camera(R_w_c, p_w_c, np.asarray(pad.p_w, float) + outer @ pad.R_w_l.T)
-        if np.any(p_c[:, 2] <= 0.05):
-            return None
-        uv = (p_c[:, :2] / p_c[:, 2:3]) @ np.diag([m.fx, m.fy]) + (m.cx, m.cy)
-        cell_img = float(np.mean(np.linalg.norm(np.roll(uv, -1, 0) - uv, axis=1))) / n_cells
-        pyr = self._marker_tex(fp.dictionary, mk.id)
-        level = int(np.clip(math.ceil(math.log2(max(cell_img, 1e-6))), 0, len(pyr) - 1))
-        # The box is drawn in distorted pixels: its extent is that of the distorted quad (edges sampled, as
-        # distortion bends them).
-        s_ = np.linspace(0.0, 1.0, 5)[:, None]
-        edge = np.concatenate([p_c[k] + s_ * (p_c[(k + 1) % 4] - p_c[k]) for k in range(4)])
-        return m.project(edge), uv, pyr[level]
+    def _texel_map(self, Hm: np.ndarray, a0: int, a1: int, b0: int, b1: int) -> np.ndarray:
+        """Marker texel (x, y) of each distorted pixel of the box [a0, a1) × [b0, b1), (b1−b0, a1−a0, 2) float32:
+        the lens samples around the box through the homography ``Hm`` (pinhole px → texel), interpolated."""
+        st = LENS_STEP
+        # sample j sits at pixel st·j + (st − 1)/2, array index j + 1
+        j0, j1 = (a0 - st // 2) // st, (a1 - 1 - st // 2) // st + 1
+        i0, i1 = (b0 - st // 2) // st, (b1 - 1 - st // 2) // st + 1
+        txy = cv2.perspectiveTransform(self._pin[i0 + 1:i1 + 2, j0 + 1:j1 + 2], Hm)
+        # resize puts sample s at pixel st·s + (st − 1)/2 of its output: the same spacing, from pixel st·j0
+        txy = cv2.resize(txy, (st * (j1 - j0 + 1), st * (i1 - i0 + 1)), interpolation=cv2.INTER_LINEAR)
+        return txy[b0 - st * i0:b1 - st * i0, a0 - st * j0:a1 - st * j0]
+
+    def _pad_geometry(self, pad: PlacedPad) -> _PadGeometry:
+        """The pad's drawing points in the world frame, and its markers' texture pyramids (once per placed pad)."""
+        key = id(pad)
+        geo = self._geometry.get(key)
+        if geo is None or geo.pad is not pad:
+            fp = pad.model
+            bits = cv2.aruco.getPredefinedDictionary(aruco_dictionary(fp.dictionary)).markerSize
+            n_cells = bits + 2 + 2 * QUIET_CELLS
+            s_ = np.linspace(0.0, 1.0, 5)[:, None]
+            pts = []
+            for i, mk in enumerate(fp.markers):
+                c_l = np.array([mk.center_l[0], mk.center_l[1], 0.0])
+                corners = fp.corners_l(i)
+                outer = c_l + (corners - c_l) * (n_cells / (bits + 2))
+                edge = np.concatenate([outer[k] + s_ * (outer[(k + 1) % 4] - outer[k]) for k in range(4)])
+                pts.append(np.concatenate([corners, outer, edge]))
+            pts_w = np.asarray(pad.p_w, float) + np.concatenate(pts) @ pad.R_w_l.T
+            geo = _PadGeometry(pad, tuple(mk.id for mk in fp.markers), pts_w, n_cells,
+                               tuple(self._marker_tex(fp.dictionary, mk.id) for mk in fp.markers))
+            self._geometry[key] = geo
+        return geo
 
     def _blur_kernel(self, state: VehicleState, Hg: np.ndarray) -> np.ndarray | None:
         """Linear motion-blur kernel: the path of the ground point under the frame centre over the exposure, or None
         below half a pixel."""
         m = self.model
+        # A bound first: over the exposure the image moves by at most e · fx · (|v| / height + 1.6 |ω|) (1.6 covers
+        # the corners of a 62° × 49° view); most frames stay far below half a pixel.
+        height = -float(state.p_w[2])
+        v, w = np.asarray(state.v_w, float), np.asarray(state.omega_b, float)
+        if height > 0.5 and self.exposure_s * m.fx * (math.sqrt(v @ v) / (0.9 * height) + 1.6 * math.sqrt(w @ w)) < 0.5:
+            return None
         Ra, pa = self._pose(state, -0.5)
         Rb, pb = self._pose(state, 0.5)
         g = np.linalg.solve(Hg, np.array([m.cx, m.cy, 1.0]))  # ground point under the centre
@@ -398,6 +455,32 @@ class DaylightCamera:
     def marker_side_px(self, side_m: float, height_m: float) -> float:
         """Image side (px) of a marker of ``side_m`` seen straight down from ``height_m`` (m): fx·s/h."""
         return self.model.fx * side_m / height_m
+
+
+#: Drawing points per marker: its 4 corners, its quiet zone's 4 corners, and 5 points along each quiet-zone edge.
+_PTS_PER_MARKER = 28
+
+
+@dataclass(frozen=True, eq=False)
+class _PadGeometry:
+    """A placed fiducial pad's drawing points (world frame, (markers · `_PTS_PER_MARKER`, 3) m), ids and textures."""
+
+    pad: PlacedPad
+    ids: tuple[int, ...]
+    points_w: np.ndarray
+    n_cells: int
+    pyramids: tuple[list[np.ndarray], ...]
+
+
+def _shrink_kernel(k: np.ndarray, f: int) -> np.ndarray:
+    """A blur kernel (n×n) for an image ``f`` times smaller: its taps summed over f×f blocks, odd-sized."""
+    n = k.shape[0]
+    m = ((n + f - 1) // f) | 1
+    big = np.zeros((m * f, m * f), np.float32)
+    o = (m * f - n) // 2
+    big[o:o + n, o:o + n] = k
+    out = big.reshape(m, f, m, f).sum(axis=(1, 3))
+    return out / out.sum()
 
 
 def _boxes(quads: list[tuple[np.ndarray, np.ndarray, np.ndarray]], pad_px: int, W: int, H: int

@@ -85,7 +85,7 @@ class PadScene:
         yaw_rad: pad yaw about +z (rad): the pad frame ``l`` is NED rotated by this angle.
         size_m: side of the square pad (m), 4a = 6 m for the default LED pad.
         marker_names: marker names, length N (e.g. ``("A", ..., "Z")``).
-        roles: ``"finder"`` or ``"active"`` per marker, length N.
+        roles: ``"finder"``, ``"active"`` or ``"fiducial"`` (a printed marker, drawn as a finder) per marker, length N.
         markers_w: marker positions in world NED (m), shape (N, 3).
         lit_fn: optional blink model, t (s) → lit flags (N,) bool; evaluated at each camera frame when
             ``log_camera_frame`` gets no explicit ``marker_states`` for this pad.
@@ -111,9 +111,9 @@ class PadScene:
                 "pass one world NED position (m) per marker as an (N, 3) array.",
                 field="markers_w",
             )
-        if len(self.roles) != n or any(r not in ("finder", "active") for r in self.roles):
+        if len(self.roles) != n or any(r not in ("finder", "active", "fiducial") for r in self.roles):
             raise ConfigError(
-                f"pad '{self.name}': roles must give 'finder' or 'active' for each of the {n} markers, "
+                f"pad '{self.name}': roles must give 'finder', 'active' or 'fiducial' for each of the {n} markers, "
                 f"got {self.roles!r}.",
                 field="roles",
             )

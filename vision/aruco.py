@@ -15,12 +15,14 @@ It reads the frame's pixels and the AHRS estimate only (the truth boundary).
 from __future__ import annotations
 
 import dataclasses
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from landsim.core.camera import CameraModel, projection_jacobian
+from landsim.core.camera import CameraModel
 from landsim.core.messages import AttitudeEstimate, SensorFrame, VisionFix
 from landsim.core.rotations import quat_to_dcm
 from landsim.pads.fiducial import FiducialPad
@@ -42,6 +44,17 @@ CORNER_SIGMA_B_PX2 = 4.0
 MIN_PERIMETER_RATE = 0.03
 
 
+#: Samples of the IPPE-square covariance (`ArucoVision.sampled_cov`): 64 gave mean NEES 3–10 on rendered markers of
+#: 15–160 px where 16 gave up to 60 (the inverse of a sample covariance of K draws in 6 dof is K/(K−7) too large).
+COV_SAMPLES = 64
+_half = np.random.default_rng(20190).standard_normal((COV_SAMPLES // 2, 4, 2))
+#: The fixed draws (antithetic pairs, so the sample mean is zero): the same for every marker and run (deterministic).
+_COV_DESIGN = np.concatenate([_half, -_half])
+del _half
+#: the next corner of each corner (sides of the quadrilateral)
+_NEXT = [1, 2, 3, 0]
+
+
 def corner_sigma_px(side_px: float) -> float:
     """1-σ noise of one refined corner coordinate (px) of a marker whose image side is ``side_px``."""
     return CORNER_SIGMA_A_PX + CORNER_SIGMA_B_PX2 / max(side_px, 1.0)
@@ -59,7 +72,8 @@ class MarkerObservation:
         sigma_px: corner noise σ assumed for the pose (px).
         R_pad_cam: camera → pad rotation (3, 3).
         p_pad_cam: camera origin in the pad frame (m), (3,).
-        cov: (6, 6) covariance of [δθ, δp] (`core.messages.VisionFix` convention).
+        cov: (6, 6) covariance of [δθ, δp] (`core.messages.VisionFix` convention), sampled (`ArucoVision.sampled_cov`)
+            when first read.
         p_cam_marker: the marker centre in the camera frame (m), (3,): the ArUco library's tvec.
         p_level_marker: the same vector in the camera frame levelled with the AHRS tilt (x right and y back in the
             horizontal plane at the vehicle's heading, z down), (3,): the ArUco paper's P(x, y, z) as a hovering
@@ -78,11 +92,20 @@ class MarkerObservation:
     sigma_px: float
     R_pad_cam: np.ndarray
     p_pad_cam: np.ndarray
-    cov: np.ndarray
     p_cam_marker: np.ndarray
     reproj_rms_px: float
     fused: PoseSolution | None = None
     p_level_marker: np.ndarray | None = None
+    #: computes `cov` when it is first read (the paper's algorithms never read it)
+    cov_source: Callable[[], np.ndarray] | None = dataclasses.field(default=None, repr=False)
+
+    @functools.cached_property
+    def cov(self) -> np.ndarray:
+        """(6, 6) covariance of [δθ, δp] (`core.messages.VisionFix` convention): the sampled covariance of the
+        IPPE-square pose (`ArucoVision.sampled_cov`), computed on first use."""
+        if self.cov_source is None:
+            return np.full((6, 6), np.nan)
+        return self.cov_source()
 
     def fix(self, t_capture: float) -> VisionFix:
         """This marker's pose as a fix for the relative-navigation filter."""
@@ -144,6 +167,12 @@ class ArucoVision:
         self._last_ids: set[int] = set()
         self._last_full = -10**9
         self._K = camera.K
+        n = len(pad.markers)
+        #: per marker: IPPE-square object points (4, 1, 3), marker → pad rotation, centre and corners in the pad frame
+        self._obj = [np.ascontiguousarray(pad.object_points_m(i).reshape(4, 1, 3)) for i in range(n)]
+        self._R_pm = [pad.R_pad_marker(i) for i in range(n)]
+        self._c_l = [np.asarray(pad.pts_l[i], float) for i in range(n)]
+        self._corners = [pad.corners_l(i) for i in range(n)]
 
     def _region(self, index: int, R_w_c: np.ndarray) -> tuple[int, int, int, int] | None:
         """The region to search: where the last seen corners' directions (kept in the world frame) fall with the
@@ -199,7 +228,7 @@ class ArucoVision:
             self._last_full = index
         if out:
             allc = np.concatenate([c for _, c in out])
-            side = max(float(np.mean(np.linalg.norm(np.roll(c, -1, 0) - c, axis=1))) for _, c in out)
+            side = max(float(np.mean(np.linalg.norm(c[_NEXT] - c, axis=1))) for _, c in out)
             box = np.array([[allc[:, 0].min(), allc[:, 1].min()], [allc[:, 0].max(), allc[:, 1].min()],
                             [allc[:, 0].max(), allc[:, 1].max()], [allc[:, 0].min(), allc[:, 1].max()]])
             rays_c = np.column_stack([box, np.ones(4)]) @ np.linalg.inv(self._K).T
@@ -211,9 +240,14 @@ class ArucoVision:
         """Detect and solve one frame with the AHRS estimate at its capture time (pixels, time and index only)."""
         if not isinstance(frame, SensorFrame) or frame.image is None:
             raise TypeError("ArucoVision.process takes a SensorFrame with an image (the onboard part of a frame)")
+        R_w_c = quat_to_dcm(att.q_wb) @ self.camera.R_bc
+        found, roi = self.detect(frame.image, frame.index, R_w_c)
+        return ArucoOutput(frame.t, frame.index, self.poses(found, att), roi)
+
+    def poses(self, found: list[tuple[int, np.ndarray]], att: AttitudeEstimate) -> tuple[MarkerObservation, ...]:
+        """Each detected marker's pose (`solve`), in id order, with its AHRS-levelled position."""
         R_wb = quat_to_dcm(att.q_wb)
         R_w_c = R_wb @ self.camera.R_bc
-        found, roi = self.detect(frame.image, frame.index, R_w_c)
         g_cam = R_w_c[2]  # world down in the camera frame (the AHRS's gravity direction), (3,)
         prior = None
         if self.solver == "gravity_aided":
@@ -225,48 +259,76 @@ class ArucoVision:
         R_lev_w = np.array([[-fwd[1], fwd[0], 0.0], [-fwd[0], -fwd[1], 0.0], [0.0, 0.0, 1.0]])
         R_lev_c = R_lev_w @ R_w_c
         obs = []
-        for mid, c in sorted(found):
+        for mid, c in sorted(found, key=lambda f: f[0]):
             o = self.solve(mid, c, g_cam, prior)
             if o is not None:
                 obs.append(dataclasses.replace(o, p_level_marker=R_lev_c @ o.p_cam_marker))
-        return ArucoOutput(frame.t, frame.index, tuple(obs), roi)
+        return tuple(obs)
+
+    def _ippe(self, i: int, und: np.ndarray, g_cam: np.ndarray | None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+        """IPPE-square pose of marker ``i`` from its undistorted corners (4, 2): (R_pad_cam, p_pad_cam, tvec, RMS
+        residual px) of the solution whose down axis agrees best with ``g_cam`` (else the lower residual)."""
+        obj, R_pm, c_l = self._obj[i], self._R_pm[i], self._c_l[i]
+        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, und.reshape(-1, 1, 2), self._K, None,
+                                                    flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        best = None
+        for rv, tv, e in zip(rvecs[:n], tvecs[:n], np.ravel(errs)):
+            R_cm = cv2.Rodrigues(rv)[0]
+            R_pad_cam = R_pm @ R_cm.T  # camera → marker → pad
+            # Agreement with the AHRS: the pad's down axis (the world's) seen in the camera frame.
+            score = float(R_pad_cam[2] @ g_cam) if g_cam is not None else -float(e)
+            if best is None or score > best[0]:
+                t = tv.ravel()
+                best = (score, R_pad_cam, c_l - R_pad_cam @ t, t, float(e))
+        return None if best is None else best[1:]
+
+    def sampled_cov(self, i: int, und: np.ndarray, sigma: float, g_cam: np.ndarray | None,
+                    R_pad_cam: np.ndarray, p_pad_cam: np.ndarray) -> np.ndarray:
+        """Covariance (6, 6) of an IPPE-square pose of marker ``i``, sampled: the corners ``und`` perturbed by σ ×
+        each of the `COV_SAMPLES` fixed standard-normal draws (antithetic pairs), solved again the same way, and
+        the second moment of the solutions about the pose.
+
+        Why not σ² (JᵀJ)⁻¹: seen nearly face-on, a single marker's tilt shows only through perspective, so its
+        error is far from Gaussian (the two IPPE solutions, the tilt–position valley bends), and the linear
+        covariance's thinnest direction (its bearing, ~10⁻⁸ rad²) is crossed by the curvature of the valley: the
+        6-dof NEES measured 5.5 on 160 px markers but 160 on 25 px and 1800 on 15 px ones. The sampled covariance
+        follows the estimator itself (docs/daylight_camera.md gives the measurements)."""
+        E = np.empty((COV_SAMPLES, 6))
+        k = 0
+        for z in _COV_DESIGN:
+            sol = self._ippe(i, und + sigma * z, g_cam)
+            if sol is None:
+                continue
+            R, p = sol[0], sol[1]
+            E[k, :3] = cv2.Rodrigues(R @ R_pad_cam.T)[0].ravel()  # δθ = log(R R̂ᵀ)
+            E[k, 3:] = p - p_pad_cam
+            k += 1
+        if k < 12:
+            return np.full((6, 6), np.nan)
+        C = E[:k].T @ E[:k] / k  # second moment: the spread about the estimate, its bias included
+        return 0.5 * (C + C.T)
 
     def solve(self, marker_id: int, corners_px: np.ndarray, g_cam: np.ndarray | None = None,
               prior: TiltPrior | None = None) -> MarkerObservation | None:
         """IPPE-square pose of one marker from its distorted corners (4, 2); ``g_cam`` (world down in the camera
         frame, from the AHRS) picks between the two planar solutions, else the lower residual. With ``prior`` the
-        corners are also solved with the AHRS tilt (`MarkerObservation.fused`)."""
-        pad = self.pad
-        i = pad.by_id(marker_id)
+        corners are also solved with the AHRS tilt (`MarkerObservation.fused`). The covariance is sampled when it
+        is first read (`sampled_cov`)."""
+        i = self.pad.by_id(marker_id)
         if i is None:
             return None
         und = self.camera.undistort_px(corners_px)
-        side = float(np.mean(np.linalg.norm(np.roll(und, -1, 0) - und, axis=1)))
+        d = und[_NEXT] - und
+        side = float(np.mean(np.hypot(d[:, 0], d[:, 1])))
         sigma = corner_sigma_px(side)
-        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(pad.object_points_m(i), und.reshape(-1, 1, 2), self._K, None,
-                                                    flags=cv2.SOLVEPNP_IPPE_SQUARE)
-        if n == 0:
+        sol = self._ippe(i, und, g_cam)
+        if sol is None:
             return None
-        R_pm = pad.R_pad_marker(i)
-        c_l = pad.pts_l[i]
-        best = None
-        for rv, tv, e in zip(rvecs, tvecs, np.ravel(errs)):
-            R_cm, _ = cv2.Rodrigues(rv)
-            R_pad_cam = R_pm @ R_cm.T  # camera → marker → pad
-            p_pad_cam = c_l + R_pm @ (-R_cm.T @ tv.ravel())
-            # Agreement with the AHRS: the pad's down axis (the world's) seen in the camera frame.
-            score = float(R_pad_cam[2] @ g_cam) if g_cam is not None else -float(e)
-            if best is None or score > best[0]:
-                best = (score, R_pad_cam, p_pad_cam, tv.ravel().copy(), float(e))
-        _, R_pad_cam, p_pad_cam, t_cm, rms = best
+        R_pad_cam, p_pad_cam, t_cm, rms = sol
         if not np.all(np.isfinite(p_pad_cam)) or p_pad_cam[2] >= 0:  # the camera must be above the pad
             return None
-        pts = pad.corners_l(i)
-        _, J = projection_jacobian(R_pad_cam, p_pad_cam, pts, self._K)
-        try:
-            cov = sigma**2 * np.linalg.inv(J.T @ J)  # C = σ² (JᵀJ)⁻¹
-        except np.linalg.LinAlgError:
-            return None
-        cov = 0.5 * (cov + cov.T)
-        fused = gravity_aided(und, pts, self._K, sigma, tilt=prior) if prior is not None else None
-        return MarkerObservation(marker_id, i, corners_px, side, sigma, R_pad_cam, p_pad_cam, cov, t_cm, rms, fused)
+        fused = gravity_aided(und, self._corners[i], self._K, sigma, tilt=prior) if prior is not None else None
+        cov = functools.partial(self.sampled_cov, i, und, sigma, g_cam, R_pad_cam, p_pad_cam)
+        return MarkerObservation(marker_id, i, corners_px, side, sigma, R_pad_cam, p_pad_cam, t_cm, rms, fused,
+                                 cov_source=cov)
