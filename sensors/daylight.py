@@ -88,8 +88,9 @@ def ground_texture(seed: int = GROUND_SEED, n: int = GROUND_TILE) -> np.ndarray:
 
 
 #: The lens map is sampled every `LENS_STEP` pixels and interpolated in between (bilinear): the map from distorted
-#: pixels to marker texels is smooth (a homography after the distortion), and the interpolation errs by < 0.01 px
-#: (tests/test_daylight.py), while mapping every pixel of a frame-sized marker box cost 9 ms.
+#: pixels to marker texels is smooth (a homography after the distortion), and the interpolation errs by 0.006 px in
+#: the middle of the frame and 0.03 px at its corners (tests/test_daylight.py; the corner noise σ_c is ≥ 0.15 px),
+#: while mapping every pixel of a frame-sized marker box exactly cost 9 ms.
 LENS_STEP = 8
 
 

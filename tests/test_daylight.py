@@ -82,3 +82,38 @@ def test_motion_blur_smears_the_frame_along_the_motion():
     gy = lambda im: np.abs(np.diff(im, axis=0)).mean()  # noqa: E731
     assert gx(b) < 0.75 * gx(a)  # smeared along x (the 28 px smear leaves the edges across it sharp)
     assert gx(b) / gy(b) < 0.8 * gx(a) / gy(a)  # more along x than along y
+
+
+def test_lens_map_interpolation_errs_by_hundredths_of_a_pixel():
+    # The marker texels of a box, from lens samples every LENS_STEP px, against every pixel undistorted exactly.
+    cam = DaylightCamera(MODEL, np.random.default_rng(0))
+    K = MODEL.K
+    # a marker 1.5 m below, tilted: pinhole corners of a 300 px quadrilateral, texture of 40 texels
+    uv = np.array([[300.0, 200.0], [610.0, 215.0], [590.0, 520.0], [310.0, 500.0]], np.float32)
+    n = 40
+    src = np.array([[0, 0], [n, 0], [n, n], [0, n]], np.float32) - 0.5
+    Hm = cv2.getPerspectiveTransform(uv, src)
+    # the middle of the frame, and the whole frame (its corners bend the most): measured 0.006 and 0.031 px
+    for (a0, a1, b0, b1), bound in (((280, 640, 180, 540), 0.01), ((0, 1024, 0, 768), 0.035)):
+        got = cam._texel_map(Hm, a0, a1, b0, b1)
+        assert got.shape == (b1 - b0, a1 - a0, 2)
+        u, v = np.meshgrid(np.arange(a0, a1, dtype=float), np.arange(b0, b1, dtype=float))
+        pin = cv2.undistortPoints(np.stack([u, v], -1).reshape(-1, 1, 2), K, MODEL.dist, P=K).reshape(got.shape)
+        # each interpolated texel back to the pinhole image, against each pixel undistorted exactly (px)
+        back = cv2.perspectiveTransform(got.reshape(-1, 1, 2).astype(float), np.linalg.inv(Hm)).reshape(got.shape)
+        assert np.max(np.hypot(*(back - pin).transpose(2, 0, 1))) < bound  # σ_c ≥ 0.15 px
+
+
+def test_ground_repeats_with_its_tile_wherever_the_camera_is():
+    # The tile is 512 texels of 4 cm: a frame one tile (20.48 m) further north, or far from the origin where the
+    # texture coordinates are shifted back by whole tiles, shows the same ground.
+    from landsim.sensors.daylight import GROUND_TEXEL_M, GROUND_TILE
+
+    tile = GROUND_TEXEL_M * GROUND_TILE
+    q = np.array([0.999, 0.03, -0.02, 0.01])
+    # a camera of the same seed for each frame: the same noise draws, so only the ground can differ
+    imgs = [DaylightCamera(MODEL, np.random.default_rng(0), motion_blur=False).capture(
+                state([n0, e0, -12.0], q=q / np.linalg.norm(q)), [], 0).image.astype(int)
+            for n0, e0 in ((3.0, 1.0), (3.0 + tile, 1.0), (3.0 - 7 * tile, 1.0 + 5 * tile))]
+    for im in imgs[1:]:
+        assert np.abs(im - imgs[0]).max() <= 1  # equal to the rounding of the warp's fixed-point weights
