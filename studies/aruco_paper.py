@@ -116,7 +116,15 @@ def _stats(records, key: str) -> dict:
         "landing_time_mean_s": f(times), "landing_time_max_s": float(max(times)) if times else None,
         "on_marker_fraction": sum(s["outcome"] == "landed" for s in rows) / len(rows) if rows else None,
         "abort_reasons": [s.get("abort_reason") for s in rows if s["outcome"] == "aborted"],
+        # how often the protocol lost every marker (a SEARCH entered for "no marker in view"), per trial
+        "marker_losses_mean": float(np.mean([_losses(s) for s in rows])) if rows else None,
+        "marker_losses_max": max((_losses(s) for s in rows), default=None),
     }
+
+
+def _losses(summary: dict) -> int:
+    """Times a trial's protocol saw no marker and went to SEARCH (loiter or recovery climb)."""
+    return sum(tr["to"] == "search" and "no marker" in tr.get("reason", "") for tr in summary["transitions"])
 
 
 def _wind_variant(out: Path, speed: float) -> Path:
@@ -223,7 +231,7 @@ def _plots(out: Path, rng: dict, traced: dict[str, dict], pads: list[PlacedPad])
 
 
 def run_aruco_paper(out: Path, seeds: int = 10, seed0: int = 1000, workers: int | None = None,
-                    wind_speeds: tuple[float, ...] = (0.0, 2.0, 4.0, 6.0, 8.0), wind_seeds: int = 3,
+                    wind_speeds: tuple[float, ...] = (0.0, 4.0, 8.0, 12.0), wind_seeds: int = 3,
                     progress: Progress | None = None) -> dict:
     """Run the study and write ``out/report.json``, ``out/report.md`` and the PNGs; returns the report."""
     out = Path(out)
@@ -241,7 +249,7 @@ def run_aruco_paper(out: Path, seeds: int = 10, seed0: int = 1000, workers: int 
     wrec = run_campaign([str(p) for p in paths], wind_seeds, seed0, workers)
     report["wind_sweep_algorithm_1"] = [
         {"wind_mps": v, **{k: s[k] for k in ("on_marker_fraction", "error_mean_m", "landing_time_mean_s", "outcomes",
-                                            "abort_reasons")}}
+                                            "abort_reasons", "marker_losses_mean", "marker_losses_max")}}
         for v, p in zip(wind_speeds, paths) for s in [_stats(wrec[str(p)], "algorithm_1")]]
     report["detection_range"] = {**rng, "paper_m": PAPER["detection_range_m"]}
     say("traced trials for the figures", 0.8)
@@ -281,10 +289,12 @@ def report_md(r: dict) -> str:
     for i, v in d["range_m"].items():
         L.append(f"| id {i} | {_f(v, 0)} | {d['paper_m'].get(i)} |")
     L += ["", "![detection range](detection_range.png)", "", "## Algorithm 1 in wind", "",
-          "| mean wind (m/s) | on the marker | error mean (m) | landing time mean (s) | outcomes |", "|---|---|---|---|---|"]
+          "| mean wind (m/s) | on the marker | error mean (m) | landing time mean (s) | markers lost (mean / max per trial) | outcomes |",
+          "|---|---|---|---|---|---|"]
     for w in r["wind_sweep_algorithm_1"]:
         L.append(f"| {w['wind_mps']:g} | {_f(w['on_marker_fraction'])} | {_f(w['error_mean_m'])} | "
-                 f"{_f(w['landing_time_mean_s'], 1)} | {w['outcomes']} |")
+                 f"{_f(w['landing_time_mean_s'], 1)} | {_f(w.get('marker_losses_mean'), 1)} / {w.get('marker_losses_max')} | "
+                 f"{w['outcomes']} |")
     L += ["", "![trajectories](trajectories.png)", "", "![detections over time](detections.png)", "",
           "## Why the figures differ", "", WHY, ""]
     return "\n".join(L)
