@@ -7,20 +7,22 @@ What a frame is made of, in order (docs/daylight_camera.md gives the numbers and
    rotation, ``t`` the world origin in the camera frame).
 2. **Ground.** A seeded, tileable albedo texture (soil and grass: smooth noise, albedo 0.08–0.35, 4 cm texels) drawn
    through that homography at a quarter of the resolution and scaled up: it is low-frequency by construction, so the
-   quarter-resolution draw loses nothing a marker detector could use, and costs a sixteenth.
+   quarter-resolution draw loses nothing a marker detector could use, and costs a sixteenth. The tile is stored
+   repeated and each frame is drawn from its middle (`GROUND_REPEAT`).
 3. **Markers.** Each marker of each fiducial pad is ``cv2.aruco.generateImageMarker`` (black border of one cell) on a
-   white quiet zone of one cell, warped by the homography of its four outer corners into its bounding box only
-   (``BORDER_TRANSPARENT`` composites it on the ground). The marker texture is taken from a pyramid at the level whose
+   white quiet zone of one cell, drawn through the lens (sampled every `LENS_STEP` px) and the homography of its four
+   outer corners into its own bounding box only (``BORDER_TRANSPARENT`` composites it on the ground). The marker texture is taken from a pyramid at the level whose
    cells are 1–2 texels per image pixel, so a distant marker is averaged, not point-sampled. Printed albedo: white
    0.85, black 0.04. An optics blur (Gaussian, σ ``psf_sigma_px``) softens the marker's box.
 4. **Motion blur.** The image motion of the frame centre over the exposure, from the vehicle's velocity and body
-   rates (constant over the exposure), smears the frame along a line when it exceeds half a pixel.
+   rates (constant over the exposure), smears the marker boxes along a line when it exceeds half a pixel, and the
+   ground at its quarter resolution when it exceeds two of those pixels.
 5. **Exposure.** An auto-exposure puts a perfect white reflector at ``ae_target_dn``: exposure time first (up to
    ``max_exposure_s``), then analogue gain (up to ``max_gain``). Electrons per pixel ``q · E · t · albedo``.
 6. **Noise.** Shot noise (Poisson, as a Gaussian of variance N_e), read noise ``read_noise_e``, a black level, 8-bit
    quantisation and clipping. The Gaussian field comes from a bank of pre-drawn frames taken at a random offset.
-7. **Lens distortion.** The pinhole frame is remapped through the camera's Brown–Conrady coefficients (the map is
-   computed once), so the vision stage sees distorted pixels as from a real lens.
+7. **Lens distortion.** The marker boxes are drawn in distorted pixels through the camera's Brown–Conrady
+   coefficients (the lens map is computed once), so the vision stage sees distorted markers as from a real lens.
 
 Truth boundary: `DaylightFrame.truth` (each marker's true corners in distorted pixels) is for scoring, tests and
 logging only; the vision stage gets `DaylightFrame.onboard` (pixels and time).

@@ -4,8 +4,9 @@ frame → ``cv2.aruco.ArucoDetector`` (the pad's dictionary, sub-pixel corner re
 markers were last seen, or the whole frame when none was seen lately and every `FULL_FRAME_EVERY` frames (so a
 marker entering the view is found) → undistorted corners → per marker ``cv2.solvePnPGeneric(...,
 SOLVEPNP_IPPE_SQUARE)``; of its two solutions the one whose gravity direction agrees with the AHRS → the pose of the
-camera in the pad frame through the marker's place on the pad, with the covariance σ_c² (JᵀJ)⁻¹ of the corner noise
-(J the 8×6 Jacobian of the four corner projections, `landsim.core.camera.projection_jacobian`).
+camera in the pad frame through the marker's place on the pad, with a covariance sampled from the corner noise
+(`ArucoVision.sampled_cov`: the linear σ_c² (JᵀJ)⁻¹ is far too small for a single marker, docs/daylight_camera.md),
+computed when first read.
 
 Corner noise σ_c: `corner_sigma_px`, measured on rendered frames (docs/daylight_camera.md): sub-pixel-refined corners
 scatter by 0.17–0.2 px on markers of 80 px and by 0.33–0.37 px on markers of 19–24 px, fitted by 0.15 + 4/side px.
