@@ -236,7 +236,9 @@ class DaylightCamera:
         # anyway), offset so that it adds as uint8.
         n_g = float(self._ground.mean()) * self.e_per_albedo
         self.ground_sigma_dn = math.sqrt(n_g + self.read_noise_e ** 2) * self.dn_per_e
-        bank = np.rint(rng.standard_normal((noise_bank, H + M, W + M)) * self.ground_sigma_dn) + self._noise_offset
+        # Stored flat: a frame's field is the contiguous run of H·W values from a random start (the noise is white,
+        # so any run is a white field; a contiguous one adds to the frame ~7× faster than a strided window).
+        bank = np.rint(rng.standard_normal((noise_bank, (H + M) * W)) * self.ground_sigma_dn) + self._noise_offset
         self._bank = np.clip(bank, 0, 255).astype(np.uint8)
         #: standard-normal frames for the marker boxes' signal-dependent noise
         self._zbank = rng.standard_normal((noise_bank, H + M, W + M), dtype=np.float32)
@@ -316,6 +318,13 @@ class DaylightCamera:
             px = m.project(p_c.reshape(-1, 3)).reshape(p_c.shape[0], _PTS_PER_MARKER, 2)
             with np.errstate(divide="ignore", invalid="ignore"):
                 uv = p_c[..., :2] / z[..., None] * (m.fx, m.fy) + (m.cx, m.cy)  # pinhole pixels
+            # image sides of each marker (px of fx) and of its quiet zone's cells (px), all markers at once
+            d4 = (uv[:, _NEXT] - uv[:, :4]) * (1.0, m.fx / m.fy)
+            sides = np.hypot(d4[..., 0], d4[..., 1]).mean(axis=1)
+            dq = uv[:, [5, 6, 7, 4]] - uv[:, 4:8]
+            cells = np.hypot(dq[..., 0], dq[..., 1]).mean(axis=1) / geo.n_cells
+            with np.errstate(divide="ignore", invalid="ignore"):
+                levels = np.ceil(np.log2(np.maximum(cells, 1e-6)))
             for j, mid in enumerate(geo.ids):
                 rows_pad.append(k)
                 rows_id.append(mid)
@@ -323,16 +332,12 @@ class DaylightCamera:
                 if not front[j]:
                     rows_side.append(math.nan)
                     continue
-                c4, q4 = uv[j, :4], uv[j, 4:8]
-                d4 = (c4[_NEXT] - c4) * (1.0, m.fx / m.fy)  # sides in pixels of fx
-                rows_side.append(float(np.mean(np.hypot(d4[:, 0], d4[:, 1]))))
-                dq = q4[_NEXT] - q4
-                cell_img = float(np.mean(np.hypot(dq[:, 0], dq[:, 1]))) / geo.n_cells
+                rows_side.append(float(sides[j]))
                 pyr = geo.pyramids[j]
-                level = int(np.clip(math.ceil(math.log2(max(cell_img, 1e-6))), 0, len(pyr) - 1))
+                level = int(min(max(levels[j], 0), len(pyr) - 1))
                 # The box is drawn in distorted pixels: its extent is that of the distorted quiet-zone outline (its
                 # edges sampled, as distortion bends them).
-                quads.append((px[j, 8:], q4, pyr[level]))
+                quads.append((px[j, 8:], uv[j, 4:8], pyr[level]))
         # The ground-level noise (its offset is taken off the pre-exposed ground).
         ground = img  # the noise-free ground (DN less the noise offset), for the marker boxes' margins
         img = cv2.add(img, self._noise_field(H, W))
@@ -437,10 +442,9 @@ class DaylightCamera:
     def _noise_field(self, H: int, W: int) -> np.ndarray:
         """The whole frame's noise (uint8 DN plus the offset): the shot and read noise at the ground's mean albedo,
         from the bank at a random offset."""
-        Mg = self._MARGIN
         k = int(self.rng.integers(len(self._bank)))
-        dy, dx = (int(v) for v in self.rng.integers(0, Mg, 2))
-        return self._bank[k, dy:dy + H, dx:dx + W]
+        o = int(self.rng.integers(0, self._bank.shape[1] - H * W + 1))
+        return self._bank[k, o:o + H * W].reshape(H, W)
 
     def _expose(self, alb: np.ndarray) -> np.ndarray:
         """Albedo box (float32) → uint8 DN with the exact noise: N = e/albedo · albedo electrons,

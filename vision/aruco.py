@@ -34,8 +34,9 @@ from landsim.vision.refine import gravity_aided
 FULL_FRAME_EVERY = 10
 #: A region is searched while a marker was seen within this many frames.
 ROI_MAX_GAP = 2
-#: The region: the last corners' box widened by this many marker sides, and at least `ROI_MIN_MARGIN_PX`.
-ROI_MARGIN_SIDES = 1.0
+#: The region: the last corners' box widened by this many marker sides, and at least `ROI_MIN_MARGIN_PX` (the image
+#: moves by a few px per frame at 10 fps in a descent, and the AHRS rotation carries the region with the attitude).
+ROI_MARGIN_SIDES = 0.5
 ROI_MIN_MARGIN_PX = 40
 #: Corner-noise model σ_c = a + b / side (px), fitted on rendered frames (module docstring).
 CORNER_SIGMA_A_PX = 0.15
@@ -259,12 +260,8 @@ class ArucoVision:
         fwd /= max(float(np.linalg.norm(fwd)), 1e-9)
         R_lev_w = np.array([[-fwd[1], fwd[0], 0.0], [-fwd[0], -fwd[1], 0.0], [0.0, 0.0, 1.0]])
         R_lev_c = R_lev_w @ R_w_c
-        obs = []
-        for mid, c in sorted(found, key=lambda f: f[0]):
-            o = self.solve(mid, c, g_cam, prior)
-            if o is not None:
-                obs.append(dataclasses.replace(o, p_level_marker=R_lev_c @ o.p_cam_marker))
-        return tuple(obs)
+        obs = (self.solve(mid, c, g_cam, prior, R_lev_c) for mid, c in sorted(found, key=lambda f: f[0]))
+        return tuple(o for o in obs if o is not None)
 
     def _ippe(self, i: int, und: np.ndarray, g_cam: np.ndarray | None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
@@ -311,11 +308,12 @@ class ArucoVision:
         return 0.5 * (C + C.T)
 
     def solve(self, marker_id: int, corners_px: np.ndarray, g_cam: np.ndarray | None = None,
-              prior: TiltPrior | None = None) -> MarkerObservation | None:
+              prior: TiltPrior | None = None, R_lev_c: np.ndarray | None = None) -> MarkerObservation | None:
         """IPPE-square pose of one marker from its distorted corners (4, 2); ``g_cam`` (world down in the camera
         frame, from the AHRS) picks between the two planar solutions, else the lower residual. With ``prior`` the
-        corners are also solved with the AHRS tilt (`MarkerObservation.fused`). The covariance is sampled when it
-        is first read (`sampled_cov`)."""
+        corners are also solved with the AHRS tilt (`MarkerObservation.fused`); ``R_lev_c`` (camera → levelled
+        frame) gives `MarkerObservation.p_level_marker`. The covariance is sampled when it is first read
+        (`sampled_cov`)."""
         i = self.pad.by_id(marker_id)
         if i is None:
             return None
@@ -331,5 +329,6 @@ class ArucoVision:
             return None
         fused = gravity_aided(und, self._corners[i], self._K, sigma, tilt=prior) if prior is not None else None
         cov = functools.partial(self.sampled_cov, i, und, sigma, g_cam, R_pad_cam, p_pad_cam)
-        return MarkerObservation(marker_id, i, corners_px, side, sigma, R_pad_cam, p_pad_cam, t_cm, rms, fused,
+        lev = None if R_lev_c is None else R_lev_c @ t_cm
+        return MarkerObservation(marker_id, i, corners_px, side, sigma, R_pad_cam, p_pad_cam, t_cm, rms, fused, lev,
                                  cov_source=cov)
