@@ -313,8 +313,16 @@ WHY = """\
   detected only intermittently between seconds 22 and 35 of Fig. 9, and the highest-id rule switched back and forth.
   landsim's renderer and detector reproduce the flicker near the small marker's range limit (the `detections.png`
   runs), but not the paper's camera's exact behaviour, so the time differs.
-- **Wind failures.** The paper does not give its wind. The sweep shows at which mean wind Algorithm 1's 0.6 m/s
-  moves and 0.25 m/s descent stop holding the marker in view; the paper's 3 in 10 is a point on that curve.
+- **Wind failures.** The paper does not give its wind; it says 3 of 10 Algorithm 1 flights "drifted off the
+  marker" and stopped after 30 s without it. The sweep flies Algorithm 1 at 0–12 m/s mean wind with moderate
+  turbulence and counts, per trial, how often the protocol saw no marker at all (a SEARCH for "no marker in
+  view"): that is the mechanism's first half, the marker pushed out of the view by a gust. In landsim every such
+  loss ended with the marker back in view within the 30 s, because Algorithm 1's loiter holds the GPS/INS position
+  where the marker was lost, and the position controller returns the vehicle there after the gust (its hold error
+  in severity-3 turbulence is decimetres, against a view 1.2 m × 0.9 m wide even at 1 m). The paper's vehicle held
+  its LOITER on a real GPS in real gusts; the failure needs the hold point itself to move off the marker (GPS
+  wander while loitering, or a controller that does not return against the wind), which the sweep shows landsim's
+  loiter does not do up to the speeds flown.
 - **Algorithm 2** follows the marker by the text; its recovery climb and descent schedule are the paper's. Its time
   counts from the first detection of the large marker (seen first in every trial), as the paper's.
 - **Altitude.** landsim has no barometer: the navigation height is GPS-aided and drifts by ~1 m, so the algorithms
