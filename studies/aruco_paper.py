@@ -15,8 +15,9 @@ What it runs (docs/aruco_landing.md says why each is set up so):
 - One traced trial of each algorithm for the figures: trajectories, detections over time (the paper's Fig. 9: the
   run of consecutive frames without the followed marker), β against α (Fig. 11).
 
-"On the marker" is the scorer's ``landed`` outcome: touchdown over the square that holds both markers (1.5 m); an
-aborted landing or a touchdown beside the markers is not on the marker.
+"On the marker" is the scorer's ``landed`` outcome (touchdown over the square that holds both markers, 1.5 m) reached
+by the protocol itself: a trial whose protocol aborted (no marker for 30 s, then the GPS landing) is not on the
+marker even when that GPS landing, begun a few decimetres up, touches down on the square.
 """
 from __future__ import annotations
 
@@ -114,12 +115,21 @@ def _stats(records, key: str) -> dict:
         "error_mean_m": f(errs), "error_min_m": float(min(errs)) if errs else None,
         "error_max_m": float(max(errs)) if errs else None,
         "landing_time_mean_s": f(times), "landing_time_max_s": float(max(times)) if times else None,
-        "on_marker_fraction": sum(s["outcome"] == "landed" for s in rows) / len(rows) if rows else None,
+        # on the marker: landed on the pad by the protocol itself, not by the GPS landing its abort falls back to
+        # (from a few decimetres up, that landing touches down on the pad square too)
+        "on_marker_fraction": sum(s["outcome"] == "landed" and not _aborted(s) for s in rows) / len(rows) if rows else None,
+        "protocol_aborts": sum(_aborted(s) for s in rows),
         "abort_reasons": [s.get("abort_reason") for s in rows if s["outcome"] == "aborted"],
+        "trials_aborted_by_the_protocol": [s["seed"] for s in rows if _aborted(s)],
         # how often the protocol lost every marker (a SEARCH entered for "no marker in view"), per trial
         "marker_losses_mean": float(np.mean([_losses(s) for s in rows])) if rows else None,
         "marker_losses_max": max((_losses(s) for s in rows), default=None),
     }
+
+
+def _aborted(summary: dict) -> bool:
+    """The protocol gave up (AbortLanding(): no marker for the timeout), whatever the touchdown after it."""
+    return any(tr["to"] == "abort" for tr in summary["transitions"])
 
 
 def _losses(summary: dict) -> int:
@@ -248,8 +258,9 @@ def run_aruco_paper(out: Path, seeds: int = 10, seed0: int = 1000, workers: int 
     paths = [_wind_variant(out, v) for v in wind_speeds]
     wrec = run_campaign([str(p) for p in paths], wind_seeds, seed0, workers)
     report["wind_sweep_algorithm_1"] = [
-        {"wind_mps": v, **{k: s[k] for k in ("on_marker_fraction", "error_mean_m", "landing_time_mean_s", "outcomes",
-                                            "abort_reasons", "marker_losses_mean", "marker_losses_max")}}
+        {"wind_mps": v, **{k: s[k] for k in ("on_marker_fraction", "protocol_aborts", "error_mean_m",
+                                            "landing_time_mean_s", "outcomes", "abort_reasons", "marker_losses_mean",
+                                            "marker_losses_max")}}
         for v, p in zip(wind_speeds, paths) for s in [_stats(wrec[str(p)], "algorithm_1")]]
     report["detection_range"] = {**rng, "paper_m": PAPER["detection_range_m"]}
     say("traced trials for the figures", 0.8)
@@ -280,7 +291,10 @@ def report_md(r: dict) -> str:
         L.append(f"| {nm} ({s['trials']} seeds) | {_f(s['error_mean_m'])} / {_f(s['error_max_m'])} | "
                  f"{_f(p['error_mean_m'])} / {_f(p.get('error_max_m'))} | {_f(s['landing_time_mean_s'], 1)} | "
                  f"{_f(p['landing_time_mean_s'], 1)} | {_f(s['on_marker_fraction'], 2)} | {_f(p['on_marker_fraction'], 2)} |")
-    L += ["", "Outcomes: " + "; ".join(f"{names[k]} {r[k]['outcomes']}" for k in names), ""]
+    L += ["", "Outcomes: " + "; ".join(f"{names[k]} {r[k]['outcomes']}" for k in names), "",
+          "Protocol aborts (no marker for 30 s, then the GPS landing; not on the marker even when that landing "
+          "touches the pad square): " + "; ".join(f"{names[k]} {r[k].get('protocol_aborts', 0)}" for k in names
+                                                  if k != "gps_only"), ""]
     d = r["detection_range"]
     L += ["## Detection range per marker", "",
           f"Rendered frames ({d['camera']}), the whole frame searched by `cv2.aruco.ArucoDetector`, "
@@ -294,7 +308,7 @@ def report_md(r: dict) -> str:
     for w in r["wind_sweep_algorithm_1"]:
         L.append(f"| {w['wind_mps']:g} | {_f(w['on_marker_fraction'])} | {_f(w['error_mean_m'])} | "
                  f"{_f(w['landing_time_mean_s'], 1)} | {_f(w.get('marker_losses_mean'), 1)} / {w.get('marker_losses_max')} | "
-                 f"{w['outcomes']} |")
+                 f"{w['outcomes']}, protocol aborts {w.get('protocol_aborts', 0)} |")
     L += ["", "![trajectories](trajectories.png)", "", "![detections over time](detections.png)", "",
           "## Why the figures differ", "", WHY, ""]
     return "\n".join(L)
@@ -313,16 +327,17 @@ WHY = """\
   detected only intermittently between seconds 22 and 35 of Fig. 9, and the highest-id rule switched back and forth.
   landsim's renderer and detector reproduce the flicker near the small marker's range limit (the `detections.png`
   runs), but not the paper's camera's exact behaviour, so the time differs.
-- **Wind failures.** The paper does not give its wind; it says 3 of 10 Algorithm 1 flights "drifted off the
-  marker" and stopped after 30 s without it. The sweep flies Algorithm 1 at 0–12 m/s mean wind with moderate
-  turbulence and counts, per trial, how often the protocol saw no marker at all (a SEARCH for "no marker in
-  view"): that is the mechanism's first half, the marker pushed out of the view by a gust. In landsim every such
-  loss ended with the marker back in view within the 30 s, because Algorithm 1's loiter holds the GPS/INS position
-  where the marker was lost, and the position controller returns the vehicle there after the gust (its hold error
-  in severity-3 turbulence is decimetres, against a view 1.2 m × 0.9 m wide even at 1 m). The paper's vehicle held
-  its LOITER on a real GPS in real gusts; the failure needs the hold point itself to move off the marker (GPS
-  wander while loitering, or a controller that does not return against the wind), which the sweep shows landsim's
-  loiter does not do up to the speeds flown.
+- **Algorithm 1's failures are reproduced, but not as a wind effect.** The paper says 3 of 10 Algorithm 1 flights
+  "drifted off the marker" and stopped after 30 s without it. landsim's Algorithm 1 does exactly that in some
+  trials: in the last decimetres above the small marker (β just over α = 10°, so a 5 % move starts), the marker
+  leaves the view, which there is a few tens of centimetres wide; the loiter holds the GPS/INS position where it was
+  lost, nothing brings the marker back, and after 30 s the abort lands on GPS from there (touchdown 13–17 cm from
+  the marker: on the pad square, so the scorer says "landed"; this report counts it as a protocol abort, not on the
+  marker). It happened in still air (the `aruco-landing-static` seeds) and at 0 m/s with turbulence (the sweep), so
+  the mean wind is not the cause; the sweep's table gives the aborts at each speed. Losses of every marker for a
+  frame or two are frequent anyway (16–21 per Algorithm 1 trial, 20–30 per Algorithm 2 trial, median 0.2 s) and end
+  at once; only the one near the ground lasts, because there the loiter holds the vehicle exactly where the marker
+  left the view. Algorithm 2 climbs 1 m on a loss, sees the marker again, and never aborted.
 - **Algorithm 2** follows the marker by the text; its recovery climb and descent schedule are the paper's. Its time
   counts from the first detection of the large marker (seen first in every trial), as the paper's.
 - **Altitude.** landsim has no barometer: the navigation height is GPS-aided and drifts by ~1 m, so the algorithms

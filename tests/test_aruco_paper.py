@@ -55,3 +55,13 @@ def test_report_puts_landsim_beside_the_paper():
     assert "| Algorithm 1 (static) (1 seeds) | 0.05 / 0.05 | 0.11 / 0.18 |" in md
     assert "| 12 | 1.00 | 0.05 | 90.0 | 1.0 / 1 |" in md
     assert np.isfinite(s["marker_losses_mean"])
+
+
+def test_a_protocol_abort_is_not_on_the_marker_even_when_its_gps_landing_touches_the_pad():
+    ok, gave_up = summary(1000, "landed", 0.03, 90.0, 1), summary(1001, "landed", 0.15, 130.0, 1)
+    gave_up.summary["transitions"] += [{"t": 129.8, "from": "search", "to": "abort",
+                                        "reason": "no marker for 30 s; landing on GPS"}]
+    s = _stats([ok, gave_up], "algorithm_1")
+    assert s["outcomes"] == {"landed": 2}  # the scorer: both touched down on the pad square
+    assert s["on_marker_fraction"] == 0.5 and s["protocol_aborts"] == 1
+    assert s["trials_aborted_by_the_protocol"] == [1001]
