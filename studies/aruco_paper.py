@@ -17,7 +17,7 @@ What it runs (docs/aruco_landing.md says why each is set up so):
 
 "On the marker" is the scorer's ``landed`` outcome (touchdown over the square that holds both markers, 1.5 m) reached
 by the protocol itself: a trial whose protocol aborted (no marker for 30 s, then the GPS landing) is not on the
-marker even when that GPS landing, begun a few decimetres up, touches down on the square.
+marker even when that GPS landing, begun just above the pad, touches down on the square.
 """
 from __future__ import annotations
 
@@ -116,7 +116,7 @@ def _stats(records, key: str) -> dict:
         "error_max_m": float(max(errs)) if errs else None,
         "landing_time_mean_s": f(times), "landing_time_max_s": float(max(times)) if times else None,
         # on the marker: landed on the pad by the protocol itself, not by the GPS landing its abort falls back to
-        # (from a few decimetres up, that landing touches down on the pad square too)
+        # (begun just above the pad, that landing touches down on the pad square too)
         "on_marker_fraction": sum(s["outcome"] == "landed" and not _aborted(s) for s in rows) / len(rows) if rows else None,
         "protocol_aborts": sum(_aborted(s) for s in rows),
         "abort_reasons": [s.get("abort_reason") for s in rows if s["outcome"] == "aborted"],
@@ -331,13 +331,16 @@ WHY = """\
   "drifted off the marker" and stopped after 30 s without it. landsim's Algorithm 1 does exactly that in some
   trials: in the last decimetres above the small marker (β just over α = 10°, so a 5 % move starts), the marker
   leaves the view, which there is a few tens of centimetres wide; the loiter holds the GPS/INS position where it was
-  lost, nothing brings the marker back, and after 30 s the abort lands on GPS from there (touchdown 13–17 cm from
-  the marker: on the pad square, so the scorer says "landed"; this report counts it as a protocol abort, not on the
-  marker). It happened in still air (the `aruco-landing-static` seeds) and at 0 m/s with turbulence (the sweep), so
-  the mean wind is not the cause; the sweep's table gives the aborts at each speed. Losses of every marker for a
+  lost, nothing brings the marker back, and after 30 s the abort lands on GPS from there (touchdown 1–2 s later,
+  13–17 cm from the marker: on the pad square, so the scorer says "landed"; this report counts it as a protocol abort, not on the
+  marker). It happened in the built-in's light air (`aruco-landing-static`: 1.8 m/s, light turbulence) and at 0 m/s
+  mean wind with moderate turbulence (the sweep), so the mean wind is not the cause; the sweep's table gives the aborts at each speed. Losses of every marker for a
   frame or two are frequent anyway (16–21 per Algorithm 1 trial, 20–30 per Algorithm 2 trial, median 0.2 s) and end
   at once; only the one near the ground lasts, because there the loiter holds the vehicle exactly where the marker
   left the view. Algorithm 2 climbs 1 m on a loss, sees the marker again, and never aborted.
+- **At 12 m/s** the protocol never starts: the GPS approach does not settle within the arrival radius of the
+  surveyed pad in that wind, and the trial times out in the approach phase. That is the approach's limit (the
+  flight controller's, in that wind), not Algorithm 1's.
 - **Algorithm 2** follows the marker by the text; its recovery climb and descent schedule are the paper's. Its time
   counts from the first detection of the large marker (seen first in every trial), as the paper's.
 - **Altitude.** landsim has no barometer: the navigation height is GPS-aided and drifts by ~1 m, so the algorithms
