@@ -15,8 +15,9 @@ What it runs (docs/aruco_landing.md says why each is set up so):
 - One traced trial of each algorithm for the figures: trajectories, detections over time (the paper's Fig. 9: the
   run of consecutive frames without the followed marker), β against α (Fig. 11).
 
-"On the marker" is the scorer's ``landed`` outcome: touchdown over the square that holds both markers (1.5 m); an
-aborted landing or a touchdown beside the markers is not on the marker.
+"On the marker" is the scorer's ``landed`` outcome (touchdown over the square that holds both markers, 1.5 m) reached
+by the protocol itself: a trial whose protocol aborted (no marker for 30 s, then the GPS landing) is not on the
+marker even when that GPS landing, begun just above the pad, touches down on the square.
 """
 from __future__ import annotations
 
@@ -114,9 +115,26 @@ def _stats(records, key: str) -> dict:
         "error_mean_m": f(errs), "error_min_m": float(min(errs)) if errs else None,
         "error_max_m": float(max(errs)) if errs else None,
         "landing_time_mean_s": f(times), "landing_time_max_s": float(max(times)) if times else None,
-        "on_marker_fraction": sum(s["outcome"] == "landed" for s in rows) / len(rows) if rows else None,
+        # on the marker: landed on the pad by the protocol itself, not by the GPS landing its abort falls back to
+        # (begun just above the pad, that landing touches down on the pad square too)
+        "on_marker_fraction": sum(s["outcome"] == "landed" and not _aborted(s) for s in rows) / len(rows) if rows else None,
+        "protocol_aborts": sum(_aborted(s) for s in rows),
         "abort_reasons": [s.get("abort_reason") for s in rows if s["outcome"] == "aborted"],
+        "trials_aborted_by_the_protocol": [s["seed"] for s in rows if _aborted(s)],
+        # how often the protocol lost every marker (a SEARCH entered for "no marker in view"), per trial
+        "marker_losses_mean": float(np.mean([_losses(s) for s in rows])) if rows else None,
+        "marker_losses_max": max((_losses(s) for s in rows), default=None),
     }
+
+
+def _aborted(summary: dict) -> bool:
+    """The protocol gave up (AbortLanding(): no marker for the timeout), whatever the touchdown after it."""
+    return any(tr["to"] == "abort" for tr in summary["transitions"])
+
+
+def _losses(summary: dict) -> int:
+    """Times a trial's protocol saw no marker and went to SEARCH (loiter or recovery climb)."""
+    return sum(tr["to"] == "search" and "no marker" in tr.get("reason", "") for tr in summary["transitions"])
 
 
 def _wind_variant(out: Path, speed: float) -> Path:
@@ -223,7 +241,7 @@ def _plots(out: Path, rng: dict, traced: dict[str, dict], pads: list[PlacedPad])
 
 
 def run_aruco_paper(out: Path, seeds: int = 10, seed0: int = 1000, workers: int | None = None,
-                    wind_speeds: tuple[float, ...] = (0.0, 2.0, 4.0, 6.0, 8.0), wind_seeds: int = 3,
+                    wind_speeds: tuple[float, ...] = (0.0, 4.0, 8.0, 12.0), wind_seeds: int = 3,
                     progress: Progress | None = None) -> dict:
     """Run the study and write ``out/report.json``, ``out/report.md`` and the PNGs; returns the report."""
     out = Path(out)
@@ -240,8 +258,9 @@ def run_aruco_paper(out: Path, seeds: int = 10, seed0: int = 1000, workers: int 
     paths = [_wind_variant(out, v) for v in wind_speeds]
     wrec = run_campaign([str(p) for p in paths], wind_seeds, seed0, workers)
     report["wind_sweep_algorithm_1"] = [
-        {"wind_mps": v, **{k: s[k] for k in ("on_marker_fraction", "error_mean_m", "landing_time_mean_s", "outcomes",
-                                            "abort_reasons")}}
+        {"wind_mps": v, **{k: s[k] for k in ("on_marker_fraction", "protocol_aborts", "error_mean_m",
+                                            "landing_time_mean_s", "outcomes", "abort_reasons", "marker_losses_mean",
+                                            "marker_losses_max")}}
         for v, p in zip(wind_speeds, paths) for s in [_stats(wrec[str(p)], "algorithm_1")]]
     report["detection_range"] = {**rng, "paper_m": PAPER["detection_range_m"]}
     say("traced trials for the figures", 0.8)
@@ -272,7 +291,10 @@ def report_md(r: dict) -> str:
         L.append(f"| {nm} ({s['trials']} seeds) | {_f(s['error_mean_m'])} / {_f(s['error_max_m'])} | "
                  f"{_f(p['error_mean_m'])} / {_f(p.get('error_max_m'))} | {_f(s['landing_time_mean_s'], 1)} | "
                  f"{_f(p['landing_time_mean_s'], 1)} | {_f(s['on_marker_fraction'], 2)} | {_f(p['on_marker_fraction'], 2)} |")
-    L += ["", "Outcomes: " + "; ".join(f"{names[k]} {r[k]['outcomes']}" for k in names), ""]
+    L += ["", "Outcomes: " + "; ".join(f"{names[k]} {r[k]['outcomes']}" for k in names), "",
+          "Protocol aborts (no marker for 30 s, then the GPS landing; not on the marker even when that landing "
+          "touches the pad square): " + "; ".join(f"{names[k]} {r[k].get('protocol_aborts', 0)}" for k in names
+                                                  if k != "gps_only"), ""]
     d = r["detection_range"]
     L += ["## Detection range per marker", "",
           f"Rendered frames ({d['camera']}), the whole frame searched by `cv2.aruco.ArucoDetector`, "
@@ -281,10 +303,12 @@ def report_md(r: dict) -> str:
     for i, v in d["range_m"].items():
         L.append(f"| id {i} | {_f(v, 0)} | {d['paper_m'].get(i)} |")
     L += ["", "![detection range](detection_range.png)", "", "## Algorithm 1 in wind", "",
-          "| mean wind (m/s) | on the marker | error mean (m) | landing time mean (s) | outcomes |", "|---|---|---|---|---|"]
+          "| mean wind (m/s) | on the marker | error mean (m) | landing time mean (s) | markers lost (mean / max per trial) | outcomes |",
+          "|---|---|---|---|---|---|"]
     for w in r["wind_sweep_algorithm_1"]:
         L.append(f"| {w['wind_mps']:g} | {_f(w['on_marker_fraction'])} | {_f(w['error_mean_m'])} | "
-                 f"{_f(w['landing_time_mean_s'], 1)} | {w['outcomes']} |")
+                 f"{_f(w['landing_time_mean_s'], 1)} | {_f(w.get('marker_losses_mean'), 1)} / {w.get('marker_losses_max')} | "
+                 f"{w['outcomes']}, protocol aborts {w.get('protocol_aborts', 0)} |")
     L += ["", "![trajectories](trajectories.png)", "", "![detections over time](detections.png)", "",
           "## Why the figures differ", "", WHY, ""]
     return "\n".join(L)
@@ -303,8 +327,20 @@ WHY = """\
   detected only intermittently between seconds 22 and 35 of Fig. 9, and the highest-id rule switched back and forth.
   landsim's renderer and detector reproduce the flicker near the small marker's range limit (the `detections.png`
   runs), but not the paper's camera's exact behaviour, so the time differs.
-- **Wind failures.** The paper does not give its wind. The sweep shows at which mean wind Algorithm 1's 0.6 m/s
-  moves and 0.25 m/s descent stop holding the marker in view; the paper's 3 in 10 is a point on that curve.
+- **Algorithm 1's failures are reproduced, but not as a wind effect.** The paper says 3 of 10 Algorithm 1 flights
+  "drifted off the marker" and stopped after 30 s without it. landsim's Algorithm 1 does exactly that in some
+  trials: in the last decimetres above the small marker (β just over α = 10°, so a 5 % move starts), the marker
+  leaves the view, which there is a few tens of centimetres wide; the loiter holds the GPS/INS position where it was
+  lost, nothing brings the marker back, and after 30 s the abort lands on GPS from there (touchdown 1–2 s later,
+  13–17 cm from the marker: on the pad square, so the scorer says "landed"; this report counts it as a protocol abort, not on the
+  marker). It happened in the built-in's light air (`aruco-landing-static`: 1.8 m/s, light turbulence) and at 0 m/s
+  mean wind with moderate turbulence (the sweep), so the mean wind is not the cause; the sweep's table gives the aborts at each speed. Losses of every marker for a
+  frame or two are frequent anyway (16–21 per Algorithm 1 trial, 20–30 per Algorithm 2 trial, median 0.2 s) and end
+  at once; only the one near the ground lasts, because there the loiter holds the vehicle exactly where the marker
+  left the view. Algorithm 2 climbs 1 m on a loss, sees the marker again, and never aborted.
+- **At 12 m/s** the protocol never starts: the GPS approach does not settle within the arrival radius of the
+  surveyed pad in that wind, and the trial times out in the approach phase. That is the approach's limit (the
+  flight controller's, in that wind), not Algorithm 1's.
 - **Algorithm 2** follows the marker by the text; its recovery climb and descent schedule are the paper's. Its time
   counts from the first detection of the large marker (seen first in every trial), as the paper's.
 - **Altitude.** landsim has no barometer: the navigation height is GPS-aided and drifts by ~1 m, so the algorithms
