@@ -71,6 +71,11 @@ class Limits:
     integ_alpha: float = 20.0
 
 
+#: Time constant (s) of the low pass on the wind's share of the acceleration (thrust less the measured Δv/Δt): long
+#: against the outer rate's velocity noise, short against the integrator's ~1 s PI zero.
+HOLD_TAU_S = 0.3
+
+
 class FlightController:
     """The cascaded controller. Call `update_outer` at the outer rate and `update_inner` at the inner rate.
 
@@ -105,6 +110,8 @@ class FlightController:
         self._saturated = False
         self.thrust_ratio = 1.0  # commanded collective over hover thrust: an onboard signal the land detector reads
         self.wind_saturated = False  # the velocity integrator at its authority: more wind than the airframe holds
+        self._v_prev: tuple[float, float] | None = None  # last horizontal velocity estimate (m/s)
+        self._a_hold = (0.0, 0.0)  # low-passed a_applied − a_measured: the horizontal acceleration the wind takes (m/s²)
 
     # -- outer loops ---------------------------------------------------------------------------------------------------
     def update_outer(self, p_w: Sequence[float], v_w: Sequence[float], q_wb: Sequence[float], sp: Setpoint, dt: float) -> None:
@@ -145,12 +152,33 @@ class FlightController:
         sat_h = ah > ah_max
         if sat_h:
             ax, ay = ax * ah_max / ah, ay * ah_max / ah
-        # Anti-windup: integrate only while the axis is not saturated, and clamp the authority.
+        # What the wind takes: the horizontal acceleration the thrust gives (collective along the attitude now) less
+        # what the vehicle makes (Δv/Δt), low-passed over HOLD_TAU_S: d = LP(a_thrust − v̇).
+        w, x, y, z = q_wb
+        zx, zy, zz = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
+        hx, hy = self._a_hold
+        vp = self._v_prev
+        if vp is not None:
+            f = self._thrust / m
+            b = dt / (HOLD_TAU_S + dt)
+            hx += b * (-f * zx - (v_w[0] - vp[0]) / dt - hx)
+            hy += b * (-f * zy - (v_w[1] - vp[1]) / dt - hy)
+            self._a_hold = (hx, hy)
+        self._v_prev = (v_w[0], v_w[1])
+        # Anti-windup. Unsaturated, the integrator integrates the velocity error as designed. Where the tilt limit cuts
+        # the command the airframe holds no more: it stops. Where the softer acceleration cap cuts it, the velocity
+        # error is the manoeuvre's (a setpoint step), not the wind's: the integrator instead follows what the wind
+        # takes, d, at the PI zero's pace (İ = Ki/Kv (d − I)): in a manoeuvre with the wind held it stays where it
+        # is, and a wind the cap cannot hold raises it, and the cap with it, up to the tilt limit.
         if not sat_h:
             ix += k.vel_xy_i * evx * dt
             iy += k.vel_xy_i * evy * dt
-            ix = lim.integ_a if ix > lim.integ_a else (-lim.integ_a if ix < -lim.integ_a else ix)
-            iy = lim.integ_a if iy > lim.integ_a else (-lim.integ_a if iy < -lim.integ_a else iy)
+        elif not tilt_bound:
+            c = k.vel_xy_i / k.vel_xy * dt
+            ix += c * (hx - ix)
+            iy += c * (hy - iy)
+        ix = lim.integ_a if ix > lim.integ_a else (-lim.integ_a if ix < -lim.integ_a else ix)
+        iy = lim.integ_a if iy > lim.integ_a else (-lim.integ_a if iy < -lim.integ_a else iy)
         if not abs(az) >= lim.a_z:
             iz += k.vel_z_i * evz * dt
             iz = lim.integ_a if iz > lim.integ_a else (-lim.integ_a if iz < -lim.integ_a else iz)
@@ -162,8 +190,6 @@ class FlightController:
         fx, fy, fz = m * ax, m * ay, m * (az - g)
         self._q_sp = _attitude_from_thrust(fx, fy, fz, sp.yaw)
         # Collective along the current body z (what the rotors can actually produce there).
-        w, x, y, z = q_wb
-        zx, zy, zz = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
         thrust = -(fx * zx + fy * zy + fz * zz)
         self._thrust = thrust if thrust > 0.0 else 0.0
         self.thrust_ratio = self._thrust / (m * g)

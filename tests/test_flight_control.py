@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from landsim.airframes.airframe import load_airframe
+from landsim.controller.config import ControlConfig, limits_for
 from landsim.controller.flight_control import FlightController, Limits, _attitude_from_thrust
 from landsim.controller.tuning import design_gains
 from landsim.core.messages import Setpoint
@@ -59,9 +60,14 @@ def test_thrust_vector_attitude():
     assert math.atan2(R[1, 0], R[0, 0]) == pytest.approx(0.7, abs=0.02)
 
 
-def _controller():
+def _controller(limits: Limits | None = None):
     af = load_airframe("quad_x")
-    return FlightController(af, design_gains("quad_x").gains, Limits(), 9.81), af
+    return FlightController(af, design_gains("quad_x").gains, limits or Limits(), 9.81), af
+
+
+def _airframe_limits() -> Limits:
+    """The [control] defaults on the quad: 45° of tilt, 5.9 m/s² of wind-holding authority, a 3 m/s² cap."""
+    return limits_for(ControlConfig(), load_airframe("quad_x"), 9.81)
 
 
 def test_hover_mix_is_equal_rotors_at_hover_command():
@@ -99,3 +105,52 @@ def test_disarm_stops_the_rotors():
     c, _ = _controller()
     c.update_outer((0, 0, 0), (0, 0, 0), (1, 0, 0, 0), Setpoint("disarm"), 0.02)
     assert c.update_inner((1, 0, 0, 0), (0, 0, 0), 0.005) == [0.0] * 4
+
+
+def _fly_point_mass(c, sp, d_w, seconds, p=(0.0, 0.0), v=(0.0, 0.0), dt=0.02, each=None):
+    """Fly the outer loop on a point mass whose attitude follows the command at once: v̇ = a_thrust + d (m/s²), the
+    height held. Returns the final position and velocity; ``each(c, p, v)`` is called every step."""
+    p, v, q = list(p), list(v), [1.0, 0.0, 0.0, 0.0]
+    for _ in range(round(seconds / dt)):
+        c.update_outer((p[0], p[1], -10.0), (v[0], v[1], 0.0), q, sp, dt)
+        q = c._q_sp
+        R = quat_to_dcm(np.array(q))
+        a = -c._thrust / c.af.mass * R[:2, 2] + np.asarray(d_w)  # a = −(T/m) z_b + d
+        v = [v[0] + a[0] * dt, v[1] + a[1] * dt]
+        p = [p[0] + v[0] * dt, p[1] + v[1] * dt]
+        if each is not None:
+            each(c, p, v)
+    return p, v
+
+
+def test_a_wind_beyond_the_acceleration_cap_but_within_the_tilt_is_held():
+    # 4.5 m/s² of wind: more than the 3 m/s² acceleration cap, within the 5.9 m/s² wind-holding authority of 45° of
+    # tilt. The integrator must take it up (and raise the cap with it) and the vehicle come back to its hold point,
+    # not drift downwind with a clipped command and a frozen integrator.
+    lim = _airframe_limits()
+    c, _ = _controller(lim)
+    assert lim.a_xy < 4.5 < lim.integ_a
+    p, v = _fly_point_mass(c, Setpoint("position", (0.0, 0.0, -10.0)), (0.0, 4.5), 30.0)
+    assert math.hypot(*p) < 0.05 and math.hypot(*v) < 0.05
+    assert c._vi[1] == pytest.approx(-4.5, abs=0.05) and not c.wind_saturated
+
+
+def test_a_manoeuvre_the_acceleration_cap_clips_does_not_wind_the_integrator_up():
+    # A held 1.5 m/s² wind, then a 20 m step: the command is clipped at the 3 m/s² cap while the vehicle speeds up
+    # to 5 m/s. The integrator is what holds the wind; the velocity error there (up to 5 m/s) is the manoeuvre's, so
+    # through the clipped climb to speed the integrator stays at the wind, and the vehicle stops at the new point.
+    lim = _airframe_limits()
+    c, _ = _controller(lim)
+    hold = Setpoint("position", (0.0, 0.0, -10.0))
+    p, v = _fly_point_mass(c, hold, (-1.5, 0.0), 15.0)
+    assert c._vi[0] == pytest.approx(1.5, abs=0.05)
+    at_speed, x_max = [], [p[0]]
+
+    def watch(c, p, v):
+        x_max[0] = max(x_max[0], p[0])
+        if v[0] > 0.9 * lim.v_xy and not at_speed:
+            at_speed.append(c._vi[0])
+
+    p, v = _fly_point_mass(c, Setpoint("position", (20.0, 0.0, -10.0)), (-1.5, 0.0), 20.0, p, v, each=watch)
+    assert at_speed and at_speed[0] == pytest.approx(1.5, abs=0.1)
+    assert x_max[0] - 20.0 < 0.2 and abs(p[0] - 20.0) < 0.05
