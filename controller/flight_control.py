@@ -4,7 +4,9 @@ The outer loops (position, velocity, thrust vector) run at the outer rate on the
 (attitude, body rate, mixer) run at the IMU rate on the AHRS estimate, in scalar floats because they sit in the
 per-step path. Gains come from `vehicle.tuning.design_gains` (python-control, on the linearised hover model).
 Saturation everywhere it exists on a real vehicle (speeds, tilt, rates, rotor thrust), integrators with anti-windup
-(no integration while the output they feed is saturated), and yaw control.
+(no integration while the output they feed is saturated, except the horizontal velocity integrator under the softer
+acceleration cap: there it follows the acceleration the wind takes, so that a wind the cap cannot hold still raises
+it, up to the tilt limit), and yaw control.
 
 Inputs are onboard signals only: the navigation estimate, the AHRS estimate and the guidance setpoint.
 """
