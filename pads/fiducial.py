@@ -21,6 +21,7 @@ import numpy as np
 
 from landsim.core.errors import ConfigError
 from landsim.core.rotations import rot_z
+from landsim.pads.pad import _num  # the pad format's number reader: finite, ranged where the format ranges the key
 
 KIND = "fiducial"
 ROLE_FIDUCIAL = "fiducial"
@@ -175,17 +176,6 @@ class FiducialPad:
     def object_points_m(self, i: int) -> np.ndarray:
         """The ``SOLVEPNP_IPPE_SQUARE`` object points of marker ``i`` in its own frame (m), shape (4, 3)."""
         return self.markers[i].side_m * CORNERS_M_UNIT
-
-
-def _num(d: dict, key: str, src: str, fld: str, default: float | None = None) -> float:
-    if key not in d:
-        if default is not None:
-            return default
-        raise ConfigError(f"missing number '{key}'. Add it.", path=src, field=fld)
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ConfigError(f"'{key}' must be a finite number, got {v!r}. Fix the value.", path=src, field=fld)
-    return float(v)
 
 
 _KEYS = {"name", "kind", "dictionary", "marker"}
