@@ -22,6 +22,7 @@ import json
 import logging
 import math
 import os
+import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
@@ -46,6 +47,9 @@ def max_local_workers() -> int:
 
 #: Digits kept of each NEES sample in a row (the band test needs far fewer).
 NEES_DIGITS = 6
+
+#: How long a local cluster's shutdown may take (s) before the campaign goes on without waiting for it.
+CLOSE_TIMEOUT_S = 30.0
 
 #: The files of a campaign's output directory.
 ROWS_FILE, CSV_FILE, STATS_FILE = "trials.jsonl", "trials.csv", "stats.json"
@@ -264,7 +268,13 @@ def dask_client(scheduler: Any = None, workers: int | None = None, n_jobs: int =
         with Client(cluster) as client:
             yield client
     finally:
-        cluster.close()
+        try:
+            cluster.close(timeout=CLOSE_TIMEOUT_S)
+        except (TimeoutError, OSError) as e:
+            # On a loaded machine the workers may not stop in time; the trials are already on disk, so the campaign
+            # goes on to its statistics (the worker processes end with this one).
+            print(f"landsim: the local dask cluster did not shut down cleanly ({type(e).__name__}); every trial "
+                  "finished was written", file=sys.stderr)
 
 
 def run_jobs(

@@ -239,3 +239,14 @@ def test_unreachable_scheduler_is_bad_input():
     with pytest.raises(ConfigError, match="cannot reach a dask scheduler"):
         with dask_client("tcp://127.0.0.1:9"):
             pass
+
+
+def test_a_local_cluster_that_will_not_shut_down_in_time_does_not_end_the_campaign(monkeypatch, capsys):
+    # A real LocalCluster given a shutdown deadline no cluster meets: the rows are on disk by then, so the campaign
+    # must go on to its statistics with a one-line warning, not a traceback.
+    import landsim.sim.campaign as campaign
+
+    monkeypatch.setattr(campaign, "CLOSE_TIMEOUT_S", 1e-4)
+    with dask_client(workers=1) as client:
+        assert client.submit(sum, [1, 2], pure=False).result() == 3
+    assert "did not shut down cleanly (TimeoutError)" in capsys.readouterr().err
