@@ -23,6 +23,7 @@ metrics reported are python-control's on the resulting loop (`control.margin`, `
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -42,7 +43,8 @@ RATE_D_FILTER_N = 5.0
 class LoopReport:
     """One loop's design: gains (kd in s, 0 without a derivative), margins (dB, deg), crossover (rad/s: the one
     designed, or with explicit gains the one they give), the crossover asked for (rad/s), whether explicit gains
-    replaced the design, and closed-loop step metrics."""
+    replaced the design, and closed-loop step metrics (NaN until `with_step_metrics` computes them: a trial needs
+    only the gains, and the step responses cost more than the rest of the design)."""
 
     name: str
     kp: float
@@ -51,11 +53,11 @@ class LoopReport:
     crossover: float
     gain_margin_db: float
     phase_margin_deg: float
-    rise_time_s: float
-    overshoot_pct: float
-    settling_time_s: float
     crossover_asked: float = math.nan
     explicit: bool = False
+    rise_time_s: float = math.nan
+    overshoot_pct: float = math.nan
+    settling_time_s: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -116,12 +118,17 @@ def _report(name: str, loop: control.TransferFunction, kp: float, ki: float, wc:
             asked: float = math.nan, explicit: bool = False) -> tuple[LoopReport, control.TransferFunction]:
     gm_db, pm, wcp = _margins(loop)
     closed = control.minreal(control.feedback(loop, 1), verbose=False)
-    info = control.step_info(closed)
-    return (
-        LoopReport(name, float(kp), float(ki), float(kd), wcp if explicit else wc, gm_db, pm, float(info["RiseTime"]),
-                   float(info["Overshoot"]), float(info["SettlingTime"]), asked, explicit),
-        closed,
-    )
+    return LoopReport(name, float(kp), float(ki), float(kd), wcp if explicit else wc, gm_db, pm, asked, explicit), closed
+
+
+def with_step_metrics(d: Design) -> Design:
+    """``d`` with every loop's closed-loop step metrics (`control.step_info`: rise time, overshoot, settling time)."""
+    loops = []
+    for rep, closed in zip(d.loops, d.closed_loops):
+        info = control.step_info(closed)
+        loops.append(dataclasses.replace(rep, rise_time_s=float(info["RiseTime"]), overshoot_pct=float(info["Overshoot"]),
+                                         settling_time_s=float(info["SettlingTime"])))
+    return dataclasses.replace(d, loops=tuple(loops))
 
 
 @lru_cache(maxsize=None)

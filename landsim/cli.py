@@ -359,7 +359,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     from landsim.airframes.airframe import load_airframe
     from landsim.controller.config import ControlConfig
-    from landsim.controller.tuning import design_for
+    from landsim.controller.tuning import design_for, with_step_metrics
 
     load_airframe(args.airframe)  # ConfigError for an unknown name
     cfg, rate = ControlConfig(), 200.0
@@ -377,7 +377,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         except OSError as e:
             raise ConfigError(f"cannot create the directory: {e.strerror}. Pass a writable --plots DIR.",
                               path=str(args.plots)) from None
-    d = design_for(cfg, args.airframe, rate)
+    d = with_step_metrics(design_for(cfg, args.airframe, rate))
     gm_min, pm_min = d.targets
     t = Table(title=f"{args.airframe}: loop-shaping design at {rate:g} Hz (targets GM ≥ {gm_min:g} dB, PM ≥ {pm_min:g}°)")
     for col in ("loop", "Kp", "Ki", "Kd", "ω_c rad/s", "asked", "GM dB", "PM °", "rise s", "overshoot %", "settle s"):

@@ -23,7 +23,8 @@ def slug(name: str) -> str:
 
 
 def write_tune_plots(out: Path, design: Design, title: str) -> list[Path]:
-    """``bode_<loop>.png`` and ``step_<loop>.png`` for every loop of ``design`` in ``out``; the paths written."""
+    """``bode_<loop>.png`` and ``step_<loop>.png`` for every loop of ``design`` (with its step metrics:
+    `landsim.controller.tuning.with_step_metrics`) in ``out``; the paths written."""
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     gm_min, pm_min = design.targets

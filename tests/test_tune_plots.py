@@ -2,12 +2,12 @@
 from __future__ import annotations
 
 from landsim.controller.config import ControlConfig
-from landsim.controller.tuning import design_for
+from landsim.controller.tuning import design_for, with_step_metrics
 from landsim.sim.tune_plots import slug, write_tune_plots
 
 
 def test_a_bode_and_a_step_png_per_loop(tmp_path):
-    d = design_for(ControlConfig(), "quad_x", 200.0)
+    d = with_step_metrics(design_for(ControlConfig(), "quad_x", 200.0))
     paths = write_tune_plots(tmp_path / "p", d, "quad_x")
     assert len(paths) == 2 * len(d.loops) == 16
     for lp in d.loops:

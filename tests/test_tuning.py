@@ -2,7 +2,7 @@ import control
 import numpy as np
 import pytest
 
-from landsim.controller.tuning import design_gains
+from landsim.controller.tuning import design_gains, with_step_metrics
 
 
 @pytest.mark.parametrize("airframe", ["quad_x", "hexa_x"])
@@ -38,7 +38,13 @@ def test_gains_are_positive_and_cascade_slows_outward():
     assert all(v > 0 for v in (g.pos_xy, g.vel_xy, g.att_rp, g.rate_rp))
     wc = [lp.crossover for lp in d.loops if "roll/pitch" in lp.name or "horizontal" in lp.name]
     assert wc == sorted(wc, reverse=True)
-    assert np.isfinite([lp.settling_time_s for lp in d.loops]).all()
+    # The step metrics cost more than the design and a trial needs none: computed only when asked for.
+    assert np.isnan([lp.settling_time_s for lp in d.loops]).all()
+    s = with_step_metrics(d)
+    assert np.isfinite([lp.settling_time_s for lp in s.loops]).all() and s.gains == d.gains
+    info = control.step_info(control.feedback(d.open_loops[0], 1))
+    assert s.loops[0].rise_time_s == pytest.approx(info["RiseTime"], rel=1e-3)
+    assert s.loops[0].overshoot_pct == pytest.approx(info["Overshoot"], rel=1e-3, abs=1e-6)
 
 
 def _cfg(**kw):
