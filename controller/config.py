@@ -68,7 +68,7 @@ class ControlConfig:
     rate_crossover_radps: float = param(24.0, lo=2.0, hi=200.0, unit="rad/s", doc="roll/pitch rate-loop crossover: the bandwidth every horizontal loop follows from")
     yaw_rate_crossover_radps: float = param(5.0, lo=0.5, hi=50.0, unit="rad/s", doc="yaw rate-loop crossover (the yaw attitude loop crosses at a quarter of it)")
     att_ratio: float = param(2.5, lo=1.2, hi=20.0, doc="rate-loop crossover over roll/pitch attitude-loop crossover")
-    vel_ratio: float = param(2.5, lo=1.2, hi=20.0, doc="attitude-loop crossover over horizontal velocity-loop crossover")
+    vel_ratio: float = param(2.0, lo=1.2, hi=20.0, doc="attitude-loop crossover over horizontal velocity-loop crossover")
     pos_ratio: float = param(3.0, lo=1.2, hi=20.0, doc="velocity-loop crossover over horizontal position-loop crossover")
     vel_pi_ratio: float = param(4.0, lo=1.5, hi=50.0, doc="horizontal velocity-loop crossover over its PI zero (lower: more integral action against the wind)")
     vz_crossover_radps: float = param(3.0, lo=0.3, hi=50.0, unit="rad/s", doc="vertical velocity-loop crossover")

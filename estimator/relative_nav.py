@@ -124,6 +124,11 @@ class RelNavConfig:
             ``AttitudeEstimate.tilt_sigma`` (rad). The project's Mahony AHRS reports its manoeuvre lean
             (``AhrsConfig.lean_per_accel``); this covers the rest (in the vision phase of a turbulent landing its
             tilt error is ≈ 0.3–0.5° RMS, against a reported σ of ≈ 0.35° static plus the lean term).
+        tilt_leak_tau_s: correlation time (s) of the AHRS tilt error's fast part, the manoeuvre lean that follows
+            the horizontal acceleration and is released with the AHRS correction's time constant 1/k_p (2 s for the
+            project's Mahony AHRS, `AhrsConfig.kp_acc` 0.5 rad/s). The θ state (τ ``tilt_tau_s``) cannot follow it,
+            and through the horizontal acceleration it leaks into the dead-reckoned height (`_add_tilt_leak`); 0
+            leaves the leak out.
         ahrs_yaw_extra_sigma: heading error the AHRS does not report (rad), added in quadrature to
             ``AttitudeEstimate.yaw_sigma``: the compass's constant offset (``CompassConfig.bias``, 2°).
         gps_noise_h: GPS horizontal white noise 1-σ (m).
@@ -172,6 +177,7 @@ class RelNavConfig:
     tilt_tau_s: float = param(20.0, lo=0.1, hi=3600.0, unit="s")
     yaw_tau_s: float = param(120.0, lo=0.1, hi=3600.0, unit="s")
     ahrs_tilt_extra_sigma: float = param(math.radians(0.5), lo=0.0, hi=0.2, unit="rad")
+    tilt_leak_tau_s: float = param(2.0, lo=0.0, hi=60.0, unit="s")
     ahrs_yaw_extra_sigma: float = param(math.radians(2.5), lo=0.0, hi=0.5, unit="rad")
     gps_noise_h: float = param(0.15, lo=1e-3, hi=20.0, unit="m")
     gps_noise_v: float = param(0.3, lo=1e-3, hi=20.0, unit="m")
@@ -784,6 +790,29 @@ class RelativeNavFilter:
         F[0:3, 6:12] = (-0.5 * dt * dt) * M
         F[3:6, 6:12] = -dt * M
         self._P = F @ self._P @ F.T + Q  # P = F P Fᵀ + Q (the error state is zero between updates)
+        self._add_tilt_leak(a_f, sig[0], dt)
+
+    def _add_tilt_leak(self, a_f: np.ndarray, sigma_tilt: float, T: float) -> None:
+        """Process noise of the AHRS tilt error's fast part leaking the horizontal acceleration into the height.
+
+        The specific force is rotated with the AHRS attitude, so a tilt error δθ makes the world acceleration wrong
+        by δa = −[a_f]× δθ. Its horizontal part, g δθ, is the θ state's own (F's δθ columns; vision observes θ
+        through it). Its vertical part, δa_z = a_y δθ_x − a_x δθ_y, has σ = |a_h| σ_θ, and the lean that makes most
+        of δθ in a manoeuvre follows the acceleration with the AHRS's correction time constant τ_c
+        (``tilt_leak_tau_s``), faster than the θ state (τ ``tilt_tau_s``) can: over the step it is a vertical
+        acceleration noise of density q = 2 τ_c σ_θ² |a_h|² (a Gauss–Markov of variance |a_h|² σ_θ² and time
+        constant τ_c, integrated over times beyond τ_c). ``a_f`` is the step's mean specific force in the pad frame
+        (m/s², (3,)), ``sigma_tilt`` the AHRS tilt σ (reported ⊕ unreported, rad), ``T`` the step (s).
+        """
+        tau = self.cfg.tilt_leak_tau_s
+        if tau <= 0.0:
+            return
+        q = 2.0 * tau * sigma_tilt * sigma_tilt * (a_f[0] * a_f[0] + a_f[1] * a_f[1])  # q = 2 τ_c σ_θ² |a_h|²
+        P = self._P
+        P[5, 5] += q * T  # Q_vv += q T (vertical)
+        P[2, 5] += 0.5 * q * T * T  # Q_pv += q T²/2
+        P[5, 2] += 0.5 * q * T * T
+        P[2, 2] += q * T**3 / 3.0  # Q_pp += q T³/3
 
     # ------------------------------------------------------------------ measurement updates
 

@@ -565,6 +565,11 @@ def test_step_over_accumulated_samples_matches_the_per_sample_filter():
         Q[11, 11] = ys**2 * (1 - phi[2] ** 2)
         Q[12, 12] = Q[13, 13] = cfg.gps_drift_h**2 * (1 - phi[3] ** 2)
         Q[14, 14] = cfg.gps_drift_v**2 * (1 - phi[5] ** 2)
+        qz = 2 * cfg.tilt_leak_tau_s * ts**2 * (a_f[0] ** 2 + a_f[1] ** 2)  # the tilt leak into the height
+        Q[5, 5] += qz * dt
+        Q[2, 5] += qz * dt**2 / 2
+        Q[5, 2] += qz * dt**2 / 2
+        Q[2, 2] += qz * dt**3 / 3
         P = F @ P @ F.T + Q  # P = F P Fᵀ + Q, per sample
     x_f, P_f = f.state
     assert f.estimate().t == pytest.approx(0.02)
