@@ -7,7 +7,7 @@ loop     plant (linearised about hover)                      controller     cros
 ======== =================================================== ============== ============
 rate     e^{−sT} / (s (τ_m s + 1))   (α command → body rate)  PID            ω_rate (24)
 attitude T_rate(s) / s                                        P              ω_rate / att_ratio (2.5)
-velocity T_att(s) / s   (a command → velocity, via tilt)      PI             ω_att / vel_ratio (2.5)
+velocity T_att(s) / s   (a command → velocity, via tilt)      PI             ω_att / vel_ratio (2.0)
 position T_vel(s) / s                                         P              ω_vel / pos_ratio (3)
 ======== =================================================== ============== ============
 
@@ -128,16 +128,16 @@ def _report(name: str, loop: control.TransferFunction, kp: float, ki: float, wc:
 def design_gains(
     airframe: str,
     inner_rate_hz: float = 200.0,
-    w_rate: float = 24.0,
-    w_yaw: float = 5.0,
-    att_ratio: float = 2.5,
-    vel_zero: float = 4.0,
-    pos_ratio: float = 3.0,
-    vel_ratio: float = 2.5,
-    w_vz: float = 3.0,
-    z_pos_ratio: float = 3.0,
-    gm_min_db: float = 6.0,
-    pm_min_deg: float = 45.0,
+    w_rate: float = ControlConfig.rate_crossover_radps,  # the defaults are [control]'s (one place)
+    w_yaw: float = ControlConfig.yaw_rate_crossover_radps,
+    att_ratio: float = ControlConfig.att_ratio,
+    vel_zero: float = ControlConfig.vel_pi_ratio,
+    pos_ratio: float = ControlConfig.pos_ratio,
+    vel_ratio: float = ControlConfig.vel_ratio,
+    w_vz: float = ControlConfig.vz_crossover_radps,
+    z_pos_ratio: float = ControlConfig.z_pos_ratio,
+    gm_min_db: float = ControlConfig.gain_margin_min_db,
+    pm_min_deg: float = ControlConfig.phase_margin_min_deg,
     explicit: tuple[tuple[str, float], ...] = (),
 ) -> Design:
     """Design every loop for ``airframe`` at the given inner-loop rate (Hz).

@@ -511,6 +511,92 @@ def test_tilt_variance_follows_a_rising_ahrs_sigma_at_once_and_a_falling_one_slo
     assert var[-1] == pytest.approx(lo**2 + extra**2 + frac * (hi**2 - lo**2), rel=1e-3)
 
 
+def _leak_filters(a_b: tuple[float, float, float], sigma: float, taus: tuple[float, ...]) -> list[RelativeNavFilter]:
+    """GPS-started filters (pad yaw 0.3, level AHRS reporting tilt σ ``sigma``) that differ only in tilt_leak_tau_s,
+    all stepped once (50 Hz, 4 samples) with the body specific force ``a_b``."""
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    out = []
+    for tau in taus:
+        f = RelativeNavFilter(RelNavConfig(tilt_leak_tau_s=tau), np.zeros(3), 0.3)
+        f.predict_imu(ImuSample(0.0, a_b, (0.0, 0.0, 0.0)), AttitudeEstimate(0.0, q, np.zeros(3), sigma, 0.02))
+        f.update_gps(GpsSample(0.0, np.array([1.0, -2.0, -10.0]), np.array([0.5, 0.2, 0.0]), 0.6, 0.05))
+        for k in range(1, 5):
+            f.predict_imu(ImuSample(k * 0.005, a_b, (0.0, 0.0, 0.0)), AttitudeEstimate(k * 0.005, q, np.zeros(3), sigma, 0.02))
+        out.append(f)
+    return out
+
+
+def test_tilt_leak_adds_the_written_out_vertical_process_noise():
+    # One step with a horizontal specific force of 2.5 m/s² (1.5, −2.0) and a reported tilt σ of 1°: P differs from
+    # the same filter's without the leak (τ_c = 0) by Q_vv = q T, Q_pv = q T²/2, Q_pp = q T³/3 on the vertical
+    # axis only, q = 2 τ_c σ_θ² |a_h|², σ_θ the reported σ ⊕ the unreported 0.5°; none at all in hover.
+    cfg = RelNavConfig()
+    sig = math.hypot(math.radians(1.0), cfg.ahrs_tilt_extra_sigma)
+    on, off = _leak_filters((1.5, -2.0, -9.5), math.radians(1.0), (cfg.tilt_leak_tau_s, 0.0))
+    q, T = 2.0 * cfg.tilt_leak_tau_s * sig**2 * 2.5**2, 0.02
+    dQ = np.zeros((15, 15))
+    dQ[5, 5], dQ[2, 5], dQ[5, 2], dQ[2, 2] = q * T, q * T**2 / 2, q * T**2 / 2, q * T**3 / 3
+    np.testing.assert_allclose(on.state[1] - off.state[1], dQ, rtol=1e-9, atol=1e-15)
+    np.testing.assert_array_equal(on.state[0], off.state[0])  # the estimate is not touched
+    hover_on, hover_off = _leak_filters((0.0, 0.0, -9.80665), math.radians(1.0), (cfg.tilt_leak_tau_s, 0.0))
+    np.testing.assert_array_equal(hover_on.state[1], hover_off.state[1])
+
+
+def test_tilt_leak_covers_the_dead_reckoned_height_the_tilt_state_misses():
+    # Dead reckoning (no measurement) for 3 s at a steady 2 m/s² horizontal acceleration, right after vision has
+    # estimated the tilt (θ̂ = the true AHRS error, P_θθ ≈ 0), with an AHRS tilt error that moves as a manoeuvre lean
+    # does: Gauss–Markov, σ 1° per axis (reported), τ_c 2 s, the leak's correlation time. The θ state (τ 20 s) holds
+    # θ̂ nearly fixed, so the height error a ∫∫(ε − θ̂) runs past its σ. Its exact variance over the trials follows
+    # from the Gauss–Markov covariance (Var = a² T⁴ Σᵢⱼ cᵢ cⱼ Cov(dᵢ, dⱼ), d_k = ε_k − θ̂_{k−1}, c_k = n − k + ½):
+    # the mean z² of 40 trials must lie in the χ²₄₀ 99.9 % band around Var / P_zz, for both filters. Without the
+    # leak that ratio is 4.8 (overconfident); with it 0.24: the white-noise form over-covers an error correlated
+    # over τ_c, here by ≈ 4× at t = 1.5 τ_c (q t³/3 against the Gauss–Markov's double integral), on the safe side.
+    from landsim.core.rotations import dcm_to_quat
+
+    a, sig, tau_c, T, n, trials = 2.0, math.radians(1.0), 2.0, 0.02, 150, 40
+    cfg_on = RelNavConfig(tilt_leak_tau_s=tau_c, ahrs_tilt_extra_sigma=0.0)
+    cfgs = (cfg_on, replace(cfg_on, tilt_leak_tau_s=0.0))
+    phi_c, phi_f = math.exp(-T / tau_c), math.exp(-T / cfg_on.tilt_tau_s)
+    rng = np.random.default_rng(11)
+    f_b = (a, 0.0, -9.80665)
+    q0 = np.array([1.0, 0.0, 0.0, 0.0])
+    z2 = np.zeros((2, trials))
+    Pzz = [0.0, 0.0]
+    for r in range(trials):
+        eps = rng.standard_normal(2) * sig
+        filters = []
+        for cfg in cfgs:
+            f = RelativeNavFilter(cfg, np.zeros(3), 0.0)
+            f.predict_imu(ImuSample(0.0, f_b, (0.0, 0.0, 0.0)), AttitudeEstimate(0.0, q0, np.zeros(3), sig, 0.01))
+            f.update_gps(GpsSample(0.0, np.array([0.0, 0.0, -5.0]), np.zeros(3), 0.6, 0.05))
+            x = np.zeros(15)
+            x[2], x[9:11] = -5.0, eps
+            f._x, f._P = x, np.diag(np.full(15, 1e-12))  # the state known, θ̂ = ε(0) (just observed)
+            filters.append(f)
+        p = np.array([0.0, 0.0, -5.0])
+        v = np.zeros(3)
+        for k in range(1, n + 1):
+            eps = phi_c * eps + math.sqrt(1.0 - phi_c**2) * sig * rng.standard_normal(2)
+            p, v = p + v * T + 0.5 * np.array([a, 0.0, 0.0]) * T * T, v + np.array([a, 0.0, 0.0]) * T
+            att = AttitudeEstimate(k * T, dcm_to_quat(so3_exp(-np.array([eps[0], eps[1], 0.0]))), np.zeros(3), sig, 0.01)
+            for f in filters:  # R_true = exp([ε]×) R_AHRS, the true attitude level
+                f.predict_imu(ImuSample(k * T, f_b, (0.0, 0.0, 0.0)), att)
+        for i, f in enumerate(filters):
+            x, P = f.state
+            z2[i, r], Pzz[i] = (x[2] - p[2]) ** 2 / P[2, 2], P[2, 2]
+    k = np.arange(1, n + 1)
+    A = phi_c**k - phi_f ** (k - 1)
+    C = sig**2 * (np.outer(A, A) + phi_c ** np.abs(k[:, None] - k[None, :]) - phi_c ** (k[:, None] + k[None, :]))
+    c = n - k + 0.5
+    var = a**2 * T**4 * float(c @ C @ c)
+    lo, hi = chi2.ppf([0.0005, 0.9995], trials) / trials
+    for i, ratio in enumerate(var / np.array(Pzz)):
+        assert lo * ratio < z2[i].mean() < hi * ratio, (i, z2[i].mean(), ratio)
+    on, off = var / Pzz[0], var / Pzz[1]
+    assert off > 4.0 and z2[1].mean() > chi2.ppf(0.975, trials) / trials  # without: overconfident
+    assert 0.2 < on < 1.0 and z2[0].mean() < chi2.ppf(0.975, trials) / trials  # with: covered
+
+
 def _gps_started(yaw: float = 0.3) -> tuple[RelativeNavFilter, np.ndarray]:
     f = RelativeNavFilter(RelNavConfig(), np.zeros(3), yaw)
     q = np.array([1.0, 0.0, 0.0, 0.0])
