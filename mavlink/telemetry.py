@@ -7,6 +7,9 @@ follow common.xml (docs/mavlink.md has the table):
 - HEARTBEAT (1 Hz): MAV_TYPE_QUADROTOR or MAV_TYPE_HEXAROTOR, MAV_AUTOPILOT_GENERIC (landsim is neither PX4 nor
   ArduPilot), base_mode with SAFETY_ARMED while armed, custom_mode = the guidance phase (`phase_mode`).
 - SYS_STATUS, EXTENDED_SYS_STATE (1 Hz): sensors present and healthy; the landed state from the guidance phase.
+- The once-a-second group goes out at once when the armed state changes, and its clock restarts there: a trial
+  ends one second after the disarm, so a disarm waiting for the next slot could fall after the end, and a peer
+  waiting for it (examples/companion_precland.py) would never hear it.
 - ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT (every tick): the AHRS attitude (rad, rad/s) and the navigation
   solution (m, m/s NED; degE7, mm, cm/s).
 - LANDING_TARGET (every tick with the filter in vision mode): PX4's position form (position_valid = 1,
@@ -163,6 +166,7 @@ class Telemetry:
         self.lat0, self.lon0, self.alt0 = home_lat_deg, home_lon_deg, home_alt_m
         self._coslat = math.cos(math.radians(home_lat_deg))
         self._next_1hz = 0.0
+        self._armed_sent: bool | None = None  # the armed bit of the last HEARTBEAT sent
         self._n_trans = 1  # the first transition is the start record, not a change
         self._text_id = 0
 
@@ -181,9 +185,10 @@ class Telemetry:
         pk, t = self.pk, st.t
         ms = int(t * 1e3 + 0.5) if 0.0 <= t < 4e6 else _i(t * 1e3, 0, 2**32 - 1)
         out = []
-        if t >= self._next_1hz - 1e-9:
+        if t >= self._next_1hz - 1e-9 or st.armed != self._armed_sent:  # due, or armed / disarmed since: now
             self._next_1hz = t + 1.0
             out.append(self.heartbeat(st))
+            self._armed_sent = st.armed
             vis = VISION if st.target is not None else 0
             out.append(pk.pack(M.MAVLink_sys_status_message, SENSORS | VISION, SENSORS | VISION, SENSORS | vis, 0,
                                65535, -1, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0))

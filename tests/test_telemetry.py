@@ -61,6 +61,21 @@ def test_the_once_a_second_messages_come_once_a_second_and_the_tick_ends_with_lo
     assert sum(counts) == 3 and counts[0] == counts[10] == counts[20] == 1
 
 
+def test_a_disarm_is_announced_at_once_not_at_the_next_once_a_second_slot():
+    # A trial ends 1 s after the disarm; a heartbeat just sent (armed) at the disarm's tick would otherwise leave the
+    # next one, the first disarmed, at the end: a peer waiting for the disarm (examples/companion_precland.py) never
+    # hears it.
+    tm = Telemetry(Packer(1, 1), 4)
+    hbs = []
+    for k, phase in enumerate(["touchdown", "disarmed", "disarmed", "disarmed"]):  # 10 Hz, the slot was at t = 0
+        hbs.append(by_type(decode(tm.tick(state(phase, t=k * 0.1))), "HEARTBEAT"))
+    assert [len(h) for h in hbs] == [1, 1, 0, 0]
+    assert hbs[0][0].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and not hbs[1][0].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    assert hbs[1][0].system_status == M.MAV_STATE_STANDBY
+    later = [len(by_type(decode(tm.tick(state("disarmed", t=t))), "HEARTBEAT")) for t in (1.0, 1.1)]
+    assert later == [0, 1]  # the once-a-second clock restarted at the disarm (0.1 s)
+
+
 def test_positions_attitude_and_landed_state_in_common_xml_units():
     tm = Telemetry(Packer(1, 1), 4, home_lat_deg=47.0, home_lon_deg=8.0)
     msgs = decode(tm.tick(state("descend", t=12.345)))
