@@ -20,7 +20,6 @@ import functools
 from dataclasses import dataclass
 from typing import Literal
 
-import cv2
 import numpy as np
 from scipy.stats import chi2
 
@@ -31,7 +30,7 @@ from landsim.pads.pad import PadModel
 from landsim.vision.blobs import detect_blobs
 from landsim.vision.marker_health import MarkerHealth
 from landsim.vision.pose import PoseSolution, TiltPrior
-from landsim.vision.refine import gravity_aided, refine_lm
+from landsim.vision.refine import _GA_DECREMENT_TOL, _gauss_newton, gravity_aided, refine_lm
 from landsim.vision.tracker import PadTracker, TrackerOutput
 
 PoseSolverName = Literal["refine_lm", "gravity_aided"]
@@ -50,9 +49,10 @@ TRACK_BELOW_FIT = 1.5
 #: A pose is refused when its weighted cost Σ rᵢ²/σᵢ² (+ prior) exceeds the χ² quantile of this upper-tail
 #: probability for its degrees of freedom (2N − 6, + 2 with the tilt prior): one good fix in 10⁴ is lost.
 POSE_COST_P = 1e-4
-#: Gauss–Newton steps of the per-blob-σ refinement from the solver's (equal-weight) solution; it moves the
-#: solution by a fraction of its σ, and two steps reach the weighted minimum to round-off.
-REWEIGHT_STEPS = 3
+#: Levenberg–Marquardt iterations at most of the per-blob-σ refinement from the solver's (equal-weight) solution
+#: (`weighted_pose`): a full view reaches the weighted minimum in two or three, a partial view's curved valley may
+#: take more.
+REWEIGHT_STEPS = 20
 
 
 
@@ -265,60 +265,34 @@ def _cost_gate(dof: int) -> float:
 def weighted_pose(sol: PoseSolution, pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sig: np.ndarray,
                   prior: tuple[np.ndarray, np.ndarray] | None = None,
                   steps: int = REWEIGHT_STEPS) -> tuple[PoseSolution, float] | None:
-    """Refine a pose to the weighted least-squares minimum ``Σ |zᵢ − π(x)|²/σᵢ² + r_gᵀ C_g⁻¹ r_g`` by Gauss–Newton
-    from ``sol`` (the same model and conventions as `landsim.vision.refine`: ``R = exp([δθ]×) R₀``, ``p = p₀ + δp``;
-    the prior ``(down_cam (3,), C_g⁻¹ (2, 2))`` has the residual ``r_g = (m_y, −m_x)``, ``m = R down_cam``).
+    """Refine a pose to the weighted least-squares minimum ``Σ |zᵢ − π(x)|²/σᵢ² + r_gᵀ C_g⁻¹ r_g`` by
+    Levenberg–Marquardt from ``sol`` (the solvers' own, `landsim.vision.refine._gauss_newton`, with each point's
+    weight: ``R = exp([δθ]×) R₀``, ``p = p₀ + δp``; the prior ``(down_cam (3,), C_g⁻¹ (2, 2))`` has the residual
+    ``r_g = (m_y, −m_x)``, ``m = R down_cam``), to its Gauss–Newton decrement tolerance.
+
+    Why not plain Gauss–Newton steps: with three or four markers on a line (a partial view near the ground) the
+    pixels hardly see the rotation about that line, and the cost is a long curved valley that only the tilt prior
+    closes. A full Gauss–Newton step overshoots across it, and stopping at the first step that does not lower the cost
+    left the pose several of its pixel-only σ from the minimum (0.5–6 mm at 2–3 m, against σ 2–3 mm, in
+    led-landing-night): the covariance below describes the minimum, so the filter, which separates the pixels' part
+    from the prior's, took that miss for information.
 
     Args: the pose, pixels (N, 2), pad points (N, 3), intrinsics (3, 3), per-point σ (N,) px, the tilt prior, and
-    the most Gauss–Newton steps (0: only the covariance and cost at ``sol``).
+    the most iterations (0: only the covariance and cost at ``sol``).
     Returns the refined `PoseSolution` with covariance ``(Jᵀ W J + J_gᵀ C_g⁻¹ J_g)⁻¹`` and its weighted cost, or
     None when the information is singular.
     """
-    w = np.repeat(1.0 / np.asarray(sig, float) ** 2, 2)  # W = diag(1/σᵢ²), rows u₀, v₀, u₁, …
-    Jg = np.zeros((2, 6))
-    Jg[0, 0] = Jg[1, 1] = -1.0  # ∂r_g/∂δθ
-
-    def cost_res(R: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray, np.ndarray | None]:
-        xc = (pts_l - p) @ R
-        if (xc[:, 2] <= 0).any():
-            return np.inf, np.zeros(0), None
-        uvw = xc @ K.T
-        r = (pts_px - uvw[:, :2] / uvw[:, 2:3]).ravel()  # r = z − h(x)
-        c = float(r @ (w * r))
-        rg = None
-        if prior is not None:
-            m = R @ prior[0]
-            rg = np.array([m[1], -m[0]])
-            c += float(rg @ prior[1] @ rg)
-        return c, r, rg
-
     R, p = sol.R_pad_cam, sol.p_pad_cam
-    cost, r, rg = cost_res(R, p)
-    if not np.isfinite(cost):
+    if ((pts_l - p) @ R)[:, 2].min() <= 0:
         return None
-    for step in range(steps + 1):
-        _, J = projection_jacobian(R, p, pts_l, K)
-        JtW = J.T * w
-        info = JtW @ J  # Jᵀ W J
-        grad = JtW @ r
-        if prior is not None:
-            info = info + Jg.T @ prior[1] @ Jg
-            grad = grad - Jg.T @ prior[1] @ rg
-        if step == steps:
-            break
-        try:
-            dx = np.linalg.solve(info, grad)  # (Jᵀ W J + J_gᵀ C_g⁻¹ J_g) δ = Jᵀ W r − J_gᵀ C_g⁻¹ r_g
-        except np.linalg.LinAlgError:
-            return None
-        Rn, pn = cv2.Rodrigues(dx[:3])[0] @ R, p + dx[3:]  # R ← exp([δθ]×) R
-        cn, rn, rgn = cost_res(Rn, pn)
-        if not cn < cost:
-            break  # at the minimum to round-off (or the step left the basin): keep the current point
-        R, p, cost, r, rg = Rn, pn, cn, rn, rgn
+    R, p, info, cost = _gauss_newton(R, p, pts_px, pts_l, K, np.asarray(sig, float), prior=prior, max_iter=steps,
+                                     decrement_tol=_GA_DECREMENT_TOL)
     try:
         cov = np.linalg.inv(info)  # C = (Jᵀ W J + J_gᵀ C_g⁻¹ J_g)⁻¹
     except np.linalg.LinAlgError:
         return None
+    uvw = ((pts_l - p) @ R) @ K.T
+    r = (pts_px - uvw[:, :2] / uvw[:, 2:3]).ravel()
     rms = float(np.sqrt(np.mean(r**2)))
     tilt_info = None if prior is None else prior[1].copy()
     return PoseSolution(R, p, cov, rms, sol.solver, tilt_info), cost

@@ -42,7 +42,7 @@ def _gauss_newton(
     pts_px: np.ndarray,
     pts_l: np.ndarray,
     K: np.ndarray,
-    sigma_px: float,
+    sigma_px: float | np.ndarray,
     prior: tuple[np.ndarray, np.ndarray] | None = None,
     max_iter: int = _MAX_ITER,
     basin: np.ndarray | None = None,
@@ -60,11 +60,14 @@ def _gauss_newton(
     of the cost, ½ gᵀ(JᵀWJ)⁻¹g, is below it: the current point is then within √(2·tol) standard deviations of the
     local model's minimum along every direction, and the step that would confirm it is not evaluated.
 
+    ``sigma_px`` is one σ for every point, or each point's own (N,) (px): W = diag(1/σᵢ²).
+
     Returns R, p, the information matrix at the solution (6, 6) and the final cost.
     """
     basin_cos = 1.0 + 2.0 * math.cos(math.radians(_BASIN_DEG))  # trace(R₁ᵀR₂) > this ⇔ angle < _BASIN_DEG
     Jg = np.array([[-1.0, 0, 0, 0, 0, 0], [0, -1.0, 0, 0, 0, 0]])
-    w = 1.0 / sigma_px**2
+    per_point = np.ndim(sigma_px) > 0
+    w = np.repeat(1.0 / np.asarray(sigma_px, float) ** 2, 2) if per_point else 1.0 / sigma_px**2  # W (2N,) or scalar
 
     KT = K.T
 
@@ -76,7 +79,7 @@ def _gauss_newton(
             return None
         uvw = xc @ KT
         r = (pts_px - uvw[:, :2] / uvw[:, 2:3]).ravel()
-        cost = w * float(r @ r)
+        cost = float(r @ (w * r)) if per_point else w * float(r @ r)  # rᵀ W r
         if prior is not None:
             mm = R @ prior[0]
             rg = np.array([mm[1], -mm[0]])
@@ -90,8 +93,12 @@ def _gauss_newton(
         """Gauss–Newton information and gradient at (R, p): only for accepted points (a rejected trial step
         needs the cost alone, which is a fifth of the price)."""
         _, J = projection_jacobian(R, p, pts_l, K)
-        info = w * (J.T @ J)  # Gauss–Newton information JᵀWJ
-        grad = w * (J.T @ r)
+        if per_point:
+            JtW = J.T * w
+            info, grad = JtW @ J, JtW @ r  # Gauss–Newton information JᵀWJ and gradient JᵀW r
+        else:
+            info = w * (J.T @ J)  # Gauss–Newton information JᵀWJ
+            grad = w * (J.T @ r)
         if prior is not None:
             mm = R @ prior[0]
             info = info + info_g
