@@ -164,6 +164,13 @@ class RelNavConfig:
             sets the height whatever the pad.
         bearing_gate_prob: χ² probability (2 dof) of the per-marker association gate on the predicted pixel: a
             marker takes a blob only when exactly one blob lies inside its gate and no other marker claims it.
+        impact_accel: a step whose mean kinematic acceleration |a_f + g| exceeds this (m/s²) holds an impact (the
+            touchdown): flight stays below it (≤ 6 m/s² measured in moderate turbulence; touchdown steps reach
+            9–18 m/s²). 0 disables the impact budget.
+        impact_dv_frac: 1-σ per axis of the delta-velocity error of an impact step, as a fraction of its impulse
+            |a_f + g| T: the IMU's samples of a contact impulse and the attitude swing within it leave an error
+            the white-noise model does not describe (measured at a 0.8 m/s touchdown: 0.05 m/s vertical, 0.1 m/s
+            horizontal, `meas/nees/imu_resid.py` in the nees notes).
     """
 
     accel_noise: float = param(0.01, lo=1e-6, hi=1.0, unit="m/s²/√Hz")
@@ -192,6 +199,8 @@ class RelNavConfig:
     gps_reset_after_rejects: int = param(10, lo=0, hi=1000)
     bearing_below_m: float | None = param(None, lo=0.0, hi=100.0, unit="m")
     bearing_gate_prob: float = param(0.999, lo=0.51, hi=0.999999)
+    impact_accel: float = param(8.0, lo=0.0, hi=100.0, unit="m/s²")
+    impact_dv_frac: float = param(0.15, lo=0.0, hi=1.0)
 
     def bearing_height_m(self, fit_height_m: float) -> float:
         """The height (m) below which marker bearings are fused, for a pad of fit height ``fit_height_m`` (m):
@@ -784,6 +793,23 @@ class RelativeNavFilter:
         F[0:3, 6:12] = (-0.5 * dt * dt) * M
         F[3:6, 6:12] = -dt * M
         self._P = F @ self._P @ F.T + Q  # P = F P Fᵀ + Q (the error state is zero between updates)
+        self._impact_noise(a_f, dt)
+
+    def _impact_noise(self, a_f: np.ndarray, T: float) -> None:
+        """The impact budget (the touchdown): a step whose mean kinematic acceleration |a_f + g| (m/s², ``a_f`` the
+        step's mean specific force in the pad frame) exceeds ``impact_accel`` knows its delta-velocity to
+        ``impact_dv_frac`` of the impulse only, a kick in mid-step of the step T (s): P_vv += σ² I, P_pv += ½ T σ² I,
+        P_pp += ¼ T² σ² I with σ = k |a_f + g| T."""
+        c = self.cfg
+        if c.impact_accel <= 0.0:
+            return
+        a_kin = math.hypot(*(a_f + self._g_l))  # |a_f + g|: the step's kinematic acceleration
+        if a_kin <= c.impact_accel:
+            return
+        s2 = (c.impact_dv_frac * a_kin * T) ** 2
+        Qi = np.array([[0.25 * T * T, 0.5 * T], [0.5 * T, 1.0]]) * s2  # Q = σ² [[¼T², ½T], [½T, 1]] per axis
+        for i in range(3):
+            self._P[np.ix_([i, 3 + i], [i, 3 + i])] += Qi
 
     # ------------------------------------------------------------------ measurement updates
 

@@ -711,3 +711,29 @@ def test_schmidt_update_equals_the_consider_form():
     np.testing.assert_allclose(P1[x_, x_], Pxx, rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(P1[x_, c_], Pxc, rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(P1[c_, c_], P0[c_, c_], rtol=1e-12, atol=1e-15)
+
+
+def test_an_impact_step_budgets_its_delta_velocity_error():
+    # A touchdown-sized step (|a_f + g| = 20 m/s² > impact_accel) adds Q_vv = σ² I, Q_pv = ½ T σ², Q_pp = ¼ T² σ²
+    # with σ = k |a_f + g| T, against the same filter with the budget off; a flight-sized step (4 m/s²) adds nothing.
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    att = AttitudeEstimate(0.0, q, np.zeros(3), 0.01, 0.02)
+
+    def stepped(cfg: RelNavConfig, fz: float) -> np.ndarray:
+        f = RelativeNavFilter(cfg, np.zeros(3), 0.0)
+        f.predict_imu(ImuSample(0.0, (0.0, 0.0, -9.80665), (0.0, 0.0, 0.0)), att)
+        f.update_gps(GpsSample(0.0, np.array([1.0, -2.0, -10.0]), np.array([0.5, 0.2, 0.0]), 0.6, 0.05))
+        for k in range(1, 5):  # 200 Hz samples: one 50 Hz step
+            f.predict_imu(ImuSample(k * 0.005, (0.0, 0.0, fz), (0.0, 0.0, 0.0)), att)
+        return f._P.copy()
+
+    on, off = RelNavConfig(), RelNavConfig(impact_accel=0.0)
+    T, a = 0.02, 20.0
+    dP = stepped(on, -9.80665 - a) - stepped(off, -9.80665 - a)
+    s2 = (on.impact_dv_frac * a * T) ** 2
+    for i in range(3):
+        np.testing.assert_allclose(dP[np.ix_([i, 3 + i], [i, 3 + i])], s2 * np.array([[T * T / 4, T / 2], [T / 2, 1.0]]),
+                                   rtol=1e-6, atol=1e-15)
+    dP[0:6, 0:6] -= np.kron(np.array([[T * T / 4, T / 2], [T / 2, 1.0]]) * s2, np.eye(3))
+    np.testing.assert_allclose(dP, 0.0, atol=1e-15)
+    np.testing.assert_array_equal(stepped(on, -9.80665 - 4.0), stepped(off, -9.80665 - 4.0))
