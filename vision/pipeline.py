@@ -17,6 +17,7 @@ covariance that would be wrong.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -25,7 +26,7 @@ from scipy.stats import chi2
 
 from landsim.core.camera import CameraModel, projection_jacobian
 from landsim.core.messages import AttitudeEstimate, SensorFrame
-from landsim.core.rotations import quat_to_dcm
+from landsim.core.rotations import quat_to_dcm, so3_exp
 from landsim.pads.pad import PadModel
 from landsim.vision.blobs import detect_blobs
 from landsim.vision.marker_health import MarkerHealth
@@ -41,6 +42,15 @@ PoseSolverName = Literal["refine_lm", "gravity_aided"]
 TRACK_MAX_GAP_FRAMES = 3
 TRACK_GATE_PX = 40.0
 TRACK_MIN_MARKERS = 3
+#: A partial-view pose is refused when its information along its least-known direction changes by more than this
+#: fraction within one σ of the solution (`information_change`): its covariance, the local curvature of the cost,
+#: then does not describe its error at the scale of that σ. Three or four markers near a line (D, B, F, Z) with
+#: blobs of σ 0.005-0.015 px leave the rotation about that line to the tilt prior and to second-order perspective,
+#: a near-cancellation of large terms: measured on led-landing-night at 2-3 m the change is 3-190, and the errors
+#: were 2-6 of their pixel-only σ against the linear prediction (a Monte Carlo of such a view: mean 6-dof NEES
+#: 16); five or more markers, or the geometric camera's 0.5 px, give 0.005-0.02 and the prediction exactly. The
+#: frame's pixels then go to the filter's marker bearings, which linearise about its own state.
+TRACK_INFO_CHANGE_MAX = 0.25
 #: Partial views are tracked only below this camera height, in units of the pad's fit height h_fit (the lowest height
 #: at which the whole pad fits the frame, `landsim.core.camera.fit_height_m`; 4 m for the default 6 m pad and camera,
 #: so 6 m): above it the whole pad is in view, and a frame without a full detection is better skipped than solved
@@ -174,7 +184,7 @@ class VisionPipeline:
             return None, ()
         blob = [near_blob[m] for m in ok]
         sol = self._pose(pts[blob], pad.pts_l[ok], att, self._sig[blob])
-        if sol is None:
+        if sol is None or information_change(sol, pad.pts_l[ok], K, self._sig[blob]) > TRACK_INFO_CHANGE_MAX:
             return None, ()
         return sol, tuple(pad.names[m] for m in ok)
 
@@ -254,6 +264,29 @@ def intrinsics_sensitivity(sol: PoseSolution, pts_l: np.ndarray, K: np.ndarray, 
     JK[0::2, 1] = JK[1::2, 2] = 1.0  # ∂u/∂c_x, ∂v/∂c_y
     w = np.repeat(1.0 / np.asarray(sig, float) ** 2, 2)  # W = diag(1/σᵢ²)
     return -np.asarray(sol.cov) @ ((J.T * w) @ JK)  # S_K = −C Jᵀ W J_K
+
+
+def information_change(sol: PoseSolution, pts_l: np.ndarray, K: np.ndarray, sig: np.ndarray) -> float:
+    """How far the pose's covariance is from describing its error: the relative change of the information along
+    the pose's least-known direction v (the largest eigenvector of C = ``sol.cov``, σ_v² its eigenvalue) when the
+    pose moves by ±σ_v along it, max |vᵀ I(x ± σ_v v) v · σ_v² − 1|, with I = Jᵀ W J + J_gᵀ C_g⁻¹ J_g the information
+    at a pose (W = diag(1/σᵢ²), ``sig`` (N,) px; the tilt prior's ``sol.tilt_info`` if any). 0 for a cost that is
+    quadratic over the σ scale; of order 1 or more when the information is a near-cancellation that the pose's own
+    error changes (a line of markers)."""
+    C = np.asarray(sol.cov)
+    lam, V = np.linalg.eigh(C)
+    v, s = V[:, -1], math.sqrt(lam[-1])
+    w = np.repeat(1.0 / np.asarray(sig, float) ** 2, 2)
+    prior = 0.0 if sol.tilt_info is None else float(v[0:2] @ np.asarray(sol.tilt_info) @ v[0:2])  # vᵀ J_gᵀ C_g⁻¹ J_g v
+    change = 0.0
+    for dx in (s * v, -s * v):
+        R, p = so3_exp(dx[0:3]) @ sol.R_pad_cam, sol.p_pad_cam + dx[3:6]  # R = exp([δθ]×) R₀, p = p₀ + δp
+        if (((pts_l - p) @ R)[:, 2] <= 0).any():
+            return math.inf
+        _, J = projection_jacobian(R, p, pts_l, K)
+        Jv = J @ v
+        change = max(change, abs((float(Jv @ (w * Jv)) + prior) * lam[-1] - 1.0))  # vᵀ I v σ_v² − 1
+    return change
 
 
 @functools.lru_cache(maxsize=None)
