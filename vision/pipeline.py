@@ -17,21 +17,21 @@ covariance that would be wrong.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import Literal
 
-import cv2
 import numpy as np
 from scipy.stats import chi2
 
 from landsim.core.camera import CameraModel, projection_jacobian
 from landsim.core.messages import AttitudeEstimate, SensorFrame
-from landsim.core.rotations import quat_to_dcm
+from landsim.core.rotations import quat_to_dcm, so3_exp
 from landsim.pads.pad import PadModel
 from landsim.vision.blobs import detect_blobs
 from landsim.vision.marker_health import MarkerHealth
 from landsim.vision.pose import PoseSolution, TiltPrior
-from landsim.vision.refine import gravity_aided, refine_lm
+from landsim.vision.refine import _GA_DECREMENT_TOL, _gauss_newton, gravity_aided, refine_lm
 from landsim.vision.tracker import PadTracker, TrackerOutput
 
 PoseSolverName = Literal["refine_lm", "gravity_aided"]
@@ -42,6 +42,15 @@ PoseSolverName = Literal["refine_lm", "gravity_aided"]
 TRACK_MAX_GAP_FRAMES = 3
 TRACK_GATE_PX = 40.0
 TRACK_MIN_MARKERS = 3
+#: A partial-view pose is refused when its information along its least-known direction changes by more than this
+#: fraction within one σ of the solution (`information_change`): its covariance, the local curvature of the cost,
+#: then does not describe its error at the scale of that σ. Three or four markers near a line (D, B, F, Z) with
+#: blobs of σ 0.005-0.015 px leave the rotation about that line to the tilt prior and to second-order perspective,
+#: a near-cancellation of large terms: measured on led-landing-night at 2-3 m the change is 3-190, and the errors
+#: were 2-6 of their pixel-only σ against the linear prediction (a Monte Carlo of such a view: mean 6-dof NEES
+#: 16); five or more markers, or the geometric camera's 0.5 px, give 0.005-0.02 and the prediction exactly. The
+#: frame's pixels then go to the filter's marker bearings, which linearise about its own state.
+TRACK_INFO_CHANGE_MAX = 0.25
 #: Partial views are tracked only below this camera height, in units of the pad's fit height h_fit (the lowest height
 #: at which the whole pad fits the frame, `landsim.core.camera.fit_height_m`; 4 m for the default 6 m pad and camera,
 #: so 6 m): above it the whole pad is in view, and a frame without a full detection is better skipped than solved
@@ -50,9 +59,10 @@ TRACK_BELOW_FIT = 1.5
 #: A pose is refused when its weighted cost Σ rᵢ²/σᵢ² (+ prior) exceeds the χ² quantile of this upper-tail
 #: probability for its degrees of freedom (2N − 6, + 2 with the tilt prior): one good fix in 10⁴ is lost.
 POSE_COST_P = 1e-4
-#: Gauss–Newton steps of the per-blob-σ refinement from the solver's (equal-weight) solution; it moves the
-#: solution by a fraction of its σ, and two steps reach the weighted minimum to round-off.
-REWEIGHT_STEPS = 3
+#: Levenberg–Marquardt iterations at most of the per-blob-σ refinement from the solver's (equal-weight) solution
+#: (`weighted_pose`): a full view reaches the weighted minimum in two or three, a partial view's curved valley may
+#: take more.
+REWEIGHT_STEPS = 20
 
 
 
@@ -174,7 +184,7 @@ class VisionPipeline:
             return None, ()
         blob = [near_blob[m] for m in ok]
         sol = self._pose(pts[blob], pad.pts_l[ok], att, self._sig[blob])
-        if sol is None:
+        if sol is None or information_change(sol, pad.pts_l[ok], K, self._sig[blob]) > TRACK_INFO_CHANGE_MAX:
             return None, ()
         return sol, tuple(pad.names[m] for m in ok)
 
@@ -256,6 +266,29 @@ def intrinsics_sensitivity(sol: PoseSolution, pts_l: np.ndarray, K: np.ndarray, 
     return -np.asarray(sol.cov) @ ((J.T * w) @ JK)  # S_K = −C Jᵀ W J_K
 
 
+def information_change(sol: PoseSolution, pts_l: np.ndarray, K: np.ndarray, sig: np.ndarray) -> float:
+    """How far the pose's covariance is from describing its error: the relative change of the information along
+    the pose's least-known direction v (the largest eigenvector of C = ``sol.cov``, σ_v² its eigenvalue) when the
+    pose moves by ±σ_v along it, max |vᵀ I(x ± σ_v v) v · σ_v² − 1|, with I = Jᵀ W J + J_gᵀ C_g⁻¹ J_g the information
+    at a pose (W = diag(1/σᵢ²), ``sig`` (N,) px; the tilt prior's ``sol.tilt_info`` if any). 0 for a cost that is
+    quadratic over the σ scale; of order 1 or more when the information is a near-cancellation that the pose's own
+    error changes (a line of markers)."""
+    C = np.asarray(sol.cov)
+    lam, V = np.linalg.eigh(C)
+    v, s = V[:, -1], math.sqrt(lam[-1])
+    w = np.repeat(1.0 / np.asarray(sig, float) ** 2, 2)
+    prior = 0.0 if sol.tilt_info is None else float(v[0:2] @ np.asarray(sol.tilt_info) @ v[0:2])  # vᵀ J_gᵀ C_g⁻¹ J_g v
+    change = 0.0
+    for dx in (s * v, -s * v):
+        R, p = so3_exp(dx[0:3]) @ sol.R_pad_cam, sol.p_pad_cam + dx[3:6]  # R = exp([δθ]×) R₀, p = p₀ + δp
+        if (((pts_l - p) @ R)[:, 2] <= 0).any():
+            return math.inf
+        _, J = projection_jacobian(R, p, pts_l, K)
+        Jv = J @ v
+        change = max(change, abs((float(Jv @ (w * Jv)) + prior) * lam[-1] - 1.0))  # vᵀ I v σ_v² − 1
+    return change
+
+
 @functools.lru_cache(maxsize=None)
 def _cost_gate(dof: int) -> float:
     """The χ² quantile a pose's weighted cost must not exceed (POSE_COST_P upper tail, ``dof`` degrees)."""
@@ -265,60 +298,34 @@ def _cost_gate(dof: int) -> float:
 def weighted_pose(sol: PoseSolution, pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sig: np.ndarray,
                   prior: tuple[np.ndarray, np.ndarray] | None = None,
                   steps: int = REWEIGHT_STEPS) -> tuple[PoseSolution, float] | None:
-    """Refine a pose to the weighted least-squares minimum ``Σ |zᵢ − π(x)|²/σᵢ² + r_gᵀ C_g⁻¹ r_g`` by Gauss–Newton
-    from ``sol`` (the same model and conventions as `landsim.vision.refine`: ``R = exp([δθ]×) R₀``, ``p = p₀ + δp``;
-    the prior ``(down_cam (3,), C_g⁻¹ (2, 2))`` has the residual ``r_g = (m_y, −m_x)``, ``m = R down_cam``).
+    """Refine a pose to the weighted least-squares minimum ``Σ |zᵢ − π(x)|²/σᵢ² + r_gᵀ C_g⁻¹ r_g`` by
+    Levenberg–Marquardt from ``sol`` (the solvers' own, `landsim.vision.refine._gauss_newton`, with each point's
+    weight: ``R = exp([δθ]×) R₀``, ``p = p₀ + δp``; the prior ``(down_cam (3,), C_g⁻¹ (2, 2))`` has the residual
+    ``r_g = (m_y, −m_x)``, ``m = R down_cam``), to its Gauss–Newton decrement tolerance.
+
+    Why not plain Gauss–Newton steps: with three or four markers on a line (a partial view near the ground) the
+    pixels hardly see the rotation about that line, and the cost is a long curved valley that only the tilt prior
+    closes. A full Gauss–Newton step overshoots across it, and stopping at the first step that does not lower the cost
+    left the pose several of its pixel-only σ from the minimum (0.5–6 mm at 2–3 m, against σ 2–3 mm, in
+    led-landing-night): the covariance below describes the minimum, so the filter, which separates the pixels' part
+    from the prior's, took that miss for information.
 
     Args: the pose, pixels (N, 2), pad points (N, 3), intrinsics (3, 3), per-point σ (N,) px, the tilt prior, and
-    the most Gauss–Newton steps (0: only the covariance and cost at ``sol``).
+    the most iterations (0: only the covariance and cost at ``sol``).
     Returns the refined `PoseSolution` with covariance ``(Jᵀ W J + J_gᵀ C_g⁻¹ J_g)⁻¹`` and its weighted cost, or
     None when the information is singular.
     """
-    w = np.repeat(1.0 / np.asarray(sig, float) ** 2, 2)  # W = diag(1/σᵢ²), rows u₀, v₀, u₁, …
-    Jg = np.zeros((2, 6))
-    Jg[0, 0] = Jg[1, 1] = -1.0  # ∂r_g/∂δθ
-
-    def cost_res(R: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray, np.ndarray | None]:
-        xc = (pts_l - p) @ R
-        if (xc[:, 2] <= 0).any():
-            return np.inf, np.zeros(0), None
-        uvw = xc @ K.T
-        r = (pts_px - uvw[:, :2] / uvw[:, 2:3]).ravel()  # r = z − h(x)
-        c = float(r @ (w * r))
-        rg = None
-        if prior is not None:
-            m = R @ prior[0]
-            rg = np.array([m[1], -m[0]])
-            c += float(rg @ prior[1] @ rg)
-        return c, r, rg
-
     R, p = sol.R_pad_cam, sol.p_pad_cam
-    cost, r, rg = cost_res(R, p)
-    if not np.isfinite(cost):
+    if ((pts_l - p) @ R)[:, 2].min() <= 0:
         return None
-    for step in range(steps + 1):
-        _, J = projection_jacobian(R, p, pts_l, K)
-        JtW = J.T * w
-        info = JtW @ J  # Jᵀ W J
-        grad = JtW @ r
-        if prior is not None:
-            info = info + Jg.T @ prior[1] @ Jg
-            grad = grad - Jg.T @ prior[1] @ rg
-        if step == steps:
-            break
-        try:
-            dx = np.linalg.solve(info, grad)  # (Jᵀ W J + J_gᵀ C_g⁻¹ J_g) δ = Jᵀ W r − J_gᵀ C_g⁻¹ r_g
-        except np.linalg.LinAlgError:
-            return None
-        Rn, pn = cv2.Rodrigues(dx[:3])[0] @ R, p + dx[3:]  # R ← exp([δθ]×) R
-        cn, rn, rgn = cost_res(Rn, pn)
-        if not cn < cost:
-            break  # at the minimum to round-off (or the step left the basin): keep the current point
-        R, p, cost, r, rg = Rn, pn, cn, rn, rgn
+    R, p, info, cost = _gauss_newton(R, p, pts_px, pts_l, K, np.asarray(sig, float), prior=prior, max_iter=steps,
+                                     decrement_tol=_GA_DECREMENT_TOL)
     try:
         cov = np.linalg.inv(info)  # C = (Jᵀ W J + J_gᵀ C_g⁻¹ J_g)⁻¹
     except np.linalg.LinAlgError:
         return None
+    uvw = ((pts_l - p) @ R) @ K.T
+    r = (pts_px - uvw[:, :2] / uvw[:, 2:3]).ravel()
     rms = float(np.sqrt(np.mean(r**2)))
     tilt_info = None if prior is None else prior[1].copy()
     return PoseSolution(R, p, cov, rms, sol.solver, tilt_info), cost
