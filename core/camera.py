@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -58,9 +59,10 @@ class CameraModel:
         """Intrinsic matrix (3×3), LED paper Eq. 10."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
-    @property
+    @cached_property
     def has_distortion(self) -> bool:
-        """True when any distortion coefficient is non-zero."""
+        """True when any distortion coefficient is non-zero (evaluated once: the model is frozen, and the vision
+        stage and the camera ask on every frame and projection)."""
         return bool(np.any(self.dist != 0))
 
     def frame_time(self, index: int) -> float:

@@ -96,6 +96,31 @@ class AttitudeEstimate:
 NavMode = Literal["gps", "vision"]
 
 
+def sym3_max_eig(A: np.ndarray) -> float:
+    """Largest eigenvalue of the symmetric 3×3 matrix ``A`` (upper triangle read), in closed form; nan when ``A`` is
+    not finite.
+
+    The trigonometric solution of the characteristic cubic (Smith 1961): with q = tr A / 3,
+    p = √(‖A − q I‖²_F / 6) and B = (A − q I)/p, λ_max = q + 2 p cos(arccos(det B / 2) / 3). Its error is a few
+    ulp of ‖A‖, as LAPACK's; in scalars, because numpy's eigvalsh costs ~10 µs of call overhead on a 3×3 and
+    validity asks for it at the log and guidance rates.
+    """
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A.tolist()
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
+    if not math.isfinite(p2):
+        return math.nan
+    if p2 == 0.0:  # A = q I
+        return q
+    p = math.sqrt(p2 / 6.0)
+    # det(A − q I) / p³ / 2, clamped to [−1, 1] against round-off
+    r = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)) / (2.0 * p * p * p)
+    r = -1.0 if r < -1.0 else (1.0 if r > 1.0 else r)
+    return q + 2.0 * p * math.cos(math.acos(r) / 3.0)
+
+
 @dataclass(frozen=True, slots=True)
 class NavEstimate:
     """Relative-navigation output.
@@ -150,9 +175,7 @@ class NavEstimate:
     @property
     def sigma_pos_m(self) -> float:
         """1-σ position uncertainty along the worst direction, √λ_max(P_pos) (m); nan for a non-finite P_pos."""
-        if not np.all(np.isfinite(self.P_pos)):
-            return math.nan
-        return math.sqrt(max(float(np.linalg.eigvalsh(self.P_pos)[-1]), 0.0))
+        return math.sqrt(max(sym3_max_eig(self.P_pos), 0.0))
 
     @property
     def p_w(self) -> np.ndarray:

@@ -124,23 +124,25 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def so3_exp(phi: np.ndarray) -> np.ndarray:
-    """Rotation matrix exp([φ]×) (3×3) of a rotation vector φ (rad), by Rodrigues' formula in scalars:
-    exp([φ]×) = I + a [φ]× + b [φ]×² with a = sin θ/θ, b = (1 − cos θ)/θ², θ = |φ|."""
-    tx, ty, tz = float(phi[0]), float(phi[1]), float(phi[2])
+def so3_exp_rows(tx: float, ty: float, tz: float) -> tuple[float, ...]:
+    """`so3_exp` of the rotation vector (tx, ty, tz) (rad) as its nine entries, row-major, in Python floats (for the
+    per-step paths that go on in scalars)."""
     th2 = tx * tx + ty * ty + tz * tz
     if th2 < 1e-12:
         a, b = 1.0, 0.5
     else:
         th = math.sqrt(th2)
         a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-    return np.array(
-        [
-            [1.0 - b * (ty * ty + tz * tz), -a * tz + b * tx * ty, a * ty + b * tx * tz],
-            [a * tz + b * tx * ty, 1.0 - b * (tx * tx + tz * tz), -a * tx + b * ty * tz],
-            [-a * ty + b * tx * tz, a * tx + b * ty * tz, 1.0 - b * (tx * tx + ty * ty)],
-        ]
-    )
+    return (1.0 - b * (ty * ty + tz * tz), -a * tz + b * tx * ty, a * ty + b * tx * tz,
+            a * tz + b * tx * ty, 1.0 - b * (tx * tx + tz * tz), -a * tx + b * ty * tz,
+            -a * ty + b * tx * tz, a * tx + b * ty * tz, 1.0 - b * (tx * tx + ty * ty))
+
+
+def so3_exp(phi: np.ndarray) -> np.ndarray:
+    """Rotation matrix exp([φ]×) (3×3) of a rotation vector φ (rad), by Rodrigues' formula in scalars:
+    exp([φ]×) = I + a [φ]× + b [φ]×² with a = sin θ/θ, b = (1 − cos θ)/θ², θ = |φ|."""
+    r = so3_exp_rows(float(phi[0]), float(phi[1]), float(phi[2]))
+    return np.array([r[0:3], r[3:6], r[6:9]])
 
 
 def so3_log(R: np.ndarray) -> np.ndarray:

@@ -89,6 +89,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -99,7 +100,7 @@ from landsim.core.config import param
 from landsim.core.errors import ConfigError
 from landsim.core.frames import G0, R_BC_DOWN
 from landsim.core.messages import AttitudeEstimate, CalibrationSigma, GpsSample, ImuSample, MarkerPixels, NavEstimate, NavMode, VisionFix
-from landsim.core.rotations import quat_to_dcm, rot_z, skew, so3_exp, so3_log
+from landsim.core.rotations import quat_to_dcm, rot_z, skew, so3_exp, so3_exp_rows, so3_log
 
 
 #: The default marker-bearing height in units of the pad's fit height (`landsim.core.camera.fit_height_m`): the vision
@@ -272,8 +273,8 @@ class _Interval:
 
     t: float
     T: float
-    dv: np.ndarray
-    dp: np.ndarray
+    dv: Sequence[float]
+    dp: Sequence[float]
     att: AttitudeEstimate
 
 
@@ -383,6 +384,7 @@ class RelativeNavFilter:
         self._R_lw = rot_z(self.pad_yaw).T
         self._cos_yaw, self._sin_yaw = math.cos(self.pad_yaw), math.sin(self.pad_yaw)
         self._g_l = self._R_lw @ np.array([0.0, 0.0, G0])
+        self._g_l_f = tuple(self._g_l.tolist())
         self._x = np.zeros(self.N)
         self._P = np.zeros((self.N, self.N))
         self._I = np.eye(self.N)
@@ -483,7 +485,7 @@ class RelativeNavFilter:
     def _step(self) -> None:
         """Propagate over the accumulated interval, record it and start the next one."""
         a = self._acc
-        iv = _Interval(self._t_acc, self._t_acc - self._t, np.array(a[0:3]), np.array(a[3:6]), self._att_acc)
+        iv = _Interval(self._t_acc, self._t_acc - self._t, a[0:3], a[3:6], self._att_acc)
         self._restart_interval(iv.t)
         self._est = None
         self._predict(iv)
@@ -584,21 +586,22 @@ class RelativeNavFilter:
             # Output predictor: the nominal state carried from the last step over the samples accumulated since
             # (the covariance is the step's, at most one step old).
             a = self._acc
-            iv = _Interval(self._t_acc, self._t_acc - t, np.array(a[0:3]), np.array(a[3:6]), self._att_acc)
+            iv = _Interval(self._t_acc, self._t_acc - t, a[0:3], a[3:6], self._att_acc)
             x = x.copy()
             self._nominal(x, iv)
             t, att = iv.t, iv.att
         else:
             x = x.copy()  # one copy; the estimate's vectors are views of it
         Ppv = P[0:6, 0:6].copy()
-        R_l_b = so3_exp(x[9:12]) @ self._R_hat(att.q_wb)
+        R = self._R_l_b_rows(x[9:12].tolist(), att.q_wb)[1]
+        R_l_b = np.array([R[0:3], R[3:6], R[6:9]])
         self._est = NavEstimate(
             t=float(t),
             p_l=x[self.P_],
             v_l=x[self.V_],
             P_pos=Ppv[0:3, 0:3],
             P_vel=Ppv[3:6, 3:6],
-            yaw_rel=math.atan2(R_l_b[1, 0], R_l_b[0, 0]),
+            yaw_rel=math.atan2(R[3], R[0]),
             yaw_sigma=math.sqrt(P[11, 11]),
             R_l_b=R_l_b,
             mode=self._mode,
@@ -697,15 +700,27 @@ class RelativeNavFilter:
         return so3_exp(self._x[9:12]) @ self._R_hat(att.q_wb)
 
     def _R_hat(self, q: np.ndarray) -> np.ndarray:
-        """The AHRS attitude in the pad frame, R̂_lb = R_lw R_wb(q) (3, 3), for q = [w, x, y, z] (in scalars: this
-        runs on every step and estimate)."""
+        """The AHRS attitude in the pad frame, R̂_lb = R_lw R_wb(q) (3, 3), for q = [w, x, y, z]."""
+        r = self._R_hat_rows(q)
+        return np.array([r[0:3], r[3:6], r[6:9]])
+
+    def _R_hat_rows(self, q: np.ndarray) -> tuple[float, ...]:
+        """`_R_hat` as its nine entries, row-major (in scalars: this runs on every step and estimate)."""
         w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
         r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
         r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
         c, s = self._cos_yaw, self._sin_yaw  # R_lw = rot_z(ψ_pad)ᵀ: rows (c, s, 0), (−s, c, 0), (0, 0, 1)
-        return np.array([[c * r00 + s * r10, c * r01 + s * r11, c * r02 + s * r12],
-                         [c * r10 - s * r00, c * r11 - s * r01, c * r12 - s * r02],
-                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        return (c * r00 + s * r10, c * r01 + s * r11, c * r02 + s * r12,
+                c * r10 - s * r00, c * r11 - s * r01, c * r12 - s * r02,
+                2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+
+    def _R_l_b_rows(self, theta: Sequence[float], q: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(E, R_lb) as nine entries each, row-major: E = exp([θ]×) and R_lb = E R̂_lb(q), the corrected attitude."""
+        E = e00, e01, e02, e10, e11, e12, e20, e21, e22 = so3_exp_rows(*theta)
+        h00, h01, h02, h10, h11, h12, h20, h21, h22 = self._R_hat_rows(q)
+        return E, (e00 * h00 + e01 * h10 + e02 * h20, e00 * h01 + e01 * h11 + e02 * h21, e00 * h02 + e01 * h12 + e02 * h22,
+                   e10 * h00 + e11 * h10 + e12 * h20, e10 * h01 + e11 * h11 + e12 * h21, e10 * h02 + e11 * h12 + e12 * h22,
+                   e20 * h00 + e21 * h10 + e22 * h20, e20 * h01 + e21 * h11 + e22 * h21, e20 * h02 + e21 * h12 + e22 * h22)
 
     def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray, float, float]:
         """Constant part of F (15, 15), the process noise Q (15, 15) without the AHRS terms, and the AHRS error's
@@ -736,15 +751,31 @@ class RelativeNavFilter:
     def _nominal(self, x: np.ndarray, iv: _Interval) -> tuple[np.ndarray, np.ndarray]:
         """Propagate the nominal state ``x`` (15,) in place over the interval ``iv``; returns R_lb at the interval's end and the interval's mean specific force a_f (m/s², pad frame)."""
         T = iv.T
-        E = so3_exp(x[9:12])
-        R_lb = E @ self._R_hat(iv.att.q_wb)  # R_lb = exp([θ]×) R_lw R_wb(AHRS), at the interval's end
-        b_l = R_lb @ x[self.B_]
+        # In Python floats: numpy's per-call overhead on 3-vectors and 3×3s was most of this per-step cost.
+        p0, p1, p2, v0, v1, v2, ba0, ba1, ba2, t0, t1, t2 = x[0:12].tolist()
+        # R_lb = exp([θ]×) R_lw R_wb(AHRS), at the interval's end
+        (e00, e01, e02, e10, e11, e12, e20, e21, e22), R = self._R_l_b_rows((t0, t1, t2), iv.att.q_wb)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+        b0 = r00 * ba0 + r01 * ba1 + r02 * ba2  # b_l = R_lb b_a
+        b1 = r10 * ba0 + r11 * ba1 + r12 * ba2
+        b2 = r20 * ba0 + r21 * ba1 + r22 * ba2
         # Corrected delta-velocity and delta-position: ∫ a_f dt = exp([θ]×) ∑ R̂_lb f dt − R_lb b_a T (θ and b_a are
         # constant over the interval; the bias term takes the end attitude, its turn within 20 ms is negligible).
-        dv = E @ iv.dv - b_l * T
-        dp = E @ iv.dp - b_l * (0.5 * T * T)
-        x[self.P_] += x[self.V_] * T + dp + (0.5 * T * T) * self._g_l  # p ← p + v T + ∬ a_f + ½ g T²
-        x[self.V_] += dv + T * self._g_l  # v ← v + ∫ a_f + g T
+        u0, u1, u2 = iv.dv
+        q0, q1, q2 = iv.dp
+        h = 0.5 * T * T
+        dv0 = e00 * u0 + e01 * u1 + e02 * u2 - b0 * T
+        dv1 = e10 * u0 + e11 * u1 + e12 * u2 - b1 * T
+        dv2 = e20 * u0 + e21 * u1 + e22 * u2 - b2 * T
+        dp0 = e00 * q0 + e01 * q1 + e02 * q2 - b0 * h
+        dp1 = e10 * q0 + e11 * q1 + e12 * q2 - b1 * h
+        dp2 = e20 * q0 + e21 * q1 + e22 * q2 - b2 * h
+        g0, g1, g2 = self._g_l_f
+        # p ← p + v T + ∬ a_f + ½ g T²,  v ← v + ∫ a_f + g T
+        x[0:6] = (p0 + (v0 * T + dp0 + h * g0), p1 + (v1 * T + dp1 + h * g1), p2 + (v2 * T + dp2 + h * g2),
+                  v0 + (dv0 + T * g0), v1 + (dv1 + T * g1), v2 + (dv2 + T * g2))
+        R_lb = np.array([R[0:3], R[3:6], R[6:9]])
+        dv = np.array((dv0, dv1, dv2))
         phi = self._decay.get(T)
         if phi is None:  # T is the step but for the first and the output predictor's partial ones
             if len(self._decay) > 32:

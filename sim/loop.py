@@ -26,7 +26,7 @@ from landsim.controller.config import limits_for
 from landsim.controller.flight_control import FlightController
 from landsim.controller.tuning import design_for
 from landsim.core.messages import AttitudeEstimate, ImuSample, MarkerPixels, NavEstimate, VisionFix
-from landsim.core.rotations import quat_to_euler, rot_z
+from landsim.core.rotations import quat_to_euler
 from landsim.estimator.ahrs import Ahrs, ImuNoise
 from landsim.estimator.gps_nav import GpsNav, GpsNavConfig
 from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter, RelNavConfig
@@ -548,14 +548,21 @@ class Trial:
         relnav = self.relnav
         if relnav is not None and relnav.initialized:
             est, p_nav, v_nav = self._relnav_world()
-            R = rot_z(est.pad_yaw)
-            p_var = np.diag(R @ est.P_pos @ R.T).tolist()
+            # diag(R P Rᵀ) of the position covariance, R = rot_z(ψ_pad) (in scalars: this runs at the log rate)
+            c, s = math.cos(est.pad_yaw), math.sin(est.pad_yaw)
+            (P00, P01, _), (P10, P11, _), (_, _, P22) = est.P_pos.tolist()
+            p_var = [c * c * P00 - c * s * P01 - s * c * P10 + s * s * P11,
+                     s * s * P00 + s * c * P01 + c * s * P10 + c * c * P11, P22]
             f = self._relnav_validity(est)
             vis = est.mode == "vision"
-            # Truth for scoring only: the pad-relative position error and its NEES εᵀ P⁻¹ ε (3 dof).
-            p_l_true = self.target_pad.R_w_l.T @ (np.array(truth[:3]) - self.target_pad.p_w)
-            e = est.p_l - p_l_true
-            nees = float(e @ np.linalg.solve(est.P_pos, e)) if vis else math.nan
+            nees = math.nan
+            if vis:
+                # Truth for scoring only: the pad-relative position error and its NEES εᵀ P⁻¹ ε (3 dof).
+                tp = self.target_pad
+                cp, sp = math.cos(tp.yaw), math.sin(tp.yaw)
+                d0, d1, d2 = (truth[0] - tp.p_w[0], truth[1] - tp.p_w[1], truth[2] - tp.p_w[2])
+                e = est.p_l - (cp * d0 + sp * d1, cp * d1 - sp * d0, d2)  # ε = p̂_l − R_w_lᵀ (p_w − p_pad)
+                nees = float(e @ np.linalg.solve(est.P_pos, e))
             rel = [*est.p_l, f.sigma_pos_m, est.nis_last, float(f.height_ok), float(f.covariance_ok), float(vis), nees,
                    float(est.bearing_updates)]
         else:
@@ -563,9 +570,10 @@ class Trial:
             Px, Py, Pz = self.nav.P
             p_var = (Px[0], Py[0], Pz[0])
             rel = _NO_REL
-        trace.append([t, *truth, *p_nav, *v_nav, *self.ahrs.q_wb, *rotor, *v.wind_row(), *p_var, *rel,
-                      float(self.faults.active_count(t)) if self.faults else 0.0], self.guidance.phase)
-        if not math.isfinite(sum(trace.data[trace.n - 1, : trace.n_finite])):  # one sum: NaN and ±inf propagate
+        row = [t, *truth, *p_nav, *v_nav, *self.ahrs.q_wb, *rotor, *v.wind_row(), *p_var, *rel,
+               float(self.faults.active_count(t)) if self.faults else 0.0]
+        trace.append(row, self.guidance.phase)
+        if not math.isfinite(sum(row[: trace.n_finite])):  # one sum: NaN and ±inf propagate
             bad = trace.first_non_finite()
             if bad is not None:
                 raise NonFiniteState(bad, t)
