@@ -293,6 +293,15 @@ class Setpoint:
     yaw: float = 0.0
     max_speed_xy: float | None = None
 
+    def __post_init__(self) -> None:
+        # Python floats, as declared, whatever the guidance computed them with: numpy scalars here would turn every
+        # operation of the controller's loops (and, through its integrators and thrust, its state) into numpy-scalar
+        # arithmetic, several times slower at the IMU rate for the same IEEE results.
+        (a, b, c), (d, e, f) = self.p_w, self.v_w
+        object.__setattr__(self, "p_w", (float(a), float(b), float(c)))
+        object.__setattr__(self, "v_w", (float(d), float(e), float(f)))
+        object.__setattr__(self, "yaw", float(self.yaw))
+
 
 @dataclass(frozen=True, slots=True)
 class OffboardSetpoint:
