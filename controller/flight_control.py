@@ -98,6 +98,12 @@ class FlightController:
         self._tan_tilt = math.tan(limits.tilt)
         self._tmax = airframe.thrust_max
         self._u_of_t = 1.0 / (math.sqrt(airframe.kT) * airframe.omega_max)  # u = √(t/kT)/ω_max
+        g, lim = gains, limits
+        # The inner loops' constants in one tuple (one unpack per IMU sample instead of some thirty attribute reads);
+        # the attitude gains doubled as the loop uses them (2 K e: the same products as 2.0 * K * e).
+        self._inner_c = (2.0 * g.att_rp, 2.0 * g.att_yaw, lim.rate_rp, lim.rate_yaw, g.rate_rp_i, g.rate_yaw_i,
+                         lim.integ_alpha, g.rate_rp, g.rate_rp_d, g.rate_yaw, jx, jy, jz)
+        self._d_dt, self._d_b = math.nan, 0.0  # the derivative filter's factor for the last dt
         self.reset()
 
     def reset(self) -> None:
@@ -204,43 +210,44 @@ class FlightController:
         """
         if not self._armed:
             return self._off
-        k, lim = self.k, self.lim
-        jx, jy, jz = self._inertia
+        k2_rp, k2_yaw, r_rp, r_yaw, ki_rp, ki_yaw, i_lim, kr_rp, kd_rp, kr_yaw, jx, jy, jz = self._inner_c
         # Attitude error: q_e = q⁻¹ ⊗ q_sp, e = 2 sgn(w_e) v_e (body axes, small-angle rotation vector).
         w, x, y, z = q_wb
         sw, sx, sy, sz = self._q_sp
         if w * sw + x * sx + y * sy + z * sz < 0:
             sw, sx, sy, sz = -sw, -sx, -sy, -sz
         # ω_sp = K_att e, saturated
-        px = 2.0 * k.att_rp * (w * sx - x * sw - y * sz + z * sy)
-        py = 2.0 * k.att_rp * (w * sy + x * sz - y * sw - z * sx)
-        pz = 2.0 * k.att_yaw * (w * sz - x * sy + y * sx - z * sw)
-        px = lim.rate_rp if px > lim.rate_rp else (-lim.rate_rp if px < -lim.rate_rp else px)
-        py = lim.rate_rp if py > lim.rate_rp else (-lim.rate_rp if py < -lim.rate_rp else py)
-        pz = lim.rate_yaw if pz > lim.rate_yaw else (-lim.rate_yaw if pz < -lim.rate_yaw else pz)
+        px = k2_rp * (w * sx - x * sw - y * sz + z * sy)
+        py = k2_rp * (w * sy + x * sz - y * sw - z * sx)
+        pz = k2_yaw * (w * sz - x * sy + y * sx - z * sw)
+        px = r_rp if px > r_rp else (-r_rp if px < -r_rp else px)
+        py = r_rp if py > r_rp else (-r_rp if py < -r_rp else py)
+        pz = r_yaw if pz > r_yaw else (-r_yaw if pz < -r_yaw else pz)
         # α = K_r (ω_sp − ω) + ∫ K_ri (ω_sp − ω) − K_d ω̇_filtered;  τ = J α
         wp, wq, wr = omega_b
         ex, ey, ez = px - wp, py - wq, pz - wr
         ix, iy, iz = self._ri
         if not self._saturated:
-            ix += k.rate_rp_i * ex * dt
-            iy += k.rate_rp_i * ey * dt
-            iz += k.rate_yaw_i * ez * dt
-            ix = lim.integ_alpha if ix > lim.integ_alpha else (-lim.integ_alpha if ix < -lim.integ_alpha else ix)
-            iy = lim.integ_alpha if iy > lim.integ_alpha else (-lim.integ_alpha if iy < -lim.integ_alpha else iy)
-            iz = lim.integ_alpha if iz > lim.integ_alpha else (-lim.integ_alpha if iz < -lim.integ_alpha else iz)
+            ix += ki_rp * ex * dt
+            iy += ki_rp * ey * dt
+            iz += ki_yaw * ez * dt
+            ix = i_lim if ix > i_lim else (-i_lim if ix < -i_lim else ix)
+            iy = i_lim if iy > i_lim else (-i_lim if iy < -i_lim else iy)
+            iz = i_lim if iz > i_lim else (-i_lim if iz < -i_lim else iz)
             self._ri = (ix, iy, iz)
         # Derivative on the measured roll/pitch rates, low-passed: ḋ = ω_f (ω̇ − d)
         dp, dq = self._rd
         w_prev = self._w_prev
         if w_prev is not None:
-            b = dt * k.rate_d_filter / (1.0 + dt * k.rate_d_filter)
+            if dt != self._d_dt:
+                self._d_dt, self._d_b = dt, dt * self.k.rate_d_filter / (1.0 + dt * self.k.rate_d_filter)
+            b = self._d_b
             dp += b * ((wp - w_prev[0]) / dt - dp)
             dq += b * ((wq - w_prev[1]) / dt - dq)
             self._rd = (dp, dq)
         self._w_prev = (wp, wq)
         thrust = self._thrust
-        tx, ty, tz = jx * (k.rate_rp * ex + ix - k.rate_rp_d * dp), jy * (k.rate_rp * ey + iy - k.rate_rp_d * dq), jz * (k.rate_yaw * ez + iz)
+        tx, ty, tz = jx * (kr_rp * ex + ix - kd_rp * dp), jy * (kr_rp * ey + iy - kd_rp * dq), jz * (kr_yaw * ez + iz)
         # The mixer's unsaturated case written in here, in one pass over the rotors (a call and a second loop per
         # sample cost as much as the rotors' arithmetic): t = B⁺ [T, τ], u = √(t/kT)/ω_max. A thrust outside
         # [0, t_max] hands the whole allocation to `_mixer`, which computes the same thrusts before it saturates.
