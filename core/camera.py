@@ -54,10 +54,19 @@ class CameraModel:
         f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
         return cls(width, height, f, f, (width - 1) / 2.0, (height - 1) / 2.0, **kw)
 
-    @property
+    @cached_property
     def K(self) -> np.ndarray:
-        """Intrinsic matrix (3×3), LED paper Eq. 10."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+        """Intrinsic matrix (3×3), LED paper Eq. 10; built once (the model is frozen) and read-only."""
+        K = np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+        K.flags.writeable = False
+        return K
+
+    @cached_property
+    def K_inv(self) -> np.ndarray:
+        """K⁻¹ (3×3), read-only: pixel → ray, which the vision stage needs on every frame."""
+        Ki = np.linalg.inv(self.K)
+        Ki.flags.writeable = False
+        return Ki
 
     @cached_property
     def has_distortion(self) -> bool:

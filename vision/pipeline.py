@@ -134,7 +134,7 @@ class VisionPipeline:
         self.sigma = float(np.max(sig[ok])) if ok.any() else self.sigma_floor
         pts = self.camera.undistort_px(pts) if len(pts) and self.camera.has_distortion else np.asarray(pts, float).reshape(-1, 2)
         R_w_c = quat_to_dcm(att.q_wb) @ self.camera.R_bc
-        tr = self.tracker.update(pts, frame.index, R_w_c @ np.linalg.inv(self.camera.K))
+        tr = self.tracker.update(pts, frame.index, R_w_c @ self.camera.K_inv)
         self.health.update(tr)
         self.tracker.excused = self.health.excused  # from the next frame on
         pose, names = None, ()
