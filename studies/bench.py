@@ -127,6 +127,9 @@ def run_all(quick: bool = False) -> list[BenchRow]:
     from landsim.studies.bench_aruco import bench_aruco
 
     rows += bench_aruco(quick=quick)
+    from landsim.studies.bench_scaling import bench_scaling
+
+    rows += bench_scaling(quick=quick)
     return rows
 
 
