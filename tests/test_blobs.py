@@ -40,7 +40,7 @@ def test_centroid_sigma_passes_a_chi2_test_against_the_renderer(setup, height, b
     rc = RasterCamera(cam, np.random.default_rng(int(height)), motion_blur=blur)
     rng = np.random.default_rng(100 + int(height))
     z = []
-    for k in range(12):
+    for k in range(60):  # ≥ 500 samples: the band is then about 1 ± 0.2
         v, w = (np.array([2.0, 1.0, 0.5]), np.array([0.3, -0.2, 0.1])) if blur else (np.zeros(3), np.zeros(3))
         s = VehicleState(0.1, np.array([*rng.uniform(-1, 1, 2), -height]), v, euler_to_quat(*rng.uniform(-0.05, 0.05, 3)),
                          w, np.zeros(3), False)
@@ -57,7 +57,7 @@ def test_centroid_sigma_passes_a_chi2_test_against_the_renderer(setup, height, b
         z.append((b.centroids[j[keep]] - tp[keep]) / b.sigma_px[j[keep], None])
     z2 = np.concatenate(z).ravel() ** 2
     lo, hi = chi2.ppf([0.0005, 0.9995], len(z2)) / len(z2)
-    assert len(z2) >= 100
+    assert len(z2) >= 500
     assert lo <= z2.mean() <= hi
     assert z2.max() <= chi2.isf(0.001 / len(z2), 1)  # no outlier beyond a Bonferroni 0.1 % gate
 

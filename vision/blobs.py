@@ -7,10 +7,14 @@ uncertainty follows from propagating the pixel noise through the weighted mean:
     x̄ = Σ wᵢ xᵢ / W,   var(x̄) = Σ (xᵢ − x̄)² var(wᵢ) / W²,   var(wᵢ) = σ_read² + wᵢ / g
 
 with σ_read the read noise (estimated from the frame) and g the sensor gain (electrons per DN, shot noise).
-Saturated pixels are kept with their clipped value, which for the symmetric spots rendered here leaves the centroid
-unbiased; their value no longer fluctuates (the clip holds it), so they add no variance: a saturated disc's centroid
-is as good as its unsaturated rim. Measured against the renderer's truth (tests/test_blobs.py) this σ is consistent,
-χ² per axis ≈ 1, from faint 40 m spots to saturated discs at 2 m.
+The weights are not clipped at zero: in the window's rim, where the light has faded into the background, a clip
+would rectify the noise (biasing the centroid towards the window's centre) and leave a third of the read-noise
+variance this σ counts. Saturated pixels are kept with their clipped value, which for the symmetric spots rendered
+here leaves the centroid unbiased; their value no longer fluctuates (the clip holds it), so they add no variance: a
+saturated disc's centroid is as good as its unsaturated rim. Nothing is added to the propagated σ. Measured against
+the renderer's truth this σ is consistent: the mean of the squared normalised errors per axis is 0.90–1.10 over
+600 centroids at each of 3, 5, 8, 12, 20 and 30 m with motion blur (0.76–0.94 with the clip and the 0.003 px floor
+that were used before); tests/test_blobs.py holds it to a two-sided χ² band.
 
 A blob whose window reaches the image border has lost part of its light, and its centroid is pulled inward by up to
 the spot's radius: it is flagged ``clipped`` (its σ says nothing about that bias), and the pose leaves it out.
@@ -22,10 +26,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-#: Floor added in quadrature to every centroid σ (px): what the noise propagation does not model (spot asymmetry
-#: on the pixel grid, the motion-blur path's curvature). Against the renderer's truth the propagated σ alone gives
-#: χ² ≈ 0.9 per axis; a floor of 0.03 px (once used) made the σ of most spots three times too large.
-SIGMA_FLOOR_PX = 0.003
 #: A blob is ``clipped`` when its thresholded component comes within this many pixels (beyond ``grow_px``) of the
 #: image border: the spot's PSF tail below the threshold reaches about that far, and the border cuts it off.
 CLIP_MARGIN_PX = 2
@@ -115,7 +115,10 @@ def detect_blobs(image: np.ndarray, threshold_dn: float | None = None, k_sigma: 
             continue
         lab8 = cv2.dilate(core.view(np.uint8), kernel) if kernel is not None else core.view(np.uint8)
         patch = image[y0:y1, x0:x1]
-        wgt = np.maximum(patch.astype(np.float32) - np.float32(bg), 0.0)
+        # w = I − background, negative where the noise is: clipped at 0, the rim's noise would be rectified, which
+        # biases the centroid towards the window's centre and leaves a third of the read-noise variance the σ
+        # below counts.
+        wgt = patch.astype(np.float32) - np.float32(bg)
         wgt *= lab8
         # Raw moments in C: of the weights (centroid) and, over the unsaturated pixels only, of the weights
         # (shot-noise term) and of the window mask (read-noise term).
@@ -125,11 +128,8 @@ def detect_blobs(image: np.ndarray, threshold_dn: float | None = None, k_sigma: 
             continue
         mx, my = mw["m10"] / W, mw["m01"] / W  # x̄ = Σ wᵢ xᵢ / W, in patch coordinates
         pk = patch[core].max()
-        if pk >= sat:
-            live = lab8 * (patch < sat).view(np.uint8)  # a saturated pixel's value is held by the clip
-            mv = cv2.moments(wgt * live)
-        else:
-            live, mv = lab8, mw
+        live = lab8 * (patch < sat).view(np.uint8) if pk >= sat else lab8  # a saturated pixel is held by the clip
+        mv = cv2.moments(np.maximum(wgt, 0.0) * live)  # the shot noise of the light, wᵢ/g (none below the background)
         ml = cv2.moments(live, binaryImage=True)
         # var(x̄) = Σ (xᵢ − x̄)² var(wᵢ) / W² with var(wᵢ) = σ_read² + wᵢ/g over the window's unsaturated pixels:
         # Σ (xᵢ − x̄)² wᵢ = m20 − 2x̄·m10 + x̄²·m00 of the weights, Σ (xᵢ − x̄)² the same of the mask.
@@ -142,7 +142,7 @@ def detect_blobs(image: np.ndarray, threshold_dn: float | None = None, k_sigma: 
         m = grow_px + CLIP_MARGIN_PX
         clip.append(bx < m or by < m or bx + bw > Wimg - m or by + bh > H - m)
         cents.append((x0 + mx, y0 + my))
-        sig.append(float(np.sqrt(0.5 * (vx + vy) + SIGMA_FLOOR_PX**2)))
+        sig.append(float(np.sqrt(0.5 * (vx + vy))))
         inten.append(W)
         area.append(a)
         peak.append(float(pk))

@@ -273,7 +273,8 @@ def apply_homography(H: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarr
     homogeneous scale w (k,) (or (h, k)). With H normalised to H[2, 2] = 1 (w = 1 at the pad origin, which is in
     front of the camera), w > 0 marks a point in front too."""
     q = np.column_stack([p, np.ones(len(p))]) @ np.swapaxes(H, -1, -2)
-    return q[..., :2] / q[..., 2:], q[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):  # w = 0 (a point on the horizon) is flagged by w itself
+        return q[..., :2] / q[..., 2:], q[..., 2]
 
 
 @lru_cache(maxsize=64)
