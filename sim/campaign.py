@@ -236,6 +236,7 @@ def check_cluster_args(scheduler: Any, workers: int | None) -> None:
 def dask_client(scheduler: Any = None, workers: int | None = None, n_jobs: int = 1) -> Iterator[Any]:
     """A `distributed.Client`: on the cluster at ``scheduler`` (tcp://HOST:PORT; or a caller's `Client`, used as
     it is), or on a LocalCluster of `local_workers` processes with one thread each; closed on exit when made here."""
+    import dask
     from distributed import Client, LocalCluster
 
     if isinstance(scheduler, Client):  # a caller's own client: used, not closed
@@ -261,9 +262,12 @@ def dask_client(scheduler: Any = None, workers: int | None = None, n_jobs: int =
         return
     # No dashboard; the scheduler's small HTTP server (health, metrics) takes any free port, not 8787, which another
     # cluster on the machine may hold.
-    cluster = LocalCluster(n_workers=local_workers(workers, n_jobs), threads_per_worker=1, processes=True,
-                           dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
-                           silence_logs=logging.CRITICAL)
+    # A worker samples its own stacks every 10 ms for the dashboard's profile page, which nobody reads here: off, 40
+    # led-landing-wind trials on 2 workers took 0.88-0.90 of the time (three rounds side by side).
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=local_workers(workers, n_jobs), threads_per_worker=1, processes=True,
+                               dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
+                               silence_logs=logging.CRITICAL)
     try:
         with Client(cluster) as client:
             yield client
