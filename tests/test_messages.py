@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from landsim.core.messages import GpsSample, HeadingSample, ImuSample, NavEstimate, Setpoint, VisionFix
+from landsim.core.messages import GpsSample, HeadingSample, ImuSample, NavEstimate, Setpoint, VisionFix, sym3_max_eig
 
 
 def _nav(p_l=(1.0, 2.0, -3.0), v_l=(0.5, -1.0, 0.2), P_pos=None, p_w_pad=(10.0, 20.0, 0.0), pad_yaw=math.pi / 2):
@@ -71,3 +71,20 @@ def test_messages_are_immutable():
     # Defaults of the guidance setpoint: a hold at the origin, heading north, no speed cap.
     assert Setpoint("position") == Setpoint("position", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, None)
     assert nav.bearing_updates == 0
+
+
+def test_closed_form_largest_eigenvalue_matches_lapack():
+    # The trigonometric solution of the characteristic cubic against LAPACK's eigvalsh, on covariances (SPD, with
+    # ratios up to 10⁸), indefinite symmetric matrices, repeated eigenvalues and a multiple of the identity.
+    rng = np.random.default_rng(4)
+    cases = [np.eye(3) * 2.5, np.diag([1.0, 1.0, 3.0]), np.diag([3.0, 1.0, 1.0]), np.zeros((3, 3))]
+    for _ in range(200):
+        Q = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        cases.append(Q @ np.diag(10.0 ** rng.uniform(-8, 0, 3)) @ Q.T)
+        B = rng.normal(size=(3, 3))
+        cases.append(B + B.T)
+    for A in cases:
+        lam = np.linalg.eigvalsh(A)
+        assert abs(sym3_max_eig(A) - lam[-1]) <= 1e-12 * max(np.abs(lam).max(), 1e-300) + 1e-300
+    assert math.isnan(sym3_max_eig(np.full((3, 3), np.nan)))
+    assert math.isnan(sym3_max_eig(np.diag([1.0, np.inf, 1.0])))

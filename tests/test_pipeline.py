@@ -22,7 +22,10 @@ from landsim.pads.pad import PlacedPad, default_pad_path, load_default_pad, load
 from landsim.sensors.camera import GeometricCamera, RasterCamera
 from landsim.vehicle.state import VehicleState
 from landsim.vision.blobs import detect_blobs
-from landsim.vision.pipeline import POSE_COST_P, TRACK_MIN_MARKERS, VisionPipeline
+from landsim.vision.pipeline import (POSE_COST_P, TRACK_INFO_CHANGE_MAX, TRACK_MIN_MARKERS, VisionPipeline,
+                                     information_change, weighted_pose)
+from landsim.vision.pose import TiltPrior
+from landsim.vision.refine import gravity_aided
 from landsim.vision.pose import nees
 
 SIGMA_PX = 0.5  # the LED paper's §6 blob-centre noise σ of the geometric camera, also what the pipeline assumes
@@ -250,3 +253,22 @@ def test_a_frame_with_its_truth_attached_is_refused() -> None:
     with pytest.raises(TypeError, match="SensorFrame"):
         vp.process(frame, _ahrs(s, np.random.default_rng(1)))
     assert vp.process(frame.onboard(), _ahrs(s, np.random.default_rng(1))).index == 0
+
+
+@pytest.mark.parametrize("names,h,sigma_px", [(None, 5.0, 0.5), (None, 5.0, 0.01), (("D", "B", "Z", "F"), 2.5, 0.5)])
+def test_information_change_leaves_well_conditioned_poses_alone(pad_model, names, h, sigma_px):
+    # The partial-view refusal (`information_change`) measures how much the information along the pose's least-known
+    # direction changes within one σ of it. For the whole pad, and for a four-marker partial view at the geometric
+    # camera's σ, the cost is quadratic at that scale: the change is far below the refusal threshold.
+    cm = CameraModel.from_fov(1024, 768, 90.0)
+    s = _state(0.0, (0.2, 0.1, -h), (0.01, -0.02, 0.3))
+    R_w_c, p_w_c = cm.camera_pose(s.R_wb, s.p_w)
+    idx = list(range(pad_model.n_markers)) if names is None else [pad_model.names.index(n) for n in names]
+    X = pad_model.pts_l[idx]
+    uv = ((X - p_w_c) @ R_w_c) @ cm.K.T
+    px = uv[:, :2] / uv[:, 2:] + np.random.default_rng(1).normal(0.0, sigma_px, (len(X), 2))
+    prior = TiltPrior.from_ahrs(s.R_wb, math.radians(0.5), cm.R_bc)
+    sol = gravity_aided(px, X, cm.K, sigma_px, tilt=prior, with_cov=False)
+    sig = np.full(len(X), sigma_px)
+    sol, _ = weighted_pose(sol, px, X, cm.K, sig, (prior.down_cam, np.linalg.inv(prior.cov)), 0)
+    assert information_change(sol, X, cm.K, sig) < 0.2 * TRACK_INFO_CHANGE_MAX

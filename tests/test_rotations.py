@@ -12,7 +12,9 @@ from landsim.core.rotations import (
     quat_to_dcm,
     quat_to_euler,
     rot_z,
+    skew,
     so3_exp,
+    so3_exp_rows,
     so3_log,
 )
 
@@ -42,6 +44,18 @@ def test_quaternion_product_composes_rotations():
 @pytest.mark.parametrize("phi", [np.array([1e-9, 0, 0]), np.array([0.3, -0.2, 0.1]), np.array([0.0, 3.1, 0.0])])
 def test_so3_exp_log_inverse(phi):
     np.testing.assert_allclose(so3_log(so3_exp(phi)), phi, atol=1e-7)
+
+
+@pytest.mark.parametrize("phi", [np.zeros(3), np.array([1e-9, 0, 0]), np.array([0.3, -0.2, 0.1]), np.array([0.0, 3.1, 0.0])])
+def test_so3_exp_is_the_matrix_exponential_and_its_rows_form_the_same(phi):
+    # Rodrigues' formula in scalars against the series exp(A) = Σ Aᵏ/k! (converged to round-off at |φ| ≤ π)
+    A = skew(phi)
+    E, term = np.eye(3), np.eye(3)
+    for k in range(1, 40):
+        term = term @ A / k
+        E = E + term
+    np.testing.assert_allclose(so3_exp(phi), E, atol=1e-13)
+    assert np.array_equal(np.array(so3_exp_rows(*phi.tolist())).reshape(3, 3), so3_exp(phi))
 
 
 def test_attitude_error_small_angle_vector():
