@@ -250,3 +250,22 @@ def test_a_local_cluster_that_will_not_shut_down_in_time_does_not_end_the_campai
     with dask_client(workers=1) as client:
         assert client.submit(sum, [1, 2], pure=False).result() == 3
     assert "did not shut down cleanly (TimeoutError)" in capsys.readouterr().err
+
+
+def _profiling_enabled(dask_worker) -> tuple[bool, bool]:  # noqa: ANN001 — `Client.run` passes the worker
+    """On a worker: the setting, and whether the worker's stack-sampling callback is there."""
+    import dask
+
+    return bool(dask.config.get("distributed.worker.profile.enabled")), "profile" in dask_worker.periodic_callbacks
+
+
+def test_local_workers_do_not_sample_their_stacks():
+    # The dashboard's profile page is never shown for a local cluster; its 10 ms stack sampling cost a tenth of a
+    # trial's time, so the local workers start without it (and a caller's own dask config is left as it was).
+    import dask
+    import distributed  # noqa: F401 — loads distributed's config defaults
+
+    before = dask.config.get("distributed.worker.profile.enabled")
+    with dask_client(workers=1) as client:
+        assert set(client.run(_profiling_enabled).values()) == {(False, False)}
+    assert dask.config.get("distributed.worker.profile.enabled") == before
