@@ -873,10 +873,13 @@ class RelativeNavFilter:
 
     # ------------------------------------------------------------------ measurement updates
 
-    def _kalman_update(self, y: np.ndarray, R: np.ndarray, H: np.ndarray, gate: float) -> tuple[float, bool]:
+    def _kalman_update(self, y: np.ndarray, R: np.ndarray, H: np.ndarray, gate: float,
+                       hold: tuple[int, ...] = ()) -> tuple[float, bool]:
         """Gate by NIS, then the Joseph-form update of the error state and its injection into the nominal state.
 
         One solve gives both the NIS and the gain: S⁻¹ [y, H P] (S and P symmetric, so K = P Hᵀ S⁻¹ = (S⁻¹ H P)ᵀ).
+        The states ``hold`` (indices) are not updated by this measurement: their rows of K are 0, as the consider
+        states' always are (Schmidt–Kalman; the Joseph form keeps P exact for that gain).
         """
         P = self._P
         PHt = P @ H.T  # P Hᵀ (15, m)
@@ -886,8 +889,9 @@ class RelativeNavFilter:
         if not math.isfinite(nis) or nis > gate:
             return nis, False
         K = sol[:, 1:].T  # K = P Hᵀ S⁻¹
-        if self.NC:
+        if self.NC or hold:
             K[self.C_] = 0.0  # Schmidt–Kalman: K_c = 0, the consider states are never updated (Joseph holds for any K)
+            K[list(hold)] = 0.0
             self._x += K @ y  # inject: δx = K y, K = [K_x; 0]
         else:
             self._x += PHt @ sol[:, 0]  # inject: x ← x ⊕ δx, δx = K y = P Hᵀ S⁻¹ y (θ additive, see module docstring)
@@ -1085,7 +1089,12 @@ class RelativeNavFilter:
         gate = self._bearing_gates.get(dim)
         if gate is None:
             gate = self._bearing_gates[dim] = float(chi2.ppf(self.cfg.nis_gate_prob, dim))
-        nis, ok = self._kalman_update(y, np.diag(np.repeat(s2[bj], 2)), H[rows], gate)  # R = diag(σ_j²), 2 rows each
+        # One marker's bearing says nothing of the height but through its offset from the camera's axis, u = f X/Z:
+        # near the axis X is known no better than the position, the linearisation at the estimate then biases
+        # the height update (E[H_z(x̂) y] ∝ f² σ_X²/Z³ > 0: measured over a 12 m pad's last metre, it moved the height
+        # 1.5 σ down in 11 of 12 trials), so a lone marker leaves the height and its rate alone.
+        hold = (2, 5) if len(mk) == 1 else ()
+        nis, ok = self._kalman_update(y, np.diag(np.repeat(s2[bj], 2)), H[rows], gate, hold)  # R = diag(σ_j²), 2 rows each
         return self._bearing_done(pix, len(m), len(mk), nis, ok)
 
     def _bearing_done(self, pix: MarkerPixels, predicted: int, associated: int, nis: float, ok: bool) -> bool:

@@ -828,3 +828,21 @@ def test_an_impact_step_budgets_its_delta_velocity_error():
     dP[0:6, 0:6] -= np.kron(np.array([[T * T / 4, T / 2], [T / 2, 1.0]]) * s2, np.eye(3))
     np.testing.assert_allclose(dP, 0.0, atol=1e-15)
     np.testing.assert_array_equal(stepped(on, -9.80665 - 4.0), stepped(off, -9.80665 - 4.0))
+
+
+def test_a_lone_markers_bearing_leaves_the_height_alone(low_steps: list[Step]) -> None:
+    # One marker near the camera's axis says nothing of the height but through its offset u = f X/Z, which is no
+    # better known than the position: its update holds p_z and v_z (Schmidt: their gain rows are 0). They move only
+    # through the replay from the frame's capture time to now (the corrected tilt and bias turn the accumulated
+    # specific force), by a thousandth of the horizontal correction.
+    f0, pix = _low_filter(low_steps, 10.0)
+    f = copy.deepcopy(f0)
+    r = f.update_bearings(pix)
+    assert r.associated == 1 and r.accepted
+    (x0, P0), (x1, P1) = f0.state, f.state
+    d_xy = np.linalg.norm(x1[0:2] - x0[0:2])
+    assert d_xy > 1e-3 * math.sqrt(P0[0, 0])  # the horizontal correction, a fraction of its σ
+    assert abs(x1[2] - x0[2]) < 1e-3 * d_xy and abs(x1[5] - x0[5]) < 1e-3 * d_xy
+    assert abs(P1[2, 2] / P0[2, 2] - 1.0) < 1e-3 and P1[0, 0] < P0[0, 0]
+    np.testing.assert_allclose(P1, P1.T, atol=1e-15)
+    assert np.linalg.eigvalsh(P1).min() > 0.0
