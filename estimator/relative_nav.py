@@ -56,7 +56,10 @@ Why this design:
   (dropping ambiguous pairs), and fuses the associated pixels directly (a tightly coupled update, 2 rows per marker, H
   over [p, θ]; `_bearing_update_now`). It runs only in vision mode below ``bearing_below_m`` (by default 1.5 times the
   height at which the whole pad fits the frame), so the pose fixes start it and a lost pad stops it (no association
-  passes the gate, the vision timeout runs out).
+  passes the gate, the vision timeout runs out). A frame with one associated marker leaves the height and its rate
+  alone (Schmidt: their gain rows are 0): one bearing sees the height only through the marker's offset from the
+  axis, which near the axis is known no better than the position, and that update's height part is biased
+  (E[H_z(x̂) y] ∝ f² σ_X²/Z³); two or more markers give it through their separation.
 - Calibration is budgeted, not estimated. The onboard camera calibration (mount rotation, lever arm, focal length,
   principal point) and the pad survey (centre, heading) are off the truth by errors that persist for the whole
   flight: white noise added to R would be averaged down by every fix although the error does not average out. With
