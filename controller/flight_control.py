@@ -94,7 +94,6 @@ class FlightController:
         self._mix = [tuple(row) for row in np.linalg.pinv(B).tolist()]  # n×4: rotor thrusts = B⁺ [T, τx, τy, τz]
         self._off = [0.0] * airframe.n_rotors
         jx, jy, jz = (float(v) for v in airframe.inertia)
-        self._inertia = (jx, jy, jz)
         self._tan_tilt = math.tan(limits.tilt)
         self._tmax = airframe.thrust_max
         self._u_of_t = 1.0 / (math.sqrt(airframe.kT) * airframe.omega_max)  # u = √(t/kT)/ω_max

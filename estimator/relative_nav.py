@@ -715,15 +715,12 @@ class RelativeNavFilter:
 
     def _R_l_b(self, att: AttitudeEstimate) -> np.ndarray:
         """Corrected attitude R_l_b = exp([θ]×) R_l_w R_w_b(AHRS)."""
-        return so3_exp(self._x[9:12]) @ self._R_hat(att.q_wb)
-
-    def _R_hat(self, q: np.ndarray) -> np.ndarray:
-        """The AHRS attitude in the pad frame, R̂_lb = R_lw R_wb(q) (3, 3), for q = [w, x, y, z]."""
-        r = self._R_hat_rows(q)
-        return np.array([r[0:3], r[3:6], r[6:9]])
+        r = self._R_hat_rows(att.q_wb)
+        return so3_exp(self._x[9:12]) @ np.array([r[0:3], r[3:6], r[6:9]])
 
     def _R_hat_rows(self, q: np.ndarray) -> tuple[float, ...]:
-        """`_R_hat` as its nine entries, row-major (in scalars: this runs on every step and estimate)."""
+        """The AHRS attitude in the pad frame, R̂_lb = R_lw R_wb(q), for q = [w, x, y, z], as its nine entries,
+        row-major (in scalars: this runs on every step and estimate)."""
         w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
         r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
         r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)

@@ -30,7 +30,7 @@ from landsim.core.rotations import quat_to_dcm, so3_exp
 from landsim.pads.pad import PadModel
 from landsim.vision.blobs import detect_blobs
 from landsim.vision.marker_health import MarkerHealth
-from landsim.vision.pose import PoseSolution, TiltPrior
+from landsim.vision.pose import PoseSolution, TiltPrior, _rms
 from landsim.vision.refine import _GA_DECREMENT_TOL, _gauss_newton, gravity_aided, refine_lm
 from landsim.vision.tracker import PadTracker, TrackerOutput
 
@@ -59,9 +59,9 @@ TRACK_BELOW_FIT = 1.5
 #: A pose is refused when its weighted cost Σ rᵢ²/σᵢ² (+ prior) exceeds the χ² quantile of this upper-tail
 #: probability for its degrees of freedom (2N − 6, + 2 with the tilt prior): one good fix in 10⁴ is lost.
 POSE_COST_P = 1e-4
-#: Levenberg–Marquardt iterations at most of the per-blob-σ refinement from the solver's (equal-weight) solution
-#: (`weighted_pose`): a full view reaches the weighted minimum in two or three, a partial view's curved valley may
-#: take more.
+#: Levenberg–Marquardt iterations at most of the per-blob-σ refinement from `refine_lm`'s (equal-weight) solution
+#: (`weighted_pose`; the gravity-aided solve takes each point's σ itself): a full view reaches the weighted minimum in
+#: two or three, a partial view's curved valley may take more.
 REWEIGHT_STEPS = 20
 
 
@@ -220,12 +220,14 @@ class VisionPipeline:
         fails or the cost refuses it."""
         K = self.camera.K
         sig = np.full(len(pts_px), self.sigma) if sig is None else np.asarray(sig, float)
+        one_sigma = bool((sig == sig[0]).all())
         s_eq = float(np.sqrt(np.mean(sig**2)))  # the equal-weight solve's σ (its covariance is replaced below)
         prior = None
         if self.solver == "gravity_aided":
             sigma_t = float(np.hypot(att.tilt_sigma, self.tilt_extra))
             prior = TiltPrior.from_ahrs(quat_to_dcm(att.q_wb), sigma_t, self.camera.R_bc)
-            sol = gravity_aided(pts_px, pts_l, K, s_eq, tilt=prior, with_cov=False)
+            # Its descent takes each point's σ: it ends at the weighted minimum itself.
+            sol = gravity_aided(pts_px, pts_l, K, s_eq if one_sigma else sig, tilt=prior, with_cov=False)
         elif len(pts_px) < 4:
             return None
         else:
@@ -233,9 +235,9 @@ class VisionPipeline:
         if sol is None:
             return None
         Ci = None if prior is None else np.linalg.inv(prior.cov)
-        # With one σ for every point the solver's minimum is already the weighted one: only its covariance and cost
-        # are taken (no further steps).
-        steps = 0 if (sig == sig[0]).all() else REWEIGHT_STEPS
+        # At the weighted minimum already (one σ for every point, or the gravity-aided solve with each point's σ):
+        # only its covariance and cost are taken (no further steps).
+        steps = 0 if one_sigma or self.solver == "gravity_aided" else REWEIGHT_STEPS
         out = weighted_pose(sol, pts_px, pts_l, K, sig, None if prior is None else (prior.down_cam, Ci), steps)
         if out is None:
             return None
@@ -324,11 +326,8 @@ def weighted_pose(sol: PoseSolution, pts_px: np.ndarray, pts_l: np.ndarray, K: n
         cov = np.linalg.inv(info)  # C = (Jᵀ W J + J_gᵀ C_g⁻¹ J_g)⁻¹
     except np.linalg.LinAlgError:
         return None
-    uvw = ((pts_l - p) @ R) @ K.T
-    r = (pts_px - uvw[:, :2] / uvw[:, 2:3]).ravel()
-    rms = float(np.sqrt(np.mean(r**2)))
     tilt_info = None if prior is None else prior[1].copy()
-    return PoseSolution(R, p, cov, rms, sol.solver, tilt_info), cost
+    return PoseSolution(R, p, cov, _rms(R, p, pts_px, pts_l, K), sol.solver, tilt_info), cost
 
 
 def _three_collinear(xy: np.ndarray, tol_m2: float = 1e-3) -> bool:

@@ -445,7 +445,7 @@ def gravity_aided(
     pts_px: np.ndarray,
     pts_l: np.ndarray,
     K: np.ndarray,
-    sigma_px: float,
+    sigma_px: float | np.ndarray,
     *,
     names: Sequence[str] | None = None,
     tilt: TiltPrior | None = None,
@@ -472,7 +472,7 @@ def gravity_aided(
     returns ``C_g⁻¹`` so that a filter holding the AHRS error as a state can model that term instead of treating it
     as white noise (`estimator.relative_nav`).
 
-    ``tilt`` is required; ``names`` is ignored.
+    ``sigma_px`` is one σ for every point or each point's own (N,) px; ``tilt`` is required; ``names`` is ignored.
     """
     pts_px, pts_l = _check(pts_px, pts_l, K, 2, "gravity_aided")
     if tilt is None:
