@@ -80,7 +80,7 @@ def bench_core(repeats: int = 3) -> list[BenchRow]:
 def campaign_throughput(repeats: int = 3) -> list[BenchRow]:
     """CPU seconds of one led-landing-wind trial (best of ``repeats``, construction included: a campaign pays it per
     trial) and the wall time of `CAMPAIGN_TRIALS` of them projected onto `CAMPAIGN_WORKERS` workers with perfect
-    scaling (the measured 1 → 2 worker efficiency is in the closing note: it needs an idle machine)."""
+    scaling (the measured 1 → 2 worker efficiency is `bench_scaling`'s row; it needs an idle machine)."""
     cpu = math.inf
     for _ in range(repeats):
         t0 = time.process_time()
