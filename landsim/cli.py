@@ -458,7 +458,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from landsim.sim.campaign import (CSV_FILE, NEES_TRIALS, STATS_FILE, jobs_for, record, stats, to_json, trial_rows,
-                                      write_csv, write_json)
+                                      write_csv, write_json, write_nees_plots)
     from landsim.sim.output_dir import check_out_file
 
     if args.seed0 + args.trials - 1 > MAX_SEED:
@@ -502,7 +502,9 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     write_json(out / STATS_FILE, doc)
     if args.json:
         write_json(args.json, doc)
-    print(f"wrote {out / STATS_FILE}, {out / CSV_FILE} and {out / 'trials.jsonl'}")
+    plots = write_nees_plots(out, recs)
+    print(f"wrote {out / STATS_FILE}, {out / CSV_FILE} and {out / 'trials.jsonl'}"
+          + (f"; the NEES over time: {', '.join(p.name for p in plots)}" if plots else ""))
     return EXIT_OK
 
 

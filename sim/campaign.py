@@ -397,27 +397,90 @@ def nees_band(n_trials: int, dof: int = 3, prob: float = 0.95) -> tuple[float, f
 NEES_TRIALS = 50
 
 
-def nees_fraction(records: list[TrialRecord], n_trials: int = NEES_TRIALS) -> float | None:
-    """Fraction of the common vision-mode time, counted from each trial's hand-over, during which the position NEES
-    averaged over the trials lies in its 95 % χ² band.
+@dataclass(frozen=True)
+class AlignedNees:
+    """The position NEES of a scenario's trials aligned at their hand-overs and averaged (`aligned_nees`).
 
-    The first ``n_trials`` trials are aligned at their first vision-mode estimate (the hand-over): trials that search,
-    retry or are blown off for different times (a gale, a decoy) hand over at different simulated times, and at equal
-    simulated times they would mix phases or share no instant at all. The instants counted are those at which every
-    trial that handed over is in vision mode (so the band is that of all of them, `nees_band`)."""
-    aligned = []
+    Attributes:
+        t_s: time since the hand-over (s), shape (n,).
+        avg: the NEES averaged over the trials, NaN where some trial was out of vision mode, shape (n,).
+        lo, hi: its two-sided 95 % χ² band (`nees_band`).
+        n_trials: trials averaged.
+    """
+
+    t_s: np.ndarray
+    avg: np.ndarray
+    lo: float
+    hi: float
+    n_trials: int
+
+    @property
+    def fraction_in_band(self) -> float:
+        """Fraction of the instants with every trial in vision mode at which the average lies in the band."""
+        a = self.avg[np.isfinite(self.avg)]
+        return float(np.mean((a >= self.lo) & (a <= self.hi)))
+
+
+def aligned_nees(records: list[TrialRecord], n_trials: int = NEES_TRIALS) -> AlignedNees | None:
+    """The first ``n_trials`` trials' position NEES aligned at their first vision-mode estimate (the hand-over) and
+    averaged; None when none handed over.
+
+    Trials that search, retry or are blown off for different times (a gale, a decoy) hand over at different simulated
+    times, and at equal simulated times they would mix phases or share no instant at all. The average is kept only
+    at the instants at which every trial that handed over is in vision mode (so the band is that of all of them)."""
+    aligned, dt = [], None
     for r in records[:n_trials]:
         idx = np.flatnonzero(np.isfinite(r.nees))
         if len(idx):
             aligned.append(np.asarray(r.nees[idx[0]:], float))  # from the hand-over
+            dt = float(r.nees_t[1] - r.nees_t[0]) if len(r.nees_t) > 1 else 0.0
     if not aligned:
         return None
     n = min(len(v) for v in aligned)
     stack = np.vstack([v[:n] for v in aligned])
     every = np.all(np.isfinite(stack), axis=0)  # every trial in vision mode (none lost the pad there)
     lo, hi = nees_band(len(aligned))
-    avg = stack[:, every].mean(axis=0)
-    return float(np.mean((avg >= lo) & (avg <= hi)))
+    avg = np.full(n, np.nan)
+    avg[every] = stack[:, every].mean(axis=0)
+    return AlignedNees(np.arange(n) * dt, avg, lo, hi, len(aligned))
+
+
+def nees_fraction(records: list[TrialRecord], n_trials: int = NEES_TRIALS) -> float | None:
+    """Fraction of the common vision-mode time, counted from each trial's hand-over, during which the position NEES
+    averaged over the trials lies in its 95 % χ² band (`aligned_nees`)."""
+    a = aligned_nees(records, n_trials)
+    return None if a is None else a.fraction_in_band
+
+
+def write_nees_plots(out: Path, recs: Mapping[str, list[TrialRecord]], n_trials: int = NEES_TRIALS) -> list[Path]:
+    """Per scenario with a vision-mode NEES, ``nees_<scenario>.png``: the NEES averaged over its trials against the
+    time since the hand-over, with the 95 % band, the 3-dof mean it should hover around and the fraction in band.
+    It shows where in the landing the filter is over-confident (above) or conservative (below)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    paths = []
+    for name, rs in recs.items():
+        a = aligned_nees(rs, n_trials)
+        if a is None:
+            continue
+        fig = Figure(figsize=(7.2, 3.8))
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        ax.axhspan(a.lo, a.hi, color="tab:green", alpha=0.15, label=f"95 % band of the mean of {a.n_trials}")
+        ax.axhline(3.0, color="tab:green", lw=0.8)
+        ax.plot(a.t_s, a.avg, lw=1.0, color="k", label="mean position NEES (3 dof)")
+        ax.set_xlabel("time since the hand-over to vision (s)")
+        ax.set_ylabel("NEES")
+        ax.set_title(f"{Path(name).stem}: {a.fraction_in_band:.0%} of the common vision time in band")
+        ax.set_ylim(0.0, max(2.0 * a.hi, float(np.nanmax(a.avg)) * 1.05 if np.isfinite(a.avg).any() else 0.0))
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+        fig.tight_layout()
+        path = out / f"nees_{Path(name).stem}.png"
+        fig.savefig(path, dpi=110)
+        paths.append(path)
+    return paths
 
 
 def _opt(f: Callable[[np.ndarray], Any], x: Sequence[float]) -> float | None:

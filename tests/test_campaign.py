@@ -14,9 +14,9 @@ from conftest import HOVER, SHORT_LED_LANDING
 from scipy.stats import chi2
 
 from landsim.core.errors import ConfigError
-from landsim.sim.campaign import (ROWS_FILE, RowLog, TrialRecord, dask_client, jobs_for, local_workers,
-                                  max_local_workers, nees_band, nees_fraction, run_campaign, run_jobs, stats, strict,
-                                  to_json, trial_rows)
+from landsim.sim.campaign import (ROWS_FILE, RowLog, TrialRecord, aligned_nees, dask_client, jobs_for, local_workers,
+                                  max_local_workers, nees_band, nees_fraction, run_campaign, run_jobs, stats, strict, to_json,
+                                  trial_rows, write_nees_plots)
 from landsim.sim.scoring import TIMING_FIELDS
 
 SEED0 = 500
@@ -85,6 +85,28 @@ def test_nees_fraction_separates_a_consistent_filter_from_an_overconfident_one()
     assert abs(nees_fraction(shifted(1.0)) - 0.95) < 4 * math.sqrt(0.95 * 0.05 / 350)
     assert nees_fraction(shifted(2.0)) < 0.05
     assert nees_fraction([TrialRecord("s", 0, {}, np.arange(5.0), np.full(5, np.nan))]) is None
+
+
+def test_aligned_nees_is_the_hand_over_aligned_mean_and_its_plot_is_written(tmp_path):
+    rng = np.random.default_rng(4)
+    recs = [_rec(rng, 1.0, n=400 + 20 * k) for k in range(5)]
+    for k, r in enumerate(recs):
+        r.nees[: 50 + 20 * k] = np.nan  # hand-overs 0.8 s apart
+    recs[2].nees[200] = np.nan  # one trial out of vision mode 110 samples after its hand-over: no average there
+    a = aligned_nees(recs)
+    assert a.n_trials == 5 and (a.lo, a.hi) == nees_band(5)
+    assert len(a.t_s) == 350 and a.t_s[1] == pytest.approx(0.04)
+    assert np.isnan(a.avg[110]) and np.isfinite(a.avg).sum() == 349
+    want = np.mean([r.nees[50 + 20 * k + 7] for k, r in enumerate(recs)])
+    assert a.avg[7] == pytest.approx(want)
+    assert a.fraction_in_band == nees_fraction(recs)
+    gps_only = [TrialRecord("s", 0, {}, np.arange(5.0), np.full(5, np.nan))]
+    paths = write_nees_plots(tmp_path, {"dir/led-landing.toml": recs, "gps-landing": gps_only})
+    assert paths == [tmp_path / "nees_led-landing.png"]  # none for a scenario without a vision-mode NEES
+    from matplotlib.image import imread
+
+    img = imread(paths[0])
+    assert img.shape[0] > 300 and img.shape[1] > 600 and img[..., :3].std() > 0.05  # a drawn figure, not blank
 
 
 def test_tiny_campaign_stats_match_the_trial_summaries(serial):

@@ -88,6 +88,7 @@ def test_campaign_streams_rows_writes_strict_json_and_refuses_to_mix_runs(tmp_pa
     assert [t["seed"] for t in doc["trials"]] == [5, 6]
     assert len((out / "trials.jsonl").read_text().splitlines()) == 2
     assert (out / "trials.csv").read_text().splitlines()[0].startswith("scenario,seed,outcome")
+    assert not list(out.glob("nees_*.png"))  # no vision mode, no NEES to draw (tests/test_campaign.py draws one)
     capsys.readouterr()
     assert main(argv) == 2 and "--resume" in capsys.readouterr().err  # two runs' rows never mix
     assert main(argv + ["--resume"]) == 0 and "trials in" not in capsys.readouterr().err  # nothing left to run
