@@ -356,6 +356,9 @@ class RelativeNavFilter:
         markers: the target pad's markers and the camera intrinsics, for marker-bearing updates; None disables them.
         calib: the stated uncertainty of the onboard calibration (camera mount, lever arm, intrinsics, pad survey),
             budgeted as Schmidt consider states (see "Calibration" in the module docstring); None or all zero: none.
+        gravity: the onboard gravity model's magnitude (m/s², `landsim.core.frames.normal_gravity` at home). The
+            accelerometer-bias state would absorb a wrong one only as fast as the height is measured, and a
+            dead-reckoned landing integrates what is left.
     """
 
     # State layout (slices into the 15-vector).
@@ -380,6 +383,7 @@ class RelativeNavFilter:
         lever_b: np.ndarray | None = None,
         markers: MarkerView | None = None,
         calib: CalibrationSigma | None = None,
+        gravity: float = G0,
     ) -> None:
         self.cfg = cfg
         self.calib = calib if calib is not None and calib.any else None
@@ -401,7 +405,7 @@ class RelativeNavFilter:
         self.bearing_below_m = 0.0 if markers is None else cfg.bearing_height_m(markers.fit_height_m)
         self._R_lw = rot_z(self.pad_yaw).T
         self._cos_yaw, self._sin_yaw = math.cos(self.pad_yaw), math.sin(self.pad_yaw)
-        self._g_l = self._R_lw @ np.array([0.0, 0.0, G0])
+        self._g_l = self._R_lw @ np.array([0.0, 0.0, float(gravity)])
         self._g_l_f = tuple(self._g_l.tolist())
         self._x = np.zeros(self.N)
         self._P = np.zeros((self.N, self.N))

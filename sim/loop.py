@@ -25,6 +25,7 @@ from landsim.airframes.airframe import load_airframe
 from landsim.controller.config import limits_for
 from landsim.controller.flight_control import FlightController
 from landsim.controller.tuning import design_for
+from landsim.core.frames import normal_gravity
 from landsim.core.messages import AttitudeEstimate, ImuSample, MarkerPixels, NavEstimate, VisionFix
 from landsim.core.rotations import quat_to_euler
 from landsim.estimator.ahrs import Ahrs, ImuNoise
@@ -233,14 +234,15 @@ class Trial:
         yaw0 = math.radians(start.yaw_deg)
         if sc.scenario.vehicle == "kinematic":
             wps = [Waypoint(w.t_s, w.position_m, tuple(math.radians(a) for a in w.rpy_deg)) for w in sc.kinematic.waypoints]
-            self.vehicle = KinematicVehicle(wps, self.dt)
+            self.vehicle = KinematicVehicle(wps, self.dt, normal_gravity(sc.scenario.home_lat_deg))
         else:
             self.vehicle = JsbsimVehicle(
                 sc.scenario.airframe, self.dt, InitialState(start.position_m, start.velocity_mps, yaw0), sc.wind,
                 seed=int(component_rng(seed, "turbulence").integers(1, 2**31 - 1)),
                 home_lat_deg=sc.scenario.home_lat_deg, home_lon_deg=sc.scenario.home_lon_deg,
             )
-        g = self.vehicle.gravity
+        # The onboard gravity model: WGS84 normal gravity at the surveyed home point (configuration, not the simulator).
+        g = self.gravity = normal_gravity(sc.scenario.home_lat_deg)
         placed = load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
         self.pads = [pp for pp, _ in placed]
         # What the vehicle believes (nominal values plus the trial's calibration errors), apart from the truth.
@@ -343,7 +345,7 @@ class Trial:
         markers = (MarkerView(target.model.pts_l, model.K, model.width, model.height)
                    if c.marker_bearings and not isinstance(target.model, FiducialPad) else None)
         self.relnav = RelativeNavFilter(rn, surveyed.p_w, surveyed.yaw, model.R_bc, model.lever_b, markers,
-                                        b.calibration_sigma)
+                                        b.calibration_sigma, gravity=self.gravity)
         self.target_pad = target
         self.cam_model = model
         # The lowest height at which the whole target pad fits the frame: guidance's final height follows from it (the

@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 
+from landsim.core.frames import normal_gravity
 from landsim.core.rotations import euler_to_quat, quat_to_dcm
 from landsim.vehicle.jsbsim_vehicle import FT, InitialState, JsbsimVehicle, WindConfig
 
@@ -56,6 +57,26 @@ def test_hover_specific_force_is_minus_local_gravity():
     assert s.f_b[2] == pytest.approx(-v.gravity, rel=5e-3)
     assert abs(s.v_w[2]) < 0.05
     assert 9.78 < v.gravity < 9.84
+
+
+@pytest.mark.parametrize("lat_deg", [0.0, 47.3977, 70.0])
+def test_the_gravity_felt_in_the_ned_frame_is_wgs84_normal_gravity(lat_deg):
+    # Hovering, the mean acceleration minus the mean specific force (both NED) over 1 s is the gravity the dynamics
+    # apply: JSBSim's gravitation plus the Earth's centrifugal pull. WGS84 normal gravity gives it to 1e-4 m/s²
+    # (measured 4e-5 at 47.4°, 20 m); JSBSim's gravitation property alone is off by up to 34 mm/s² (the equator).
+    v = JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -20.0)), home_lat_deg=lat_deg)
+    fly(v, 0.5, [v.hover_command] * 4)  # past the first frames, whose state is still the initial condition's
+    s0, f_sum, n = v.state(), np.zeros(3), 400
+    for _ in range(n):
+        f, _, _ = v.advance(1)
+        f_sum += v.state().R_wb @ np.array(f)
+    s1 = v.state()
+    g_ned = (s1.v_w - s0.v_w) / (s1.t - s0.t) - f_sum / n
+    np.testing.assert_allclose(g_ned, [0.0, 0.0, normal_gravity(lat_deg, 20.0)], atol=1e-4)
+    assert v.gravity == pytest.approx(normal_gravity(lat_deg, 20.0), abs=1e-12)
+    centrifugal = 7.292115e-5**2 * 6.378137e6 * math.cos(math.radians(lat_deg)) ** 2  # its vertical part (m/s²)
+    assert v.property("accelerations/gravity-ft_sec2") * FT - normal_gravity(lat_deg, 20.0) == pytest.approx(
+        centrifugal, abs=2e-3)
 
 
 def test_rotor_thrust_and_torque_follow_the_coefficients():

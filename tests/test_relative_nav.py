@@ -18,7 +18,7 @@ from scipy.stats import chi2
 from landsim.core.camera import CameraModel
 from landsim.core.config import build
 from landsim.core.errors import ConfigError
-from landsim.core.frames import R_BC_DOWN
+from landsim.core.frames import G0, R_BC_DOWN, normal_gravity
 from landsim.core.messages import AttitudeEstimate, CalibrationSigma, GpsSample, ImuSample, MarkerPixels, VisionFix
 from landsim.core.rotations import rot_z, so3_exp
 from landsim.estimator.relative_nav import MarkerView, RelativeNavFilter, RelNavConfig, marker_pixel_model
@@ -846,3 +846,22 @@ def test_a_lone_markers_bearing_leaves_the_height_alone(low_steps: list[Step]) -
     assert abs(P1[2, 2] / P0[2, 2] - 1.0) < 1e-3 and P1[0, 0] < P0[0, 0]
     np.testing.assert_allclose(P1, P1.T, atol=1e-15)
     assert np.linalg.eigvalsh(P1).min() > 0.0
+
+
+def test_the_filter_adds_the_gravity_it_is_given():
+    # At rest at 47.4°, where the accelerometer reads −γ = −9.8083 m/s², coasting 6 s without updates: a filter told
+    # γ holds the height; one told standard gravity climbs ½ (γ − g₀) t² = 31 mm (what it did before landing).
+    gamma = normal_gravity(47.3977)
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+
+    def coast(gravity: float) -> float:
+        f = RelativeNavFilter(RelNavConfig(), np.zeros(3), 0.0, gravity=gravity)
+        att = AttitudeEstimate(0.0, q, np.zeros(3), 0.01, 0.02)
+        f.predict_imu(ImuSample(0.0, (0.0, 0.0, -gamma), (0.0, 0.0, 0.0)), att)
+        f.update_gps(GpsSample(0.0, np.array([0.0, 0.0, -10.0]), np.zeros(3), 0.6, 0.05))
+        for k in range(1, 1201):  # 200 Hz
+            f.predict_imu(ImuSample(k * 0.005, (0.0, 0.0, -gamma), (0.0, 0.0, 0.0)), replace(att, t=k * 0.005))
+        return float(f.state[0][2]) + 10.0
+
+    assert abs(coast(gamma)) < 1e-9
+    assert coast(G0) == pytest.approx(-0.5 * (gamma - G0) * 6.0**2, rel=1e-3)

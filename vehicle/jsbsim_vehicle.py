@@ -16,6 +16,7 @@ import numpy as np
 
 from landsim.airframes.airframe import JSBSIM_ROOT, Airframe, hover_command, load_airframe
 from landsim.core.config import param
+from landsim.core.frames import normal_gravity
 from landsim.core.rotations import euler_to_quat_tuple, wrap_pi
 from landsim.vehicle.state import VehicleState
 
@@ -135,8 +136,10 @@ class JsbsimVehicle:
         if not fdm.run_ic():
             raise RuntimeError("JSBSim run_ic failed")
         self._set_atmosphere(wind, seed)  # run_ic resets the wind, so the atmosphere is set after it
-        # Local gravity, as an onboard gravity model would give it (JSBSim applies WGS84 gravity, not g0).
-        self.gravity = fdm["accelerations/gravity-ft_sec2"] * FT
+        # The gravity the vehicle feels at rest in the local frame. JSBSim's `accelerations/gravity-ft_sec2` is the
+        # WGS84 gravitation alone (9.824 m/s² at the default home); its equations of motion add the centrifugal pull of
+        # the Earth's rotation, which WGS84 normal gravity includes (to 5·10⁻⁶, tests/test_jsbsim_vehicle.py).
+        self.gravity = normal_gravity(math.degrees(lat0 + n0 / self._r_north), max(-d0, 0.0))
         self.hover_command = hover_command(self.airframe, self.gravity)
         # An airborne start has its rotors at hover. Commands set after run_ic would act one frame late, so the
         # motor lags are spun up with the integration suspended: the vehicle does not move meanwhile.

@@ -29,15 +29,17 @@ class KinematicVehicle:
     Args:
         waypoints: at least one waypoint, times strictly increasing.
         dt: step (s).
+        gravity: the gravity of its world (m/s²), which its specific force balances.
     """
 
-    def __init__(self, waypoints: list[Waypoint], dt: float) -> None:
+    def __init__(self, waypoints: list[Waypoint], dt: float, gravity: float = G0) -> None:
         if not waypoints:
             raise ValueError("a kinematic trajectory needs at least one waypoint")
         ts = np.array([w.t for w in waypoints], dtype=float)
         if np.any(np.diff(ts) <= 0):
             raise ValueError("waypoint times must be strictly increasing")
         self.dt = float(dt)
+        self.gravity = float(gravity)
         self._ts = ts
         self._ps = np.array([w.p_w for w in waypoints], dtype=float)
         self._qs = np.array([euler_to_quat(*w.rpy) for w in waypoints])
@@ -54,9 +56,6 @@ class KinematicVehicle:
     def t_end(self) -> float:
         """Time of the last waypoint (s)."""
         return float(self._ts[-1])
-
-    #: Gravity the kinematic model uses for its specific force (m/s²).
-    gravity = G0
 
     def set_rotor_commands(self, u: list[float] | np.ndarray) -> None:
         """Accepted and ignored: the trajectory is prescribed."""
@@ -124,7 +123,7 @@ class KinematicVehicle:
             p = ps[k] + v * (max(t, ts[0]) - ts[k])
         q = self._qs[k]
         # Velocity is piecewise constant, so the acceleration is zero between waypoints.
-        f_b = quat_to_dcm(q).T @ np.array([0.0, 0.0, -G0])
+        f_b = quat_to_dcm(q).T @ np.array([0.0, 0.0, -self.gravity])
         return VehicleState(t, p, v, q, np.zeros(3), f_b, bool(p[2] >= 0.0))
 
     def state(self) -> VehicleState:
