@@ -40,8 +40,9 @@ class AhrsConfig:
         tilt_floor: unmodelled tilt error added in quadrature to the reported tilt σ (rad).
         lean_per_accel: reported manoeuvre lean of a compensated AHRS, as a fraction of a_h/g, added in quadrature
             to the reported σ. The manoeuvre compensation subtracts a lagged acceleration, so in a manoeuvre the
-            filter leans toward what it misses: measured on 50 closed-loop turbulent landings, the tilt error's RMS
-            is ≈ 0.1–0.2 a_h/g at the 3 m/s² stops and ≈ 0.3° in calm descent. Without a compensation (`correct`
+            filter leans toward what it misses: measured in closed loop with the loop's 0.05 s compensation
+            (`landsim.sim.loop.ACCEL_LP_TAU_S`), the tilt error's RMS is 0.14–0.18 a_h/g in the 10 m/s gale (Milspec
+            and Tustin), 0.03–0.17 a_h/g in 5 m/s wind and at night, and ≈ 0.37° when not manoeuvring. Without a compensation (`correct`
             given no acceleration) the filter aligns with the specific force, and the lean is a_h/g itself. a_h is
             the horizontal part of the measured specific force, held at its peak and released with the
             correction's time constant 1/k_p, over which a lean decays after the manoeuvre.
@@ -53,7 +54,7 @@ class AhrsConfig:
     ki_heading: float = param(0.02, lo=0.0, hi=10.0, unit="rad/s² per rad", doc="yaw-gyro bias integral gain")
     accel_gate: float = param(0.05, lo=0.0, hi=1.0, doc="skip the gravity correction while | |f| − g | exceeds this fraction of g")
     tilt_floor: float = param(math.radians(0.2), lo=0.0, hi=0.2, unit="rad", doc="unmodelled tilt error in the reported σ")
-    lean_per_accel: float = param(0.2, lo=0.0, hi=2.0, doc="reported manoeuvre lean as a fraction of a_horizontal/g")
+    lean_per_accel: float = param(0.15, lo=0.0, hi=2.0, doc="reported manoeuvre lean as a fraction of a_horizontal/g")
 
 
 class Ahrs:

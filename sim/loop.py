@@ -198,8 +198,10 @@ class VisionStats:
                 self.first_seen_by_id.setdefault(m.id, t)
         self.aruco_frames.append((t, out.ids))
 
-#: Time constant of the low-pass on the navigation filter's acceleration that the AHRS subtracts (s).
-ACCEL_LP_TAU_S = 0.3
+#: Time constant of the low-pass on the navigation filter's acceleration that the AHRS subtracts (s). Short, because
+#: the compensation's lag is what leans the AHRS in a manoeuvre: 0.3 → 0.05 s took its tilt error over 12 wind and
+#: night landings from 0.56° to 0.46° RMS per axis, and at the approach's stops (a_h ≈ 0.2–0.4 g) from 1.0° to 0.5°.
+ACCEL_LP_TAU_S = 0.05
 
 #: Trace rows handed to the recorder at once: 40 s of simulated time at the default 25 Hz log rate, which a live
 #: viewer sees arrive every 0.4–3 s of wall time. Each hand-over costs ~5 ms of Rerun calls whatever its size.

@@ -100,7 +100,7 @@ def test_reported_tilt_sigma_covers_the_lean_of_an_uncompensated_manoeuvre():
 
 def test_compensated_manoeuvre_reports_a_fraction_of_the_lean():
     # With the exact acceleration subtracted the filter does not lean at all; it still reports lean_per_accel a_h/g
-    # (0.2 · 11.7° = 2.3°), because in flight the compensation lags the manoeuvre.
+    # (0.15 · 11.7° = 1.8°), because in flight the compensation lags the manoeuvre.
     err, sig = _accelerating(2.0, 6.0, compensate=True)
     assert max(err) < math.radians(0.5)
     k = AhrsConfig().lean_per_accel
