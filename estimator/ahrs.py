@@ -40,9 +40,9 @@ class AhrsConfig:
         tilt_floor: unmodelled tilt error added in quadrature to the reported tilt σ (rad).
         lean_per_accel: reported manoeuvre lean of a compensated AHRS, as a fraction of a_h/g, added in quadrature
             to the reported σ. The manoeuvre compensation subtracts a lagged acceleration, so in a manoeuvre the
-            filter leans toward what it misses: measured in closed loop with the loop's 0.05 s compensation
-            (`landsim.sim.loop.ACCEL_LP_TAU_S`), the tilt error's RMS is 0.14–0.18 a_h/g in the 10 m/s gale (Milspec
-            and Tustin), 0.03–0.17 a_h/g in 5 m/s wind and at night, and ≈ 0.37° when not manoeuvring. Without a compensation (`correct`
+            filter leans toward what it misses: measured in closed loop with the loop's compensation
+            (`landsim.sim.loop.ACCEL_LP_TAU_S`), the tilt error's RMS is 0.12–0.18 a_h/g in the 10 m/s gale and
+            0.04–0.16 a_h/g in 5 m/s wind and at night (a_h held at its peak as below), ≈ 0.3° when not manoeuvring. Without a compensation (`correct`
             given no acceleration) the filter aligns with the specific force, and the lean is a_h/g itself. a_h is
             the horizontal part of the measured specific force, held at its peak and released with the
             correction's time constant 1/k_p, over which a lean decays after the manoeuvre.

@@ -198,10 +198,11 @@ class VisionStats:
                 self.first_seen_by_id.setdefault(m.id, t)
         self.aruco_frames.append((t, out.ids))
 
-#: Time constant of the low-pass on the navigation filter's acceleration that the AHRS subtracts (s). Short, because
-#: the compensation's lag is what leans the AHRS in a manoeuvre: 0.3 → 0.05 s took its tilt error over 12 wind and
-#: night landings from 0.56° to 0.46° RMS per axis, and at the approach's stops (a_h ≈ 0.2–0.4 g) from 1.0° to 0.5°.
-ACCEL_LP_TAU_S = 0.05
+#: Time constant of the low-pass on the navigation filter's acceleration that the AHRS subtracts (s). The
+#: compensation's lag is what leans the AHRS in a manoeuvre, but between GPS fixes that acceleration also carries the
+#: AHRS's own tilt error back into it. Measured (AHRS tilt error RMS per axis, 6 seeds each): 0.3 s gave 0.56° over
+#: wind and night landings and 1.30° in the 10 m/s gale; 0.15 s gives 0.45° and 1.32°; 0.05 s 0.46° and 1.82°.
+ACCEL_LP_TAU_S = 0.15
 
 #: Trace rows handed to the recorder at once: 40 s of simulated time at the default 25 Hz log rate, which a live
 #: viewer sees arrive every 0.4–3 s of wall time. Each hand-over costs ~5 ms of Rerun calls whatever its size.
