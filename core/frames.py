@@ -32,6 +32,7 @@ def normal_gravity(lat_deg: float, h_m: float = 0.0) -> float:
     s2 = math.sin(math.radians(lat_deg)) ** 2
     return _GAMMA_E * (1.0 + _SOMIGLIANA_K * s2) / math.sqrt(1.0 - _E2 * s2) - _FREE_AIR * h_m
 
+
 #: Camera mount of the LED paper (its §6.1.2): camera x right, y down, z along the optical axis.
 #: With the body level the camera looks straight down and image-up points forward.
 R_BC_DOWN = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])

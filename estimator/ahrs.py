@@ -42,8 +42,9 @@ class AhrsConfig:
             to the reported σ. The manoeuvre compensation subtracts a lagged acceleration, so in a manoeuvre the
             filter leans toward what it misses: measured in closed loop with the loop's compensation
             (`landsim.sim.loop.ACCEL_LP_TAU_S`), the tilt error's RMS is 0.12–0.18 a_h/g in the 10 m/s gale and
-            0.04–0.16 a_h/g in 5 m/s wind and at night (a_h held at its peak as below), ≈ 0.3° when not manoeuvring. Without a compensation (`correct`
-            given no acceleration) the filter aligns with the specific force, and the lean is a_h/g itself. a_h is
+            0.04–0.16 a_h/g in 5 m/s wind and at night (a_h held at its peak as below), ≈ 0.3° when not
+            manoeuvring. Without a compensation (`correct` given no acceleration) the filter aligns with the specific
+            force, and the lean is a_h/g itself. a_h is
             the horizontal part of the measured specific force, held at its peak and released with the
             correction's time constant 1/k_p, over which a lean decays after the manoeuvre.
     """

@@ -428,14 +428,15 @@ def aligned_nees(records: list[TrialRecord], n_trials: int = NEES_TRIALS) -> Ali
     Trials that search, retry or are blown off for different times (a gale, a decoy) hand over at different simulated
     times, and at equal simulated times they would mix phases or share no instant at all. The average is kept only
     at the instants at which every trial that handed over is in vision mode (so the band is that of all of them)."""
-    aligned, dt = [], None
+    aligned = []
     for r in records[:n_trials]:
         idx = np.flatnonzero(np.isfinite(r.nees))
         if len(idx):
             aligned.append(np.asarray(r.nees[idx[0]:], float))  # from the hand-over
-            dt = float(r.nees_t[1] - r.nees_t[0]) if len(r.nees_t) > 1 else 0.0
     if not aligned:
         return None
+    t = records[0].nees_t
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0  # every trial of a scenario logs at its rate
     n = min(len(v) for v in aligned)
     stack = np.vstack([v[:n] for v in aligned])
     every = np.all(np.isfinite(stack), axis=0)  # every trial in vision mode (none lost the pad there)
@@ -473,7 +474,10 @@ def write_nees_plots(out: Path, recs: Mapping[str, list[TrialRecord]], n_trials:
         ax.set_xlabel("time since the hand-over to vision (s)")
         ax.set_ylabel("NEES")
         ax.set_title(f"{Path(name).stem}: {a.fraction_in_band:.0%} of the common vision time in band")
-        ax.set_ylim(0.0, max(2.0 * a.hi, float(np.nanmax(a.avg)) * 1.05 if np.isfinite(a.avg).any() else 0.0))
+        top = 2.0 * a.hi
+        if np.isfinite(a.avg).any():
+            top = max(top, 1.05 * float(np.nanmax(a.avg)))
+        ax.set_ylim(0.0, top)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")
         fig.tight_layout()

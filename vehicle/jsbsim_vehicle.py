@@ -138,7 +138,7 @@ class JsbsimVehicle:
         self._set_atmosphere(wind, seed)  # run_ic resets the wind, so the atmosphere is set after it
         # The gravity the vehicle feels at rest in the local frame. JSBSim's `accelerations/gravity-ft_sec2` is the
         # WGS84 gravitation alone (9.824 m/s² at the default home); its equations of motion add the centrifugal pull of
-        # the Earth's rotation, which WGS84 normal gravity includes (to 5·10⁻⁶, tests/test_jsbsim_vehicle.py).
+        # the Earth's rotation, which WGS84 normal gravity includes (to 10⁻⁴ m/s², tests/test_jsbsim_vehicle.py).
         self.gravity = normal_gravity(math.degrees(lat0 + n0 / self._r_north), max(-d0, 0.0))
         self.hover_command = hover_command(self.airframe, self.gravity)
         # An airborne start has its rotors at hover. Commands set after run_ic would act one frame late, so the
