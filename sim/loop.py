@@ -235,17 +235,18 @@ class Trial:
         self.dt = 1.0 / r.physics_hz
         start = sc.start
         yaw0 = math.radians(start.yaw_deg)
-        # The onboard gravity model: WGS84 normal gravity at the surveyed home point (configuration, not the simulator).
-        g = self.gravity = normal_gravity(sc.scenario.home_lat_deg)
         if sc.scenario.vehicle == "kinematic":
             wps = [Waypoint(w.t_s, w.position_m, tuple(math.radians(a) for a in w.rpy_deg)) for w in sc.kinematic.waypoints]
-            self.vehicle = KinematicVehicle(wps, self.dt, g)
+            # Its world's gravity, as JSBSim's at the home point (truth side: the onboard model below is its own).
+            self.vehicle = KinematicVehicle(wps, self.dt, normal_gravity(sc.scenario.home_lat_deg))
         else:
             self.vehicle = JsbsimVehicle(
                 sc.scenario.airframe, self.dt, InitialState(start.position_m, start.velocity_mps, yaw0), sc.wind,
                 seed=int(component_rng(seed, "turbulence").integers(1, 2**31 - 1)),
                 home_lat_deg=sc.scenario.home_lat_deg, home_lon_deg=sc.scenario.home_lon_deg,
             )
+        # The onboard gravity model: WGS84 normal gravity at the surveyed home point (configuration, not the simulator).
+        g = self.gravity = normal_gravity(sc.scenario.home_lat_deg)
         placed = load_pads(sc, sc.camera.rate_hz if sc.camera.enabled else None)
         self.pads = [pp for pp, _ in placed]
         # What the vehicle believes (nominal values plus the trial's calibration errors), apart from the truth.
