@@ -260,7 +260,9 @@ def homography_dlt(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     A[..., 0::2, 6:8], A[..., 0::2, 8] = -b[..., :1] * a, -b[..., 0]
     A[..., 1::2, 3:5], A[..., 1::2, 5] = a, 1.0
     A[..., 1::2, 6:8], A[..., 1::2, 8] = -b[..., 1:] * a, -b[..., 1]
-    h = np.linalg.svd(A)[2][..., -1, :].reshape(a.shape[:-2] + (3, 3))
+    # The right singular vector of the smallest singular value; the thin SVD (U of 9 columns, not 2k) gives the
+    # same Vᵀ without the left vectors that are never used.
+    h = np.linalg.svd(A, full_matrices=False)[2][..., -1, :].reshape(a.shape[:-2] + (3, 3))
     # Undo the normalisations, H = Tb⁻¹ h Ta with Ta = [[s, 0, −s cx], [0, s, −s cy], [0, 0, 1]] (same for Tb).
     h[..., :, 2] -= (h[..., :, :2] @ ca[..., :, None])[..., 0] * sa
     h[..., :, :2] *= sa[..., None]
@@ -332,6 +334,16 @@ def _fit(pts: np.ndarray, sigma: float, pad: PadModel, idx: np.ndarray,
 def _fixes_homography(p: np.ndarray) -> bool:
     """Whether pad-plane points p (n, 2) fix a homography: no line holds all of them but one (a line's points fix 5
     of its 8 degrees of freedom, one point off it 2 more)."""
+    p = np.ascontiguousarray(p, float)
+    # A tracked pad asks this of the same few subsets of its layout frame after frame: the answer, a function of the
+    # points alone, is kept per point set.
+    return _fixes_homography_of(p.tobytes(), len(p))
+
+
+@lru_cache(maxsize=1024)
+def _fixes_homography_of(key: bytes, n: int) -> bool:
+    """`_fixes_homography` of the points (n, 2) whose float64 bytes are ``key``."""
+    p = np.frombuffer(key).reshape(n, 2)
     i, j = _pairs(len(p))
     u = p[j] - p[i]  # (pairs, 2): every line through two of the points
     off = np.abs(cross2(u[:, None, :], p[None, :, :] - p[i][:, None, :])) > 1e-6 * float(np.ptp(p)) * np.hypot(

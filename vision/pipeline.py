@@ -31,7 +31,7 @@ from landsim.pads.pad import PadModel
 from landsim.vision.blobs import detect_blobs
 from landsim.vision.marker_health import MarkerHealth
 from landsim.vision.pose import PoseSolution, TiltPrior, _rms
-from landsim.vision.refine import _GA_DECREMENT_TOL, _gauss_newton, gravity_aided, refine_lm
+from landsim.vision.refine import _GA_DECREMENT_TOL, _gauss_newton, gravity_aided_cost, refine_lm
 from landsim.vision.tracker import PadTracker, TrackerOutput
 
 PoseSolverName = Literal["refine_lm", "gravity_aided"]
@@ -215,30 +215,35 @@ class VisionPipeline:
 
     def _pose(self, pts_px: np.ndarray, pts_l: np.ndarray, att: AttitudeEstimate,
               sig: np.ndarray | None = None) -> PoseSolution | None:
-        """The configured solver on named marker pixels (N, 2) and their pad-frame positions (N, 3), then the
-        weighted refinement with each point's σ ``sig`` (N,) px and the χ² check of its cost; None when the solve
-        fails or the cost refuses it."""
+        """The configured solver on named marker pixels (N, 2) and their pad-frame positions (N, 3) with each point's
+        σ ``sig`` (N,) px (the gravity-aided solve takes them itself; `refine_lm`'s equal-weight solution is refined
+        with them by `weighted_pose`), and the χ² check of its cost; None when the solve fails or the cost refuses
+        it."""
         K = self.camera.K
         sig = np.full(len(pts_px), self.sigma) if sig is None else np.asarray(sig, float)
         one_sigma = bool((sig == sig[0]).all())
-        s_eq = float(np.sqrt(np.mean(sig**2)))  # the equal-weight solve's σ (its covariance is replaced below)
+        # The equal-weight solve's σ, √(Σσᵢ²/N) (its covariance is replaced below), as np.mean sums and divides
+        s_eq = math.sqrt(float((sig * sig).sum()) / len(sig))
         prior = None
         if self.solver == "gravity_aided":
             sigma_t = float(np.hypot(att.tilt_sigma, self.tilt_extra))
             prior = TiltPrior.from_ahrs(quat_to_dcm(att.q_wb), sigma_t, self.camera.R_bc)
-            # Its descent takes each point's σ: it ends at the weighted minimum itself.
-            sol = gravity_aided(pts_px, pts_l, K, s_eq if one_sigma else sig, tilt=prior, with_cov=False)
+            # Its descent takes each point's σ and ends at the weighted minimum itself: its covariance
+            # (Jᵀ W J + J_gᵀ C_g⁻¹ J_g)⁻¹ and cost there are the pose's, with no refinement to follow.
+            try:
+                out = gravity_aided_cost(pts_px, pts_l, K, s_eq if one_sigma else sig, tilt=prior)
+            except np.linalg.LinAlgError:  # singular information
+                return None
+            if out is not None and ((pts_l - out[0].p_pad_cam) @ out[0].R_pad_cam)[:, 2].min() <= 0:
+                return None  # a marker behind the camera (the closed-form start, when no step was taken)
         elif len(pts_px) < 4:
             return None
         else:
             sol = refine_lm(pts_px, pts_l, K, s_eq, with_cov=False)
-        if sol is None:
-            return None
-        Ci = None if prior is None else np.linalg.inv(prior.cov)
-        # At the weighted minimum already (one σ for every point, or the gravity-aided solve with each point's σ):
-        # only its covariance and cost are taken (no further steps).
-        steps = 0 if one_sigma or self.solver == "gravity_aided" else REWEIGHT_STEPS
-        out = weighted_pose(sol, pts_px, pts_l, K, sig, None if prior is None else (prior.down_cam, Ci), steps)
+            # With one σ for every point it is at the weighted minimum already: only its covariance and cost are
+            # taken (no further steps).
+            out = None if sol is None else weighted_pose(sol, pts_px, pts_l, K, sig, None,
+                                                         0 if one_sigma else REWEIGHT_STEPS)
         if out is None:
             return None
         sol, cost = out

@@ -36,6 +36,10 @@ _BASIN_DEG = 3.0
 _MAX_ITER = 60
 
 
+#: ∂r_g/∂[δθ, δp] (2, 6) of the tilt prior's residual (`_gauss_newton`).
+_JG = _read_only(np.array([[-1.0, 0, 0, 0, 0, 0], [0, -1.0, 0, 0, 0, 0]]))
+
+
 def _gauss_newton(
     R: np.ndarray,
     p: np.ndarray,
@@ -65,7 +69,7 @@ def _gauss_newton(
     Returns R, p, the information matrix at the solution (6, 6) and the final cost.
     """
     basin_cos = 1.0 + 2.0 * math.cos(math.radians(_BASIN_DEG))  # trace(R₁ᵀR₂) > this ⇔ angle < _BASIN_DEG
-    Jg = np.array([[-1.0, 0, 0, 0, 0, 0], [0, -1.0, 0, 0, 0, 0]])
+    Jg = _JG
     per_point = np.ndim(sigma_px) > 0
     w = np.repeat(1.0 / np.asarray(sigma_px, float) ** 2, 2) if per_point else 1.0 / sigma_px**2  # W (2N,) or scalar
 
@@ -474,6 +478,22 @@ def gravity_aided(
 
     ``sigma_px`` is one σ for every point or each point's own (N,) px; ``tilt`` is required; ``names`` is ignored.
     """
+    out = gravity_aided_cost(pts_px, pts_l, K, sigma_px, tilt=tilt, with_cov=with_cov)
+    return None if out is None else out[0]
+
+
+def gravity_aided_cost(
+    pts_px: np.ndarray,
+    pts_l: np.ndarray,
+    K: np.ndarray,
+    sigma_px: float | np.ndarray,
+    *,
+    tilt: TiltPrior | None = None,
+    with_cov: bool = True,
+) -> tuple[PoseSolution, float] | None:
+    """`gravity_aided`, with the weighted cost ``Σ|zᵢ − π(x)|²/σᵢ² + r_gᵀ C_g⁻¹ r_g`` at its solution (χ²): its
+    descent ends at the weighted minimum, so a caller that gates on the cost (`landsim.vision.pipeline`) takes it
+    from here rather than evaluating it again."""
     pts_px, pts_l = _check(pts_px, pts_l, K, 2, "gravity_aided")
     if tilt is None:
         raise PoseInputError("gravity_aided: needs tilt=TiltPrior(down_cam, cov) from the AHRS (TiltPrior.from_ahrs)")
@@ -491,7 +511,7 @@ def gravity_aided(
     # x_i = t_x + a q_ix − b q_iy ;  y_i = t_y + b q_ix + a q_iy: linear least squares in (a, b, t), in closed form.
     # About the centroids (q̄, X̄) the columns of a and b are orthogonal with equal norms Σ|q̃|², so
     # a = Σ q̃·X̃ / Σ|q̃|², b = Σ q̃ × X̃ / Σ|q̃|², t = X̄ − [[a, −b], [b, a]] q̄.
-    qm, Xm = q.mean(axis=0), pts_l[:, :2].mean(axis=0)
+    qm, Xm = q.sum(axis=0) / len(q), pts_l[:, :2].sum(axis=0) / len(q)  # the means (np.mean sums and divides)
     qc, Xc = q - qm, pts_l[:, :2] - Xm
     sqq = float(np.vdot(qc, qc))
     (sxx, sxy), (syx, syy) = (qc.T @ Xc).tolist()  # s_jk = Σ q̃_j X̃_k
@@ -510,9 +530,10 @@ def gravity_aided(
         P = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
         C = P @ R0 @ C @ R0.T @ P.T
     Ci = np.linalg.inv(C)
-    R, p, info, _ = _gauss_newton(R0, p0, pts_px, pts_l, K, sigma_px, prior=(d, Ci), decrement_tol=_GA_DECREMENT_TOL)
+    R, p, info, cost = _gauss_newton(R0, p0, pts_px, pts_l, K, sigma_px, prior=(d, Ci),
+                                     decrement_tol=_GA_DECREMENT_TOL)
     cov = np.linalg.inv(info) if with_cov else _nan_cov()  # posterior C = (JᵀJ/σ² + J_gᵀ C_g⁻¹ J_g)⁻¹
-    return PoseSolution(R, p, cov, _rms(R, p, pts_px, pts_l, K), "gravity_aided", _read_only(Ci.copy()))
+    return PoseSolution(R, p, cov, _rms(R, p, pts_px, pts_l, K), "gravity_aided", _read_only(Ci.copy())), cost
 
 
 #: Every solver by name, for the reproduction and the benchmark to iterate over.
