@@ -96,7 +96,25 @@ def markers_in_view(det: Detected, camera: CameraModel) -> np.ndarray:
 
     The prediction is in undistorted pixels; it is distorted back through the camera model before the frame bounds
     are applied. The disc radius comes from the pad's image scale (px per m along its diagonal).
+
+    The result is read-only: the last one is kept, because each frame asks it twice of the same detection (the
+    track's identifier, then the marker health).
     """
+    last = _IN_VIEW_LAST
+    if last and last[0] is det and last[1] is camera:
+        return last[2]
+    out = _markers_in_view(det, camera)
+    out.flags.writeable = False
+    _IN_VIEW_LAST[:] = (det, camera, out)  # the references keep the identities valid
+    return out
+
+
+#: The last `markers_in_view` call: (detection, camera, result), or empty.
+_IN_VIEW_LAST: list = []
+
+
+def _markers_in_view(det: Detected, camera: CameraModel) -> np.ndarray:
+    """`markers_in_view` computed."""
     pad, pred = det.pad, det.pred_px
     a, c = pad.corners[0], pad.corners[2]
     scale = float(np.hypot(*(pred[a] - pred[c]))) / float(np.hypot(*(pad.pts_2d[a] - pad.pts_2d[c])))
