@@ -183,9 +183,10 @@ class PadModel:
         """Number of markers N."""
         return len(self.names)
 
-    @property
+    @functools.cached_property
     def finders(self) -> tuple[int, ...]:
-        """Indices of the finder markers."""
+        """Indices of the finder markers (a function of ``roles`` alone: derived once; detection and identification
+        ask it several times a frame)."""
         return tuple(i for i, r in enumerate(self.roles) if r == ROLE_FINDER)
 
     @property

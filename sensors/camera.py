@@ -94,9 +94,14 @@ class ExtraLight:
     blink: BlinkCode | None = None
 
 
+#: The pixel of a spurious point's truth (1, 2): none.
+_NAN2 = np.full((1, 2), np.nan)
+_NAN2.flags.writeable = False
+
 #: A hook on the pads' LEDs (the fault injector's `landsim.faults.injector.FaultInjector.lights`): given the exposure
 #: [t0, t1] (s), each light row's pad and marker index and its nominal lit fraction and relative intensity, it returns
-#: the lit fraction and intensity the LEDs really have.
+#: the lit fraction and intensity the LEDs really have. The index and intensity arrays it is given are read-only
+#: (the camera's, shared by its frames): it returns new ones.
 LightHook = Callable[[float, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 #: Geometric capture: the smallest relative flux I·(30 m / range)² at which a light is reported. A nominal LED
@@ -109,25 +114,58 @@ def _exposure(model: CameraModel, state: VehicleState) -> tuple[float, float]:
     return state.t - e / 2.0, state.t + e / 2.0
 
 
-def _pad_lights(pads: Sequence[PlacedPad], t0: float, t1: float, hook: LightHook | None = None) -> tuple[np.ndarray, ...]:
-    """Stack every pad marker: world points (M, 3), pad idx, marker idx, lit fraction, diameter, intensity; a
-    ``hook`` (LED faults) rewrites the lit fractions and intensities."""
-    pw, pi, mi, lit, dia, inten = [], [], [], [], [], []
-    for k, pad in enumerate(pads):
-        m = pad.model
-        pw.append(pad.markers_w())
-        pi.append(np.full(m.n_markers, k))
-        mi.append(np.arange(m.n_markers))
-        lit.append(pad.on_fraction(t0, t1))
-        dia.append(m.led_diameter_m)
-        inten.append(m.intensity)
-    if not pw:
+@dataclass(frozen=True, eq=False)
+class _StaticLights:
+    """What every frame needs of a sequence of pads that does not change from frame to frame (M markers in all,
+    pad by pad): the markers' world points (M, 3) m, pad index (M,), marker index (M,), LED diameter (M,) m and
+    relative intensity (M,); and the pads' placements it was built from (``key``), to notice a pad moved in place.
+    Every array is read-only (shared by the frames)."""
+
+    key: tuple
+    pw: np.ndarray
+    pi: np.ndarray
+    mi: np.ndarray
+    dia: np.ndarray
+    inten: np.ndarray
+
+
+def _placement(pads: Sequence[PlacedPad]) -> tuple:
+    """The placements of ``pads``: per pad its model (compared by identity; its arrays are read-only), position bytes
+    and yaw. Equal tuples give equal marker positions, diameters and intensities."""
+    return tuple((p.model, np.asarray(p.p_w, float).tobytes(), float(p.yaw)) for p in pads)
+
+
+def _static_lights(pads: Sequence[PlacedPad], last: _StaticLights | None) -> _StaticLights:
+    """The static stack of every marker of ``pads`` (`_StaticLights`): ``last`` when it was built from the same
+    placements, else stacked anew. A camera keeps its last one: the pads are the same frame after frame, and only
+    their lit fractions change."""
+    key = _placement(pads)
+    if last is not None and last.key == key:
+        return last
+    if not pads:
         z = np.zeros(0)
-        return np.zeros((0, 3)), z.astype(int), z.astype(int), z, z, z
-    pi_, mi_, lit_, inten_ = np.concatenate(pi), np.concatenate(mi), np.concatenate(lit), np.concatenate(inten)
-    if hook is not None:
-        lit_, inten_ = hook(t0, t1, pi_, mi_, lit_, inten_)
-    return np.concatenate(pw), pi_, mi_, lit_, np.concatenate(dia), inten_
+        arrs = (np.zeros((0, 3)), z.astype(int), z.astype(int), z, z)
+    else:
+        arrs = (np.concatenate([pad.markers_w() for pad in pads]),
+                np.concatenate([np.full(pad.model.n_markers, k) for k, pad in enumerate(pads)]),
+                np.concatenate([np.arange(pad.model.n_markers) for pad in pads]),
+                np.concatenate([pad.model.led_diameter_m for pad in pads]),
+                np.concatenate([pad.model.intensity for pad in pads]))
+    for a in arrs:
+        a.flags.writeable = False
+    return _StaticLights(key, *arrs)
+
+
+def _lit_fractions(pads: Sequence[PlacedPad], static: _StaticLights, t0: float, t1: float,
+                   hook: LightHook | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Lit fraction of every marker of ``pads`` over the exposure [t0, t1] (s) and its relative intensity, each
+    (M,) in the order of ``static``; a ``hook`` (LED faults) rewrites both."""
+    lit = pads[0].on_fraction(t0, t1) if len(pads) == 1 else np.concatenate(
+        [pad.on_fraction(t0, t1) for pad in pads] or [np.zeros(0)])
+    inten = static.inten
+    if hook is not None and len(pads):
+        lit, inten = hook(t0, t1, static.pi, static.mi, lit, inten)
+    return lit, inten
 
 
 class GeometricCamera:
@@ -160,6 +198,20 @@ class GeometricCamera:
         self.spurious_rate = float(spurious_rate)
         self.led_diameter_m = led_diameter_m
         self.lit_threshold = float(lit_threshold)
+        # The last frame's pads: their static stack, and its diameters (M,) m with the override applied and its
+        # per-light rows extended by one "spurious point" row (pad and marker −1), as the frame's truth takes them.
+        self._static: _StaticLights | None = None
+        self._dia = self._pi_ext = self._mi_ext = np.zeros(0)
+
+    def _lights(self, pads: Sequence[PlacedPad]) -> _StaticLights:
+        """The static stack of ``pads`` (`_static_lights`), with this camera's per-pad arrays derived from it."""
+        st = _static_lights(pads, self._static)
+        if st is not self._static:
+            self._static = st
+            self._dia = st.dia if self.led_diameter_m is None else np.full_like(st.dia, self.led_diameter_m)
+            self._pi_ext = np.append(st.pi, -1)
+            self._mi_ext = np.append(st.mi, -1)
+        return st
 
     def _shows(self, lit: np.ndarray, pads: Sequence[PlacedPad], pi: np.ndarray, mi: np.ndarray,
                t_mid: float) -> np.ndarray:
@@ -169,7 +221,8 @@ class GeometricCamera:
         show = lit > self.lit_threshold + 1e-9
         tie = np.flatnonzero(np.abs(lit - self.lit_threshold) <= 1e-9)
         if len(tie) and self.light_hook is not None:
-            inst = _pad_lights(pads, t_mid, t_mid, self.light_hook)[3]  # the faulty LEDs' state at mid-exposure
+            inst = _lit_fractions(pads, self._lights(pads), t_mid, t_mid, self.light_hook)[0]  # the faulty LEDs' state
+            # at mid-exposure
             show[tie] = inst[tie] > 0.5
             return show
         for k in tie.tolist():
@@ -181,17 +234,17 @@ class GeometricCamera:
         m = self.model
         t0, t1 = _exposure(m, state)
         R_w_c, p_w_c = m.camera_pose(state.R_wb, state.p_w)
-        pw, pi, mi, lit, dia, inten = _pad_lights(pads, t0, t1, self.light_hook)
-        if self.led_diameter_m is not None:
-            dia = np.full_like(dia, self.led_diameter_m)
-        p_c = m.world_to_camera(R_w_c, p_w_c, pw)
+        st = self._lights(pads)
+        lit, inten = _lit_fractions(pads, st, t0, t1, self.light_hook)
+        p_c = m.world_to_camera(R_w_c, p_w_c, st.pw)
         px = m.project(p_c)
         with np.errstate(invalid="ignore", divide="ignore"):
-            r = m.disc_radius_px(dia, p_c[:, 2])
+            r = m.disc_radius_px(self._dia, p_c[:, 2])
         vis = (p_c[:, 2] > 0) & m.disc_inside(px, r)
         with np.errstate(divide="ignore"):
-            vis &= inten * (30.0 / np.linalg.norm(p_c, axis=1)) ** 2 >= GEOMETRIC_MIN_FLUX
-        keep = vis & self._shows(lit, pads, pi, mi, state.t)
+            # Range |p_c| = sqrt(Σ p_c²) (what np.linalg.norm computes along an axis, without its wrapper).
+            vis &= inten * (30.0 / np.sqrt(np.add.reduce(p_c * p_c, axis=1))) ** 2 >= GEOMETRIC_MIN_FLUX
+        keep = vis & self._shows(lit, pads, st.pi, st.mi, state.t)
         if self.dropout > 0:
             keep &= self.rng.random(len(keep)) >= self.dropout
         idx = np.flatnonzero(keep)
@@ -200,14 +253,13 @@ class GeometricCamera:
         if n_sp:
             sp = self.rng.uniform([-0.5, -0.5], [m.width - 0.5, m.height - 0.5], (n_sp, 2))
             pts = np.vstack([pts, sp])
-        tp = np.concatenate([pi[idx], np.full(n_sp, -1)])
-        tm = np.concatenate([mi[idx], np.full(n_sp, -1)])
-        tpx = np.vstack([px[idx], np.full((n_sp, 2), np.nan)])
-        tl = np.concatenate([lit[idx], np.zeros(n_sp)])
-        # Shuffle so that the order of the points carries no truth.
+        # Shuffle so that the order of the points carries no truth. Row k of the frame is light rows[k], a
+        # spurious point being the extra last row M (pad and marker −1, no pixel, never lit).
         perm = self.rng.permutation(len(pts))
-        truth = FrameTruth(tp[perm], tm[perm], tpx[perm], tl[perm], np.ones(len(pts), bool),
-                           np.zeros(len(pts), bool))
+        M = len(lit)
+        rows = np.concatenate([idx, np.full(n_sp, M)])[perm]
+        truth = FrameTruth(self._pi_ext[rows], self._mi_ext[rows], np.vstack([px, _NAN2])[rows],
+                           np.append(lit, 0.0)[rows], np.ones(len(pts), bool), np.zeros(len(pts), bool))
         return CameraFrame(state.t, index, m.exposure_s, pts[perm], None, truth)
 
 
@@ -259,6 +311,7 @@ class RasterCamera:
         self.gain_e_per_dn = float(gain_e_per_dn)
         self.motion_blur = bool(motion_blur)
         self.extra_lights = tuple(extra_lights)
+        self._static: _StaticLights | None = None  # the last frame's pads' static stack (`_static_lights`)
         H, W, M = model.height, model.width, self._MARGIN
         bank = rng.normal(self.dark_dn, self.read_noise_dn, (noise_bank, H + M, W + M))
         self._bank = np.clip(np.rint(bank), 0, 255).astype(np.uint8)
@@ -317,7 +370,9 @@ class RasterCamera:
         m = self.model
         t0, t1 = _exposure(m, state)
         R_w_c, p_w_c = m.camera_pose(state.R_wb, state.p_w)
-        pw, pi, mi, lit, dia, inten = _pad_lights(pads, t0, t1, self.light_hook)
+        self._static = st = _static_lights(pads, self._static)
+        lit, inten = _lit_fractions(pads, st, t0, t1, self.light_hook)
+        pw, pi, mi, dia = st.pw, st.pi.copy(), st.mi.copy(), st.dia  # the truth's rows are the frame's own
         extra = np.zeros(len(pw), bool)
         if self.extra_lights:
             ex = self.extra_lights

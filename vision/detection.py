@@ -150,8 +150,20 @@ class Invalid:
 
 @lru_cache(maxsize=128)
 def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair i < j of n items, (i (n(n−1)/2,), j (n(n−1)/2,)) in row-major order; read-only (shared)."""
     i, j = np.triu_indices(n, 1)
+    i.flags.writeable = False
+    j.flags.writeable = False
     return i, j
+
+
+#: The checks of `detect_pads` on pairs of collinear sets, in the order they are made, and what each failing means
+#: (the furthest one reached is reported).
+_STAGES = ("no_shared_marker", "order", "rotation", "cross_ratio")
+_REASONS = {"no_shared_marker": "no two collinear sets share exactly one point",
+            "order": "the shared point is not inside both collinear sets",
+            "rotation": "the rotation D→A→E is undecidable (sets nearly parallel)",
+            "cross_ratio": "cross-ratio self-check failed"}
 
 
 def _line_fit(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -197,6 +209,16 @@ def collinear_sets(pts: np.ndarray, sigma_px: float, k_sigma: float = K_SIGMA,
     Returns:
         (index array (S, 4), each row sorted ascending; the largest number of points found on one line).
     """
+    sets, most, _, _ = _collinear_sets_fitted(pts, sigma_px, k_sigma, max_line_points)
+    return sets, most
+
+
+def _collinear_sets_fitted(pts: np.ndarray, sigma_px: float, k_sigma: float,
+                           max_line_points: int = 8) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
+    """`collinear_sets` with the total-least-squares line fit that confirmed each set: (sets (S, 4), largest line,
+    positions along each set's line (S, 4) px, perpendicular residuals (S, 4) px), the fit `_line_fit` gives of
+    ``pts[sets]``. Detection orders each set along its line and scores it with that fit; keeping it saves fitting
+    the same sets twice."""
     n = len(pts)
     i_all, j_all = _pairs(n)
     x, y = pts[:, 0], pts[:, 1]
@@ -229,12 +251,12 @@ def collinear_sets(pts: np.ndarray, sigma_px: float, k_sigma: float = K_SIGMA,
         if len(members) <= max_line_points:
             quads.update(itertools.combinations(members.tolist(), 4))
     if not quads:
-        return np.zeros((0, 4), int), most
+        return np.zeros((0, 4), int), most, np.zeros((0, 4)), np.zeros((0, 4))
     q = np.array(sorted(quads), int)
-    _, res = _line_fit(pts[q])
+    pos, res = _line_fit(pts[q])  # row by row: the fit of a set does not depend on the other rows
     # TLS residuals of 4 points have σ ≤ σ_px (leverage only shrinks them).
     good = np.abs(res).max(axis=1) <= k_sigma * sigma_px
-    return q[good], most
+    return q[good], most, pos[good], res[good]
 
 
 def homography_dlt(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -367,7 +389,7 @@ def _near_free_point(pts: np.ndarray, idx: np.ndarray, pred: np.ndarray, markers
     named = np.zeros((len(idx), len(pts)), bool)
     rows, cols = np.nonzero(idx >= 0)
     named[rows, idx[rows, cols]] = True
-    d[np.broadcast_to(named[:, None, :], d.shape)] = np.inf
+    d = np.where(named[:, None, :], np.inf, d)  # a named point is no free point
     return d.min(axis=2) <= k_sigma * sigma * math.sqrt(2.0)
 
 
@@ -391,15 +413,20 @@ def _partial_candidates(pts: np.ndarray, sigma: float, pad: PadModel, k_sigma: f
     finders (X, D, Y for A, D, C under a shear of the pad, or for a diagonal of a pad turned by 45°). A candidate
     from scratch must therefore also be supported by :data:`MIN_PARTIAL_SUPPORT` active markers where its
     homography predicts them, and the overlap rule of `detect_pads` keeps the best supported."""
-    hyp = []
     n = len(pts)
+    if n <= len(pad.finders) - 1:
+        # Every hypothesis names all the points: no free point is left for the active markers' support.
+        return []
+    hyp: set[tuple[int, ...]] = set()
     tol = k_sigma * sigma * math.sqrt(2.0)
     for s, k in zip(*np.nonzero(cr_ok)):
         other = pad.finder_sets[1 - k]  # (lone, D, near, far) of the set missing a marker
         rest = np.ones(n, bool)
         rest[sets[s]] = False
         rest = np.flatnonzero(rest)
+        rest_named = rest.tolist()
         for o in (seq[s], seq[s][::-1]):  # (lone, D, near, far) either way round
+            o_named = o.tolist()
             d = o[1]
             v = pts[rest] - pts[d]
             L = np.hypot(v[:, 0], v[:, 1])
@@ -417,14 +444,15 @@ def _partial_candidates(pts: np.ndarray, sigma: float, pad: PadModel, k_sigma: f
                     lone, x = (q, r) if turn > 0 else (r, q)
                     options = [((other[0], lone), (other[j], x)) for j in (2, 3)]
                 for named in options:
-                    idx = np.full(pad.n_markers, -1)
-                    idx[list(pad.finder_sets[k])] = o
+                    idx = [-1] * pad.n_markers
+                    for m, j in zip(pad.finder_sets[k], o_named):
+                        idx[m] = j
                     for m, j in named:
-                        idx[m] = rest[j]
-                    hyp.append(idx)
+                        idx[m] = rest_named[j]
+                    hyp.add(tuple(idx))
     if not hyp:
         return []
-    idx = np.unique(np.array(hyp), axis=0)
+    idx = np.array(sorted(hyp), int)  # distinct hypotheses in lexicographic order (what np.unique(axis=0) gives)
     H, pred, score, ok = _fit(pts, sigma, pad, idx, k_sigma)
     support = _near_free_point(pts, idx, pred, list(pad.active), sigma, k_sigma).sum(axis=1)
     # A free point where a finder the hypothesis lacks should be makes the pattern complete: whether it is the pad
@@ -463,7 +491,7 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
     if n < n_min:
         return Invalid(f"only {n} points; the finder layout needs {n_min}", "too_few_points")
     sigma = max(float(sigma_px), 1e-3)
-    sets, most = collinear_sets(pts, sigma, k_sigma)
+    sets, most, pos, res = _collinear_sets_fitted(pts, sigma, k_sigma)
     if len(sets) < (2 if strict else 1):
         return Invalid(f"found {len(sets)} set(s) of four collinear points, need {2 if strict else 1}",
                        "no_collinear_sets")
@@ -471,11 +499,12 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
         return Invalid(f"found {len(sets)} sets of four collinear points (largest line: {most} points), need exactly "
                        "two sets of exactly four", "not_two_sets")
     cr_ref = pad.cross_ratios
-    # Per set, once: order along its line, cross ratio (symmetric under reversal) and its σ by propagation.
-    pos, res = _line_fit(pts[sets])
+    # Per set, once: order along its line (from the fit that confirmed it), cross ratio (symmetric under reversal)
+    # and its σ by propagation.
     order = np.argsort(pos, axis=1)
-    seq = np.take_along_axis(sets, order, axis=1)  # (S, 4) indices in line order
-    spos = np.take_along_axis(pos, order, axis=1)
+    rows = np.arange(len(sets))[:, None]
+    seq = sets[rows, order]  # (S, 4) indices in line order
+    spos = pos[rows, order]
     cr, g = _cross_ratio_1d(spos)
     sig_cr = cr * sigma * g  # σ_CR = CR · σ · ‖∇ ln CR‖
     tol_cr = k_sigma * sig_cr
@@ -484,19 +513,17 @@ def detect_pads(points_px: np.ndarray, sigma_px: float, pad: PadModel, k_sigma: 
     cr_ok = np.abs(cr[:, None] - cr_ref[None, :]) <= tol_cr[:, None]  # (S, 2)
     cands: list[Detected] = []
     stage = "no_shared_marker"
-    reasons = {"no_shared_marker": "no two collinear sets share exactly one point",
-               "order": "the shared point is not inside both collinear sets",
-               "rotation": "the rotation D→A→E is undecidable (sets nearly parallel)",
-               "cross_ratio": "cross-ratio self-check failed"}
-    rank = ["no_shared_marker", "order", "rotation", "cross_ratio"]
+    reasons, rank = _REASONS, _STAGES
     worst_cr = ""
     # Pairs of sets sharing exactly one point (two distinct lines meet once), among the sets that can be a finder
     # set: in the default mode a set whose cross ratio matches neither finder set is pruned first (paper step 5).
     keep = np.arange(len(sets)) if strict else np.flatnonzero(cr_ok.any(axis=1))
-    member = np.zeros((len(keep), n), np.int32)  # set × point incidence
-    member[np.arange(len(keep))[:, None], sets[keep]] = 1
-    ia, ib = np.nonzero(np.triu(member @ member.T == 1, 1))
-    shared_pt = np.argmax(member[ia] & member[ib], axis=1)
+    member = np.zeros((len(keep), n), bool)  # set × point incidence
+    member[np.arange(len(keep))[:, None], sets[keep]] = True
+    ia, ib = _pairs(len(keep))  # every pair of sets a < b, in row-major order
+    both = member[ia] & member[ib]  # (pairs, N) their common points
+    one = both.sum(axis=1) == 1
+    ia, ib, shared_pt = ia[one], ib[one], np.argmax(both[one], axis=1)
     for a, b, d in zip(keep[ia].tolist(), keep[ib].tolist(), shared_pt.tolist()):
         sa, sb = seq[a].tolist(), seq[b].tolist()
         ka, kb = sa.index(d), sb.index(d)
