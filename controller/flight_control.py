@@ -120,6 +120,21 @@ class FlightController:
         self._v_prev: tuple[float, float] | None = None  # last horizontal velocity estimate (m/s)
         self._a_hold = (0.0, 0.0)  # low-passed a_applied − a_measured: the horizontal acceleration the wind takes (m/s²)
 
+    def trim(self, q_wb: Sequence[float]) -> None:
+        """Start in flight, holding the attitude ``q_wb`` (the AHRS's, [w, x, y, z]) at the collective that holds height:
+        the velocity integrators take the horizontal acceleration that attitude's thrust gives (the wind's share), as
+        they would after holding position in that wind. Without it the first outer step levels a vehicle that was
+        holding against the wind, and the wind blows it off until the integrators wind up again."""
+        w, x, y, z = q_wb
+        zx, zy, zz = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)  # body z in world axes
+        f = self.g / zz  # specific thrust that holds height: f zz = g
+        a_h = (-f * zx, -f * zy)  # thrust along −z_b: its horizontal acceleration
+        self._vi = [a_h[0], a_h[1], 0.0]
+        self._a_hold = a_h
+        self._thrust = self.af.mass * f
+        self.thrust_ratio = f / self.g
+        self._q_sp = [float(v) for v in q_wb]
+
     # -- outer loops ---------------------------------------------------------------------------------------------------
     def update_outer(self, p_w: Sequence[float], v_w: Sequence[float], q_wb: Sequence[float], sp: Setpoint, dt: float) -> None:
         """Position and velocity loops and the thrust vector, from the navigation estimate (m, m/s)."""

@@ -38,15 +38,23 @@ class AhrsConfig:
         ki_heading: integral gain for the yaw-gyro bias (rad/s² per rad).
         accel_gate: the gravity correction is skipped while | |f| − g | exceeds this fraction of g (manoeuvres).
         tilt_floor: unmodelled tilt error added in quadrature to the reported tilt σ (rad).
+        accel_lp_tau_s: time constant (s) of the manoeuvre compensation's low-pass. The acceleration the caller
+            gives (`correct`'s ``a_w``, from the navigation filter's velocity: it steps at every GPS fix) is
+            low-passed, and so is the specific force in world axes, by the same filter: their difference, the
+            gravity the correction aligns with, then has no lag in a manoeuvre (ArduPilot's DCM compares the two
+            over the same GPS interval for the same reason). Filtering the acceleration alone (τ = 0.15 s) leant the
+            AHRS by τ ȧ/g toward every change of acceleration.
         lean_per_accel: reported manoeuvre lean of a compensated AHRS, as a fraction of a_h/g, added in quadrature
-            to the reported σ. The manoeuvre compensation subtracts a lagged acceleration, so in a manoeuvre the
-            filter leans toward what it misses: measured in closed loop with the loop's compensation
-            (`landsim.sim.loop.ACCEL_LP_TAU_S`), the tilt error's RMS is 0.12–0.18 a_h/g in the 10 m/s gale and
-            0.04–0.16 a_h/g in 5 m/s wind and at night (a_h held at its peak as below), ≈ 0.3° when not
-            manoeuvring. Without a compensation (`correct` given no acceleration) the filter aligns with the specific
-            force, and the lean is a_h/g itself. a_h is
-            the horizontal part of the measured specific force, held at its peak and released with the
-            correction's time constant 1/k_p, over which a lean decays after the manoeuvre.
+            to the reported σ: what the compensation misses (the navigation filter's velocity lags, and between GPS
+            fixes it carries the AHRS's own tilt error). Measured in closed loop (per axis, all phases, 6 seeds of
+            the 10 m/s gale and 3 each of 5 m/s wind and night), the tilt error is 0.29–0.38° at every a_h up to
+            0.4 g (0.30–0.32° RMS), against 1.32° in the gale and 0.42° in wind and at night with the acceleration
+            alone filtered and a level start in the wind; above the static part that is ≤ 0.015 a_h/g. 0.02 kept
+            the pad-relative filter's position NEES in band in the gale (93 % of the time, 50 seeds; 79 % with
+            0.06). Without a compensation (`correct` given no acceleration) the filter aligns with the specific
+            force, and the lean is a_h/g itself. a_h is the horizontal part of the measured specific force, held at
+            its peak and released with the correction's time constant 1/k_p, over which a lean decays after the
+            manoeuvre.
     """
 
     kp_acc: float = param(0.5, lo=1e-3, hi=10.0, unit="rad/s per rad", doc="gravity-direction correction gain")
@@ -55,7 +63,8 @@ class AhrsConfig:
     ki_heading: float = param(0.02, lo=0.0, hi=10.0, unit="rad/s² per rad", doc="yaw-gyro bias integral gain")
     accel_gate: float = param(0.05, lo=0.0, hi=1.0, doc="skip the gravity correction while | |f| − g | exceeds this fraction of g")
     tilt_floor: float = param(math.radians(0.2), lo=0.0, hi=0.2, unit="rad", doc="unmodelled tilt error in the reported σ")
-    lean_per_accel: float = param(0.15, lo=0.0, hi=2.0, doc="reported manoeuvre lean as a fraction of a_horizontal/g")
+    accel_lp_tau_s: float = param(0.3, lo=0.0, hi=5.0, unit="s", doc="low-pass of the manoeuvre compensation, on the acceleration and the world-frame specific force alike")
+    lean_per_accel: float = param(0.02, lo=0.0, hi=2.0, doc="reported manoeuvre lean as a fraction of a_horizontal/g")
 
 
 class Ahrs:
@@ -95,6 +104,10 @@ class Ahrs:
         self._t = 0.0
         self._yaw_err = 0.0
         self._corr = (0.0, 0.0, 0.0)
+        # The compensation's low-passed world-frame specific force and acceleration (m/s², NED), see accel_lp_tau_s.
+        self._f_lp = (0.0, 0.0, -gravity)
+        self._a_lp = (0.0, 0.0, 0.0)
+        self._lp_dt, self._lp_k = 0.0, 1.0  # the low-pass factor dt/(τ + dt), for the last dt
         na, ng = imu.accel_noise, imu.gyro_noise
         # Steady-state σ of a first-order complementary filter with gain k: measurement noise passes as k N²/2,
         # gyro noise integrates as N_g²/(2k); an accelerometer bias b tilts the estimate by b/g, unobservably.
@@ -140,7 +153,9 @@ class Ahrs:
         (k_p ≈ 0.5 rad/s) is far below this rate, so it need not run on every gyro sample.
 
         ``a_w`` is the vehicle's acceleration (m/s², NED) from the navigation filter: subtracting it leaves gravity
-        alone in the measurement, f_b − R_bw a_w = −R_bw g_w, so manoeuvres do not pull the tilt toward the thrust.
+        alone in the measurement, f_w − a_w = −g_w, so manoeuvres do not pull the tilt toward the thrust. Both are
+        low-passed alike first (``accel_lp_tau_s``): f̄_w ← f̄_w + k (R_wb f_b − f̄_w), ā ← ā + k (a_w − ā),
+        k = dt/(τ + dt), and the correction aligns with R_bw (f̄_w − ā).
         None: no compensation (the tilt then leans toward the acceleration by a_h/g, and the reported σ says so).
         """
         cfg = self.cfg
@@ -150,16 +165,32 @@ class Ahrs:
         r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
         r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
         dx, dy, dz = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
-        # f_b − R_bw a_w, with R_bw = R(q)ᵀ
-        awx, awy, awz = (0.0, 0.0, 0.0) if a_w is None else a_w
         f0, f1, f2 = f_b[0], f_b[1], f_b[2]
-        fx = f0 - (r00 * awx + r10 * awy + dx * awz)
-        fy = f1 - (r01 * awx + r11 * awy + dy * awz)
-        fz = f2 - (r02 * awx + r12 * awy + dz * awz)
+        fw0, fw1 = r00 * f0 + r01 * f1 + r02 * f2, r10 * f0 + r11 * f1 + r12 * f2  # R_wb f_b, horizontal
+        if a_w is None:
+            fx, fy, fz = f0, f1, f2
+        else:
+            if dt != self._lp_dt:
+                self._lp_dt, self._lp_k = dt, dt / (cfg.accel_lp_tau_s + dt)
+            k = self._lp_k
+            (p0, p1, p2), (q0, q1, q2) = self._f_lp, self._a_lp
+            # f̄_w ← f̄_w + k (R_wb f_b − f̄_w),  ā ← ā + k (a_w − ā)
+            p0 += k * (fw0 - p0)
+            p1 += k * (fw1 - p1)
+            p2 += k * (dx * f0 + dy * f1 + dz * f2 - p2)
+            q0 += k * (a_w[0] - q0)
+            q1 += k * (a_w[1] - q1)
+            q2 += k * (a_w[2] - q2)
+            self._f_lp, self._a_lp = (p0, p1, p2), (q0, q1, q2)
+            # R_bw (f̄_w − ā), with R_bw = R(q)ᵀ
+            e0, e1, e2 = p0 - q0, p1 - q1, p2 - q2
+            fx = r00 * e0 + r10 * e1 + dx * e2
+            fy = r01 * e0 + r11 * e1 + dy * e2
+            fz = r02 * e0 + r12 * e1 + dz * e2
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
         # Reported σ: the static part ⊕ the manoeuvre lean, from the horizontal part of R_wb f_b (the horizontal
         # acceleration, since gravity has none), peak-held and released with the correction's time constant 1/k_p.
-        a_h = math.hypot(r00 * f0 + r01 * f1 + r02 * f2, r10 * f0 + r11 * f1 + r12 * f2)
+        a_h = math.hypot(fw0, fw1)
         if dt != self._decay_dt:
             self._decay_dt, self._decay = dt, math.exp(-cfg.kp_acc * dt)
         env = self._a_env * self._decay

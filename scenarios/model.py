@@ -35,7 +35,8 @@ class ScenarioMeta:
 
 @dataclass(frozen=True)
 class StartConfig:
-    """[start]: initial state (world NED, origin at home on the ground)."""
+    """[start]: initial state (world NED, origin at home on the ground). A start in the air is in trim: tilted against
+    the body drag of the relative wind at the collective that holds height, as if it had been flying so before."""
 
     position_m: tuple[float, float, float] = param((0.0, 0.0, 0.0), lo=-5000.0, hi=5000.0, unit="m", doc="NED position; z = −height")
     velocity_mps: tuple[float, float, float] = param((0.0, 0.0, 0.0), lo=-30.0, hi=30.0, unit="m/s", doc="NED velocity")

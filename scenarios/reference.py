@@ -55,7 +55,7 @@ def render() -> str:
 
 
 def _table(title: str, cls: type, prefix: str) -> str:
-    doc = (cls.__doc__ or "").strip().splitlines()[0]
+    doc = " ".join((cls.__doc__ or "").strip().split("\n\n")[0].split())  # the first paragraph
     lines = [f"## `{title}`", "", doc, "", "| key | type | default | meaning |", "|---|---|---|---|"]
     hints = typing.get_type_hints(cls)
     for key, tp, default, meaning in describe(cls, ""):

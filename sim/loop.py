@@ -54,7 +54,7 @@ from landsim.sensors.camera import ExtraLight, GeometricCamera, RasterCamera
 from landsim.sensors.daylight import DaylightCamera
 from landsim.sensors.navigation import Compass, Gps, Imu
 from landsim.sim.scoring import Scorer, Summary
-from landsim.vehicle.jsbsim_vehicle import InitialState, JsbsimVehicle
+from landsim.vehicle.jsbsim_vehicle import AIRBORNE_START_M, InitialState, JsbsimVehicle
 from landsim.vehicle.kinematic import KinematicVehicle, Waypoint
 from landsim.vision.aruco import ArucoOutput, ArucoVision
 from landsim.vision.marker_health import FrameMonitor, MarkerHealth
@@ -198,12 +198,6 @@ class VisionStats:
                 self.first_seen_by_id.setdefault(m.id, t)
         self.aruco_frames.append((t, out.ids))
 
-#: Time constant of the low-pass on the navigation filter's acceleration that the AHRS subtracts (s). The
-#: compensation's lag is what leans the AHRS in a manoeuvre, but between GPS fixes that acceleration also carries the
-#: AHRS's own tilt error back into it. Measured (AHRS tilt error RMS per axis, 6 seeds each): 0.3 s gave 0.56° over
-#: wind and night landings and 1.30° in the 10 m/s gale; 0.15 s gives 0.45° and 1.32°; 0.05 s 0.46° and 1.82°.
-ACCEL_LP_TAU_S = 0.15
-
 #: Trace rows handed to the recorder at once: 40 s of simulated time at the default 25 Hz log rate, which a live
 #: viewer sees arrive every 0.4–3 s of wall time. Each hand-over costs ~5 ms of Rerun calls whatever its size.
 RECORD_CHUNK_ROWS = 1000
@@ -273,6 +267,8 @@ class Trial:
         af = load_airframe(sc.scenario.airframe)
         design = design_for(sc.control, sc.scenario.airframe, sc.imu.rate_hz)
         self.controller = FlightController(af, design.gains, limits_for(sc.control, af, g), g)
+        if -start.position_m[2] > AIRBORNE_START_M:  # in flight at the start: holding the attitude the AHRS aligned to
+            self.controller.trim(self.ahrs.q_wb)
         pad = sc.target_pad
         p_est0 = tuple(fix0.p_w.tolist())
         self.camera = self.vision = self.relnav = self.cam_model = None
@@ -392,9 +388,8 @@ class Trial:
         f_true, w_true = vehicle.specific_force(), vehicle.body_rates()
         low = vehicle.near_ground()  # the scorer's cheap contact pre-check, as `advance` returns it
         fx = fy = fz = 0.0
-        v_prev, a_lp = tuple(nav.v), (0.0, 0.0, 0.0)
+        v_prev = tuple(nav.v)
         p_nav, v_nav = self._nav_solution()
-        k_lp = dt_outer / (ACCEL_LP_TAU_S + dt_outer)
         sp = guid.step(self._guidance_input(0.0, 1.0))
         rotor = [0.0] * self.n_rotors
         n_trans = len(guid.transitions)
@@ -455,14 +450,13 @@ class Trial:
                         if j % m_outer == 0:
                             f_mean = (fx / m_outer, fy / m_outer, fz / m_outer)
                             fx = fy = fz = 0.0
-                            # Acceleration from the navigation filter's velocity, low-passed: the AHRS's manoeuvre
-                            # compensation.
+                            # The acceleration from the navigation filter's velocity: the AHRS's manoeuvre
+                            # compensation (it low-passes it and the specific force alike).
                             vn = nav.v
-                            a_lp = (a_lp[0] + k_lp * ((vn[0] - v_prev[0]) / dt_outer - a_lp[0]),
-                                    a_lp[1] + k_lp * ((vn[1] - v_prev[1]) / dt_outer - a_lp[1]),
-                                    a_lp[2] + k_lp * ((vn[2] - v_prev[2]) / dt_outer - a_lp[2]))
+                            a_nav = ((vn[0] - v_prev[0]) / dt_outer, (vn[1] - v_prev[1]) / dt_outer,
+                                     (vn[2] - v_prev[2]) / dt_outer)
                             v_prev = tuple(vn)
-                            ahrs.correct(f_mean, dt_outer, a_lp)
+                            ahrs.correct(f_mean, dt_outer, a_nav)
                             nav.predict(t, f_mean, ahrs.q_wb, dt_outer)
                             p_nav, v_nav = self._nav_solution()
                             # --- faults: starts and ends on their schedule (the rotor and gust ones in the physics) ---

@@ -54,15 +54,19 @@ def test_reported_tilt_sigma_covers_the_stationary_error():
     assert np.abs(errs).max() < 3 * est.tilt_sigma
 
 
-def _accelerating(a_north: float, seconds: float, compensate: bool, seed: int = 0) -> tuple[list[float], list[float]]:
+def _accelerating(a_north: float, seconds: float, compensate: bool, seed: int = 0, gps_steps: bool = False,
+                  cfg: AhrsConfig = AhrsConfig()) -> tuple[list[float], list[float]]:
     """An AHRS on a vehicle that pitches down over 0.5 s to accelerate north at ``a_north`` (m/s²), holds it for
     ``seconds`` (s), pitches back over 0.5 s and hovers 6 s. Returns the pitch error and the reported tilt σ (rad)
-    at each correction (50 a second)."""
+    at each correction (50 a second). The compensation is the exact acceleration, or with ``gps_steps`` the
+    difference of a velocity that steps at 5 Hz (a navigation filter's velocity at each GPS fix): 0 on four
+    corrections of five, five times the acceleration on the fifth."""
     g = 9.81
     imu_cfg = ImuConfig()
     imu = Imu(imu_cfg, np.random.default_rng(seed))
-    ahrs = Ahrs(AhrsConfig(), believed_noise(imu_cfg), math.radians(1.0), gravity=g)
+    ahrs = Ahrs(cfg, believed_noise(imu_cfg), math.radians(1.0), gravity=g)
     dt, acc, err, sig = 1.0 / imu_cfg.rate_hz, np.zeros(3), [], []
+    v_held = v_prev = v = 0.0
     th_a = -math.atan2(a_north, g)  # nose down: thrust along −z_b gives f_w = (a, 0, −g)
     for k in range(int((seconds + 7.0) / dt)):
         t = (k + 1) * dt
@@ -70,13 +74,18 @@ def _accelerating(a_north: float, seconds: float, compensate: bool, seed: int = 
         rate = (th_a / 0.5) * ((t <= 0.5) - (0.5 + seconds < t <= 1.0 + seconds))  # pitch rate q (rad/s)
         pitch = th_a * ramp
         a = g * math.tan(-pitch)
+        v += a * dt
         R = quat_to_dcm(euler_to_quat(0.0, pitch, 0.0))
         s = imu.sample(t, tuple(R.T @ np.array([a, 0.0, -g])), (0.0, rate, 0.0))
         ahrs.update_imu(t, s.omega_b, dt)
         acc += s.f_b
+        if k % 40 == 39:
+            v_held = v
         if k % 4 == 3:
             ahrs.update_heading(0.0)
-            ahrs.correct(acc / 4, 4 * dt, (a, 0.0, 0.0) if compensate else None)
+            a_w = ((v_held - v_prev) / (4 * dt) if gps_steps else a, 0.0, 0.0)
+            v_prev = v_held
+            ahrs.correct(acc / 4, 4 * dt, a_w if compensate else None)
             acc[:] = 0
             err.append(abs(attitude_error(R, quat_to_dcm(np.array(ahrs.q_wb)))[1][1]))
             sig.append(ahrs.estimate().tilt_sigma)
@@ -100,11 +109,23 @@ def test_reported_tilt_sigma_covers_the_lean_of_an_uncompensated_manoeuvre():
 
 def test_compensated_manoeuvre_reports_a_fraction_of_the_lean():
     # With the exact acceleration subtracted the filter does not lean at all; it still reports lean_per_accel a_h/g
-    # (0.15 · 11.7° = 1.8°), because in flight the compensation lags the manoeuvre.
+    # (0.02 · 11.7° = 0.23°, in quadrature with the static 0.36°), because in flight the compensation misses some of it.
     err, sig = _accelerating(2.0, 6.0, compensate=True)
     assert max(err) < math.radians(0.5)
     k = AhrsConfig().lean_per_accel
     assert math.hypot(sig[0], k * 2.0 / 9.81) < max(sig) < math.hypot(sig[0], k * 2.3 / 9.81)
+
+
+def test_compensation_low_passes_a_stepping_velocity_and_the_specific_force_alike():
+    # The navigation filter's velocity steps at each GPS fix, so its difference is 0 four times in five and 5 a the
+    # fifth. Subtracted as it comes, the four zeros align the filter with the thrust (and the spike is gated out):
+    # it leans as far as uncompensated, atan(a/g) = 11.5° and the PI's overshoot (12.8–13.0° over seeds 0–2).
+    # Low-passed (τ = 0.3 s) it is the acceleration again, and the specific force low-passed alike keeps the
+    # difference without lag: the lean stays within a degree (0.48–0.64°).
+    err, _ = _accelerating(2.0, 6.0, compensate=True, gps_steps=True)
+    assert max(err) < math.radians(1.0)
+    raw, _ = _accelerating(2.0, 6.0, compensate=True, gps_steps=True, cfg=AhrsConfig(accel_lp_tau_s=0.0))
+    assert max(raw) > math.radians(10.0)
 
 
 def believed_noise(imu_cfg: ImuConfig) -> ImuNoise:

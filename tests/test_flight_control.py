@@ -9,8 +9,9 @@ from landsim.controller.config import ControlConfig, limits_for
 from landsim.controller.flight_control import FlightController, Limits, _attitude_from_thrust
 from landsim.controller.tuning import design_gains
 from landsim.core.messages import Setpoint
-from landsim.core.rotations import quat_to_dcm
+from landsim.core.rotations import euler_to_quat, quat_to_dcm
 from landsim.guidance.state_machine import HoldGuidance
+from landsim.sensors.navigation import ImuConfig
 from landsim.sim.loop import Trial
 
 STILL_AIR_HOVER = """
@@ -154,3 +155,31 @@ def test_a_manoeuvre_the_acceleration_cap_clips_does_not_wind_the_integrator_up(
     p, v = _fly_point_mass(c, Setpoint("position", (20.0, 0.0, -10.0)), (-1.5, 0.0), 20.0, p, v, each=watch)
     assert at_speed and at_speed[0] == pytest.approx(1.5, abs=0.1)
     assert x_max[0] - 20.0 < 0.2 and abs(p[0] - 20.0) < 0.05
+
+
+def test_trim_holds_the_attitude_it_starts_with():
+    # Started in flight with a 14° roll (the wind's), the first outer step with no velocity error keeps that attitude
+    # and the collective that holds height, instead of levelling the vehicle.
+    c, af = _controller()
+    q = euler_to_quat(math.radians(-14.0), 0.0, 0.3)
+    c.trim(q)
+    c.update_outer((0, 0, -10), (0, 0, 0), q, Setpoint("position", (0, 0, -10), yaw=0.3), 0.02)
+    R_sp, R = quat_to_dcm(np.array(c._q_sp)), quat_to_dcm(q)
+    np.testing.assert_allclose(R_sp[:, 2], R[:, 2], atol=1e-9)
+    assert c.thrust_ratio == pytest.approx(1.0 / math.cos(math.radians(14.0)), rel=1e-9)
+    assert math.hypot(*c._vi[:2]) == pytest.approx(9.81 * math.tan(math.radians(14.0)), rel=1e-9)
+
+
+def test_an_airborne_start_in_a_gale_holds_its_position_and_its_ahrs_starts_aligned(make_scenario):
+    # Started level in a 10 m/s wind the vehicle was blown at 2.4 m/s² and its AHRS, levelled from that specific force,
+    # started 14° off. Trimmed (vehicle, AHRS and integrators), it holds the point from the first step.
+    tr = Trial(make_scenario(STILL_AIR_HOVER + "[wind]\nvelocity_ned_mps = [0.0, 10.0, 0.0]\n")).run().trace
+    first = tr.t <= 5.0
+    assert np.abs(tr.p_true[first, :2]).max() < 0.05
+    tilt_err = [math.acos(min(1.0, (quat_to_dcm(a)[:, 2] @ quat_to_dcm(b)[:, 2])))
+                for a, b in zip(tr.q_est[first], tr.q_true[first])]
+    # The AHRS levels from one sample: per axis σ = √(σ_n²/Δt + σ_b²)/g (0.88° with the [imu] defaults); the tilt's
+    # magnitude over two axes stays below 3 σ with 99 % probability.
+    imu = ImuConfig()
+    sigma = math.sqrt(imu.accel_noise**2 * imu.rate_hz + imu.accel_bias**2) / 9.81
+    assert max(tilt_err) < 3.0 * sigma

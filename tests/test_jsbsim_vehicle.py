@@ -6,7 +6,7 @@ import pytest
 
 from landsim.core.frames import normal_gravity
 from landsim.core.rotations import euler_to_quat, quat_to_dcm
-from landsim.vehicle.jsbsim_vehicle import FT, InitialState, JsbsimVehicle, WindConfig
+from landsim.vehicle.jsbsim_vehicle import FT, SLUG, InitialState, JsbsimVehicle, WindConfig
 
 DT = 1.0 / 400
 
@@ -118,12 +118,28 @@ def test_touchdown_is_a_real_contact():
     assert s.f_b[2] == pytest.approx(-v.gravity, rel=1e-2)
 
 
-def test_steady_wind_drags_a_hovering_vehicle_downwind():
-    v = JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -30.0)), WindConfig(velocity_ned_mps=(0.0, 5.0, 0.0)))
-    fly(v, 3.0, [v.hover_command] * 4)
+@pytest.mark.parametrize("wind_ned, v0, yaw", [((0.0, 5.0, 0.0), (0.0, 0.0, 0.0), 0.0),
+                                                ((3.0, -6.0, 0.0), (2.0, 1.0, 0.0), 0.7)])
+def test_an_airborne_start_is_trimmed_against_the_body_drag_of_the_relative_wind(wind_ned, v0, yaw):
+    v = JsbsimVehicle("quad_x", DT, InitialState((0.0, 0.0, -30.0), v0, yaw), WindConfig(velocity_ned_mps=wind_ned))
     s = v.state()
-    assert s.v_w[1] > 0.3 and abs(s.v_w[0]) < 0.05
-    np.testing.assert_allclose(v.wind_w(), [0.0, 5.0, 0.0], atol=1e-9)
+    R = quat_to_dcm(s.q_wb)
+    # In trim the specific force is gravity's reaction alone: the vehicle does not accelerate.
+    np.testing.assert_allclose(R @ np.array(v.specific_force()), [0.0, 0.0, -v.gravity], atol=1e-6)
+    # Its tilt is the drag's, D = ½ ρ |v − w|² S C_D (S = 0.06 m², C_D = 1 in quad_x.xml), leaning into the relative
+    # wind, with the start yaw kept.
+    rel = np.subtract(v0, wind_ned)
+    rho = v.property("atmosphere/rho-slugs_ft3") * SLUG / FT**3
+    d = 0.5 * rho * rel @ rel * 0.06 * 1.0 / v.airframe.mass
+    assert math.acos(R[2, 2]) == pytest.approx(math.atan2(d, v.gravity), rel=1e-3)
+    # The drag acts along −(v − w), so the thrust (along −z_b) leans along v − w: body z against it.
+    z_h = R[0:2, 2]
+    assert z_h @ rel[0:2] / (np.linalg.norm(z_h) * np.linalg.norm(rel[0:2])) == pytest.approx(-1.0, abs=1e-6)
+    assert math.atan2(R[1, 0], R[0, 0]) == pytest.approx(yaw, abs=1e-9)
+    # At the spun-up collective it holds its velocity.
+    fly(v, 1.0)
+    np.testing.assert_allclose(v.state().v_w, v0, atol=0.01)
+    np.testing.assert_allclose(v.wind_w(), wind_ned, atol=1e-9)
 
 
 def test_turbulence_is_seeded():

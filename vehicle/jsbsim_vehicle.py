@@ -31,6 +31,10 @@ _WGS84_E2 = 6.69437999014e-3
 
 #: Above this height of the reference point no contact point can touch (ft; contacts lie within 0.3 m of it).
 _CONTACT_CHECK_FT = 2.0 / FT
+#: A start higher than this (m) is in flight: its rotors at hover, trimmed into the wind (`JsbsimVehicle`).
+AIRBORNE_START_M = 0.05
+#: Body drag (m/s²) below which an airborne start needs no trim (rounding; a 0.1 m/s relative wind makes 2·10⁻⁴ m/s²).
+_TRIM_MIN_DRAG = 1e-9
 
 TURBULENCE_TYPES = {"none": 0, "milspec": 3, "tustin": 4}
 
@@ -141,16 +145,52 @@ class JsbsimVehicle:
         # the Earth's rotation, which WGS84 normal gravity includes (to 10⁻⁴ m/s², tests/test_jsbsim_vehicle.py).
         self.gravity = normal_gravity(math.degrees(lat0 + n0 / self._r_north), max(-d0, 0.0))
         self.hover_command = hover_command(self.airframe, self.gravity)
-        # An airborne start has its rotors at hover. Commands set after run_ic would act one frame late, so the
-        # motor lags are spun up with the integration suspended: the vehicle does not move meanwhile.
-        self.set_rotor_commands([self.hover_command if -d0 > 0.05 else 0.0] * n)
+        airborne = -d0 > AIRBORNE_START_M
+        self._spin_up(self.hover_command if airborne else 0.0, wind)
+        if airborne:
+            self._trim_into_wind(init, wind, seed)
+        self._t0 = fdm.get_sim_time()
+
+    def _spin_up(self, command: float, wind: WindConfig) -> None:
+        """Set every rotor to ``command`` and spin the motor lags up with the integration suspended (commands set after
+        run_ic would act one frame late): the vehicle does not move meanwhile."""
+        fdm = self._fdm
+        self.set_rotor_commands([command] * self.airframe.n_rotors)
         fdm.suspend_integration()
         for _ in range(int(round(20 * self.airframe.motor_tau / self.dt))):
             fdm.run()
         fdm.resume_integration()
         if wind.turbulence == "tustin":
             fdm["atmosphere/turb-type"] = TURBULENCE_TYPES["tustin"]  # held off during the spin-up: see _set_atmosphere
-        self._t0 = fdm.get_sim_time()
+
+    def _trim_into_wind(self, init: InitialState, wind: WindConfig, seed: int) -> None:
+        """Start an airborne flight in trim, as if it had been flying so before the trial: tilted so that the thrust
+        holds the start velocity against the body drag of the relative wind, at the collective that holds height.
+
+        Level, a start in a 10 m/s wind was blown at 2.4 m/s², and the AHRS, levelled from that specific force as
+        from one at rest, started 14° off. The drag is measured at the hover spin-up (specific force less the
+        thrust, world axes); it acts along the relative wind whatever the attitude (isotropic body drag), so one
+        step gives the trim: specific thrust t = −g_w − d, the body z axis along −t, collective |t| (tests/
+        test_jsbsim_vehicle.py: in trim the specific force is −g_w)."""
+        fdm = self._fdm
+        c, s_ = math.cos(init.yaw), math.sin(init.yaw)
+        f0, f1, f2 = self.specific_force()  # level, yaw ψ: world = rot_z(ψ) body
+        thrust = sum(fdm[f"landsim/rotor{i}/thrust-lbs"] for i in range(self.airframe.n_rotors)) * self._lbf_per_kg
+        d = (c * f0 - s_ * f1, s_ * f0 + c * f1, f2 + thrust)  # drag = f_w − thrust_w, thrust_w = (0, 0, −T/m)
+        if math.hypot(*d) < _TRIM_MIN_DRAG:
+            return  # no relative wind: the level hover is the trim (and the start stays the calm one, bit for bit)
+        g = self.gravity
+        t = (-d[0], -d[1], -g - d[2])  # t = −g_w − d
+        n = math.sqrt(t[0] ** 2 + t[1] ** 2 + t[2] ** 2)
+        # Body z along −t/|t|; in yaw-free axes u = rot_z(ψ)ᵀ z_b = (cos φ sin θ, −sin φ, cos φ cos θ).
+        u0, u1, u2 = (-(c * t[0] + s_ * t[1]) / n, -(-s_ * t[0] + c * t[1]) / n, -t[2] / n)
+        fdm["ic/phi-rad"] = -math.asin(max(-1.0, min(1.0, u1)))
+        fdm["ic/theta-rad"] = math.atan2(u0, u2)
+        if not fdm.run_ic():
+            raise RuntimeError("JSBSim run_ic failed")
+        self._set_atmosphere(wind, seed)
+        # The collective for |t|, scaled by how far the hover command's thrust came out from m g (a few 10⁻⁷): ω ∝ √T.
+        self._spin_up(hover_command(self.airframe, n) * math.sqrt(g / thrust), wind)
 
     # -- configuration -------------------------------------------------------------------------------------------
     def _set_atmosphere(self, wind: WindConfig, seed: int) -> None:
