@@ -234,8 +234,8 @@ class VisionPipeline:
                 out = gravity_aided_cost(pts_px, pts_l, K, s_eq if one_sigma else sig, tilt=prior)
             except np.linalg.LinAlgError:  # singular information
                 return None
-            if out is not None and ((pts_l - out[0].p_pad_cam) @ out[0].R_pad_cam)[:, 2].min() <= 0:
-                return None  # a marker behind the camera (the closed-form start, when no step was taken)
+            if out is not None and _behind_camera(out[0], pts_l):
+                return None  # the closed-form start, when no step was taken
         elif len(pts_px) < 4:
             return None
         else:
@@ -302,6 +302,11 @@ def _cost_gate(dof: int) -> float:
     return float(chi2.isf(POSE_COST_P, dof))
 
 
+def _behind_camera(sol: PoseSolution, pts_l: np.ndarray) -> bool:
+    """Whether a pad point (N, 3) lies on or behind the image plane of the pose ``sol``: no solution a pose can be."""
+    return bool(((pts_l - sol.p_pad_cam) @ sol.R_pad_cam)[:, 2].min() <= 0)
+
+
 def weighted_pose(sol: PoseSolution, pts_px: np.ndarray, pts_l: np.ndarray, K: np.ndarray, sig: np.ndarray,
                   prior: tuple[np.ndarray, np.ndarray] | None = None,
                   steps: int = REWEIGHT_STEPS) -> tuple[PoseSolution, float] | None:
@@ -322,9 +327,9 @@ def weighted_pose(sol: PoseSolution, pts_px: np.ndarray, pts_l: np.ndarray, K: n
     Returns the refined `PoseSolution` with covariance ``(Jᵀ W J + J_gᵀ C_g⁻¹ J_g)⁻¹`` and its weighted cost, or
     None when the information is singular.
     """
-    R, p = sol.R_pad_cam, sol.p_pad_cam
-    if ((pts_l - p) @ R)[:, 2].min() <= 0:
+    if _behind_camera(sol, pts_l):
         return None
+    R, p = sol.R_pad_cam, sol.p_pad_cam
     R, p, info, cost = _gauss_newton(R, p, pts_px, pts_l, K, np.asarray(sig, float), prior=prior, max_iter=steps,
                                      decrement_tol=_GA_DECREMENT_TOL)
     try:
