@@ -96,25 +96,7 @@ def markers_in_view(det: Detected, camera: CameraModel) -> np.ndarray:
 
     The prediction is in undistorted pixels; it is distorted back through the camera model before the frame bounds
     are applied. The disc radius comes from the pad's image scale (px per m along its diagonal).
-
-    The result is read-only: the last one is kept, because each frame asks it twice of the same detection (the
-    track's identifier, then the marker health).
     """
-    last = _IN_VIEW_LAST
-    if last and last[0] is det and last[1] is camera:
-        return last[2]
-    out = _markers_in_view(det, camera)
-    out.flags.writeable = False
-    _IN_VIEW_LAST[:] = (det, camera, out)  # the references keep the identities valid
-    return out
-
-
-#: The last `markers_in_view` call: (detection, camera, result), or empty.
-_IN_VIEW_LAST: list = []
-
-
-def _markers_in_view(det: Detected, camera: CameraModel) -> np.ndarray:
-    """`markers_in_view` computed."""
     pad, pred = det.pad, det.pred_px
     a, c = pad.corners[0], pad.corners[2]
     scale = float(np.hypot(*(pred[a] - pred[c]))) / float(np.hypot(*(pad.pts_2d[a] - pad.pts_2d[c])))
@@ -327,6 +309,9 @@ class IdentificationStatus:
         frames_tracked: frames since the first detection, counted inclusively.
         observation: this frame's per-frame observation.
         dropout: the dropout rate estimated from the finder markers so far.
+        in_view: per pad marker, whether the detection puts it inside the frame (`markers_in_view`; all True without
+            a camera), shape (N,); None when the candidate was not detected in this frame. Marker health reads it
+            rather than predicting the same markers again.
     """
 
     index: int
@@ -336,6 +321,7 @@ class IdentificationStatus:
     frames_tracked: int
     observation: ActiveObservation
     dropout: float
+    in_view: np.ndarray | None = None
 
 
 class PadIdentifier:
@@ -397,8 +383,8 @@ class PadIdentifier:
             expected = in_view[fin] | det.found[fin]
             self._finders_expected += int(expected.sum())
             self._finders_missed += int((expected & ~det.found[fin]).sum())
-            in_view = in_view[list(pad.active)]
-        obs = identify_active_markers(det, pad, self.k_sigma, self.strict, in_view)
+        obs = identify_active_markers(det, pad, self.k_sigma, self.strict,
+                                      None if in_view is None else in_view[list(pad.active)])
         p = self.dropout
         out = []
         for a, st in enumerate(obs.status.tolist()):
@@ -417,7 +403,7 @@ class PadIdentifier:
         if identified and self._latency is None and self._first_detect is not None:
             self._latency = index - self._first_detect + 1
         tracked = 0 if self._first_detect is None else index - self._first_detect + 1
-        return IdentificationStatus(index, tuple(out), identified, self._latency, tracked, obs, p)
+        return IdentificationStatus(index, tuple(out), identified, self._latency, tracked, obs, p, in_view)
 
     @property
     def identified(self) -> bool:

@@ -28,7 +28,7 @@ import numpy as np
 from landsim.core.camera import CameraModel
 from landsim.core.messages import SensorFrame
 from landsim.pads.pad import PadModel
-from landsim.vision.identification import INVISIBLE, VISIBLE, markers_in_view
+from landsim.vision.identification import INVISIBLE, VISIBLE
 from landsim.vision.tracker import TrackerOutput
 
 #: Consecutive in-view frames without its blob after which a finder marker is dead (2 s at 10 fps).
@@ -98,7 +98,7 @@ class MarkerHealth:
             return
         det = state.det
         fin = self._finders
-        in_view = markers_in_view(det, self.camera)[fin]
+        in_view = state.status.in_view[fin]  # the identifier's prediction of this frame (`markers_in_view`)
         found = det.found[fin]
         self._missed = np.where(found, 0, np.where(in_view, self._missed + 1, self._missed))
         self.dead = tuple(self.pad.names[fin[k]] for k in np.flatnonzero(self._missed >= DEAD_AFTER_FRAMES))
